@@ -1,0 +1,36 @@
+# Two commands matter: `make demo` and `make test`. Both set up .venv first when
+# needed and are no-ops for set-up when nothing changed.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.setup-done
+export MUJOCO_GL ?= osmesa
+
+.PHONY: setup test demo lint clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml Makefile
+	@bash .ci/system-deps
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	@$(PY) -m pip install --quiet --upgrade pip
+	@# The CPU build of torch lies on this disk; an unpinned torch would pull CUDA.
+	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
+	@$(PY) -m pip install --quiet -e '.[dev]'
+	@touch $(STAMP)
+	@echo "setup: $(VENV) is ready"
+
+test: setup
+	$(PY) -m pytest -q
+
+demo: setup
+	$(PY) -m estimator.synth preview --out runs/demo/preview.png --seed 0
+	@echo "demo: preview written to runs/demo/preview.png"
+
+lint: setup
+	$(VENV)/bin/ruff check estimator teleop tests
+	$(VENV)/bin/ruff format --check estimator teleop tests
+
+clean:
+	rm -rf $(VENV) runs .pytest_cache

@@ -1,0 +1,92 @@
+"""Crash-safe, byte-reproducible file writing.
+
+``write_npz`` writes a NumPy ``.npz`` archive whose bytes depend only on the arrays (fixed zip
+timestamps, fixed order), to a temporary file in the target folder that is renamed into place
+only once complete: after a crash or Ctrl-C either the old file or the new one exists, never a
+half-written one. ``write_json`` does the same for JSON.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import tempfile
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from estimator.errors import EstimatorError
+
+_EPOCH = (1980, 1, 1, 0, 0, 0)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _atomic_write(path: Path, write) -> None:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; files should look like open()'s
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
+    """Atomically write ``arrays`` as an uncompressed .npz with reproducible bytes."""
+
+    def write(f) -> None:
+        with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_STORED) as zf:
+            for name, value in arrays.items():
+                buf = io.BytesIO()
+                np.lib.format.write_array(buf, np.asarray(value), allow_pickle=False)
+                info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
+                info.external_attr = 0o644 << 16
+                zf.writestr(info, buf.getvalue())
+
+    _atomic_write(Path(path), write)
+
+
+def write_json(path: str | os.PathLike, obj) -> None:
+    """Atomically write ``obj`` as indented JSON."""
+    data = (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
+    _atomic_write(Path(path), lambda f: f.write(data))
+
+
+def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Load an .npz fully, never unpickling; errors name the file."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise EstimatorError(f"{path}: no such file") from None
+    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
+        raise EstimatorError(f"{path}: not a readable .npz archive ({e})") from None
+
+
+def ensure_writable_dir(path: str | os.PathLike) -> Path:
+    """Create ``path`` if needed and check that files can be written in it."""
+    path = Path(path)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = tempfile.NamedTemporaryFile(dir=path, prefix=".write-test-", delete=True)
+        probe.close()
+    except OSError as e:
+        raise EstimatorError(f"cannot write to output folder {path}: {e.strerror or e}") from None
+    return path
+
+
+__all__ = ["ensure_writable_dir", "read_npz", "write_json", "write_npz"]

@@ -1,0 +1,173 @@
+"""Depth frame -> hand point cloud, and the normalisation the network sees.
+
+One implementation for training data and inference:
+
+1. ``hand_points``: find the hand (a given centre, else the nearest blob), keep the pixels whose
+   back-projected points fall in an axis-aligned 3-D box around it, return them in the camera
+   frame (metres). Synthetic shards store these points.
+2. ``normalize``: sample exactly N of them, centre them on their centroid, rotate the centroid's
+   viewing ray onto the camera axis (so a hand in the image corner looks like one in the centre;
+   Li & Lee's canonical view) and express them in decimetres, the units the authors' network
+   worked in. ``NormalizedCloud.to_camera`` maps predictions back.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from estimator.camera import Intrinsics
+from estimator.errors import EstimatorError
+
+TRAIN_POINTS = 625
+TEST_POINTS = 900
+UNITS_PER_METRE = 10.0  # decimetres inside the network
+
+
+@dataclass(frozen=True)
+class CropConfig:
+    """How the hand is found and cut out of a depth frame.
+
+    Attributes:
+        half_extent: half the side of the 3-D box around the hand centre, metres. A large
+            adult hand reaches 0.16 m from its centroid with the fingers stretched.
+        seed_band: the nearest-blob search keeps pixels within this depth of the nearest
+            valid reading to seed the hand centre.
+        refine_steps: re-centre the box on the centroid of what it holds this many times.
+        min_points: fewer points than this in the box means no hand.
+    """
+
+    half_extent: float = 0.16
+    seed_band: float = 0.04
+    refine_steps: int = 2
+    min_points: int = 50
+
+
+class HandPoints(NamedTuple):
+    points: np.ndarray  # (M, 3) float32, camera frame, metres
+    center: np.ndarray  # (3,) the box centre used
+
+
+def crop_box(points: np.ndarray, center: np.ndarray, half_extent: float) -> np.ndarray:
+    """Points (M, 3) inside the axis-aligned cube of ``half_extent`` around ``center``."""
+    inside = np.all(np.abs(points - np.asarray(center, dtype=points.dtype)) <= half_extent, axis=1)
+    return points[inside]
+
+
+def find_hand_center(points: np.ndarray, config: CropConfig = CropConfig()) -> np.ndarray | None:
+    """The centre of the nearest blob: seed at the points within ``seed_band`` of the nearest
+    reading (robust to a few flying pixels through the 0.5th percentile), then re-centre the
+    box on its centroid. None when nothing is in view."""
+    if len(points) < config.min_points:
+        return None
+    z = points[:, 2]
+    nearest = np.percentile(z, 0.5)
+    seed = points[(z >= nearest) & (z <= nearest + config.seed_band)]
+    if len(seed) == 0:
+        return None
+    center = np.median(seed, axis=0)
+    center[2] += 0.02  # the seed is the surface; the hand's middle lies a little behind it
+    for _ in range(config.refine_steps):
+        inside = crop_box(points, center, config.half_extent)
+        if len(inside) < config.min_points:
+            return None
+        center = inside.mean(axis=0)
+    return center.astype(np.float64)
+
+
+def hand_points(depth_m: np.ndarray, intrinsics: Intrinsics, center: np.ndarray | None = None,
+                config: CropConfig = CropConfig()) -> HandPoints:
+    """Back-project a depth frame (metres, 0 = no reading) and cut the hand out of it.
+
+    Raises:
+        EstimatorError: when no hand is found (fewer than ``config.min_points`` in the box).
+    """
+    points = intrinsics.backproject(depth_m)
+    if center is None:
+        found = find_hand_center(points, config)
+        if found is None:
+            raise EstimatorError(f"no hand in view: {len(points)} valid depth pixels")
+        center = found
+    center = np.asarray(center, dtype=np.float64).reshape(3)
+    if not np.all(np.isfinite(center)):
+        raise EstimatorError(f"hand centre must be finite, got {center.tolist()}")
+    inside = crop_box(points, center, config.half_extent)
+    if len(inside) < config.min_points:
+        raise EstimatorError(
+            f"no hand in view: {len(inside)} points in the box around {np.round(center, 3)}"
+        )
+    return HandPoints(inside, center)
+
+
+class NormalizedCloud(NamedTuple):
+    """A cloud in the network's frame, and the transform back to the camera frame.
+
+    network = UNITS_PER_METRE * rotation @ (camera - centroid)
+    """
+
+    points: np.ndarray  # (N, 3) float32, network frame (decimetres)
+    centroid: np.ndarray  # (3,) camera frame, metres
+    rotation: np.ndarray  # (3, 3) network_from_camera rotation
+
+    def to_camera(self, xyz: np.ndarray) -> np.ndarray:
+        """Network-frame coordinates (..., 3) -> camera frame metres, float32."""
+        xyz = np.asarray(xyz, dtype=np.float64)
+        return (xyz / UNITS_PER_METRE @ self.rotation + self.centroid).astype(np.float32)
+
+    def from_camera(self, xyz: np.ndarray) -> np.ndarray:
+        """Camera-frame metres (..., 3) -> network frame, float32."""
+        xyz = np.asarray(xyz, dtype=np.float64)
+        return (UNITS_PER_METRE * (xyz - self.centroid) @ self.rotation.T).astype(np.float32)
+
+
+def canonical_rotation(centroid: np.ndarray) -> np.ndarray:
+    """The rotation taking the viewing ray through ``centroid`` onto the camera z axis, about
+    the axis orthogonal to both (no roll is introduced)."""
+    d = np.asarray(centroid, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(d, z)
+    c = float(d @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1.0 + c)
+
+
+def sample_indices(count: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` indices into ``count`` points: without replacement when there are enough."""
+    if count <= 0:
+        raise EstimatorError("cannot sample from an empty point cloud")
+    return rng.choice(count, size=n, replace=count < n)
+
+
+def normalize(points: np.ndarray, n: int | None = None, rng: np.random.Generator | None = None,
+              canonical: bool = True) -> NormalizedCloud:
+    """Sample ``n`` points (all when None), centre, canonicalise and scale them."""
+    points = np.asarray(points, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] != 3:
+        raise EstimatorError(f"a point cloud is (M, 3), got {points.shape}")
+    if n is not None:
+        points = points[sample_indices(len(points), n, rng or np.random.default_rng(0))]
+    centroid = points.mean(axis=0)
+    rotation = canonical_rotation(centroid) if canonical else np.eye(3)
+    net = UNITS_PER_METRE * (points - centroid) @ rotation.T
+    return NormalizedCloud(net.astype(np.float32), centroid, rotation)
+
+
+__all__ = [
+    "TEST_POINTS",
+    "TRAIN_POINTS",
+    "UNITS_PER_METRE",
+    "CropConfig",
+    "HandPoints",
+    "NormalizedCloud",
+    "canonical_rotation",
+    "crop_box",
+    "find_hand_center",
+    "hand_points",
+    "normalize",
+    "sample_indices",
+]
