@@ -12,7 +12,7 @@ from estimator.errors import EstimatorError
 class ArgumentParser(argparse.ArgumentParser):
     """An argparse parser whose usage errors are one line: ``prog: error: message``."""
 
-    def error(self, message: str):  # noqa: D102
+    def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 

@@ -1,7 +1,7 @@
 """Synthetic hand data: ``python -m estimator.synth {generate,preview,bench} --help``.
 
 Examples:
-    python -m estimator.synth generate --kind clean --count 20000 --seed 0 --out data/clean --workers 2
+    python -m estimator.synth generate --kind clean --count 20000 --out data/clean --workers 2
     python -m estimator.synth preview --out preview.png
     python -m estimator.synth bench --json
 """

@@ -31,6 +31,7 @@ Shard contract (``{kind}-{k:05d}.npz``, format_version 1), M samples of P points
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 import re
@@ -46,7 +47,13 @@ from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
 from estimator.io import ensure_writable_dir, read_npz, write_json, write_npz
 from estimator.preprocess import CropConfig, hand_points
-from estimator.synth.hand import HAND_JOINT_NAMES, PALM_CENTRE, HandModel, HandShape, build_hand_spec
+from estimator.synth.hand import (
+    HAND_JOINT_NAMES,
+    PALM_CENTRE,
+    HandModel,
+    HandShape,
+    build_hand_spec,
+)
 from estimator.synth.prior import FAMILY_NAMES, PosePrior, PoseSample
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window
 from estimator.synth.views import View, ViewKind, ViewSampler
@@ -311,10 +318,10 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
     out = ensure_writable_dir(out)
     _remove_temporaries(out)
     manifest_path = out / MANIFEST
-    wanted = {"format_version": SHARD_FORMAT_VERSION, "config": config.to_json()}
+    # Compared as JSON reads it back (tuples become lists).
+    wanted = json.loads(json.dumps({"format_version": SHARD_FORMAT_VERSION,
+                                    "config": config.to_json()}))
     if manifest_path.exists():
-        import json
-
         try:
             existing = json.loads(manifest_path.read_text())
         except (OSError, ValueError) as e:

@@ -1,0 +1,34 @@
+"""Where the shipped files are: ``assets/`` and ``scenes/`` of a checkout, or their copies inside
+an installed wheel (``estimator/_data/``, see pyproject.toml)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from estimator.errors import EstimatorError
+
+_PACKAGE = Path(__file__).resolve().parent
+
+
+def _root(name: str) -> Path:
+    checkout = _PACKAGE.parent / name
+    if (_PACKAGE.parent / "pyproject.toml").is_file() and checkout.is_dir():
+        return checkout
+    installed = _PACKAGE / "_data" / name
+    if installed.is_dir():
+        return installed
+    raise EstimatorError(f"cannot find the project's {name}/ folder (looked in {checkout} and "
+                         f"{installed})")
+
+
+def asset_path(*parts: str) -> Path:
+    """A path under ``assets/`` (it need not exist)."""
+    return _root("assets").joinpath(*parts)
+
+
+def scene_path(*parts: str) -> Path:
+    """A path under ``scenes/`` (it need not exist)."""
+    return _root("scenes").joinpath(*parts)
+
+
+__all__ = ["asset_path", "scene_path"]

@@ -1,0 +1,4 @@
+import os
+
+# Headless rendering everywhere the tests run.
+os.environ.setdefault("MUJOCO_GL", "osmesa")

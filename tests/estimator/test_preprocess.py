@@ -1,0 +1,91 @@
+import numpy as np
+import pytest
+
+from estimator.camera import SYNTHHANDS
+from estimator.errors import EstimatorError
+from estimator.preprocess import (
+    UNITS_PER_METRE,
+    CropConfig,
+    canonical_rotation,
+    crop_box,
+    find_hand_center,
+    hand_points,
+    normalize,
+)
+
+
+def _scene_depth():
+    """A 'hand' blob (a 6 cm ball at 0.5 m) in front of a wall at 1.2 m."""
+    K = SYNTHHANDS
+    v, u = np.mgrid[0:K.height, 0:K.width]
+    rays = K.pixel_rays(u, v)
+    depth = np.full((K.height, K.width), 1.2, dtype=np.float32)
+    centre = np.array([0.08, 0.05, 0.5])
+    # ray-sphere intersection
+    d = rays / np.linalg.norm(rays, axis=-1, keepdims=True)
+    b = d @ centre
+    disc = b**2 - (centre @ centre - 0.06**2)
+    hit = disc > 0
+    t = b - np.sqrt(np.where(hit, disc, 0))
+    depth[hit] = (t * d[..., 2])[hit]
+    return depth, centre
+
+
+def test_nearest_blob_is_found_and_cropped():
+    depth, centre = _scene_depth()
+    found = hand_points(depth, SYNTHHANDS)
+    everything = SYNTHHANDS.backproject(depth)
+    blob = everything[everything[:, 2] < 1.0]
+    # the centroid of what the camera sees of the blob (its near side)
+    assert np.linalg.norm(found.center - blob.mean(axis=0)) < 0.003
+    assert np.linalg.norm(found.center - centre) < 0.06
+    assert np.all(found.points[:, 2] < 0.6)  # the wall is cut away
+    assert len(found.points) > 1000
+
+
+def test_given_centre_is_used_as_is():
+    depth, centre = _scene_depth()
+    given = hand_points(depth, SYNTHHANDS, center=centre)
+    np.testing.assert_allclose(given.center, centre)
+    inside = crop_box(SYNTHHANDS.backproject(depth), centre, CropConfig().half_extent)
+    assert len(given.points) == len(inside)
+
+
+def test_no_hand_is_a_clear_error():
+    with pytest.raises(EstimatorError, match="no hand in view"):
+        hand_points(np.zeros((SYNTHHANDS.height, SYNTHHANDS.width), np.float32), SYNTHHANDS)
+    depth, _ = _scene_depth()
+    with pytest.raises(EstimatorError, match="no hand in view"):
+        hand_points(depth, SYNTHHANDS, center=[5.0, 5.0, 5.0])
+    with pytest.raises(EstimatorError, match="depth image"):
+        hand_points(depth[:10], SYNTHHANDS)
+    assert find_hand_center(np.zeros((3, 3), np.float32)) is None
+
+
+def test_normalize_round_trips_and_canonicalises():
+    rng = np.random.default_rng(0)
+    points = rng.normal([0.2, -0.1, 0.6], 0.03, (2000, 3)).astype(np.float32)
+    cloud = normalize(points, 900, rng)
+    assert cloud.points.shape == (900, 3) and cloud.points.dtype == np.float32
+    np.testing.assert_allclose(cloud.points.mean(axis=0), 0, atol=1e-4)
+    # decimetres: a 3 cm spread becomes 0.3
+    assert 0.2 < cloud.points.std() < 0.4
+    back = cloud.to_camera(cloud.points)
+    np.testing.assert_allclose(cloud.from_camera(back), cloud.points, atol=1e-5)
+    # the centroid's viewing ray becomes the camera axis
+    r = canonical_rotation(cloud.centroid)
+    ray = cloud.centroid / np.linalg.norm(cloud.centroid)
+    np.testing.assert_allclose(r @ ray, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+    assert UNITS_PER_METRE == 10.0
+
+
+def test_normalize_samples_with_replacement_only_when_short():
+    rng = np.random.default_rng(1)
+    few = rng.normal(size=(100, 3)).astype(np.float32) + [0, 0, 1]
+    assert normalize(few, 625, rng).points.shape == (625, 3)
+    many = rng.normal(size=(700, 3)).astype(np.float32) + [0, 0, 1]
+    cloud = normalize(many, 625, rng, canonical=False)
+    assert len(np.unique(cloud.points, axis=0)) == 625
+    with pytest.raises(EstimatorError):
+        normalize(np.zeros((0, 3)), 10, rng)
