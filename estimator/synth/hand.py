@@ -75,6 +75,8 @@ _METACARPAL_BASE: Final = {
 _METACARPAL_RADIUS: Final = 0.0115
 _PALM_HEEL: Final = ((-0.017, 0.022, 0.003), (0.017, 0.022, 0.003), 0.0135)
 _PALM_DISTAL: Final = ((-0.024, 0.066, 0.003), (0.021, 0.070, 0.001), 0.0120)
+# The thenar eminence: the muscle between the thumb metacarpal and the index metacarpal.
+_THENAR: Final = ((0.016, 0.026, 0.008), (0.024, 0.052, 0.006), 0.0125)
 _FOREARM: Final = (0.075, 0.0215)  # length, radius
 # The palm centre keypoints are placed around: a fixed point of the hand frame.
 PALM_CENTRE: Final = np.array([0.0, 0.05, 0.002])
@@ -254,7 +256,8 @@ def hand_geometry(shape: HandShape) -> HandGeometry:
         mcp = np.asarray(_MCP_POS[finger]) * width * s
         geo.capsules.append(Capsule(f"palm_{finger}_metacarpal", "palm", base, mcp,
                                     _METACARPAL_RADIUS * s))
-    for cap_name, (a, b, r) in (("palm_heel", _PALM_HEEL), ("palm_distal", _PALM_DISTAL)):
+    for cap_name, (a, b, r) in (("palm_heel", _PALM_HEEL), ("palm_distal", _PALM_DISTAL),
+                                ("palm_thenar", _THENAR)):
         geo.capsules.append(Capsule(cap_name, "palm", np.asarray(a) * width * s,
                                     np.asarray(b) * width * s, r * s))
 
