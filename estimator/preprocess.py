@@ -48,6 +48,7 @@ class CropConfig:
 class HandPoints(NamedTuple):
     points: np.ndarray  # (M, 3) float32, camera frame, metres
     center: np.ndarray  # (3,) the box centre used
+    pixels: np.ndarray  # (M, 2) int row, column of each point in the depth image
 
 
 def crop_box(points: np.ndarray, center: np.ndarray, half_extent: float) -> np.ndarray:
@@ -85,6 +86,7 @@ def hand_points(depth_m: np.ndarray, intrinsics: Intrinsics, center: np.ndarray 
         EstimatorError: when no hand is found (fewer than ``config.min_points`` in the box).
     """
     points = intrinsics.backproject(depth_m)
+    pixels = np.argwhere(np.asarray(depth_m) > 0)  # the same row-major order as the points
     if center is None:
         found = find_hand_center(points, config)
         if found is None:
@@ -93,12 +95,12 @@ def hand_points(depth_m: np.ndarray, intrinsics: Intrinsics, center: np.ndarray 
     center = np.asarray(center, dtype=np.float64).reshape(3)
     if not np.all(np.isfinite(center)):
         raise EstimatorError(f"hand centre must be finite, got {center.tolist()}")
-    inside = crop_box(points, center, config.half_extent)
-    if len(inside) < config.min_points:
+    inside = np.all(np.abs(points - center.astype(np.float32)) <= config.half_extent, axis=1)
+    if inside.sum() < config.min_points:
         raise EstimatorError(
-            f"no hand in view: {len(inside)} points in the box around {np.round(center, 3)}"
+            f"no hand in view: {inside.sum()} points in the box around {np.round(center, 3)}"
         )
-    return HandPoints(inside, center)
+    return HandPoints(points[inside], center, pixels[inside])
 
 
 class NormalizedCloud(NamedTuple):

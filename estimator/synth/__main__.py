@@ -22,7 +22,13 @@ def _parser() -> ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
 
     gen = sub.add_parser("generate", help="write npz shards of synthetic samples")
-    gen.add_argument("--kind", default="clean", help="what to make: clean (a hand alone)")
+    gen.add_argument("--kind", default="clean",
+                     help="what to make: clean (a hand alone) or interacting (a hand holding an "
+                          "object it grasped in physics)")
+    gen.add_argument("--objects", default="procedural",
+                     help="interacting: 'procedural' (default) or a folder of OBJ/STL/PLY meshes")
+    gen.add_argument("--split", default="train",
+                     help="interacting: which objects, train (default), test or all")
     gen.add_argument("--count", type=positive_int, required=True, help="number of samples")
     gen.add_argument("--seed", type=int, default=0, help="dataset seed (default 0)")
     gen.add_argument("--out", required=True, help="output folder (resumes if it holds a "
@@ -47,6 +53,8 @@ def _parser() -> ArgumentParser:
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--count", type=positive_int, default=1000,
                        help="samples for the parallel run (default 1000)")
+    bench.add_argument("--interacting-count", type=positive_int, default=1000,
+                       help="interacting samples for the parallel run (default 1000)")
     bench.add_argument("--workers", type=positive_int, default=min(2, os.cpu_count() or 1))
     bench.add_argument("--seed", type=int, default=0)
     return parser
@@ -71,7 +79,8 @@ def _generate(args) -> int:
 
     config = GenerateConfig(kind=args.kind, count=args.count, seed=args.seed,
                             shard_size=args.shard_size, points=args.points,
-                            noise=not args.no_noise, egocentric_probability=args.egocentric)
+                            noise=not args.no_noise, egocentric_probability=args.egocentric,
+                            objects=args.objects, split=args.split)
     result = generate(config, args.out, workers=args.workers, progress=not args.quiet)
     print(f"{config.count} {config.kind} samples in {result.out} ({result.shards_written} shards "
           f"written, {result.shards_kept} kept; {result.samples_per_s:.0f} samples/s)")
@@ -91,16 +100,22 @@ def _bench(args) -> int:
         single = n_single / (time.perf_counter() - start)
     with tempfile.TemporaryDirectory() as tmp:
         result = generate(config, tmp, workers=args.workers, progress=not args.json)
+    inter = GenerateConfig(kind="interacting", count=args.interacting_count, seed=args.seed,
+                           shard_size=max(1, args.interacting_count // (2 * args.workers)))
+    with tempfile.TemporaryDirectory() as tmp:
+        inter_result = generate(inter, tmp, workers=args.workers, progress=not args.json)
     report = {
         "clean_samples_per_s": round(result.samples_per_s, 1),
+        "interacting_samples_per_s": round(inter_result.samples_per_s, 1),
+        "interacting_count": args.interacting_count,
         "clean_samples_per_s_one_process": round(single, 1),
         "workers": args.workers,
         "count": args.count,
         "points_per_sample": config.points,
         "window": config.window,
         "cpu_count": os.cpu_count(),
-        "note": "clean_samples_per_s is end to end: worker start-up, rendering, noise, "
-                "cropping and shard writing",
+        "note": "rates are end to end: worker start-up, grasping (interacting), rendering, "
+                "noise, cropping and shard writing",
     }
     if args.json:
         print(json.dumps(report))

@@ -59,7 +59,7 @@ from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, 
 from estimator.synth.views import View, ViewKind, ViewSampler
 
 SHARD_FORMAT_VERSION: Final = 1
-KINDS: Final = ("clean",)
+KINDS: Final = ("clean", "interacting")
 MANIFEST: Final = "manifest.json"
 _SHARD_RE: Final = re.compile(r"^(?P<kind>[a-z]+)-(?P<shard>\d{5})\.npz$")
 
@@ -69,7 +69,8 @@ class GenerateConfig:
     """What a dataset is made of; saved in its manifest and checked on resume.
 
     Attributes:
-        kind: "clean" (a hand alone).
+        kind: "clean" (a hand alone) or "interacting" (a hand holding an object, grasped in
+            physics; see ``estimator.synth.interacting``).
         count: number of samples.
         seed: the dataset's seed.
         shard_size: samples per shard file.
@@ -78,6 +79,8 @@ class GenerateConfig:
         window: resolution of the rendered window around the hand (square).
         egocentric_probability: share of egocentric views.
         intrinsics: fx, fy, cx, cy, width, height of the full camera.
+        objects: "procedural" or a folder of meshes (interacting only).
+        split: which objects, "train", "test" or "all" (interacting only).
     """
 
     kind: str = "clean"
@@ -93,6 +96,8 @@ class GenerateConfig:
         SYNTHHANDS.width, SYNTHHANDS.height,
     )
     prior: PosePrior = field(default_factory=PosePrior)
+    objects: str = "procedural"
+    split: str = "train"
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -101,6 +106,8 @@ class GenerateConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:
                 raise EstimatorError(f"{name} must be a positive integer, got {value!r}")
+        if self.split not in ("train", "test", "all"):
+            raise EstimatorError(f"unknown split {self.split!r}; use train, test or all")
         if not 0.0 <= self.egocentric_probability <= 1.0:
             raise EstimatorError("egocentric_probability must lie in [0, 1]")
         self.camera  # validates the intrinsics  # noqa: B018
@@ -138,11 +145,62 @@ def sample_rng(seed: int, shard: int, index: int) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(shard, index)))
 
 
-class Sampler:
-    """Makes samples in one process: one hand model, one window renderer.
+class ShardMaker:
+    """What every kind's sampler shares: shards from per-sample generators.
 
-    Call ``close()`` (or use ``with``) to release the renderer.
+    Subclasses implement ``sample(rng)`` (the per-sample arrays) and may add shard-level
+    arrays in ``shard_metadata``. Call ``close()`` (or use ``with``) to release renderers.
     """
+
+    config: GenerateConfig
+    camera: Intrinsics
+
+    def sample(self, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        raise NotImplementedError
+
+    def shard_metadata(self) -> dict[str, np.ndarray]:
+        return {}
+
+    def make_shard(self, shard: int) -> dict[str, np.ndarray]:
+        cfg = self.config
+        samples = [self.sample(sample_rng(cfg.seed, shard, i))
+                   for i in range(cfg.shard_count(shard))]
+        arrays = {key: np.stack([s[key] for s in samples]) for key in samples[0]}
+        arrays.update(
+            format_version=np.int64(SHARD_FORMAT_VERSION),
+            kind=np.array(cfg.kind),
+            shard=np.int64(shard),
+            seed=np.int64(cfg.seed),
+            intrinsics=self.camera.as_array(),
+            image_size=np.array([self.camera.width, self.camera.height], dtype=np.int32),
+            family_names=np.array(FAMILY_NAMES),
+            shape_names=np.array(HandShape.NAMES),
+            angle_names=np.array(HAND_JOINT_NAMES),
+            **self.shard_metadata(),
+        )
+        return arrays
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def make_sampler(config: GenerateConfig) -> ShardMaker:
+    """The sampler of ``config.kind``."""
+    if config.kind == "interacting":
+        from estimator.synth.interacting import InteractingSampler
+
+        return InteractingSampler(config)
+    return Sampler(config)
+
+
+class Sampler(ShardMaker):
+    """Clean samples in one process: one hand model, one window renderer."""
 
     MIN_POINTS: Final = 256  # fewer seen points than this and the sample is drawn again
     MAX_ATTEMPTS: Final = 50
@@ -216,32 +274,8 @@ class Sampler:
         raise EstimatorError(f"no valid sample in {self.MAX_ATTEMPTS} attempts; check the "
                              "camera intrinsics (is the image large enough for a hand?)")
 
-    def make_shard(self, shard: int) -> dict[str, np.ndarray]:
-        cfg = self.config
-        samples = [self.sample(sample_rng(cfg.seed, shard, i))
-                   for i in range(cfg.shard_count(shard))]
-        arrays = {key: np.stack([s[key] for s in samples]) for key in samples[0]}
-        arrays.update(
-            format_version=np.int64(SHARD_FORMAT_VERSION),
-            kind=np.array(cfg.kind),
-            shard=np.int64(shard),
-            seed=np.int64(cfg.seed),
-            intrinsics=self.camera.as_array(),
-            image_size=np.array([self.camera.width, self.camera.height], dtype=np.int32),
-            family_names=np.array(FAMILY_NAMES),
-            shape_names=np.array(HandShape.NAMES),
-            angle_names=np.array(HAND_JOINT_NAMES),
-        )
-        return arrays
-
     def close(self) -> None:
         self.renderer.close()
-
-    def __enter__(self) -> Sampler:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
 
 def _quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
@@ -259,7 +293,7 @@ def shard_name(kind: str, shard: int) -> str:
 # ---------------------------------------------------------------------------------------------
 # Worker processes.
 
-_WORKER: Sampler | None = None
+_WORKER: ShardMaker | None = None
 _WORKER_OUT: Path | None = None
 
 
@@ -267,7 +301,7 @@ def _init_worker(config: GenerateConfig, out: Path) -> None:
     global _WORKER, _WORKER_OUT
     # One software-rasteriser thread per worker: the workers already fill the cores.
     os.environ.setdefault("LP_NUM_THREADS", "1")
-    _WORKER = Sampler(config)
+    _WORKER = make_sampler(config)
     _WORKER_OUT = out
 
 
@@ -344,7 +378,7 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
     made = 0
     try:
         if workers == 1 or len(pending) <= 1:
-            with Sampler(config) as sampler:
+            with make_sampler(config) as sampler:
                 for k in pending:
                     arrays = sampler.make_shard(k)
                     write_npz(out / shard_name(config.kind, k), arrays)
@@ -381,5 +415,6 @@ def list_shards(folder: str | os.PathLike) -> list[Path]:
     return sorted(p for p in folder.iterdir() if _SHARD_RE.match(p.name))
 
 
-__all__ = ["KINDS", "SHARD_FORMAT_VERSION", "GenerateConfig", "GenerateResult", "Sampler",
-           "generate", "list_shards", "sample_rng", "shard_name"]
+__all__ = ["KINDS", "SHARD_FORMAT_VERSION", "GenerateConfig", "GenerateResult", "PlacedHand",
+           "Sampler", "ShardMaker", "generate", "list_shards", "make_sampler", "sample_rng",
+           "shard_name"]

@@ -77,7 +77,7 @@ _PALM_HEEL: Final = ((-0.017, 0.022, 0.003), (0.017, 0.022, 0.003), 0.0135)
 _PALM_DISTAL: Final = ((-0.024, 0.066, 0.003), (0.021, 0.070, 0.001), 0.0120)
 # The thenar eminence: the muscle between the thumb metacarpal and the index metacarpal.
 _THENAR: Final = ((0.016, 0.026, 0.008), (0.024, 0.052, 0.006), 0.0125)
-_FOREARM: Final = (0.075, 0.0215)  # length, radius
+_FOREARM: Final = (0.05, 0.0215)  # length, radius: a stub, the crop box cuts arms anyway
 # The palm centre keypoints are placed around: a fixed point of the hand frame.
 PALM_CENTRE: Final = np.array([0.0, 0.05, 0.002])
 
@@ -312,7 +312,8 @@ class HandPhysics:
     damping: float = 0.03  # N m s / rad
     armature: float = 2e-4  # kg m^2, joint-space inertia added for a stable servo
     friction: tuple[float, float, float] = (1.2, 0.02, 0.001)
-    forcerange: float = 2.0  # N m, servo torque limit (fingers press objects, not crush them)
+    forcerange: float = 0.6  # N m, servo torque limit (fingers press objects, not crush them)
+    solref: tuple[float, float] = (0.004, 1.0)  # stiff skin contacts: millimetre penetration
 
 
 def build_hand_spec(shape: HandShape | None = None, physics: HandPhysics | None = None,
@@ -353,7 +354,7 @@ def build_hand_spec(shape: HandShape | None = None, physics: HandPhysics | None 
         bodies[cap.body].add_geom(
             name=cap.name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=pos, quat=quat,
             size=[cap.radius, half, 0.0], density=physics.density,
-            friction=list(physics.friction), condim=4,
+            friction=list(physics.friction), condim=4, solref=list(physics.solref),
             contype=HAND_CONTYPE, conaffinity=HAND_CONAFFINITY, rgba=[0.86, 0.67, 0.55, 1.0],
         )
     for site_name, (body_name, pos) in geo.sites.items():
@@ -445,7 +446,7 @@ class HandModel:
         world position (3,) and orientation quaternion (4,) w, x, y, z; run kinematics."""
         angles = np.asarray(angles, dtype=np.float64)
         q = self.data.qpos
-        q[:] = 0.0
+        q[self.qpos_adr] = 0.0  # only the hand's joints: other bodies keep their state
         if self.free_adr is not None:
             a = self.free_adr
             q[a:a + 3] = np.zeros(3) if wrist_pos is None else wrist_pos

@@ -77,7 +77,9 @@ class DepthRenderer:
         intrinsics.apply_to_mujoco(self.model, self.camera_id)
         self._renderer.update_scene(data, camera=self.camera_id, scene_option=self.scene_option)
         depth = np.array(self._renderer.render(), dtype=np.float32)
-        depth[depth >= self.max_depth] = 0.0
+        # Nothing seen reads as the far plane: that, and anything beyond max_depth, is 0.
+        far = self.model.vis.map.zfar * self.model.stat.extent
+        depth[depth >= min(self.max_depth, 0.999 * far)] = 0.0
         return depth
 
     def close(self) -> None:
