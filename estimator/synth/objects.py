@@ -34,8 +34,8 @@ non-finite, degenerate) is skipped with a one-line warning naming the file.
 from __future__ import annotations
 
 import hashlib
-import os
 import logging
+import os
 import zlib
 from dataclasses import dataclass
 from functools import cached_property
@@ -284,7 +284,7 @@ def _make_parts(category: str, rng: np.random.Generator) -> list[Part]:
         return parts
     if category == "composite":
         shape = rng.integers(3)
-        handle_r, handle_h = u(0.012, 0.02), u(0.05, 0.09)
+        handle_r, handle_h = u(0.012, 0.02), u(0.04, 0.075)
         if shape == 0:  # hammer: a handle and a head across its end
             head = (u(0.015, 0.025), u(0.04, 0.07), u(0.015, 0.025))
             return [Part("cylinder", (handle_r, handle_h, 0.0)),
@@ -461,7 +461,7 @@ def load_mesh(path: Path, target_extent: float) -> trimesh.Trimesh:
     """
     try:
         mesh = trimesh.load(path, force="mesh", process=False)
-    except Exception as e:  # trimesh raises many types for bad files  # noqa: BLE001
+    except Exception as e:  # trimesh raises many types for bad files
         raise EstimatorError(f"unreadable mesh ({type(e).__name__}: {e})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) < 4:
         raise EstimatorError("empty mesh (no faces)")
