@@ -41,14 +41,12 @@ def test_points_come_from_the_hand_or_the_object_and_labels_say_which(batch, ban
     pts, joints = batch
     aug = _always(bank)
     g = torch.Generator().manual_seed(0)
-    hand, j = aug.jitter(pts, joints, torch.Generator().manual_seed(0))
+    hand, _ = aug.jitter(pts, joints, torch.Generator().manual_seed(0))
     out = aug(pts, joints, 625, g)
     assert out.points.shape == (8, 625, 3) and out.clean.shape == (8, 625, 3)
     g2 = torch.Generator().manual_seed(0)
     hand2, _ = aug.jitter(pts, joints, g2)
     torch.testing.assert_close(hand, hand2)  # jitter is deterministic per generator
-    g3 = torch.Generator().manual_seed(0)
-    _, j3 = aug.jitter(pts, joints, g3)
     for i in range(8):
         if not out.has_object[i]:
             continue
@@ -65,12 +63,12 @@ def test_no_surviving_hand_point_is_behind_an_object_point_in_its_pixel(batch, b
     g = torch.Generator().manual_seed(3)
     hand, jj = aug.jitter(pts, joints, g)
     obj = aug.place_objects(jj, g)
-    keep, merged = aug.occlude(hand, obj, jj.mean(dim=1))
+    keep, _ = aug.occlude(hand, obj, jj.mean(dim=1))
     cfg = aug.config
     p = hand.shape[1]
     for i in range(len(hand)):
         ref = jj[i].mean(dim=0)
-        def pixel(x):
+        def pixel(x, ref=ref):
             u = (FX * x[:, 0] / x[:, 2] - FX * ref[0] / ref[2]) / (FX * cfg.pixel_size / ref[2])
             v = (FY * x[:, 1] / x[:, 2] - FY * ref[1] / ref[2]) / (FY * cfg.pixel_size / ref[2])
             return torch.floor(u).long() * 10_000 + torch.floor(v).long()

@@ -134,9 +134,10 @@ def test_preview_and_bench_commands(tmp_path):
     from PIL import Image
 
     assert Image.open(out).size == (2 * 240, 4 * 240)
-    proc = _cli("bench", "--json", "--count", "20", "--workers", "1")
+    proc = _cli("bench", "--json", "--count", "20", "--interacting-count", "4", "--workers", "1")
     assert proc.returncode == 0, proc.stderr
     import json
 
     report = json.loads(proc.stdout)
     assert report["clean_samples_per_s"] > 0 and report["workers"] == 1
+    assert report["interacting_samples_per_s"] > 0
