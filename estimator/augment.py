@@ -124,7 +124,7 @@ class Augmenter:
 
     def __init__(self, object_points: np.ndarray | torch.Tensor, fx: float, fy: float,
                  config: AugmentConfig = AugmentConfig()):
-        bank = torch.as_tensor(np.asarray(object_points), dtype=torch.float32)
+        bank = torch.from_numpy(np.array(object_points, dtype=np.float32))  # a private copy
         if bank.ndim != 3 or bank.shape[-1] != 3 or len(bank) == 0:
             raise EstimatorError(f"object points must be (K, Q, 3), got {tuple(bank.shape)}")
         self.bank = bank

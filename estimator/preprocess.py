@@ -7,8 +7,10 @@ One implementation for training data and inference:
    frame (metres). Synthetic shards store these points.
 2. ``normalize``: sample exactly N of them, centre them on their centroid, rotate the centroid's
    viewing ray onto the camera axis (so a hand in the image corner looks like one in the centre;
-   Li & Lee's canonical view) and express them in decimetres, the units the authors' network
-   worked in. ``NormalizedCloud.to_camera`` maps predictions back.
+   Li & Lee's canonical view) and the cloud's principal image-plane direction onto x (so any roll
+   looks alike; ``canonical_frames``), and express them in decimetres, the units the authors'
+   network worked in. ``NormalizedCloud.to_camera`` maps predictions back. Training normalises
+   whole batches with the same ``canonical_frames``.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
+import torch
 
 from estimator.camera import Intrinsics
 from estimator.errors import EstimatorError
@@ -124,6 +127,38 @@ class NormalizedCloud(NamedTuple):
         return (UNITS_PER_METRE * (xyz - self.centroid) @ self.rotation.T).astype(np.float32)
 
 
+def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Centroids (B, 3) and network_from_camera rotations (B, 3, 3) of clouds (B, N, 3).
+
+    The rotation first turns the centroid's viewing ray onto the camera z axis (Li & Lee), then
+    turns the cloud about that axis so that its principal direction in the image plane is +x,
+    the sign chosen so that the cloud's third moment along x is positive (HandPointNet's
+    oriented-box idea, reduced to the one angle the camera cannot see): a hand seen at any roll
+    arrives at the network in about the same orientation. Computed in float64.
+    """
+    p = points.double()
+    centroid = p.mean(dim=1)
+    d = centroid / centroid.norm(dim=1, keepdim=True)
+    z = torch.zeros_like(d)
+    z[:, 2] = 1.0
+    v = torch.linalg.cross(d, z)
+    c = (d * z).sum(dim=1)
+    zero = torch.zeros_like(c)
+    vx = torch.stack([zero, -v[:, 2], v[:, 1], v[:, 2], zero, -v[:, 0], -v[:, 1], v[:, 0], zero],
+                     dim=1).reshape(-1, 3, 3)
+    eye = torch.eye(3, dtype=p.dtype).expand_as(vx)
+    to_axis = eye + vx + vx @ vx / (1.0 + c).clamp(min=1e-12)[:, None, None]
+    q = (p - centroid[:, None]) @ to_axis.transpose(1, 2)
+    xx, yy, xy = (q[..., 0] ** 2).mean(1), (q[..., 1] ** 2).mean(1), (q[..., 0] * q[..., 1]).mean(1)
+    theta = 0.5 * torch.atan2(2 * xy, xx - yy)  # principal direction in the image plane
+    along = q[..., 0] * torch.cos(theta)[:, None] + q[..., 1] * torch.sin(theta)[:, None]
+    theta = torch.where((along**3).mean(1) < 0, theta + torch.pi, theta)
+    cos, sin = torch.cos(theta), torch.sin(theta)
+    one = torch.ones_like(cos)
+    roll = torch.stack([cos, sin, zero, -sin, cos, zero, zero, zero, one], 1).reshape(-1, 3, 3)
+    return centroid.to(points.dtype), (roll @ to_axis).to(points.dtype)
+
+
 def canonical_rotation(centroid: np.ndarray) -> np.ndarray:
     """The rotation taking the viewing ray through ``centroid`` onto the camera z axis, about
     the axis orthogonal to both (no roll is introduced)."""
@@ -153,8 +188,11 @@ def normalize(points: np.ndarray, n: int | None = None, rng: np.random.Generator
         raise EstimatorError(f"a point cloud is (M, 3), got {points.shape}")
     if n is not None:
         points = points[sample_indices(len(points), n, rng or np.random.default_rng(0))]
-    centroid = points.mean(axis=0)
-    rotation = canonical_rotation(centroid) if canonical else np.eye(3)
+    if canonical:
+        c, r = canonical_frames(torch.from_numpy(points[None]))
+        centroid, rotation = c[0].numpy(), r[0].numpy()
+    else:
+        centroid, rotation = points.mean(axis=0), np.eye(3)
     net = UNITS_PER_METRE * (points - centroid) @ rotation.T
     return NormalizedCloud(net.astype(np.float32), centroid, rotation)
 
@@ -166,6 +204,7 @@ __all__ = [
     "CropConfig",
     "HandPoints",
     "NormalizedCloud",
+    "canonical_frames",
     "canonical_rotation",
     "crop_box",
     "find_hand_center",

@@ -33,6 +33,7 @@ non-finite, degenerate) is skipped with a one-line warning naming the file.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -417,6 +418,15 @@ class ObjectLibrary:
         return bank, names
 
 
+@functools.lru_cache(maxsize=4)
+def procedural_point_bank(split: str, points: int = 512, seed: int = 0
+                          ) -> tuple[np.ndarray, tuple[str, ...]]:
+    """``ObjectLibrary.procedural().point_bank``, made once per process (it takes seconds)."""
+    bank, names = ObjectLibrary.procedural().point_bank(split, points, seed)
+    bank.setflags(write=False)
+    return bank, tuple(names)
+
+
 def _category_of(root: Path, file: Path) -> str:
     parent = file.parent.relative_to(root)
     return parent.parts[0] if parent.parts else "mesh"
@@ -488,6 +498,6 @@ def _decompose(mesh: trimesh.Trimesh) -> list[np.ndarray]:
     return [np.asarray(v) for v, _ in parts if len(v) >= 4]
 
 
-__all__ = ["CATEGORIES", "OBJECT_CONAFFINITY", "OBJECT_CONTYPE", "OBJECT_GEOM_GROUP",
+__all__ = ["CATEGORIES", "procedural_point_bank", "OBJECT_CONAFFINITY", "OBJECT_CONTYPE", "OBJECT_GEOM_GROUP",
            "TEST_CATEGORIES", "ObjectLibrary", "Part", "SynthObject", "load_mesh",
            "procedural_object"]

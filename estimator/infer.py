@@ -1,0 +1,113 @@
+"""Hand pose from a depth frame with a trained Augmented Autoencoder.
+
+    est = HandPoseEstimator.from_checkpoint()          # the shipped assets/checkpoints/aae-cpu.pt
+    pred = est.predict(depth_m, intrinsics)            # joints (21, 3) m, camera frame
+    preds = est.predict_batch(depths, intrinsics)
+
+``predict`` runs ``estimator.preprocess`` (find the hand, crop, sample, normalise), the network
+at the mean of its latent, and maps joints and the reconstructed clean hand back to the camera
+frame. ``confidence`` in [0, 1] says how well the reconstructed hand explains what the camera
+saw: exp(-d / d0) with d the mean distance from the input points to the nearest reconstructed
+point (d0 = ``CONFIDENCE_SCALE``); points the hand cannot explain (an object, clutter, a bad crop)
+lower it, as does an unusual latent (it moves the reconstruction off the input).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import torch
+
+from estimator.camera import Intrinsics
+from estimator.errors import EstimatorError
+from estimator.preprocess import CropConfig, hand_points, normalize
+from estimator.resources import asset_path
+
+SHIPPED_CHECKPOINT = "checkpoints/aae-cpu.pt"
+CONFIDENCE_SCALE = 0.01  # metres
+
+
+class HandPose(NamedTuple):
+    joints: np.ndarray  # (21, 3) float32, camera frame, metres
+    reconstruction: np.ndarray  # (M, 3) float32, camera frame (empty without a decoder)
+    confidence: float  # in [0, 1]
+    points: np.ndarray  # (N, 3) float32, the input cloud, camera frame
+
+
+@dataclass
+class HandPoseEstimator:
+    """A trained network and the preprocessing it was trained with."""
+
+    model: torch.nn.Module
+    points: int  # N of the input cloud
+    crop: CropConfig
+    checkpoint: dict
+
+    @classmethod
+    def from_checkpoint(cls, path: str | os.PathLike | None = None, threads: int | None = None
+                        ) -> HandPoseEstimator:
+        """Load a checkpoint (None: the shipped one) with ``torch.load(weights_only=True)``."""
+        from estimator.train import build_model, load_checkpoint
+
+        path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
+        payload = load_checkpoint(path)
+        model = build_model(payload).eval()
+        if threads:
+            torch.set_num_threads(threads)
+        return cls(model, int(payload["train_config"].get("test_points", 900)), CropConfig(),
+                   payload)
+
+    @torch.no_grad()
+    def predict_points(self, clouds: list[np.ndarray], seed: int = 0) -> list[HandPose]:
+        """Hand clouds (camera frame, metres) -> poses."""
+        rng = np.random.default_rng(seed)
+        normalized = [normalize(c, self.points, rng) for c in clouds]
+        x = torch.from_numpy(np.stack([n.points for n in normalized]))
+        out = self.model(x)
+        joints = out.joints.numpy()
+        recon = out.reconstruction.numpy() if out.reconstruction is not None else None
+        poses = []
+        for i, n in enumerate(normalized):
+            pts_cam = n.to_camera(n.points)
+            if recon is not None:
+                rec_cam = n.to_camera(recon[i])
+                d = np.sqrt(((pts_cam[:, None] - rec_cam[None]) ** 2).sum(-1)).min(axis=1)
+                confidence = float(np.exp(-d.mean() / CONFIDENCE_SCALE))
+            else:
+                rec_cam, confidence = np.zeros((0, 3), np.float32), float("nan")
+            poses.append(HandPose(n.to_camera(joints[i]), rec_cam, confidence, pts_cam))
+        return poses
+
+    def predict(self, depth_m: np.ndarray, intrinsics: Intrinsics,
+                center: np.ndarray | None = None) -> HandPose:
+        """One depth frame (H, W) metres (0 = no reading) -> the hand's pose.
+
+        Raises ``EstimatorError`` when no hand is in view.
+        """
+        found = hand_points(np.asarray(depth_m, dtype=np.float32), intrinsics, center,
+                            self.crop)
+        return self.predict_points([found.points])[0]
+
+    def predict_batch(self, depths: np.ndarray, intrinsics: Intrinsics,
+                      centers: np.ndarray | None = None) -> list[HandPose | None]:
+        """Many frames (T, H, W); frames without a hand give None."""
+        clouds, where = [], []
+        for t, depth in enumerate(depths):
+            try:
+                c = None if centers is None else centers[t]
+                clouds.append(hand_points(np.asarray(depth, np.float32), intrinsics, c,
+                                          self.crop).points)
+                where.append(t)
+            except EstimatorError:
+                continue
+        out: list[HandPose | None] = [None] * len(depths)
+        for t, pose in zip(where, self.predict_points(clouds) if clouds else [], strict=True):
+            out[t] = pose
+        return out
+
+
+__all__ = ["CONFIDENCE_SCALE", "SHIPPED_CHECKPOINT", "HandPose", "HandPoseEstimator"]

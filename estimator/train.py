@@ -1,0 +1,496 @@
+"""Train the Augmented Autoencoder on synthetic shards.
+
+    python -m estimator.train --preset cpu --data data/clean-train --data data/inter-train \\
+        --val data/clean-test --val data/inter-test --out runs/aae-cpu
+    torchrun --nproc_per_node=2 -m estimator.train --preset cpu --data ... --out runs/ddp
+    python -m estimator.train ... --out runs/aae-cpu --resume        # continue, bit-identically
+
+Each step draws a batch from the shards held in memory: ``1 - interacting_ratio`` of it from
+clean hands, which are augmented online with objects (``estimator.augment``, the paper's
+Fig. 3), and the rest from interacting samples (a hand holding an object, with the clean hand
+from the same view as the reconstruction target). Table I's datasets A-D are ratios 0, 0.25,
+0.5 and 0.75. ``--no-augment`` is Baseline 1 (no object augmentation), ``--no-reconstruction``
+Baseline 2 (no FoldingNet). Clouds are normalised by ``estimator.preprocess``'s transform,
+batched in torch.
+
+The learning rate tapers log-linearly (exponentially in the step) from ``lr_start`` to
+``lr_end`` over the run, with Adam, as the paper's "tapered down from 0.01 to 0.00001".
+A checkpoint (``checkpoint.pt``, written atomically) is saved every ``checkpoint_minutes``
+and at the end; ``--resume`` restores model, optimiser, step and random state, so the resumed
+run continues exactly as the uninterrupted one would. A non-finite loss stops training with one
+line and leaves the last good checkpoint in place. Only rank 0 logs and saves.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from estimator.augment import AugmentConfig, Augmenter
+from estimator.errors import EstimatorError
+from estimator.io import read_npz
+from estimator.losses import KL_WEIGHT, total_loss
+from estimator.model import AugmentedAutoencoder, ModelConfig, preset
+from estimator.preprocess import UNITS_PER_METRE, canonical_frames
+
+CHECKPOINT_FORMAT = 1
+CHECKPOINT_NAME = "checkpoint.pt"
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Attributes:
+    preset: "cpu" or "paper" (``estimator.model.PRESETS``).
+    steps: optimiser steps.
+    batch: samples per step (over all ranks).
+    train_points / test_points: N of the input cloud in training and at inference.
+    interacting_ratio: share of each batch from interacting samples (Table I: 0, .25, .5, .75).
+    augment: object augmentation of clean samples (False: Baseline 1).
+    reconstruct: the FoldingNet decoder and its losses (False: Baseline 2).
+    interacting_reconstruction: interacting samples reconstruct their clean hand (True) or
+        contribute pose and KL only (False), as with real data that has no clean cloud.
+    lr_start / lr_end: the log-linear taper.
+    emd_subset: EMD's exact matching on random subsets of this many points (None: all).
+    kl_weight: alpha of eq. 6.
+    seed: everything random in training derives from it.
+    checkpoint_minutes: how often to save.
+    """
+
+    preset: str = "cpu"
+    steps: int = 10_000
+    batch: int = 32
+    train_points: int = 256
+    test_points: int = 384
+    interacting_ratio: float = 0.25
+    augment: bool = True
+    reconstruct: bool = True
+    interacting_reconstruction: bool = True
+    lr_start: float = 3e-3
+    lr_end: float = 1e-5
+    emd_subset: int | None = 64
+    kl_weight: float = KL_WEIGHT
+    seed: int = 0
+    checkpoint_minutes: float = 3.0
+    data: tuple[str, ...] = field(default_factory=tuple)
+    val: tuple[str, ...] = field(default_factory=tuple)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["data"], d["val"] = list(self.data), list(self.val)
+        return d
+
+    def architecture(self) -> dict:
+        """What must match on resume."""
+        return {"preset": self.preset, "reconstruct": self.reconstruct,
+                "train_points": self.train_points}
+
+
+# ---------------------------------------------------------------------------------------------
+# Data.
+
+
+@dataclass
+class Pool:
+    """Samples of one kind held in memory."""
+
+    points: torch.Tensor  # (n, P, 3) camera frame metres
+    joints: torch.Tensor  # (n, 21, 3)
+    clean: torch.Tensor | None  # (n, P, 3) for interacting samples
+    fx: float
+    fy: float
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+
+def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
+    """Shards of the given folders, by kind ("clean", "interacting")."""
+    from estimator.synth.generate import list_shards
+
+    parts: dict[str, list[dict]] = {}
+    for folder in folders:
+        shards = list_shards(folder)
+        if not shards:
+            raise EstimatorError(f"--data {folder}: no shards in it")
+        for path in shards:
+            z = read_npz(path)
+            for key in ("points", "joints", "kind", "intrinsics"):
+                if key not in z:
+                    raise EstimatorError(f"{path}: missing key {key!r}")
+            parts.setdefault(str(z["kind"]), []).append(z)
+    pools = {}
+    for kind, zs in parts.items():
+        fx, fy = float(zs[0]["intrinsics"][0]), float(zs[0]["intrinsics"][1])
+        pools[kind] = Pool(
+            torch.from_numpy(np.concatenate([z["points"] for z in zs])),
+            torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
+            torch.from_numpy(np.concatenate([z["clean_points"] for z in zs]))
+            if kind == "interacting" else None, fx, fy)
+    return pools
+
+
+def normalize_batch(points: torch.Tensor, *others: torch.Tensor | None):
+    """Batched ``estimator.preprocess.normalize`` (without sampling): the input's canonical
+    frame (``canonical_frames``) applied to it and to ``others`` (joints, clean clouds)."""
+    centroid, rot = canonical_frames(points)
+
+    def apply(x: torch.Tensor) -> torch.Tensor:
+        return UNITS_PER_METRE * (x - centroid[:, None]) @ rot.transpose(1, 2)
+
+    return (apply(points), *(apply(o) if o is not None else None for o in others))
+
+
+class BatchMaker:
+    """Draws, augments and normalises training batches; all randomness from one generator."""
+
+    def __init__(self, pools: dict[str, Pool], config: TrainConfig, grid_points: int,
+                 object_bank: np.ndarray | None):
+        self.config = config
+        self.clean = pools.get("clean")
+        self.inter = pools.get("interacting")
+        if self.clean is None and self.inter is None:
+            raise EstimatorError("no training samples")
+        if config.interacting_ratio > 0 and self.inter is None:
+            raise EstimatorError(f"interacting_ratio {config.interacting_ratio} needs "
+                                 "interacting shards in --data")
+        if config.interacting_ratio < 1 and self.clean is None:
+            raise EstimatorError("clean samples are needed unless interacting_ratio is 1")
+        self.grid_points = grid_points
+        ref = self.clean or self.inter
+        aug_cfg = AugmentConfig() if config.augment else AugmentConfig(object_probability=0.0)
+        bank = object_bank if object_bank is not None else np.zeros((1, 8, 3), np.float32)
+        self.augmenter = Augmenter(bank, ref.fx, ref.fy, aug_cfg)
+
+    def __call__(self, batch: int, g: torch.Generator):
+        cfg = self.config
+        n_inter = int(round(batch * cfg.interacting_ratio)) if self.inter is not None else 0
+        n_clean = batch - n_inter
+        inputs, joints, cleans, weights = [], [], [], []
+        if n_clean:
+            idx = torch.randint(len(self.clean), (n_clean,), generator=g)
+            out = self.augmenter(self.clean.points[idx], self.clean.joints[idx],
+                                 cfg.train_points, g)
+            inputs.append(out.points)
+            joints.append(out.joints)
+            cleans.append(out.clean[:, : self.grid_points])
+            weights.append(torch.ones(n_clean))
+        if n_inter:
+            idx = torch.randint(len(self.inter), (n_inter,), generator=g)
+            p, j = self.inter.points[idx], self.inter.joints[idx]
+            c = self.inter.clean[idx]
+            # The same pre-object jitter as clean samples (translation, scale, z rotation).
+            both, j = self.augmenter.jitter(torch.cat([p, c], dim=1), j, g)
+            p, c = both[:, : p.shape[1]], both[:, p.shape[1]:]
+            start = torch.randint(p.shape[1], (n_inter, 1), generator=g)
+            take = (start + torch.arange(cfg.train_points)) % p.shape[1]
+            inputs.append(p.gather(1, take[..., None].expand(-1, -1, 3)))
+            take_c = (start + torch.arange(self.grid_points)) % c.shape[1]
+            cleans.append(c.gather(1, take_c[..., None].expand(-1, -1, 3)))
+            joints.append(j)
+            weights.append(torch.full((n_inter,), 1.0 if cfg.interacting_reconstruction
+                                      else 0.0))
+        x, j, c = normalize_batch(torch.cat(inputs), torch.cat(joints), torch.cat(cleans))
+        return x, j, c, torch.cat(weights)
+
+
+# ---------------------------------------------------------------------------------------------
+# Checkpoints.
+
+
+def save_checkpoint(path: Path, payload: dict) -> None:
+    """Atomically write a checkpoint (tensors and plain values only)."""
+    from estimator.io import _atomic_write
+
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    _atomic_write(path, lambda f: f.write(buf.getvalue()))
+
+
+def load_checkpoint(path: str | os.PathLike) -> dict:
+    """Load a checkpoint without unpickling code (``weights_only=True``); errors name the file."""
+    path = Path(path)
+    if not path.is_file():
+        raise EstimatorError(f"{path}: no such checkpoint")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for bad files  # noqa: BLE001
+        raise EstimatorError(f"{path}: not a loadable checkpoint ({type(e).__name__}: "
+                             f"{str(e).splitlines()[0][:200]})") from None
+    if not isinstance(payload, dict) or payload.get("format_version") != CHECKPOINT_FORMAT:
+        version = payload.get("format_version") if isinstance(payload, dict) else None
+        raise EstimatorError(f"{path}: checkpoint format {version!r}, this code reads "
+                             f"{CHECKPOINT_FORMAT}")
+    for key in ("model_state", "model_config", "train_config"):
+        if key not in payload:
+            raise EstimatorError(f"{path}: checkpoint lacks {key!r}")
+    return payload
+
+
+def build_model(payload: dict) -> AugmentedAutoencoder:
+    cfg = ModelConfig.from_dict(payload["model_config"])
+    model = AugmentedAutoencoder(cfg, reconstruct=bool(payload["train_config"]["reconstruct"]))
+    try:
+        model.load_state_dict(payload["model_state"])
+    except RuntimeError as e:
+        raise EstimatorError(f"checkpoint weights do not fit its config: {str(e)[:200]}"
+                             ) from None
+    return model
+
+
+# ---------------------------------------------------------------------------------------------
+# Evaluation on held-out shards (mean joint error), used for checkpoint metrics.
+
+
+@torch.no_grad()
+def evaluate_pool(model: AugmentedAutoencoder, pool: Pool, points: int, batch: int = 256,
+                  limit: int | None = None, seed: int = 0) -> dict[str, float]:
+    """Mean joint and fingertip error (mm) of ``model`` on a pool's samples, camera frame."""
+    model.eval()
+    g = torch.Generator().manual_seed(seed)
+    n = len(pool) if limit is None else min(limit, len(pool))
+    errors = []
+    for start in range(0, n, batch):
+        p = pool.points[start:start + batch]
+        j = pool.joints[start:start + batch]
+        pick = torch.rand(p.shape[:2], generator=g).argsort(dim=1)[:, :points]
+        p = p.gather(1, pick[..., None].expand(-1, -1, 3))
+        centroid, rot = canonical_frames(p)
+        x = UNITS_PER_METRE * (p - centroid[:, None]) @ rot.transpose(1, 2)
+        pred = model(x).joints / UNITS_PER_METRE @ rot + centroid[:, None]
+        errors.append((pred - j).norm(dim=-1))
+    err = torch.cat(errors) * 1000.0  # (n, 21) mm
+    return {"mean_joint_error_mm": err.mean().item(),
+            "fingertip_error_mm": err[:, [4, 8, 12, 16, 20]].mean().item(), "frames": n}
+
+
+# ---------------------------------------------------------------------------------------------
+# Training.
+
+
+def _learning_rate(cfg: TrainConfig, step: int) -> float:
+    t = min(1.0, step / max(1, cfg.steps - 1))
+    return cfg.lr_start * (cfg.lr_end / cfg.lr_start) ** t
+
+
+def _distributed() -> tuple[int, int]:
+    if "RANK" not in os.environ:
+        return 0, 1
+    import torch.distributed as dist
+
+    if not dist.is_initialized():
+        dist.init_process_group("gloo")
+    return dist.get_rank(), dist.get_world_size()
+
+
+def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
+          progress: bool = True, log=print) -> dict:
+    """Train (or resume) into folder ``out``; returns the final metrics."""
+    rank, world = _distributed()
+    out = Path(out)
+    ckpt_path = out / CHECKPOINT_NAME
+    if rank == 0:
+        from estimator.io import ensure_writable_dir
+
+        ensure_writable_dir(out)
+        if ckpt_path.exists() and not resume:
+            raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or use "
+                                 "another --out")
+    if cfg.batch % world:
+        raise EstimatorError(f"batch {cfg.batch} does not split over {world} processes")
+    model_cfg = preset(cfg.preset)
+    torch.manual_seed(cfg.seed)
+    model = AugmentedAutoencoder(model_cfg, reconstruct=cfg.reconstruct).to(device)
+    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr_start)
+    g = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
+    g_model = torch.Generator(device=device).manual_seed(cfg.seed * 1000 + 500 + rank)
+    step, elapsed = 0, 0.0
+    history: list[dict] = []
+    if resume:
+        payload = load_checkpoint(ckpt_path)
+        saved = TrainConfig(**{**payload["train_config"],
+                               "data": tuple(payload["train_config"]["data"]),
+                               "val": tuple(payload["train_config"]["val"])})
+        if saved.architecture() != cfg.architecture():
+            raise EstimatorError(f"{ckpt_path} was trained with {saved.architecture()}, "
+                                 f"not {cfg.architecture()}")
+        cfg = saved  # the run continues with its own settings
+        model.load_state_dict(payload["model_state"])
+        optimizer.load_state_dict(payload["optimizer_state"])
+        step = int(payload["step"])
+        elapsed = float(payload.get("train_seconds", 0.0))
+        history = json.loads(payload.get("history", "[]"))
+        g.set_state(payload["generator_states"][rank])
+        g_model.set_state(payload["model_generator_states"][rank])
+    ddp_model = model
+    if world > 1:
+        from torch.nn.parallel import DistributedDataParallel
+
+        ddp_model = DistributedDataParallel(model)
+
+    pools = load_pools(cfg.data)
+    bank = None
+    if cfg.augment:
+        from estimator.synth.objects import procedural_point_bank
+
+        bank, _ = procedural_point_bank("train", 512, cfg.seed)
+    maker = BatchMaker(pools, cfg, model_cfg.grid**2, bank)
+    val_pools = load_pools(cfg.val) if cfg.val else {}
+
+    def state_payload() -> dict:
+        gens = [g.get_state()]
+        mgens = [g_model.get_state()]
+        if world > 1:
+            import torch.distributed as dist
+
+            gathered: list = [None] * world
+            dist.all_gather_object(gathered, (g.get_state(), g_model.get_state()))
+            gens = [a for a, _ in gathered]
+            mgens = [b for _, b in gathered]
+        return {
+            "format_version": CHECKPOINT_FORMAT,
+            "model_state": {k: v.detach().cpu() for k, v in model.state_dict().items()},
+            "model_config": model_cfg.to_dict(),
+            "preset": cfg.preset,
+            "train_config": cfg.to_dict(),
+            "optimizer_state": optimizer.state_dict(),
+            "step": step,
+            "train_seconds": elapsed,
+            "generator_states": gens,
+            "model_generator_states": mgens,
+            "history": json.dumps(history),
+            "metrics": {},
+        }
+
+    bar = tqdm(total=cfg.steps, initial=step, disable=not progress or rank != 0,
+               dynamic_ncols=True, desc=f"train {cfg.preset}")
+    last_save = time.monotonic()
+    per_rank = cfg.batch // world
+    started = time.monotonic() - elapsed
+    while step < cfg.steps:
+        model.train()
+        lr = _learning_rate(cfg, step)
+        for group in optimizer.param_groups:
+            group["lr"] = lr
+        x, j, c, w = maker(per_rank, g)
+        outputs = ddp_model(x.to(device), generator=g_model)
+        losses = total_loss(outputs, j.to(device), c.to(device), w, cfg.emd_subset,
+                            cfg.kl_weight, g)
+        if not torch.isfinite(losses.total):
+            bar.close()
+            raise EstimatorError(
+                f"non-finite loss at step {step} (pose {losses.pose.item():.4g}, chamfer "
+                f"{losses.chamfer.item():.4g}, emd {losses.emd.item():.4g}); the last good "
+                f"checkpoint is kept in {ckpt_path}")
+        optimizer.zero_grad(set_to_none=True)
+        losses.total.backward()
+        optimizer.step()
+        step += 1
+        elapsed = time.monotonic() - started
+        # pose loss is 0.5 sum of squares in dm^2 over 63 coordinates: as mm RMS per joint
+        rms_mm = math.sqrt(2 * losses.pose.item() / 21) * 100.0
+        if step % 25 == 0 or step == cfg.steps:
+            history.append({"step": step, "seconds": round(elapsed, 1), "lr": lr,
+                            "total": losses.total.item(), "pose": losses.pose.item(),
+                            "chamfer": losses.chamfer.item(), "emd": losses.emd.item(),
+                            "kl": losses.kl.item()})
+        bar.set_postfix(pose=f"{losses.pose.item():.3f}", cd=f"{losses.chamfer.item():.3f}",
+                        emd=f"{losses.emd.item():.3f}", kl=f"{losses.kl.item():.1f}",
+                        rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
+        bar.update(1)
+        due = time.monotonic() - last_save > cfg.checkpoint_minutes * 60
+        if due or step == cfg.steps:
+            payload = state_payload()
+            if rank == 0:
+                if step == cfg.steps and val_pools:
+                    payload["metrics"] = {kind: evaluate_pool(model, pool, cfg.test_points)
+                                          for kind, pool in val_pools.items()}
+                save_checkpoint(ckpt_path, payload)
+            last_save = time.monotonic()
+    bar.close()
+    payload = load_checkpoint(ckpt_path) if rank == 0 else {"metrics": {}}
+    if world > 1:
+        import torch.distributed as dist
+
+        dist.barrier()
+    return payload["metrics"]
+
+
+def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike,
+                      training_data: dict | None = None) -> None:
+    """A shippable copy: weights, configs and metrics, without optimiser or random state."""
+    payload = load_checkpoint(src)
+    keep = {k: payload[k] for k in ("format_version", "model_state", "model_config", "preset",
+                                   "train_config", "step", "train_seconds", "metrics")}
+    keep["model_state"] = {k: v.clone() for k, v in keep["model_state"].items()}
+    keep["training_data"] = training_data or {}
+    keep["history"] = payload.get("history", "[]")
+    save_checkpoint(Path(dst), keep)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from estimator.cli import ArgumentParser, positive_int
+
+    p = ArgumentParser(prog="python -m estimator.train", description=__doc__.split("\n")[0])
+    d = TrainConfig()
+    p.add_argument("--preset", default=d.preset, help="cpu (default) or paper")
+    p.add_argument("--data", action="append", required=True,
+                   help="a folder of shards (repeat for several)")
+    p.add_argument("--val", action="append", default=[],
+                   help="held-out shards scored at the end (repeat)")
+    p.add_argument("--out", required=True, help="run folder (checkpoint.pt goes there)")
+    p.add_argument("--steps", type=positive_int, default=d.steps)
+    p.add_argument("--batch", type=positive_int, default=d.batch)
+    p.add_argument("--points", type=positive_int, default=None,
+                   help="input points in training (default 256 for cpu, 625 for paper)")
+    p.add_argument("--interacting-ratio", type=float, default=d.interacting_ratio,
+                   help="share of interacting samples per batch (Table I B = 0.25)")
+    p.add_argument("--no-augment", action="store_true", help="Baseline 1: no objects")
+    p.add_argument("--no-reconstruction", action="store_true", help="Baseline 2: no FoldingNet")
+    p.add_argument("--no-interacting-reconstruction", action="store_true",
+                   help="interacting samples train pose and KL only")
+    p.add_argument("--lr-start", type=float, default=None)
+    p.add_argument("--lr-end", type=float, default=d.lr_end)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--checkpoint-minutes", type=float, default=d.checkpoint_minutes)
+    p.add_argument("--device", default="cpu", help="cpu or cuda")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    if not 0.0 <= args.interacting_ratio <= 1.0:
+        raise EstimatorError("--interacting-ratio must lie in [0, 1]")
+    is_paper = args.preset == "paper"
+    cfg = TrainConfig(
+        preset=args.preset, steps=args.steps, batch=args.batch,
+        train_points=args.points or (625 if is_paper else d.train_points),
+        test_points=900 if is_paper else d.test_points,
+        interacting_ratio=args.interacting_ratio, augment=not args.no_augment,
+        reconstruct=not args.no_reconstruction,
+        interacting_reconstruction=not args.no_interacting_reconstruction,
+        lr_start=args.lr_start or (1e-2 if is_paper else d.lr_start), lr_end=args.lr_end,
+        emd_subset=None if is_paper else d.emd_subset, seed=args.seed,
+        checkpoint_minutes=args.checkpoint_minutes, data=tuple(args.data), val=tuple(args.val))
+    preset(cfg.preset)  # validates the name
+    metrics = train(cfg, args.out, resume=args.resume, device=args.device,
+                    progress=not args.quiet)
+    if int(os.environ.get("RANK", 0)) == 0:
+        print(json.dumps({"checkpoint": str(Path(args.out) / CHECKPOINT_NAME),
+                          "metrics": metrics}))
+    return 0
+
+
+if __name__ == "__main__":
+    from estimator.cli import run
+
+    sys.exit(run(main))
+
+
