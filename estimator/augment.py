@@ -271,26 +271,14 @@ def _augmenter(camera, split: str = "train") -> Augmenter:
     return Augmenter(bank, camera.fx, camera.fy)
 
 
-def _draw_cloud(points: np.ndarray, colours: np.ndarray, camera, box, size: int):
-    from PIL import Image, ImageDraw
-
-    image = Image.new("RGB", (size, size))
-    draw = ImageDraw.Draw(image)
-    uv = camera.project(points)
-    (u0, v0), side = box
-    xy = (uv - [u0, v0]) / side * size
-    order = np.argsort(-points[:, 2])  # far first, near on top
-    for (x, y), c in zip(xy[order], colours[order], strict=True):
-        draw.ellipse([x - 1.6, y - 1.6, x + 1.6, y + 1.6], fill=tuple(int(v) for v in c))
-    return np.asarray(image)
-
-
 def write_preview(out: str, seed: int = 0, count: int = 6, size: int = 240) -> str:
     """Clean clouds after step 0 (left) and with the object (right), one pair per row; hand
     points skin-coloured, object points blue, darker further from the camera."""
     import os
 
     from PIL import Image
+
+    from estimator.synth.preview import draw_cloud
 
     points, joints, camera = _clean_batch(count, seed)
     aug = _augmenter(camera)
@@ -311,10 +299,10 @@ def write_preview(out: str, seed: int = 0, count: int = 6, size: int = 240) -> s
             t = (p[:, 2] - p[:, 2].min()) / max(np.ptp(p[:, 2]), 1e-6)
             return base[None] * (1.0 - 0.6 * t[:, None])
 
-        left = _draw_cloud(clean, shade(clean, skin), camera, box, size)
+        left = draw_cloud(clean, shade(clean, skin), camera, box, size)
         colours = np.where(result.is_object[i].numpy()[:, None], shade(occl, np.array(
             [90, 150, 255])), shade(occl, skin))
-        right = _draw_cloud(occl, colours, camera, box, size)
+        right = draw_cloud(occl, colours, camera, box, size)
         rows.append(np.concatenate([left, np.full((size, 4, 3), 80, np.uint8), right], axis=1))
     picture = np.concatenate(rows, axis=0)
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)

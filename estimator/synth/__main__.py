@@ -15,6 +15,7 @@ import tempfile
 import time
 
 from estimator.cli import ArgumentParser, positive_int, run
+from estimator.errors import EstimatorError
 
 
 def _parser() -> ArgumentParser:
@@ -48,6 +49,9 @@ def _parser() -> ArgumentParser:
     prev.add_argument("--seed", type=int, default=0)
     prev.add_argument("--columns", type=positive_int, default=6)
     prev.add_argument("--no-noise", action="store_true", help="exact depth, no sensor model")
+    prev.add_argument("--kind", default="clean",
+                      help="clean: depth frames with skeletons; interacting: grasped objects, "
+                           "input cloud beside the clean hand")
 
     bench = sub.add_parser("bench", help="measure generation speed")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
@@ -65,10 +69,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "generate":
         return _generate(args)
     if args.command == "preview":
-        from estimator.synth.preview import write_preview
+        from estimator.synth.preview import write_interacting_preview, write_preview
 
-        path = write_preview(args.out, seed=args.seed, columns=args.columns,
-                             noise=not args.no_noise)
+        if args.kind == "interacting":
+            path = write_interacting_preview(args.out, seed=args.seed)
+        elif args.kind == "clean":
+            path = write_preview(args.out, seed=args.seed, columns=args.columns,
+                                 noise=not args.no_noise)
+        else:
+            raise EstimatorError(f"unknown kind {args.kind!r}; known kinds: clean, interacting")
         print(f"preview written to {path}")
         return 0
     return _bench(args)

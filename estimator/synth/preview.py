@@ -108,4 +108,58 @@ def write_preview(out: str | os.PathLike, seed: int = 0, columns: int = 6, rows:
     return out
 
 
-__all__ = ["shade_depth", "write_preview"]
+def draw_cloud(points: np.ndarray, colours: np.ndarray, camera, box, size: int,
+               joints: np.ndarray | None = None) -> np.ndarray:
+    """Points (camera frame) drawn as discs through ``camera`` into a ``size`` square showing
+    ``box`` = ((u0, v0), side) of the image, far points first; optionally the skeleton."""
+    image = Image.new("RGB", (size, size))
+    draw = ImageDraw.Draw(image)
+    (u0, v0), side = box
+
+    def to_px(xyz):
+        return (camera.project(xyz) - [u0, v0]) / side * size
+
+    xy = to_px(points)
+    order = np.argsort(-points[:, 2])
+    for (x, y), c in zip(xy[order], colours[order], strict=True):
+        draw.ellipse([x - 1.6, y - 1.6, x + 1.6, y + 1.6], fill=tuple(int(v) for v in c))
+    if joints is not None:
+        uv = to_px(joints)
+        for p, ch in BONES:
+            draw.line([tuple(uv[p]), tuple(uv[ch])], fill=FINGER_COLOURS[finger_of(ch)], width=2)
+    return np.asarray(image)
+
+
+def write_interacting_preview(out: str | os.PathLike, seed: int = 0, count: int = 8,
+                              size: int = 220) -> Path:
+    """Interacting samples: the input cloud (hand skin-coloured, object blue, with the true
+    skeleton) beside the clean hand from the same view."""
+    from estimator.synth.generate import make_sampler
+
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    config = GenerateConfig(kind="interacting", count=count, seed=seed)
+    cells = []
+    with make_sampler(config) as sampler:
+        for i in range(count):
+            s = sampler.sample(sample_rng(seed, 20_000, i))
+            uv = sampler.camera.project(np.concatenate([s["points"], s["clean_points"]]))
+            lo, hi = uv.min(axis=0), uv.max(axis=0)
+            side = float(max(hi - lo)) * 1.1 + 10
+            box = ((lo + hi) / 2 - side / 2, side)
+            skin, blue = np.array([235, 190, 160]), np.array([90, 150, 255])
+            colours = np.where(s["is_object"][:, None], blue, skin)
+            left = draw_cloud(s["points"], colours, sampler.camera, box, size, s["joints"])
+            right = draw_cloud(s["clean_points"], np.tile(skin, (len(s["clean_points"]), 1)),
+                               sampler.camera, box, size)
+            name = str(sampler.names[s["object_id"]])
+            pair = Image.fromarray(np.concatenate([left, right], axis=1))
+            ImageDraw.Draw(pair).text((4, 3), f"{FAMILY_NAMES[s['family']]} {name}",
+                                      fill=(255, 255, 120))
+            cells.append(np.asarray(pair))
+    rows = [np.concatenate(cells[k:k + 2], axis=1) for k in range(0, len(cells) - 1, 2)]
+    Image.fromarray(np.concatenate(rows, axis=0)).save(out)
+    return out
+
+
+__all__ = ["draw_cloud", "shade_depth", "write_interacting_preview", "write_preview"]
