@@ -216,9 +216,9 @@ class Augmenter:
         return (hand_ok | obj_ok) & inside, pts
 
     def __call__(self, points: torch.Tensor, joints: torch.Tensor, n: int,
-                 generator: torch.Generator) -> Augmented:
+                 generator: torch.Generator, clean_points: int | None = None) -> Augmented:
         """Augment a batch: clean hand points (B, P, 3) and joints (B, 21, 3) -> ``Augmented``
-        with ``n`` points per cloud."""
+        with ``n`` points per input cloud and ``clean_points`` (default ``n``) per clean one."""
         points = torch.as_tensor(points, dtype=torch.float32)
         joints = torch.as_tensor(joints, dtype=torch.float32)
         if points.ndim != 3 or points.shape[-1] != 3 or joints.shape[-2:] != (21, 3):
@@ -242,7 +242,7 @@ class Augmenter:
         # Shard points are stored in random order, so a random cyclic window is a random
         # subset (cheaper than a permutation per row).
         start = torch.randint(p, (b, 1), generator=generator)
-        clean_idx = (start + torch.arange(n)[None, :]) % p
+        clean_idx = (start + torch.arange(clean_points or n)[None, :]) % p
         clean = hand.gather(1, clean_idx[..., None].expand(-1, -1, 3))
         return Augmented(out, clean, joints, is_object, use_object)
 

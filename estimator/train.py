@@ -179,10 +179,10 @@ class BatchMaker:
         if n_clean:
             idx = torch.randint(len(self.clean), (n_clean,), generator=g)
             out = self.augmenter(self.clean.points[idx], self.clean.joints[idx],
-                                 cfg.train_points, g)
+                                 cfg.train_points, g, clean_points=self.grid_points)
             inputs.append(out.points)
             joints.append(out.joints)
-            cleans.append(out.clean[:, : self.grid_points])
+            cleans.append(out.clean)
             weights.append(torch.ones(n_clean))
         if n_inter:
             idx = torch.randint(len(self.inter), (n_inter,), generator=g)
@@ -293,8 +293,13 @@ def _distributed() -> tuple[int, int]:
 
 
 def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
-          progress: bool = True, log=print) -> dict:
-    """Train (or resume) into folder ``out``; returns the final metrics."""
+          progress: bool = True, stop_after_steps: int | None = None,
+          stop_after_minutes: float | None = None) -> dict:
+    """Train (or resume) into folder ``out``; returns the final metrics.
+
+    ``stop_after_steps`` / ``stop_after_minutes`` end this process early with a checkpoint, so
+    that a long run can be split over sessions and finished with ``resume=True``.
+    """
     rank, world = _distributed()
     out = Path(out)
     ckpt_path = out / CHECKPOINT_NAME
@@ -376,6 +381,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     last_save = time.monotonic()
     per_rank = cfg.batch // world
     started = time.monotonic() - elapsed
+    session_start, first_step = time.monotonic(), step
     while step < cfg.steps:
         model.train()
         lr = _learning_rate(cfg, step)
@@ -408,7 +414,10 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                         rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
         bar.update(1)
         due = time.monotonic() - last_save > cfg.checkpoint_minutes * 60
-        if due or step == cfg.steps:
+        stopping = ((stop_after_steps is not None and step - first_step >= stop_after_steps)
+                    or (stop_after_minutes is not None
+                        and time.monotonic() - session_start > stop_after_minutes * 60))
+        if due or stopping or step == cfg.steps:
             payload = state_payload()
             if rank == 0:
                 if step == cfg.steps and val_pools:
@@ -416,6 +425,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                                           for kind, pool in val_pools.items()}
                 save_checkpoint(ckpt_path, payload)
             last_save = time.monotonic()
+        if stopping:
+            break
     bar.close()
     payload = load_checkpoint(ckpt_path) if rank == 0 else {"metrics": {}}
     if world > 1:
@@ -464,6 +475,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint-minutes", type=float, default=d.checkpoint_minutes)
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--stop-after-minutes", type=float, default=None,
+                   help="save and stop after this long (finish later with --resume)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     if not 0.0 <= args.interacting_ratio <= 1.0:
@@ -481,7 +494,7 @@ def main(argv: list[str] | None = None) -> int:
         checkpoint_minutes=args.checkpoint_minutes, data=tuple(args.data), val=tuple(args.val))
     preset(cfg.preset)  # validates the name
     metrics = train(cfg, args.out, resume=args.resume, device=args.device,
-                    progress=not args.quiet)
+                    progress=not args.quiet, stop_after_minutes=args.stop_after_minutes)
     if int(os.environ.get("RANK", 0)) == 0:
         print(json.dumps({"checkpoint": str(Path(args.out) / CHECKPOINT_NAME),
                           "metrics": metrics}))

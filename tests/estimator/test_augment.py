@@ -47,12 +47,20 @@ def test_points_come_from_the_hand_or_the_object_and_labels_say_which(batch, ban
     g2 = torch.Generator().manual_seed(0)
     hand2, _ = aug.jitter(pts, joints, g2)
     torch.testing.assert_close(hand, hand2)  # jitter is deterministic per generator
+    # replay the augmenter's draws: jitter, who gets an object, which object where
+    g3 = torch.Generator().manual_seed(0)
+    _, j3 = aug.jitter(pts, joints, g3)
+    torch.rand(8, generator=g3)
+    placed = aug.place_objects(j3, g3)
     for i in range(8):
         if not out.has_object[i]:
             continue
-        # hand points of the input are points of the jittered hand; object points are not
+        # hand points of the input are points of the jittered hand, object points are points
+        # of the placed object (its surface samples)
         d_hand = _cdist(out.points[i], hand[i]).min(dim=1).values
+        d_obj = _cdist(out.points[i], placed[i]).min(dim=1).values
         assert (d_hand[~out.is_object[i]] < 1e-6).all()
+        assert (d_obj[out.is_object[i]] < 1e-6).all()
         assert (d_hand[out.is_object[i]] > 1e-6).all()
         assert out.is_object[i].any()
 

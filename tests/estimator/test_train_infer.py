@@ -35,11 +35,9 @@ def _config(data, **kw):
 
 def test_resume_continues_bit_identically(data, tmp_path):
     train(_config(data), tmp_path / "full", progress=False)
-    # the same run, stopped after 3 steps (a checkpoint every step), then resumed
-    train(_config(data, steps=3), tmp_path / "part", progress=False)
-    part = load_checkpoint(tmp_path / "part" / "checkpoint.pt")
-    part["train_config"]["steps"] = 6  # the interrupted run had been asked for 6
-    torch.save(part, tmp_path / "part" / "checkpoint.pt")
+    # the same run, stopped after 3 of its 6 steps, then resumed
+    train(_config(data), tmp_path / "part", progress=False, stop_after_steps=3)
+    assert load_checkpoint(tmp_path / "part" / "checkpoint.pt")["step"] == 3
     train(_config(data), tmp_path / "part", resume=True, progress=False)
     full = load_checkpoint(tmp_path / "full" / "checkpoint.pt")
     resumed = load_checkpoint(tmp_path / "part" / "checkpoint.pt")
@@ -106,8 +104,7 @@ def test_a_crafted_pickle_checkpoint_is_refused(tmp_path):
 def test_nan_loss_stops_with_one_line_and_keeps_the_checkpoint(data, tmp_path, monkeypatch):
     from estimator import train as train_mod
 
-    train(_config(data, steps=2), tmp_path / "run", progress=False)
-    before = (tmp_path / "run" / "checkpoint.pt").read_bytes()
+    train(_config(data, steps=4), tmp_path / "run", progress=False, stop_after_steps=2)
     real = train_mod.total_loss
 
     def poisoned(*args, **kwargs):
@@ -115,12 +112,9 @@ def test_nan_loss_stops_with_one_line_and_keeps_the_checkpoint(data, tmp_path, m
         return losses._replace(total=losses.total * float("nan"))
 
     monkeypatch.setattr(train_mod, "total_loss", poisoned)
-    ckpt = load_checkpoint(tmp_path / "run" / "checkpoint.pt")
-    ckpt["train_config"]["steps"] = 4
-    torch.save(ckpt, tmp_path / "run" / "checkpoint.pt")
     before = (tmp_path / "run" / "checkpoint.pt").read_bytes()
     with pytest.raises(EstimatorError, match="non-finite loss at step 2"):
-        train(_config(data, steps=2), tmp_path / "run", resume=True, progress=False)
+        train(_config(data, steps=4), tmp_path / "run", resume=True, progress=False)
     assert (tmp_path / "run" / "checkpoint.pt").read_bytes() == before
 
 
