@@ -17,6 +17,7 @@ flattened (B * N, C) tensor, which on these CPUs is twice as fast as through a t
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import asdict, dataclass
 from typing import NamedTuple
 
@@ -121,7 +122,7 @@ class ResidualModule(nn.Module):
 def mlp(widths: list[int], last_activation: bool = False, norm: bool = True) -> nn.Sequential:
     """Linear layers between consecutive ``widths`` with batch norm and ReLU between them."""
     layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(widths[:-1], widths[1:], strict=True)):
+    for i, (a, b) in enumerate(itertools.pairwise(widths)):
         last = i == len(widths) - 2
         layers.append(nn.Linear(a, b))
         if not last or last_activation:
@@ -224,5 +225,16 @@ def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
 
-__all__ = ["PRESETS", "AugmentedAutoencoder", "Encoder", "FoldingDecoder", "ModelConfig",
-           "Outputs", "PEL", "ResidualModule", "count_parameters", "folding_grid", "preset"]
+__all__ = [
+    "PEL",
+    "PRESETS",
+    "AugmentedAutoencoder",
+    "Encoder",
+    "FoldingDecoder",
+    "ModelConfig",
+    "Outputs",
+    "ResidualModule",
+    "count_parameters",
+    "folding_grid",
+    "preset",
+]

@@ -173,7 +173,7 @@ class BatchMaker:
 
     def __call__(self, batch: int, g: torch.Generator):
         cfg = self.config
-        n_inter = int(round(batch * cfg.interacting_ratio)) if self.inter is not None else 0
+        n_inter = round(batch * cfg.interacting_ratio) if self.inter is not None else 0
         n_clean = batch - n_inter
         inputs, joints, cleans, weights = [], [], [], []
         if n_clean:
@@ -223,7 +223,7 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise EstimatorError(f"{path}: no such checkpoint")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for bad files  # noqa: BLE001
+    except Exception as e:  # torch raises many types for bad files
         raise EstimatorError(f"{path}: not a loadable checkpoint ({type(e).__name__}: "
                              f"{str(e).splitlines()[0][:200]})") from None
     if not isinstance(payload, dict) or payload.get("format_version") != CHECKPOINT_FORMAT:

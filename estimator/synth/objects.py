@@ -498,6 +498,16 @@ def _decompose(mesh: trimesh.Trimesh) -> list[np.ndarray]:
     return [np.asarray(v) for v, _ in parts if len(v) >= 4]
 
 
-__all__ = ["CATEGORIES", "procedural_point_bank", "OBJECT_CONAFFINITY", "OBJECT_CONTYPE", "OBJECT_GEOM_GROUP",
-           "TEST_CATEGORIES", "ObjectLibrary", "Part", "SynthObject", "load_mesh",
-           "procedural_object"]
+__all__ = [
+    "CATEGORIES",
+    "OBJECT_CONAFFINITY",
+    "OBJECT_CONTYPE",
+    "OBJECT_GEOM_GROUP",
+    "TEST_CATEGORIES",
+    "ObjectLibrary",
+    "Part",
+    "SynthObject",
+    "load_mesh",
+    "procedural_object",
+    "procedural_point_bank",
+]
