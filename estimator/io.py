@@ -29,7 +29,8 @@ def _umask() -> int:
     return mask
 
 
-def _atomic_write(path: Path, write) -> None:
+def atomic_write(path: str | os.PathLike, write) -> None:
+    """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -56,13 +57,13 @@ def write_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None
                 info.external_attr = 0o644 << 16
                 zf.writestr(info, buf.getvalue())
 
-    _atomic_write(Path(path), write)
+    atomic_write(Path(path), write)
 
 
 def write_json(path: str | os.PathLike, obj) -> None:
     """Atomically write ``obj`` as indented JSON."""
     data = (json.dumps(obj, indent=2, sort_keys=True) + "\n").encode()
-    _atomic_write(Path(path), lambda f: f.write(data))
+    atomic_write(Path(path), lambda f: f.write(data))
 
 
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -89,4 +90,4 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-__all__ = ["ensure_writable_dir", "read_npz", "write_json", "write_npz"]
+__all__ = ["atomic_write", "ensure_writable_dir", "read_npz", "write_json", "write_npz"]

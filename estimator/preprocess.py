@@ -159,20 +159,6 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centroid.to(points.dtype), (roll @ to_axis).to(points.dtype)
 
 
-def canonical_rotation(centroid: np.ndarray) -> np.ndarray:
-    """The rotation taking the viewing ray through ``centroid`` onto the camera z axis, about
-    the axis orthogonal to both (no roll is introduced)."""
-    d = np.asarray(centroid, dtype=np.float64)
-    d = d / np.linalg.norm(d)
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(d, z)
-    c = float(d @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3)
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1.0 + c)
-
-
 def sample_indices(count: int, n: int, rng: np.random.Generator) -> np.ndarray:
     """``n`` indices into ``count`` points: without replacement when there are enough."""
     if count <= 0:
@@ -205,7 +191,6 @@ __all__ = [
     "HandPoints",
     "NormalizedCloud",
     "canonical_frames",
-    "canonical_rotation",
     "crop_box",
     "find_hand_center",
     "hand_points",

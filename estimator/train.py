@@ -209,11 +209,11 @@ class BatchMaker:
 
 def save_checkpoint(path: Path, payload: dict) -> None:
     """Atomically write a checkpoint (tensors and plain values only)."""
-    from estimator.io import _atomic_write
+    from estimator.io import atomic_write
 
     buf = io.BytesIO()
     torch.save(payload, buf)
-    _atomic_write(path, lambda f: f.write(buf.getvalue()))
+    atomic_write(path, lambda f: f.write(buf.getvalue()))
 
 
 def load_checkpoint(path: str | os.PathLike) -> dict:

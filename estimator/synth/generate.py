@@ -53,6 +53,7 @@ from estimator.synth.hand import (
     HandModel,
     HandShape,
     build_hand_spec,
+    quat_from_matrix,
 )
 from estimator.synth.prior import FAMILY_NAMES, PosePrior, PoseSample
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window
@@ -225,7 +226,7 @@ class Sampler(ShardMaker):
         pose = self.config.prior.sample(rng, self.hand)
         view = self.views.sample(rng, self.camera, kind)
         wrist_pos = view.palm_centre - view.rotation @ (PALM_CENTRE * shape.scale)
-        quat = _quat_from_matrix(view.rotation)
+        quat = quat_from_matrix(view.rotation)
         self.hand.set_pose(pose.angles, wrist_pos, quat)
         joints = self.hand.keypoints()
         uv = self.camera.project(joints)
@@ -276,14 +277,6 @@ class Sampler(ShardMaker):
 
     def close(self) -> None:
         self.renderer.close()
-
-
-def _quat_from_matrix(rotation: np.ndarray) -> np.ndarray:
-    import mujoco
-
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(rotation, dtype=np.float64).reshape(9))
-    return quat
 
 
 def shard_name(kind: str, shard: int) -> str:

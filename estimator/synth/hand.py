@@ -215,7 +215,7 @@ def _unit(v) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
+def quat_from_matrix(m: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(m, dtype=np.float64).reshape(9))
@@ -279,7 +279,7 @@ def hand_geometry(shape: HandShape) -> HandGeometry:
         parent = "palm"
         for k in range(3):
             body = f"{finger}_{k}"
-            geo.bodies.append(BodyFrame(body, parent, pos, _quat_from_matrix(rot) if k == 0
+            geo.bodies.append(BodyFrame(body, parent, pos, quat_from_matrix(rot) if k == 0
                                         else eye))
             geo.sites[JOINT_NAMES[chain[k]]] = (body, zero.copy())
             r = radii[k]
@@ -531,5 +531,6 @@ __all__ = [
     "HandShape",
     "build_hand_spec",
     "hand_geometry",
+    "quat_from_matrix",
     "segment_distances",
 ]

@@ -33,9 +33,15 @@ import numpy as np
 
 from estimator.errors import EstimatorError
 from estimator.preprocess import CropConfig, hand_points
-from estimator.synth.generate import GenerateConfig, ShardMaker, _quat_from_matrix
+from estimator.synth.generate import GenerateConfig, ShardMaker
 from estimator.synth.grasp import GraspSimulator
-from estimator.synth.hand import PALM_CENTRE, HandModel, HandShape, build_hand_spec
+from estimator.synth.hand import (
+    PALM_CENTRE,
+    HandModel,
+    HandShape,
+    build_hand_spec,
+    quat_from_matrix,
+)
 from estimator.synth.objects import OBJECT_GEOM_GROUP, ObjectLibrary
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window
 from estimator.synth.views import ViewSampler
@@ -113,11 +119,11 @@ class InteractingSampler(ShardMaker):
             translation = view.palm_centre - rotation @ (PALM_CENTRE * shape.scale)
             # Pose the render model: the hand in the camera frame, the object with it.
             self.hand.set_shape(shape)
-            self.hand.set_pose(grasp.angles, translation, _quat_from_matrix(rotation))
+            self.hand.set_pose(grasp.angles, translation, quat_from_matrix(rotation))
             obj_pos = rotation @ grasp.object_pose[:3] + translation
             obj_rot = np.empty(9)
             mujoco.mju_quat2Mat(obj_rot, grasp.object_pose[3:])
-            obj_quat = _quat_from_matrix(rotation @ obj_rot.reshape(3, 3))
+            obj_quat = quat_from_matrix(rotation @ obj_rot.reshape(3, 3))
             mocap = self._mocap[index]
             self.hand.data.mocap_pos[mocap] = obj_pos
             self.hand.data.mocap_quat[mocap] = obj_quat
@@ -162,7 +168,7 @@ class InteractingSampler(ShardMaker):
                 "crop_center": center.astype(np.float32),
                 "shape": shape.as_array(),
                 "angles": grasp.angles.astype(np.float32),
-                "wrist_pose": np.concatenate([translation, _quat_from_matrix(rotation)]
+                "wrist_pose": np.concatenate([translation, quat_from_matrix(rotation)]
                                              ).astype(np.float32),
                 "family": np.int8(grasp.family),
                 "blend_family": np.int8(-1),

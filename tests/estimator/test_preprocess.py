@@ -6,7 +6,6 @@ from estimator.errors import EstimatorError
 from estimator.preprocess import (
     UNITS_PER_METRE,
     CropConfig,
-    canonical_rotation,
     crop_box,
     find_hand_center,
     hand_points,
@@ -73,11 +72,25 @@ def test_normalize_round_trips_and_canonicalises():
     back = cloud.to_camera(cloud.points)
     np.testing.assert_allclose(cloud.from_camera(back), cloud.points, atol=1e-5)
     # the centroid's viewing ray becomes the camera axis
-    r = canonical_rotation(cloud.centroid)
+    r = cloud.rotation
     ray = cloud.centroid / np.linalg.norm(cloud.centroid)
     np.testing.assert_allclose(r @ ray, [0, 0, 1], atol=1e-12)
     np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
     assert UNITS_PER_METRE == 10.0
+
+
+def test_normalize_is_the_same_for_any_roll_about_the_viewing_ray():
+    rng = np.random.default_rng(2)
+    pts = rng.normal(size=(600, 3)) * [0.05, 0.02, 0.01] + [0.1, 0.05, 0.5]
+    pts[:60, 0] += 0.06  # asymmetric, so the sign of the principal direction is defined
+    a = normalize(pts.astype(np.float32))
+    c = pts.mean(axis=0)
+    d = c / np.linalg.norm(c)
+    k = np.array([[0, -d[2], d[1]], [d[2], 0, -d[0]], [-d[1], d[0], 0]])
+    for angle in (0.4, 2.0, -2.9):
+        r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+        b = normalize(((pts - c) @ r.T + c).astype(np.float32))
+        np.testing.assert_allclose(a.points, b.points, atol=1e-5)
 
 
 def test_normalize_samples_with_replacement_only_when_short():
