@@ -3,8 +3,8 @@
 For a batch of clean hand clouds (camera frame, metres) and their joints:
 
 0. Before the object, points and joints together: a random translation of up to ±15 mm per
-   axis, a scale in [0.75, 1.25] about the hand's centroid and a rotation about the camera z
-   axis (through the centroid) in [-pi, pi].
+   axis, a scale in [0.75, 1.25] about the joints' centroid and a rotation about the camera z
+   axis (through that centroid) in [-pi, pi].
 1. A random object (surface points from ``ObjectLibrary.point_bank``), randomly rotated and
    scaled, is put near a random joint (Gaussian offset, sigma 30 mm, as the authors' code).
 2. Hand and object points are projected into a virtual depth image and only what is nearest

@@ -5,8 +5,8 @@ N = 900 input points (``infer_ms_p50``, ``infer_ms_p95``: the network on a norma
 ``HandPoseEstimator.predict_points`` runs it), and training throughput
 (``train_samples_per_s``: forward, all four losses, backward and the Adam step on a batch of 32
 at the preset's training N). Also the EMD approximation's error: the cpu preset's exact matching
-on random subsets of 64 points against the exact EMD on all points, for reconstructions against
-clean clouds of the shipped checkpoint when it exists (else random clouds).
+on random subsets of 64 points against the exact EMD on all 256 points, for pairs of random clouds
+a little apart (one a noisy copy of the other, as a reconstruction near its target).
 """
 
 from __future__ import annotations

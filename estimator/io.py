@@ -32,10 +32,13 @@ def _umask() -> int:
 def atomic_write(path: str | os.PathLike, write) -> None:
     """Call ``write(file)`` on a temporary file beside ``path``, then rename it into place."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; files should look like open()'s
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    except OSError as e:
+        raise EstimatorError(f"cannot write {path}: {e.strerror or e}") from None
+    try:
         with os.fdopen(fd, "wb") as f:
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; look like open()'s files
             write(f)
             f.flush()
             os.fsync(f.fileno())
@@ -70,7 +73,10 @@ def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load an .npz fully, never unpickling; errors name the file."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as z:
+        z = np.load(path, allow_pickle=False)
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise EstimatorError(f"{path}: a .npy array, not an .npz archive")
+        with z:
             return {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise EstimatorError(f"{path}: no such file") from None

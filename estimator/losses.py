@@ -94,6 +94,9 @@ def total_loss(outputs, joints: torch.Tensor, clean: torch.Tensor | None,
     zero = pose.new_zeros(())
     if outputs.reconstruction is None or clean is None:
         return Losses(pose + kl_weight * kl, zero, zero, pose, kl)
+    if not torch.isfinite(outputs.reconstruction).all():  # no assignment for NaN: report it
+        nan = pose.new_full((), float("nan"))
+        return Losses(nan, nan, nan, pose, kl)
     w = (torch.ones(len(joints), device=joints.device) if recon_weight is None
          else recon_weight.to(joints.device))
     denom = w.sum().clamp(min=1.0)

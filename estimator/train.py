@@ -131,6 +131,17 @@ def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
     pools = {}
     for kind, zs in parts.items():
         fx, fy = float(zs[0]["intrinsics"][0]), float(zs[0]["intrinsics"][1])
+        for z in zs:
+            if not np.allclose(z["intrinsics"][:2], (fx, fy)):
+                raise EstimatorError(f"shard {int(z['shard'])} of a {kind} folder has focal "
+                                     f"lengths {z['intrinsics'][:2]}, others {(fx, fy)}: train "
+                                     "on one camera at a time")
+            if z["points"].shape[1:] != zs[0]["points"].shape[1:]:
+                raise EstimatorError(f"{kind} shards hold {z['points'].shape[1]} and "
+                                     f"{zs[0]['points'].shape[1]} points per sample: remake one")
+            if kind == "interacting" and "clean_points" not in z:
+                raise EstimatorError(f"an interacting shard (shard {int(z['shard'])}) lacks "
+                                     "'clean_points'")
         pools[kind] = Pool(
             torch.from_numpy(np.concatenate([z["points"] for z in zs])),
             torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
@@ -266,7 +277,8 @@ def evaluate_pool(model: AugmentedAutoencoder, pool: Pool, points: int, batch: i
         p = p.gather(1, pick[..., None].expand(-1, -1, 3))
         centroid, rot = canonical_frames(p)
         x = UNITS_PER_METRE * (p - centroid[:, None]) @ rot.transpose(1, 2)
-        pred = model(x).joints / UNITS_PER_METRE @ rot + centroid[:, None]
+        device = next(model.parameters()).device
+        pred = model(x.to(device)).joints.cpu() / UNITS_PER_METRE @ rot + centroid[:, None]
         errors.append((pred - j).norm(dim=-1))
     err = torch.cat(errors) * 1000.0  # (n, 21) mm
     return {"mean_joint_error_mm": err.mean().item(),
@@ -280,6 +292,17 @@ def evaluate_pool(model: AugmentedAutoencoder, pool: Pool, points: int, batch: i
 def _learning_rate(cfg: TrainConfig, step: int) -> float:
     t = min(1.0, step / max(1, cfg.steps - 1))
     return cfg.lr_start * (cfg.lr_end / cfg.lr_start) ** t
+
+
+def _any_rank(world: int, flag: bool) -> bool:
+    """True when ``flag`` is true on any process (every process gets the same answer)."""
+    if world == 1:
+        return flag
+    import torch.distributed as dist
+
+    t = torch.tensor([1.0 if flag else 0.0])
+    dist.all_reduce(t, op=dist.ReduceOp.MAX)
+    return bool(t.item() > 0)
 
 
 def _distributed() -> tuple[int, int]:
@@ -310,8 +333,9 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         if ckpt_path.exists() and not resume:
             raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or use "
                                  "another --out")
-    if cfg.batch % world:
-        raise EstimatorError(f"batch {cfg.batch} does not split over {world} processes")
+    if cfg.batch % world or cfg.batch // world < 2:
+        raise EstimatorError(f"batch {cfg.batch} must split into at least 2 samples for each "
+                             f"of {world} processes (batch norm needs 2)")
     model_cfg = preset(cfg.preset)
     torch.manual_seed(cfg.seed)
     model = AugmentedAutoencoder(model_cfg, reconstruct=cfg.reconstruct).to(device)
@@ -334,6 +358,9 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         step = int(payload["step"])
         elapsed = float(payload.get("train_seconds", 0.0))
         history = json.loads(payload.get("history", "[]"))
+        if len(payload["generator_states"]) != world:
+            raise EstimatorError(f"{ckpt_path} was trained by {len(payload['generator_states'])}"
+                                 f" processes; resume it with as many, not {world}")
         g.set_state(payload["generator_states"][rank])
         g_model.set_state(payload["model_generator_states"][rank])
     ddp_model = model
@@ -391,7 +418,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         outputs = ddp_model(x.to(device), generator=g_model)
         losses = total_loss(outputs, j.to(device), c.to(device), w, cfg.emd_subset,
                             cfg.kl_weight, g)
-        if not torch.isfinite(losses.total):
+        if _any_rank(world, not bool(torch.isfinite(losses.total))):
             bar.close()
             raise EstimatorError(
                 f"non-finite loss at step {step} (pose {losses.pose.item():.4g}, chamfer "
@@ -413,10 +440,12 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                         emd=f"{losses.emd.item():.3f}", kl=f"{losses.kl.item():.1f}",
                         rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
         bar.update(1)
-        due = time.monotonic() - last_save > cfg.checkpoint_minutes * 60
-        stopping = ((stop_after_steps is not None and step - first_step >= stop_after_steps)
-                    or (stop_after_minutes is not None
-                        and time.monotonic() - session_start > stop_after_minutes * 60))
+        # Clocks differ between processes: they save and stop when any of them says so.
+        due = _any_rank(world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60)
+        stopping = _any_rank(world, (
+            (stop_after_steps is not None and step - first_step >= stop_after_steps)
+            or (stop_after_minutes is not None
+                and time.monotonic() - session_start > stop_after_minutes * 60)))
         if due or stopping or step == cfg.steps:
             payload = state_payload()
             if rank == 0:

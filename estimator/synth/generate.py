@@ -107,10 +107,12 @@ class GenerateConfig:
             value = getattr(self, name)
             if not isinstance(value, int) or value <= 0:
                 raise EstimatorError(f"{name} must be a positive integer, got {value!r}")
+        if self.objects != "procedural" and not Path(self.objects).is_dir():
+            raise EstimatorError(f"--objects {self.objects}: not a folder (or 'procedural')")
         if self.split not in ("train", "test", "all"):
             raise EstimatorError(f"unknown split {self.split!r}; use train, test or all")
         if not 0.0 <= self.egocentric_probability <= 1.0:
-            raise EstimatorError("egocentric_probability must lie in [0, 1]")
+            raise EstimatorError("the egocentric share (--egocentric) must lie in [0, 1]")
         self.camera  # validates the intrinsics  # noqa: B018
 
     @property
@@ -288,17 +290,24 @@ def shard_name(kind: str, shard: int) -> str:
 
 _WORKER: ShardMaker | None = None
 _WORKER_OUT: Path | None = None
+_WORKER_ERROR: EstimatorError | None = None
 
 
 def _init_worker(config: GenerateConfig, out: Path) -> None:
-    global _WORKER, _WORKER_OUT
+    global _WORKER, _WORKER_OUT, _WORKER_ERROR
     # One software-rasteriser thread per worker: the workers already fill the cores.
     os.environ.setdefault("LP_NUM_THREADS", "1")
-    _WORKER = make_sampler(config)
     _WORKER_OUT = out
+    try:
+        _WORKER = make_sampler(config)
+    except Exception as e:  # reported by the first task instead of a pool respawning forever
+        _WORKER_ERROR = e if isinstance(e, EstimatorError) else EstimatorError(
+            f"worker start-up failed: {type(e).__name__}: {e}")
 
 
 def _work(shard: int) -> tuple[int, int]:
+    if _WORKER_ERROR is not None:
+        raise _WORKER_ERROR
     assert _WORKER is not None and _WORKER_OUT is not None
     arrays = _WORKER.make_shard(shard)
     write_npz(_WORKER_OUT / shard_name(_WORKER.config.kind, shard), arrays)
@@ -353,6 +362,8 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
             existing = json.loads(manifest_path.read_text())
         except (OSError, ValueError) as e:
             raise EstimatorError(f"{manifest_path}: unreadable manifest ({e})") from None
+        if not isinstance(existing, dict):
+            raise EstimatorError(f"{manifest_path}: a manifest is a JSON object")
         if {k: existing.get(k) for k in wanted} != wanted:
             raise EstimatorError(
                 f"{out} holds a dataset made with other settings (see {manifest_path}); "

@@ -171,7 +171,6 @@ class GraspSimulator:
 
         steps_close = int(cfg.close_time / m.opt.timestep)
         steps_settle = int(cfg.settle_time / m.opt.timestep)
-        deepest = 0.0
         for k in range(steps_close + steps_settle):
             t = min(1.0, (k + 1) / steps_close)
             # The fingers close first and the thumb follows, closing the grasp over them.

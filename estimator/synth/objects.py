@@ -26,8 +26,9 @@ training categories, as EgoDexter's objects were unseen.
 A folder of OBJ/STL/PLY meshes (``ObjectLibrary.from_folder``; ShapeNet, YCB) is a library too:
 each mesh is centred and scaled to a graspable size, and becomes one convex part (its hull) when
 nearly convex, else a convex decomposition (CoACD), cached in ``~/.cache/aae-teleop``. The category
-is the mesh's folder; one mesh in five (by a hash of its path) is a test instance, and with five
-or more categories one category in five is held out whole. A broken mesh (unreadable, empty,
+is the mesh's folder; about one mesh in five (by a CRC32 hash of its path) is a test instance,
+and with five or more categories, those whose name hashes to 0 mod 5 (about one in five) are held
+out whole. A broken mesh (unreadable, empty,
 non-finite, degenerate) is skipped with a one-line warning naming the file.
 """
 
@@ -200,7 +201,7 @@ def _quat_about(axis, angle: float) -> tuple[float, float, float, float]:
     return (float(np.cos(angle / 2)), *(float(a) for a in axis * s))
 
 
-def _ring_of_boxes(rng, n: int, radius: float, height: float, thickness: float, z0: float,
+def _ring_of_boxes(n: int, radius: float, height: float, thickness: float, z0: float,
                    tilt: float = 0.0) -> list[Part]:
     """``n`` boxes standing round a circle: a cylindrical (or, tilted, conical) wall."""
     top = radius + np.sin(tilt) * height  # the widest circle the wall reaches
@@ -259,10 +260,10 @@ def _make_parts(category: str, rng: np.random.Generator) -> list[Part]:
         return [Part("mesh", (0.0, 0.0, 0.0), vertices=pts * axes)]
     if category == "mug":
         radius, height, wall = u(0.03, 0.045), u(0.07, 0.12), 0.006
-        parts = _ring_of_boxes(rng, 16, radius - wall / 2, height, wall, -height / 2)
+        parts = _ring_of_boxes(16, radius - wall / 2, height, wall, -height / 2)
         parts.append(Part("cylinder", (radius - wall / 2, 0.004, 0.0), (0, 0, -height / 2 + 0.004)))
         handle_r, thick = u(0.02, 0.03), u(0.005, 0.008)
-        cx = radius + handle_r * 0.6
+        cx = radius  # the handle's ends meet the wall
         for k in range(5):  # a half circle of capsules on the +x side
             a0, a1 = np.pi * (-0.5 + k / 5), np.pi * (-0.5 + (k + 1) / 5)
             p0 = np.array([cx + handle_r * np.cos(a0), 0.0, handle_r * np.sin(a0)])
@@ -280,7 +281,7 @@ def _make_parts(category: str, rng: np.random.Generator) -> list[Part]:
         base = radius * u(0.4, 0.6)
         tilt = np.arctan2(radius - base, depth)
         slant = np.hypot(radius - base, depth)
-        parts = _ring_of_boxes(rng, 16, base, slant, wall, -depth / 2, tilt)
+        parts = _ring_of_boxes(16, base, slant, wall, -depth / 2, tilt)
         parts.append(Part("cylinder", (base, wall / 2, 0.0), (0, 0, -depth / 2 + wall / 2)))
         return parts
     if category == "composite":
@@ -289,8 +290,7 @@ def _make_parts(category: str, rng: np.random.Generator) -> list[Part]:
         if shape == 0:  # hammer: a handle and a head across its end
             head = (u(0.015, 0.025), u(0.04, 0.07), u(0.015, 0.025))
             return [Part("cylinder", (handle_r, handle_h, 0.0)),
-                    Part("box", head, (0.0, 0.0, handle_h + head[0]),
-                         _quat_about([1, 0, 0], np.pi / 2))]
+                    Part("box", head, (0.0, 0.0, handle_h + head[2]))]  # long side across
         if shape == 1:  # T: two crossed boxes
             a = (u(0.01, 0.02), u(0.01, 0.02), u(0.04, 0.08))
             b = (u(0.05, 0.08), a[1], u(0.01, 0.02))

@@ -9,7 +9,6 @@ axis, i.e. the OpenCV z coordinate.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -42,11 +41,6 @@ def add_depth_camera(spec: mujoco.MjSpec, intrinsics: Intrinsics = SYNTHHANDS,
     )
 
 
-def _ensure_gl_backend() -> None:
-    # Headless by default: OSMesa works everywhere; EGL where the user asks for it.
-    os.environ.setdefault("MUJOCO_GL", "osmesa")
-
-
 class DepthRenderer:
     """Renders metric depth (float32 metres, 0 where nothing is seen) from one model camera.
 
@@ -56,7 +50,6 @@ class DepthRenderer:
 
     def __init__(self, model: mujoco.MjModel, width: int, height: int,
                  camera: str = DEPTH_CAMERA, max_depth: float = 10.0):
-        _ensure_gl_backend()
         self.model = model
         self.camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if self.camera_id < 0:

@@ -102,11 +102,12 @@ class ViewSampler:
 
         distance = rng.uniform(*self.distance_range)
         # Where in the image: uniform over the part that keeps the hand inside.
-        margin = camera.fx * self.hand_radius / distance
-        half_u = max(0.0, camera.width / 2 - margin)
-        half_v = max(0.0, camera.height / 2 - margin)
-        u = camera.width / 2 + rng.uniform(-half_u, half_u)
-        v = camera.height / 2 + rng.uniform(-half_v, half_v)
+        margin_u = camera.fx * self.hand_radius / distance
+        margin_v = camera.fy * self.hand_radius / distance
+        lo_u, hi_u = margin_u, camera.width - 1 - margin_u
+        lo_v, hi_v = margin_v, camera.height - 1 - margin_v
+        u = rng.uniform(lo_u, hi_u) if lo_u < hi_u else camera.cx
+        v = rng.uniform(lo_v, hi_v) if lo_v < hi_v else camera.cy
         ray = camera.pixel_rays(u, v)
         centre = ray / np.linalg.norm(ray) * distance
 

@@ -114,11 +114,16 @@ def _cli(*args):
     (["generate", "--count", "10", "--out", "FILE/sub"], "cannot write to output folder"),
     (["generate", "--count", "10", "--out", "OUT", "--workers", "0"], "positive integer"),
     (["frobnicate"], "invalid choice"),
+    (["generate", "--kind", "interacting", "--count", "4", "--shard-size", "2", "--workers",
+      "2", "--objects", "FILE/none", "--out", "OUT"], "not a folder"),
+    (["generate", "--kind", "interacting", "--count", "4", "--shard-size", "2", "--workers",
+      "2", "--objects", "EMPTY", "--out", "OUT", "--quiet"], "no .obj"),  # fails in the workers
 ])
 def test_bad_arguments_give_one_clear_line(tmp_path, args, message):
     (tmp_path / "FILE").write_text("not a folder")
+    (tmp_path / "EMPTY").mkdir()
     args = [a.replace("OUT", str(tmp_path / "out")).replace("FILE", str(tmp_path / "FILE"))
-            for a in args]
+            .replace("EMPTY", str(tmp_path / "EMPTY")) for a in args]
     proc = _cli(*args)
     assert proc.returncode != 0
     lines = proc.stderr.strip().splitlines()
