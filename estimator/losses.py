@@ -6,7 +6,11 @@
   gradient flows through the matched pairs. Exact assignment costs O(M^3) (about 37 ms for 625
   points on these cores), so ``emd`` can match random subsets of ``subset`` points of both clouds
   instead: the optimal bijection between the subsets, exact for them. ``emd_subset_error``
-  measures what that costs against the full exact EMD (reported by ``python -m estimator.bench``).
+  measures what that costs against the full exact EMD (``python -m estimator.bench``): on 256-point
+  clouds that nearly coincide, 64-point subsets read 0.36 where the exact EMD is 0.15 dm (mean
+  relative error 147%, correlation 0.39 across clouds). The subset value is an upper estimate
+  dominated by sampling distance between two independent subsets, so for the ``cpu`` preset it is a
+  coarse distribution term beside the Chamfer distance, not the paper's EMD.
 - Pose (eq. 4): half the sum of squared joint coordinate errors, averaged over the batch.
 - KL (eq. 5): KL(N(mu, sigma^2) || N(0, I)), summed over K, averaged over the batch.
 - Total (eq. 6): CD + EMD + pose + alpha KL, alpha = 0.001.
