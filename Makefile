@@ -14,10 +14,10 @@ setup: $(STAMP)
 $(STAMP): pyproject.toml Makefile
 	@bash .ci/system-deps
 	@$(PY) -m pip --version >/dev/null 2>&1 || $(PYTHON) -m venv --clear $(VENV)
-	@$(PY) -m pip install --quiet --upgrade pip
+	@$(PY) -m pip install -qq --upgrade pip
 	@# The CPU build of torch lies on this disk; an unpinned torch would pull CUDA.
-	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
-	@$(PY) -m pip install --quiet -e '.[dev]'
+	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -qq torch==2.13.0
+	@$(PY) -m pip install -qq -e '.[dev]'
 	@touch $(STAMP)
 	@echo "setup: $(VENV) is ready"
 
