@@ -46,7 +46,7 @@ from tqdm import tqdm
 from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
 from estimator.io import ensure_writable_dir, read_npz, write_json, write_npz
-from estimator.preprocess import CropConfig, hand_points
+from estimator.preprocess import CropConfig, hand_points, sample_indices
 from estimator.synth.hand import (
     HAND_JOINT_NAMES,
     PALM_CENTRE,
@@ -143,6 +143,14 @@ class PlacedHand(NamedTuple):
     wrist_pose: np.ndarray  # (7,) palm position and quaternion, camera frame
 
 
+def fits_image(camera: Intrinsics, joints: np.ndarray, min_depth: float = 0.1) -> bool:
+    """Whether every joint (camera frame) projects inside the image, at least ``min_depth``
+    metres in front of the camera."""
+    uv = camera.project(joints)
+    return bool(joints[:, 2].min() >= min_depth and uv.min() >= 0
+                and uv[:, 0].max() <= camera.width - 1 and uv[:, 1].max() <= camera.height - 1)
+
+
 def sample_rng(seed: int, shard: int, index: int) -> np.random.Generator:
     """The generator of sample ``index`` of shard ``shard``: independent of everything else."""
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(shard, index)))
@@ -231,10 +239,7 @@ class Sampler(ShardMaker):
         quat = quat_from_matrix(view.rotation)
         self.hand.set_pose(pose.angles, wrist_pos, quat)
         joints = self.hand.keypoints()
-        uv = self.camera.project(joints)
-        inside = ((uv[:, 0] >= 0) & (uv[:, 0] <= self.camera.width - 1)
-                  & (uv[:, 1] >= 0) & (uv[:, 1] <= self.camera.height - 1))
-        if not inside.all() or joints[:, 2].min() < 0.1:
+        if not fits_image(self.camera, joints):
             return None
         return PlacedHand(shape, pose, view, joints, np.concatenate([wrist_pos, quat]))
 
@@ -259,8 +264,7 @@ class Sampler(ShardMaker):
                 continue
             if len(seen.points) < self.MIN_POINTS:
                 continue
-            pick = rng.choice(len(seen.points), size=cfg.points,
-                              replace=len(seen.points) < cfg.points)
+            pick = sample_indices(len(seen.points), cfg.points, rng)
             return {
                 "points": seen.points[pick],
                 "joints": placed.joints,

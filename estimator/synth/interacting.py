@@ -32,8 +32,8 @@ import mujoco
 import numpy as np
 
 from estimator.errors import EstimatorError
-from estimator.preprocess import CropConfig, hand_points
-from estimator.synth.generate import GenerateConfig, ShardMaker
+from estimator.preprocess import CropConfig, hand_points, sample_indices
+from estimator.synth.generate import GenerateConfig, ShardMaker, fits_image
 from estimator.synth.grasp import GraspSimulator
 from estimator.synth.hand import (
     PALM_CENTRE,
@@ -129,9 +129,7 @@ class InteractingSampler(ShardMaker):
             self.hand.data.mocap_quat[mocap] = obj_quat
             mujoco.mj_kinematics(self.hand.model, self.hand.data)
             joints = self.hand.keypoints()
-            uv = self.camera.project(joints)
-            if (joints[:, 2].min() < 0.1 or uv.min() < 0 or uv[:, 0].max() > self.camera.width - 1
-                    or uv[:, 1].max() > self.camera.height - 1):
+            if not fits_image(self.camera, joints):
                 continue
             center = joints.mean(axis=0).astype(np.float64)
             window = hand_window(self.camera, center, self.crop.half_extent, joints, cfg.window)
@@ -155,10 +153,8 @@ class InteractingSampler(ShardMaker):
             labels = on_object[seen.pixels[:, 0], seen.pixels[:, 1]]
             if labels.all():
                 continue
-            pick = rng.choice(len(seen.points), size=cfg.points,
-                              replace=len(seen.points) < cfg.points)
-            pick_clean = rng.choice(len(clean.points), size=cfg.points,
-                                    replace=len(clean.points) < cfg.points)
+            pick = sample_indices(len(seen.points), cfg.points, rng)
+            pick_clean = sample_indices(len(clean.points), cfg.points, rng)
             return {
                 "points": seen.points[pick],
                 "clean_points": clean.points[pick_clean],

@@ -49,6 +49,7 @@ import numpy as np
 import trimesh
 
 from estimator.errors import EstimatorError
+from estimator.preprocess import sample_indices
 
 _log = logging.getLogger(__name__)
 
@@ -157,8 +158,7 @@ class SynthObject:
                 signed = points @ planes[:, :3].T + planes[:, 3]  # (P, F), < 0 inside
                 outside &= ~np.all(signed < -1e-4, axis=1)
         points = points[outside]
-        pick = rng.choice(len(points), size=count, replace=len(points) < count)
-        return points[pick].astype(np.float32)
+        return points[sample_indices(len(points), count, rng)].astype(np.float32)
 
     def add_to_spec(self, spec: mujoco.MjSpec, body_name: str = "object",
                     density: float = 400.0, friction: tuple[float, float, float] = (1.0, 0.02,
