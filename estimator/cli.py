@@ -16,12 +16,14 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def run(main: Callable[[list[str] | None], int | None], argv: list[str] | None = None) -> int:
-    """Run ``main``; an ``EstimatorError`` becomes one line on stderr and exit status 1,
-    Ctrl-C exit status 130 (whatever was finished is kept by the commands themselves)."""
+def run(main: Callable[[list[str] | None], int | None], argv: list[str] | None = None,
+        errors: tuple[type[Exception], ...] = (EstimatorError,)) -> int:
+    """Run ``main``; one of ``errors`` (by default ``EstimatorError``) becomes one line on
+    stderr and exit status 1, Ctrl-C exit status 130 (whatever was finished is kept by the
+    commands themselves)."""
     try:
         return int(main(argv) or 0)
-    except EstimatorError as e:
+    except errors as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:

@@ -48,15 +48,19 @@ def atomic_write(path: str | os.PathLike, write) -> None:
         raise
 
 
-def write_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> None:
-    """Atomically write ``arrays`` as an uncompressed .npz with reproducible bytes."""
+def write_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], *,
+              compress: bool = False) -> None:
+    """Atomically write ``arrays`` as an .npz with reproducible bytes: uncompressed, or
+    deflate-compressed when ``compress``."""
+    compression = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
 
     def write(f) -> None:
-        with zipfile.ZipFile(f, "w", compression=zipfile.ZIP_STORED) as zf:
+        with zipfile.ZipFile(f, "w") as zf:
             for name, value in arrays.items():
                 buf = io.BytesIO()
                 np.lib.format.write_array(buf, np.asarray(value), allow_pickle=False)
                 info = zipfile.ZipInfo(f"{name}.npy", date_time=_EPOCH)
+                info.compress_type = compression  # writestr(ZipInfo) ignores the archive default
                 info.external_attr = 0o644 << 16
                 zf.writestr(info, buf.getvalue())
 

@@ -64,6 +64,8 @@ class TrainConfig:
     kl_weight: alpha of eq. 6.
     seed: everything random in training derives from it.
     checkpoint_minutes: how often to save.
+    init: warm start: the weights (not the optimiser or step) of this checkpoint, which must
+        have the same architecture; the run's own schedule starts from step 0.
     """
 
     preset: str = "cpu"
@@ -81,6 +83,7 @@ class TrainConfig:
     kl_weight: float = KL_WEIGHT
     seed: int = 0
     checkpoint_minutes: float = 3.0
+    init: str | None = None
     data: tuple[str, ...] = field(default_factory=tuple)
     val: tuple[str, ...] = field(default_factory=tuple)
 
@@ -363,6 +366,13 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                                  f" processes; resume it with as many, not {world}")
         g.set_state(payload["generator_states"][rank])
         g_model.set_state(payload["model_generator_states"][rank])
+    elif cfg.init is not None:
+        start = load_checkpoint(cfg.init)
+        if start["train_config"].get("reconstruct", True) != cfg.reconstruct or \
+                start["model_config"] != model_cfg.to_dict():
+            raise EstimatorError(f"--init {cfg.init}: its architecture differs from preset "
+                                 f"{cfg.preset!r} (reconstruct={cfg.reconstruct})")
+        model.load_state_dict(start["model_state"])
     ddp_model = model
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel
@@ -504,6 +514,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint-minutes", type=float, default=d.checkpoint_minutes)
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
+    p.add_argument("--init", default=None,
+                   help="warm start from this checkpoint's weights (new schedule from step 0)")
     p.add_argument("--stop-after-minutes", type=float, default=None,
                    help="save and stop after this long (finish later with --resume)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -520,7 +532,8 @@ def main(argv: list[str] | None = None) -> int:
         interacting_reconstruction=not args.no_interacting_reconstruction,
         lr_start=args.lr_start or (1e-2 if is_paper else d.lr_start), lr_end=args.lr_end,
         emd_subset=None if is_paper else d.emd_subset, seed=args.seed,
-        checkpoint_minutes=args.checkpoint_minutes, data=tuple(args.data), val=tuple(args.val))
+        checkpoint_minutes=args.checkpoint_minutes, init=args.init, data=tuple(args.data),
+        val=tuple(args.val))
     preset(cfg.preset)  # validates the name
     metrics = train(cfg, args.out, resume=args.resume, device=args.device,
                     progress=not args.quiet, stop_after_minutes=args.stop_after_minutes)

@@ -1,4 +1,4 @@
-"""Synthetic hand data: ``python -m estimator.synth {generate,preview,bench} --help``.
+"""Synthetic hand data: ``python -m estimator.synth {generate,preview,bench,export-hand} --help``.
 
 Examples:
     python -m estimator.synth generate --kind clean --count 20000 --out data/clean --workers 2
@@ -53,6 +53,10 @@ def _parser() -> ArgumentParser:
                       help="clean: depth frames with skeletons; interacting: grasped objects, "
                            "input cloud beside the clean hand")
 
+    export = sub.add_parser("export-hand", help="write the mean hand as MJCF, palm as the "
+                                                "root body (teleop's 'human' robot hand)")
+    export.add_argument("--out", required=True, help="the .xml file to write")
+
     bench = sub.add_parser("bench", help="measure generation speed")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--count", type=positive_int, default=1000,
@@ -66,6 +70,8 @@ def _parser() -> ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "export-hand":
+        return _export_hand(args)
     if args.command == "generate":
         return _generate(args)
     if args.command == "preview":
@@ -81,6 +87,18 @@ def main(argv: list[str] | None = None) -> int:
         print(f"preview written to {path}")
         return 0
     return _bench(args)
+
+
+def _export_hand(args) -> int:
+    from pathlib import Path
+
+    from estimator.io import atomic_write
+    from estimator.synth.hand import build_hand_spec
+
+    xml = build_hand_spec(free_wrist=False).to_xml()
+    atomic_write(Path(args.out), lambda f: f.write(xml.encode()))
+    print(json.dumps({"written": args.out, "bytes": len(xml)}))
+    return 0
 
 
 def _generate(args) -> int:

@@ -1,0 +1,396 @@
+"""Robot hands described by TOML files, and the MuJoCo models built from them.
+
+A hand is one file, ``assets/hands/NAME.toml`` (read with ``tomllib``); a new hand needs no
+code. Its tables:
+
+=============  ===================================================================================
+``[model]``    ``file``: the MJCF, relative to the TOML's folder, or to the folder of an installed
+               Python ``package`` when that key is given (``gymnasium_robotics`` for Adroit).
+               ``root``: the body attached (with its subtree, actuators and tendons) into the
+               scene. ``pos`` / ``euler`` (radians, MuJoCo's xyz): where the root is mounted in
+               the world, whose origin is the table top's centre (z up). ``palm``: the body that
+               carries the palm frame. ``base = "floating"`` mounts a root that has no joints
+               (a bare hand) on an actuated 6-DoF base: slides ``base_x/y/z`` (+-``reach`` m)
+               then hinges ``base_rx/ry/rz``; ``base = "model"`` (default) uses the MJCF's own
+               arm or base.
+``[sites]``    Sites added where the MJCF lacks them: ``name = {body = "...", pos = [x, y, z]}``.
+``[keypoints]`` Human joint name (``estimator.skeleton.JOINT_NAMES``) -> robot site. ``wrist``,
+               ``index_mcp`` and ``little_mcp`` are required: they define the palm frame.
+``[retarget]`` ``scale`` (a number, or ``"auto"``: robot index-finger length over the human's),
+               task weights, pinch distances, velocity limit, iterations per frame.
+``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
+               finger's; ``table``: whether they also keep off the table; ``margin`` (m).
+=============  ===================================================================================
+
+The palm frame, the same for human and robot: origin at the wrist keypoint, x from the wrist
+towards the midpoint of the index and little MCPs, z the palm normal
+``(index_mcp - wrist) x (little_mcp - wrist)`` made orthogonal to x, y = z x x. For the robot it
+is computed once at the model's reference pose and fixed to the palm body as the site
+``retarget_palm``, which the wrist task drives.
+
+Files named in a TOML resolve inside the TOML's folder (or the named package): a config cannot
+reach files elsewhere on disk.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import itertools
+import math
+import tomllib
+from dataclasses import dataclass, field
+from functools import lru_cache
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from estimator.resources import asset_path, scene_path
+from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, JOINT_NAMES
+from teleop import TeleopError
+
+PREFIX = "robot/"
+PALM_SITE = "retarget_palm"
+FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
+SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
+
+
+@dataclass(frozen=True)
+class RetargetSettings:
+    """Weights and limits of the retargeting problem (see ``teleop.retarget``)."""
+
+    scale: float | None = None  # None: "auto"
+    wrist_position: float = 10.0
+    wrist_orientation: float = 2.0
+    fingertip: float = 5.0
+    intermediate: float = 1.0
+    pinch: float = 10.0
+    pinch_near: float = 0.02  # full pinch weight below this thumb-finger distance (m)
+    pinch_far: float = 0.05  # no pinch term above it
+    posture: float = 0.02
+    damping: float = 1e-2  # Levenberg-Marquardt term: 1e-3 let thumb joints chatter
+    velocity_limit: float = 10.0  # rad/s (m/s for slide joints) in streaming
+    iterations: int = 1  # IK iterations per streamed frame (warm-started)
+
+
+@dataclass(frozen=True)
+class HandConfig:
+    name: str
+    source: Path  # the TOML file
+    mjcf: Path
+    root: str
+    mount_pos: tuple[float, float, float]
+    mount_euler: tuple[float, float, float]
+    palm: str
+    floating_base: bool
+    sites: dict[str, tuple[str, tuple[float, float, float]]]
+    keypoints: dict[int, str]  # human joint index -> robot site
+    retarget: RetargetSettings
+    fingers: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    table_collision: bool = True
+    collision_margin: float = 0.002
+
+
+def hands_dir() -> Path:
+    return asset_path("hands")
+
+
+def hand_names() -> list[str]:
+    return sorted(p.stem for p in hands_dir().glob("*.toml"))
+
+
+def _fail(where: Path, msg: str) -> TeleopError:
+    return TeleopError(f"{where}: {msg}")
+
+
+def _vec(where: Path, key: str, value, n: int = 3) -> tuple[float, ...]:
+    if (not isinstance(value, list) or len(value) != n
+            or not all(isinstance(v, int | float) and math.isfinite(v) for v in value)):
+        raise _fail(where, f"{key} must be a list of {n} finite numbers, got {value!r}")
+    return tuple(float(v) for v in value)
+
+
+def _inside(where: Path, base: Path, rel: str, key: str) -> Path:
+    if not isinstance(rel, str) or not rel:
+        raise _fail(where, f"{key} must be a non-empty string")
+    path = (base / rel).resolve()
+    if not path.is_relative_to(base.resolve()):
+        raise _fail(where, f"{key} = {rel!r} leaves {base}; configs may only name files "
+                           "inside their own folder or package")
+    if not path.is_file():
+        raise _fail(where, f"{key} = {rel!r}: no such file {path}")
+    return path
+
+
+def load_hand(name: str | Path) -> HandConfig:
+    """The hand called ``name`` (a file in ``assets/hands``) or the TOML file at a path."""
+    path = Path(name)
+    if path.suffix != ".toml":
+        path = hands_dir() / f"{name}.toml"
+        if not path.is_file():
+            raise TeleopError(f"unknown hand {name!r}; known: {', '.join(hand_names())}, or "
+                              "give a path to a .toml file")
+    if not path.is_file():
+        raise TeleopError(f"{path}: no such hand config")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        raise _fail(path, f"not valid TOML ({e})") from None
+    return _parse(path, raw)
+
+
+_TOP_KEYS = {"name", "description", "model", "sites", "keypoints", "retarget", "collision"}
+
+
+def _table(where: Path, raw: dict, key: str, required: bool = True) -> dict:
+    value = raw.get(key, None if required else {})
+    if not isinstance(value, dict):
+        raise _fail(where, f"[{key}] is missing" if value is None else f"{key} must be a table")
+    return value
+
+
+def _parse(where: Path, raw: dict) -> HandConfig:
+    unknown = sorted(set(raw) - _TOP_KEYS)
+    if unknown:
+        raise _fail(where, f"unknown keys {unknown}; expected {sorted(_TOP_KEYS)}")
+    model = _table(where, raw, "model")
+    base = where.parent
+    if "package" in model:
+        spec = importlib.util.find_spec(str(model["package"]))
+        if spec is None or spec.origin is None:
+            raise _fail(where, f"model.package {model['package']!r} is not installed")
+        base = Path(spec.origin).parent
+    mjcf = _inside(where, base, model.get("file"), "model.file")
+    for key in ("root", "palm"):
+        if not isinstance(model.get(key), str):
+            raise _fail(where, f"model.{key} must be a body name")
+    base = model.get("base", "model")
+    if base not in ("model", "floating"):
+        raise _fail(where, f"model.base must be \"model\" or \"floating\", got {base!r}")
+
+    sites = {}
+    for name, entry in _table(where, raw, "sites", required=False).items():
+        if not isinstance(entry, dict) or not isinstance(entry.get("body"), str):
+            raise _fail(where, f"sites.{name} must be {{body = \"...\", pos = [x, y, z]}}")
+        sites[name] = (entry["body"], _vec(where, f"sites.{name}.pos", entry.get("pos", [0, 0, 0])))
+
+    keypoints = {}
+    for joint, site in _table(where, raw, "keypoints").items():
+        if joint not in JOINT_INDEX:
+            raise _fail(where, f"keypoints.{joint}: not a joint name; known: "
+                               f"{', '.join(JOINT_NAMES)}")
+        if not isinstance(site, str):
+            raise _fail(where, f"keypoints.{joint} must be a site name")
+        keypoints[JOINT_INDEX[joint]] = site
+    missing = [j for j in FRAME_JOINTS if JOINT_INDEX[j] not in keypoints]
+    if missing:
+        raise _fail(where, f"keypoints lacks {missing}: the palm frame needs wrist, index_mcp "
+                           "and little_mcp")
+
+    rt = dict(_table(where, raw, "retarget", required=False))
+    scale = rt.pop("scale", "auto")
+    if scale == "auto":
+        if any(JOINT_INDEX[j] not in keypoints for j in SCALE_CHAIN):
+            raise _fail(where, f"retarget.scale = \"auto\" needs keypoints {list(SCALE_CHAIN)}")
+        scale = None
+    elif not isinstance(scale, int | float) or not 0.1 <= scale <= 10:
+        raise _fail(where, f"retarget.scale must be \"auto\" or a number in [0.1, 10], "
+                           f"got {scale!r}")
+    known = set(RetargetSettings.__dataclass_fields__) - {"scale"}
+    bad = sorted(set(rt) - known)
+    if bad:
+        raise _fail(where, f"unknown retarget keys {bad}; known: {sorted(known)}")
+    for key, value in rt.items():
+        if not isinstance(value, int | float) or value < 0 or not math.isfinite(value):
+            raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
+    if "iterations" in rt:
+        rt["iterations"] = max(1, int(rt["iterations"]))
+    settings = RetargetSettings(scale=None if scale is None else float(scale), **rt)
+
+    col = _table(where, raw, "collision", required=False)
+    fingers = {}
+    for finger, bodies in col.get("fingers", {}).items():
+        if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
+            raise _fail(where, f"collision.fingers.{finger} must be a list of body names")
+        fingers[finger] = tuple(bodies)
+    return HandConfig(
+        name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
+        mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
+        mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
+        palm=model["palm"], floating_base=base == "floating", sites=sites, keypoints=keypoints,
+        retarget=settings,
+        fingers=fingers, table_collision=bool(col.get("table", True)),
+        collision_margin=float(col.get("margin", 0.002)))
+
+
+# ---------------------------------------------------------------------------------------------
+# Models.
+
+
+def _euler_quat(euler) -> np.ndarray:
+    quat = np.empty(4)
+    mujoco.mju_euler2Quat(quat, np.asarray(euler, dtype=np.float64), "xyz")
+    return quat
+
+
+def palm_frame(wrist: np.ndarray, index_mcp: np.ndarray, little_mcp: np.ndarray
+               ) -> np.ndarray:
+    """Rotation (..., 3, 3) whose columns are the palm frame's axes (module docstring)."""
+    a, b = index_mcp - wrist, little_mcp - wrist
+    x = a + b
+    x = x / np.linalg.norm(x, axis=-1, keepdims=True)
+    n = np.cross(a, b)
+    z = n - (n * x).sum(-1, keepdims=True) * x
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def _load_spec(path: Path) -> mujoco.MjSpec:
+    try:
+        return mujoco.MjSpec.from_file(str(path))
+    except Exception as e:  # MuJoCo's parser raises ValueError with the line
+        raise TeleopError(f"{path}: MJCF does not load ({str(e).splitlines()[0]})") from None
+
+
+def attach_hand(scene: mujoco.MjSpec, config: HandConfig) -> None:
+    """Attach the hand's root body (prefixed ``robot/``) into ``scene`` at its mount pose,
+    with the config's extra sites."""
+    child = _load_spec(config.mjcf)
+    root = child.body(config.root)
+    if root is None:
+        raise _fail(config.source, f"model.root: no body {config.root!r} in {config.mjcf.name}")
+    for name, (body_name, pos) in config.sites.items():
+        body = child.body(body_name)
+        if body is None:
+            raise _fail(config.source, f"sites.{name}: no body {body_name!r} in "
+                                       f"{config.mjcf.name}")
+        body.add_site(name=name, pos=pos, size=[0.004, 0, 0], group=4)
+    pose = {"pos": list(config.mount_pos), "quat": list(_euler_quat(config.mount_euler))}
+    if config.floating_base:
+        frame = _floating_base(scene, pose).add_frame()
+    else:
+        frame = scene.worldbody.add_frame(**pose)
+    # The scene's solver options and sizes govern; the hand's give way (silently: MuJoCo
+    # warns about every attached setting that differs).
+    child.option = scene.option
+    for size in ("njmax", "nconmax", *(a for a in dir(child) if a.startswith("nuser_"))):
+        setattr(child, size, getattr(scene, size))
+    frame.attach_body(root, PREFIX, "")
+
+
+BASE_REACH = 0.5  # m, travel of a floating base's slides
+BASE_KP = (2000.0, 200.0)  # position servo gains of its slides (N/m) and hinges (N m/rad)
+
+
+def _floating_base(scene: mujoco.MjSpec, pose: dict) -> mujoco.MjsBody:
+    """An actuated 6-DoF base body (``robot/base``) at ``pose``, for a hand without an arm."""
+    base = scene.worldbody.add_body(name=PREFIX + "base", **pose)
+    base.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0], contype=0,
+                  conaffinity=0, group=5, mass=1.0)
+    joints = [(mujoco.mjtJoint.mjJNT_SLIDE, f"base_{a}", k, BASE_REACH, BASE_KP[0])
+              for k, a in enumerate("xyz")]
+    joints += [(mujoco.mjtJoint.mjJNT_HINGE, f"base_r{a}", k, math.pi, BASE_KP[1])
+               for k, a in enumerate("xyz")]
+    unit = 180.0 / math.pi if scene.compiler.degree else 1.0  # hinge ranges in scene units
+    for kind, name, k, lim, kp in joints:
+        r = lim * unit if kind == mujoco.mjtJoint.mjJNT_HINGE else lim
+        base.add_joint(name=PREFIX + name, type=kind, axis=np.eye(3)[k], range=[-r, r],
+                       limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=0.2 * kp,
+                       armature=0.01)
+        act = scene.add_actuator(name=PREFIX + name + "_act", target=PREFIX + name,
+                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
+        act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
+        act.gainprm[0], act.biasprm[1] = kp, -kp
+        act.ctrlrange = [-lim, lim]
+    return base
+
+
+@dataclass
+class RobotHand:
+    """A hand's compiled scene: table, robot, the palm-frame site and keypoint site ids."""
+
+    config: HandConfig
+    model: mujoco.MjModel
+    keypoint_sites: dict[int, int]  # human joint index -> site id
+    palm_site: int
+    reference_length: float  # robot wrist -> index tip along the chain, at the reference pose
+    actuated_joints: np.ndarray  # joint id per actuator
+    hand_dofs: np.ndarray  # dof indices of the robot's joints
+
+    def site_id(self, name: str) -> int:
+        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, PREFIX + name)
+
+
+def build_scene_spec(config: HandConfig, scene: str = "table.xml") -> mujoco.MjSpec:
+    """The scene's spec with the hand attached and its palm-frame site added."""
+    spec = _load_spec(scene_path(scene))
+    attach_hand(spec, config)
+    model = _compile(spec, config)
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    ids = [_site(model, config, config.keypoints[JOINT_INDEX[j]], f"keypoints.{j}")
+           for j in FRAME_JOINTS]
+    p = data.site_xpos[ids]
+    rot = palm_frame(p[0], p[1], p[2])
+    palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PREFIX + config.palm)
+    if palm < 0:
+        raise _fail(config.source, f"model.palm: no body {config.palm!r}")
+    body_rot = data.xmat[palm].reshape(3, 3)
+    local_pos = body_rot.T @ (p[0] - data.xpos[palm])
+    local_rot = body_rot.T @ rot
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, local_rot.ravel())
+    spec.body(PREFIX + config.palm).add_site(name=PREFIX + PALM_SITE, pos=local_pos, quat=quat,
+                                             size=[0.006, 0, 0], group=4)
+    return spec
+
+
+def _compile(spec: mujoco.MjSpec, config: HandConfig) -> mujoco.MjModel:
+    try:
+        return spec.compile()
+    except Exception as e:
+        raise _fail(config.source, f"the hand does not compile into the scene "
+                                   f"({str(e).splitlines()[0]})") from None
+
+
+def _site(model: mujoco.MjModel, config: HandConfig, name: str, key: str) -> int:
+    sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, PREFIX + name)
+    if sid < 0:
+        raise _fail(config.source, f"{key}: no site {name!r} in {config.mjcf.name} or [sites]")
+    return sid
+
+
+def robot_from_spec(config: HandConfig, spec: mujoco.MjSpec) -> RobotHand:
+    """Compile ``spec`` (made by ``build_scene_spec``, maybe with more added) into a hand."""
+    model = _compile(spec, config)
+    sites = {j: _site(model, config, s, f"keypoints.{JOINT_NAMES[j]}")
+             for j, s in config.keypoints.items()}
+    data = mujoco.MjData(model)
+    mujoco.mj_kinematics(model, data)
+    chain = [data.site_xpos[sites[JOINT_INDEX[j]]] for j in SCALE_CHAIN
+             if JOINT_INDEX[j] in sites]
+    length = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain)))
+    robot_joints = np.array([j for j in range(model.njnt)
+                             if model.joint(j).name.startswith(PREFIX)], dtype=int)
+    dofs = np.array([model.jnt_dofadr[j] for j in robot_joints], dtype=int)
+    actuated = np.array([model.actuator_trnid[a, 0] for a in range(model.nu)
+                         if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT], dtype=int)
+    return RobotHand(config, model, sites, _site(model, config, PALM_SITE, "palm frame"),
+                     length, actuated, dofs)
+
+
+@lru_cache(maxsize=8)
+def _cached(name: str) -> RobotHand:
+    config = load_hand(name)
+    return robot_from_spec(config, build_scene_spec(config))
+
+
+def load_robot(name: str | Path) -> RobotHand:
+    """The hand ``name`` (or a TOML path) compiled into the table scene."""
+    return _cached(str(name))
+
+
+def finger_chains_mapped(config: HandConfig) -> dict[str, list[int]]:
+    """Per human finger, the mapped joint indices from the palm out (for drawing and tests)."""
+    return {f: [j for j in chain if j in config.keypoints] for f, chain in FINGER_CHAINS.items()}

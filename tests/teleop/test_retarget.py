@@ -1,0 +1,163 @@
+"""Retargeting onto the TOML hands: identity on the human hand, expected joint signs on
+Adroit, pinches, held frames, collision avoidance and config errors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimator.synth.prior import PosePrior, family_angles
+from teleop import TeleopError
+from teleop.hands import hand_names, load_hand, load_robot
+from teleop.retarget import HumanHand, Retargeter, pose_stream, reference_palm
+
+
+@pytest.fixture(scope="module")
+def human():
+    return HumanHand()
+
+
+def _pose(robot, human, angles):
+    frame, origin = reference_palm(robot)
+    return human.joints(np.asarray(angles, dtype=np.float64), frame, origin).astype(np.float64)
+
+
+def _q(retargeter, name):
+    m = retargeter.model
+    return retargeter.configuration.q[m.jnt_qposadr[m.joint("robot/" + name).id]]
+
+
+def test_every_shipped_hand_loads():
+    assert {"adroit", "human", "quad16"} <= set(hand_names())
+    for name in hand_names():
+        robot = load_robot(name)
+        assert len(robot.keypoint_sites) >= 18 and robot.reference_length > 0.1
+
+
+def test_human_hand_retargets_to_the_identity(human):
+    robot = load_robot("human")
+    r = Retargeter(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        joints = _pose(robot, human, PosePrior().sample(rng, human.hand).angles)
+        r.solve(joints)
+        got = r.robot_keypoints()
+        err = max(np.linalg.norm(got[j] - joints[j]) for j in got)
+        assert err < 0.002, f"{err * 1000:.2f} mm"
+
+
+def test_adroit_open_fist_and_pinch_have_the_expected_joint_signs(human):
+    robot = load_robot("adroit")
+    r = Retargeter(robot)
+    r.solve(_pose(robot, human, family_angles("open").tolist() + [0, 0]))
+    open_flex = [_q(r, f"{f}J{k}") for f in ("FF", "MF", "RF", "LF") for k in (1, 2)]
+    r.solve(_pose(robot, human, family_angles("fist").tolist() + [0, 0]))
+    fist_flex = [_q(r, f"{f}J{k}") for f in ("FF", "MF", "RF", "LF") for k in (1, 2)]
+    assert max(open_flex) < 0.3 and min(fist_flex) > 0.6, (open_flex, fist_flex)
+    assert r.collisions() == 0
+    pinch = _pose(robot, human, family_angles("pinch").tolist() + [0, 0])
+    r.solve(pinch)
+    tips = r.robot_keypoints()
+    human_gap = np.linalg.norm(pinch[8] - pinch[4])
+    robot_gap = np.linalg.norm(tips[8] - tips[4])
+    assert human_gap < 0.03 and robot_gap < human_gap + 0.01, (human_gap, robot_gap)
+    assert _q(r, "FFJ2") > 0.2 and _q(r, "THJ3") > 0.2  # index and thumb both flex to meet
+
+
+def test_collision_limit_keeps_a_fist_apart(human):
+    robot = load_robot("adroit")
+    fist = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
+    guarded, free = Retargeter(robot), Retargeter(robot, collisions=False)
+    guarded.solve(fist)
+    free.solve(fist)
+    free._collision_pairs = guarded._collision_pairs  # count the same pairs on both
+    assert guarded.collisions() == 0
+    assert free.collisions() > 0  # without the limit the same fist does interpenetrate
+
+
+def test_stream_holds_on_nan_and_low_confidence():
+    robot = load_robot("adroit")
+    stream = pose_stream(robot, 10)
+    r = Retargeter(robot)
+    good = r.step(stream[0], 1 / 30)
+    assert not good.held
+    bad = stream[1].copy()
+    bad[3, 1] = np.nan
+    held = r.step(bad, 1 / 30)
+    assert held.held and "non-finite" in held.reason
+    np.testing.assert_array_equal(held.qpos, good.qpos)
+    low = r.step(stream[1], 1 / 30, confidence=0.05)
+    assert low.held and "confidence" in low.reason
+    np.testing.assert_array_equal(low.qpos, good.qpos)
+    assert r.step(None, 1 / 30).reason == "no hand"
+    moved = r.step(stream[2], 1 / 30)
+    assert not moved.held and np.abs(moved.qpos - good.qpos).max() > 0
+
+
+def test_streaming_respects_limits_and_velocity():
+    robot = load_robot("quad16")
+    r = Retargeter(robot)
+    stream = pose_stream(robot, 40, seed=2)
+    prev = r.step(stream[0], 1 / 30).qpos
+    for joints in stream[1:]:
+        q = r.step(joints, 1 / 30).qpos
+        assert r.limit_violations() == 0
+        assert np.abs(q - prev).max() <= robot.config.retarget.velocity_limit / 30 + 1e-6
+        prev = q
+
+
+def _write(tmp_path, text):
+    path = tmp_path / "hand.toml"
+    path.write_text(text)
+    return path
+
+
+BASE = """
+[model]
+file = "h.xml"
+root = "palm"
+palm = "palm"
+base = "floating"
+[keypoints]
+wrist = "w"
+index_mcp = "i"
+little_mcp = "l"
+[retarget]
+scale = 1.0
+"""
+XML = """<mujoco><worldbody><body name="palm"><geom size="0.01"/>
+<site name="w"/><site name="i" pos="0.02 0.08 0"/><site name="l" pos="-0.02 0.08 0"/>
+</body></worldbody></mujoco>"""
+
+
+def test_a_minimal_toml_hand_builds(tmp_path):
+    (tmp_path / "h.xml").write_text(XML)
+    robot = load_robot(_write(tmp_path, BASE))
+    assert robot.model.nu == 6  # the floating base's servos
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (('little_mcp = "l"', 'little_mcp = "nope"'), "keypoints.little_mcp: no site 'nope'"),
+    (('wrist = "w"', 'wristt = "w"'), "keypoints.wristt: not a joint name"),
+    (('wrist = "w"\n', ''), "keypoints lacks ['wrist']"),
+    (('file = "h.xml"', 'file = "../../etc/passwd"'), "leaves"),
+    (('file = "h.xml"', 'file = "missing.xml"'), "no such file"),
+    (('root = "palm"', 'root = "hand"'), "model.root: no body 'hand'"),
+    (('scale = 1.0', 'scale = -2'), "retarget.scale must be"),
+    (('scale = 1.0', 'scale = 1.0\nweight = 3'), "unknown retarget keys ['weight']"),
+    (('base = "floating"', 'base = "rocket"'), "model.base must be"),
+    (('[model]', '[modle]'), "unknown keys ['modle']"),
+    (('[model]', '[model'), "not valid TOML"),
+])
+def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
+    (tmp_path / "h.xml").write_text(XML)
+    path = _write(tmp_path, BASE.replace(*change))
+    with pytest.raises(TeleopError) as e:
+        load_robot(path)
+    text = str(e.value)
+    assert message in text and "\n" not in text and str(path) in text
+
+
+def test_unknown_hand_names_the_known_ones():
+    with pytest.raises(TeleopError, match="known: adroit"):
+        load_hand("shadow")
