@@ -1,4 +1,12 @@
-"""Teleoperation of dexterous robot hands from estimated human hand joints."""
+"""Teleoperation of dexterous robot hands from estimated human hand joints.
+
+Rendering is headless: MuJoCo reads ``MUJOCO_GL`` when it is first imported, so the default
+(OSMesa) is set here, before any teleop module imports it; ``MUJOCO_GL=egl`` selects EGL.
+"""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "osmesa")
 
 
 class TeleopError(Exception):

@@ -16,8 +16,12 @@ code. Its tables:
 ``[sites]``    Sites added where the MJCF lacks them: ``name = {body = "...", pos = [x, y, z]}``.
 ``[keypoints]`` Human joint name (``estimator.skeleton.JOINT_NAMES``) -> robot site. ``wrist``,
                ``index_mcp`` and ``little_mcp`` are required: they define the palm frame.
-``[retarget]`` ``scale`` (a number, or ``"auto"``: robot index-finger length over the human's),
-               task weights, pinch distances, velocity limit, iterations per frame.
+``[retarget]`` ``scale`` (a number, or ``"auto"``: robot index-finger length over the human's)
+               for the keypoints' offsets from the wrist; ``tip_scale`` for the fingertips'
+               (default 1: the robot touches where the human touched; ``"scale"``: as the
+               rest); task weights, pinch distances, velocity limit, iterations per frame.
+``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
+               the palm body in simulation, where the MJCF's are too weak to hold an object.
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
                finger's; ``table``: whether they also keep off the table; ``margin`` (m).
 =============  ===================================================================================
@@ -59,7 +63,10 @@ SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 class RetargetSettings:
     """Weights and limits of the retargeting problem (see ``teleop.retarget``)."""
 
-    scale: float | None = None  # None: "auto"
+    scale: float | None = None  # keypoints' offsets from the wrist; None: "auto"
+    # Fingertips' offsets: 1.0 keeps the human's, so the robot touches where the human did
+    # (what grasping the same object needs); None follows ``scale``.
+    tip_scale: float | None = 1.0
     wrist_position: float = 10.0
     wrist_orientation: float = 2.0
     fingertip: float = 5.0
@@ -89,6 +96,7 @@ class HandConfig:
     fingers: dict[str, tuple[str, ...]] = field(default_factory=dict)
     table_collision: bool = True
     collision_margin: float = 0.002
+    finger_kp: float | None = None
 
 
 def hands_dir() -> Path:
@@ -139,7 +147,8 @@ def load_hand(name: str | Path) -> HandConfig:
     return _parse(path, raw)
 
 
-_TOP_KEYS = {"name", "description", "model", "sites", "keypoints", "retarget", "collision"}
+_TOP_KEYS = {"name", "description", "model", "sites", "keypoints", "retarget", "collision",
+             "sim"}
 
 
 def _table(where: Path, raw: dict, key: str, required: bool = True) -> dict:
@@ -196,7 +205,13 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     elif not isinstance(scale, int | float) or not 0.1 <= scale <= 10:
         raise _fail(where, f"retarget.scale must be \"auto\" or a number in [0.1, 10], "
                            f"got {scale!r}")
-    known = set(RetargetSettings.__dataclass_fields__) - {"scale"}
+    tip_scale = rt.pop("tip_scale", 1.0)
+    if tip_scale == "scale":
+        tip_scale = None
+    elif not isinstance(tip_scale, int | float) or not 0.1 <= tip_scale <= 10:
+        raise _fail(where, f"retarget.tip_scale must be \"scale\" or a number in [0.1, 10], "
+                           f"got {tip_scale!r}")
+    known = set(RetargetSettings.__dataclass_fields__) - {"scale", "tip_scale"}
     bad = sorted(set(rt) - known)
     if bad:
         raise _fail(where, f"unknown retarget keys {bad}; known: {sorted(known)}")
@@ -205,7 +220,8 @@ def _parse(where: Path, raw: dict) -> HandConfig:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
     if "iterations" in rt:
         rt["iterations"] = max(1, int(rt["iterations"]))
-    settings = RetargetSettings(scale=None if scale is None else float(scale), **rt)
+    settings = RetargetSettings(scale=None if scale is None else float(scale),
+                                tip_scale=None if tip_scale is None else float(tip_scale), **rt)
 
     col = _table(where, raw, "collision", required=False)
     fingers = {}
@@ -213,6 +229,13 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
             raise _fail(where, f"collision.fingers.{finger} must be a list of body names")
         fingers[finger] = tuple(bodies)
+    sim = _table(where, raw, "sim", required=False)
+    bad = sorted(set(sim) - {"finger_kp"})
+    if bad:
+        raise _fail(where, f"unknown sim keys {bad}; known: ['finger_kp']")
+    finger_kp = sim.get("finger_kp")
+    if finger_kp is not None and (not isinstance(finger_kp, int | float) or finger_kp <= 0):
+        raise _fail(where, f"sim.finger_kp must be a number > 0, got {finger_kp!r}")
     return HandConfig(
         name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
         mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
@@ -220,7 +243,8 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         palm=model["palm"], floating_base=base == "floating", sites=sites, keypoints=keypoints,
         retarget=settings,
         fingers=fingers, table_collision=bool(col.get("table", True)),
-        collision_margin=float(col.get("margin", 0.002)))
+        collision_margin=float(col.get("margin", 0.002)),
+        finger_kp=None if finger_kp is None else float(finger_kp))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -259,6 +283,9 @@ def attach_hand(scene: mujoco.MjSpec, config: HandConfig) -> None:
     root = child.body(config.root)
     if root is None:
         raise _fail(config.source, f"model.root: no body {config.root!r} in {config.mjcf.name}")
+    # The mount in the TOML replaces wherever the MJCF put its root.
+    root.pos, root.quat = [0.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0]
+    root.alt.type = mujoco.mjtOrientation.mjORIENTATION_QUAT
     for name, (body_name, pos) in config.sites.items():
         body = child.body(body_name)
         if body is None:

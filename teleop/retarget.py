@@ -11,7 +11,10 @@ The problem, solved by mink's differential IK (QP with the daqp solver) each ite
 wrist          ``FrameTask`` on the robot's palm-frame site (``teleop.hands``): position and
                orientation of the human palm frame. It drives the arm or floating base.
 keypoints      every mapped keypoint except the wrist, at the human keypoint's offset in the
-               human palm frame times the hand's scale, placed in the target palm frame.
+               human palm frame times the hand's ``scale`` (fingertips: ``tip_scale``, 1 by
+               default, so that the robot touches where the human touched), placed in the
+               target palm frame, fingertips then moved ``squeeze`` towards their centroid
+               (position-controlled fingers only press on what they aim inside).
                Fingertips weigh ``fingertip``, the other keypoints ``intermediate``.
 pinch          DexPilot-like: for each finger, the robot thumb-tip -> fingertip vector towards
                the human's *unscaled* one, weighted fully below ``pinch_near`` and fading to
@@ -152,11 +155,13 @@ class Retargeter:
     """Human joints (21, 3) in the world frame -> robot qpos (module docstring)."""
 
     def __init__(self, robot: RobotHand | str, min_confidence: float = 0.3,
-                 filter: OneEuroFilter | None = None, collisions: bool = True):
+                 filter: OneEuroFilter | None = None, collisions: bool = True,
+                 squeeze: float = 0.0):
         self.robot = robot if isinstance(robot, RobotHand) else load_robot(robot)
         self.config = self.robot.config
         self.settings = self.config.retarget
         self.min_confidence = min_confidence
+        self.squeeze = squeeze
         self.filter = filter if filter is not None else OneEuroFilter()
         self.model = self._ik_model(collisions)
         self.configuration = mink.Configuration(self.model)
@@ -166,6 +171,7 @@ class Retargeter:
         self._kp_joints = np.array(sorted(j for j in kp if j != 0))
         self._kp_weights = np.array([s.fingertip if j in TIPS else s.intermediate
                                      for j in self._kp_joints])
+        self._kp_is_tip = np.isin(self._kp_joints, TIPS)
         self.keypoints = KeypointTask(self.model, [kp[j] for j in self._kp_joints])
         self._pinch_fingers = np.array([t for t in TIPS[1:] if t in kp and THUMB_TIP in kp])
         self.pinch = (KeypointTask(self.model, [kp[t] for t in self._pinch_fingers],
@@ -265,13 +271,24 @@ class Retargeter:
         self._wxyz_xyz[4:] = w
         self.wrist.set_target(mink.SE3(self._wxyz_xyz.copy()))
         local = (joints[self._kp_joints] - w) @ rot
-        self.keypoints.set_targets(w + scale * local @ rot.T, self._kp_weights)
+        factor = np.where(self._kp_is_tip, self._tip_scale(scale), scale)
+        target = w + (factor[:, None] * local) @ rot.T
+        if self.squeeze > 0:
+            tips = target[self._kp_is_tip]
+            towards = tips.mean(axis=0) - tips
+            dist = np.linalg.norm(towards, axis=1, keepdims=True)
+            target[self._kp_is_tip] = tips + towards * np.minimum(1.0, self.squeeze
+                                                                  / np.maximum(dist, 1e-9))
+        self.keypoints.set_targets(target, self._kp_weights)
         if self.pinch is not None:
             d = joints[self._pinch_fingers] - joints[THUMB_TIP]
             dist = np.linalg.norm(d, axis=1)
             s = self.settings
             fade = np.clip((s.pinch_far - dist) / max(s.pinch_far - s.pinch_near, 1e-6), 0, 1)
             self.pinch.set_targets(d, s.pinch * fade)
+
+    def _tip_scale(self, scale: float) -> float:
+        return scale if self.settings.tip_scale is None else self.settings.tip_scale
 
     def _tasks(self) -> list:
         tasks = [self.wrist, self.keypoints, self.posture]
@@ -332,10 +349,10 @@ class Retargeter:
         return {j: p[s].copy() for j, s in self.robot.keypoint_sites.items()}
 
     def fingertip_error(self, joints_world: np.ndarray) -> float:
-        """Mean distance (m) of robot fingertips from the scaled human ones, both in their own
-        palm frame, at the current configuration."""
+        """Mean distance (m) of robot fingertips from the human ones times ``tip_scale`` (before
+        any squeeze), both in their own palm frame, at the current configuration."""
         joints = np.asarray(joints_world, dtype=np.float64)
-        scale = self._current_scale(joints, update=False)
+        scale = self._tip_scale(self._current_scale(joints, update=False))
         w, i, li = joints[self._frame_ids]
         human = (joints[list(TIPS)] - w) @ palm_frame(w, i, li) * scale
         d = self.configuration.data

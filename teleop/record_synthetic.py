@@ -1,0 +1,317 @@
+"""Synthetic depth recordings of a hand that reaches for an object, grasps it and lifts it.
+
+    python -m teleop.record_synthetic --object mug_001 --out rec.npz --seed 0
+    python -m teleop.record_synthetic --object-mesh bunny.obj --out rec.npz
+
+The world is the table's frame (top at z = 0, origin at its centre). The synthetic human hand
+(``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
+turned so that its palm faces down with the fingers along +y (where the robot hands of
+``assets/hands`` reach from), and the object is set on the table in the pose that grasp implies
+(rejected when that pose would not rest or when the hand would go through the table). Then,
+at 30 Hz:
+
+=========  ====================================================================================
+approach   from 12 cm behind and 16 cm above, the hand opens and moves over the object
+descend    the open hand lowers onto the grasp pose
+close      the fingers close from the open preshape to the grasp
+lift       hand and object rise ``lift`` m together
+hold       they stay
+=========  ====================================================================================
+
+A fixed depth camera behind and above the hand (the egocentric views the estimator was trained
+on) records uint16 millimetres with the sensor noise of ``estimator.synth.render.DepthNoise``,
+table included. The file follows DESIGN.md's recording contract: ``joints`` are the true
+joints in the camera frame, ``camera_to_world`` the camera's pose, and ``meta`` holds the object
+(name, category, the per-frame world pose ``object_poses`` (T, 7) xyz + wxyz), the grasp family,
+the hand shape, the phases and the seed.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from estimator.camera import SYNTHHANDS, Intrinsics
+from estimator.errors import EstimatorError
+from teleop import TeleopError
+
+FPS = 30.0
+CAMERA = Intrinsics(fx=SYNTHHANDS.fx / 2, fy=SYNTHHANDS.fy / 2, cx=159.5, cy=119.5,
+                    width=320, height=240)
+# Camera position relative to the grasp's palm centre, and the point it looks at (world).
+CAMERA_OFFSET = np.array([0.05, -0.36, 0.40])
+PHASES = (("approach", 0.8), ("descend", 0.5), ("close", 0.6), ("lift", 0.9), ("hold", 0.4))
+TABLE_HALF = (0.45, 0.45, 0.025)
+WANTED_PALM = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])  # fingers +y, palm down
+MAX_PALM_OFFSET = np.deg2rad(35)
+REST_POSES = (np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
+              np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]))  # as built, on one side, another
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A grasp placed in the world."""
+
+    angles: np.ndarray  # (22,) the grasp
+    hand_rot: np.ndarray  # (3, 3) world_from_palm-body at the grasp
+    hand_pos: np.ndarray  # (3,) palm body origin at the grasp
+    object_pos: np.ndarray  # (3,) world, at rest
+    object_quat: np.ndarray  # (4,)
+    object_in_hand: np.ndarray  # (4, 4) palm body from object
+    family: str
+
+
+def _rot(axis, angle: float) -> np.ndarray:
+    q, m = np.empty(4), np.empty(9)
+    mujoco.mju_axisAngle2Quat(q, np.asarray(axis, dtype=np.float64), angle)
+    mujoco.mju_quat2Mat(m, q)
+    return m.reshape(3, 3)
+
+
+def _angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The rotation angle between two rotation matrices."""
+    return float(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
+
+
+def _quat(rot: np.ndarray) -> np.ndarray:
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).ravel())
+    return q
+
+
+def load_object(name: str | None, mesh: str | None):
+    """A procedural object by name, or a mesh file made into one (``estimator.synth``)."""
+    from estimator.synth.objects import ObjectLibrary, SynthObject, mesh_parts
+
+    if mesh is not None:
+        path = Path(mesh)
+        if not path.is_file():
+            raise TeleopError(f"--object-mesh {path}: no such file")
+        cache = Path.home() / ".cache" / "aae-teleop"
+        cache.mkdir(parents=True, exist_ok=True)
+        try:
+            parts = mesh_parts(path, 0.12, cache)
+        except EstimatorError as e:
+            raise TeleopError(f"--object-mesh {path}: {e}") from None
+        return SynthObject(path.stem, "mesh", "user", tuple(parts))
+    library = ObjectLibrary.procedural()
+    if name not in library.names():
+        raise TeleopError(f"--object {name!r}: not in the procedural library (e.g. "
+                          f"{', '.join(library.names('train')[:4])} ...; test split: "
+                          f"{', '.join(library.names('test')[:3])} ...)")
+    return library.get(name)
+
+
+def _rests(obj, pos: np.ndarray, quat: np.ndarray) -> bool:
+    """Whether ``obj`` set down at ``pos``, ``quat`` stays put on a table for 0.6 s."""
+    spec = mujoco.MjSpec()
+    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF),
+                            pos=[0, 0, -TABLE_HALF[2]])
+    body = obj.add_to_spec(spec, "object")
+    body.pos, body.quat = pos.tolist(), quat.tolist()
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    start = data.xpos[1].copy(), data.xquat[1].copy()
+    for _ in range(int(0.6 / model.opt.timestep)):
+        mujoco.mj_step(model, data)
+    moved = np.linalg.norm(data.xpos[1] - start[0])
+    turned = 2 * np.arccos(min(1.0, abs(float(data.xquat[1] @ start[1]))))
+    return bool(moved < 0.01 and turned < np.deg2rad(8))
+
+
+def plan_grasp(obj, rng: np.random.Generator, attempts: int = 60) -> Plan:
+    """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
+    table and whose hand stays above it."""
+    from estimator.synth.grasp import GraspSimulator
+    from estimator.synth.hand import HandModel, HandShape
+    from estimator.synth.prior import FAMILY_NAMES
+    from estimator.skeleton import JOINT_INDEX
+
+    sim, hand = GraspSimulator(cache_size=1), HandModel()
+    for _ in range(attempts):
+        grasp, _ = sim.grasp(obj, HandShape(), rng)
+        if not grasp.held:
+            continue
+        hand.set_pose(grasp.angles)
+        k = hand.keypoints().astype(np.float64)
+        # the palm frame (teleop.hands) of the grasp, in the palm body's frame
+        a, b = k[JOINT_INDEX["index_mcp"]] - k[0], k[JOINT_INDEX["little_mcp"]] - k[0]
+        x = (a + b) / np.linalg.norm(a + b)
+        z = np.cross(a, b)
+        z -= (z @ x) * x
+        z /= np.linalg.norm(z)
+        frame = np.column_stack([x, np.cross(z, x), z])
+        obj_rot = np.empty(9)
+        mujoco.mju_quat2Mat(obj_rot, grasp.object_pose[3:])
+        in_hand = np.eye(4)
+        in_hand[:3, :3], in_hand[:3, 3] = obj_rot.reshape(3, 3), grasp.object_pose[:3]
+        # The object rests upright or on a side, turned about the vertical so that the hand
+        # comes as near palm-down, fingers forward as it can; too far from that is rejected.
+        best = None
+        for rest in REST_POSES:
+            for yaw in np.linspace(-np.pi, np.pi, 72, endpoint=False):
+                world_obj_rot = _rot([0, 0, 1], yaw) @ rest
+                hand_rot = world_obj_rot @ in_hand[:3, :3].T
+                off = _angle(hand_rot @ frame, WANTED_PALM)
+                if best is None or off < best[0]:
+                    best = (off, hand_rot, world_obj_rot)
+        if best[0] > MAX_PALM_OFFSET:
+            continue
+        _, hand_rot, world_obj_rot = best
+        verts = np.concatenate([m.vertices for m in obj.meshes]) @ world_obj_rot.T
+        xy = rng.uniform(-0.03, 0.03, 2)
+        obj_pos = np.array([xy[0], xy[1], 0.001 - verts[:, 2].min()])
+        hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
+        hand.set_pose(grasp.angles, hand_pos, _quat(hand_rot))
+        start, end, radius = hand.capsules_world()
+        if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
+            continue  # fingers under the table
+        obj_quat = _quat(world_obj_rot)
+        if not _rests(obj, obj_pos, obj_quat):
+            continue
+        return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
+                    FAMILY_NAMES[grasp.family])
+    raise TeleopError(f"no grasp of {obj.name} held with the palm down and the object resting "
+                      f"on the table in {attempts} attempts; try another --seed or object")
+
+
+def _smooth(u: float) -> float:
+    u = min(1.0, max(0.0, u))
+    return u * u * (3 - 2 * u)
+
+
+def trajectory(plan: Plan, lift: float = 0.15):
+    """Per frame: (phase, hand angles (22,), palm body position, object position)."""
+    open_angles = 0.2 * plan.angles
+    up = np.array([0.0, 0.0, 1.0])
+    above = plan.hand_pos + 0.06 * up
+    start = plan.hand_pos + np.array([0.0, -0.12, 0.16])
+    t_total = sum(d for _, d in PHASES)
+    frames = []
+    for i in range(int(round(t_total * FPS))):
+        t = i / FPS
+        t0 = 0.0
+        for name, duration in PHASES:
+            if t < t0 + duration or name == PHASES[-1][0]:
+                u = _smooth((t - t0) / duration)
+                break
+            t0 += duration
+        obj = plan.object_pos.copy()
+        if name == "approach":
+            angles, pos = open_angles * u + 0.05 * plan.angles * (1 - u), start + (above - start) * u
+        elif name == "descend":
+            angles, pos = open_angles, above + (plan.hand_pos - above) * u
+        elif name == "close":
+            angles, pos = open_angles + (plan.angles - open_angles) * u, plan.hand_pos
+        else:
+            height = lift * (u if name == "lift" else 1.0)
+            angles, pos = plan.angles, plan.hand_pos + height * up
+            obj = obj + height * up
+        frames.append((name, angles, pos, obj))
+    return frames
+
+
+def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """camera_to_world (4, 4) of an OpenCV camera at ``eye`` looking at ``target``, image up
+    towards world +z."""
+    z = target - eye
+    z /= np.linalg.norm(z)
+    x = np.cross(z, [0.0, 0.0, 1.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    pose = np.eye(4)
+    pose[:3, :3] = np.column_stack([x, y, z])
+    pose[:3, 3] = eye
+    return pose
+
+
+def record(obj, seed: int, lift: float = 0.15, noise: bool = True):
+    """Render the recording; returns a ``teleop.recording.Recording``."""
+    from estimator.synth.hand import HandModel, build_hand_spec
+    from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera
+    from teleop.recording import Recording
+
+    rng = np.random.default_rng(seed)
+    plan = plan_grasp(obj, rng)
+    frames = trajectory(plan, lift)
+    centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
+    cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
+    world_to_cam = np.linalg.inv(cam_to_world)
+    r_cw, t_cw = world_to_cam[:3, :3], world_to_cam[:3, 3]
+
+    spec = build_hand_spec()
+    add_depth_camera(spec, CAMERA)
+    spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF),
+                            pos=(r_cw @ [0, 0, -TABLE_HALF[2]] + t_cw).tolist(),
+                            quat=_quat(r_cw).tolist(), contype=0, conaffinity=0)
+    obj.add_to_spec(spec, "object", mocap=True, collide=False, group=0)
+    hand = HandModel(spec=spec)
+    m, d = hand.model, hand.data
+    mocap = int(m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")])
+    sensor = DepthNoise()
+    depth = np.zeros((len(frames), CAMERA.height, CAMERA.width), dtype=np.uint16)
+    joints = np.zeros((len(frames), 21, 3), dtype=np.float32)
+    poses = []
+    obj_rot_world = hand_rot_q = None
+    with DepthRenderer(m, CAMERA.width, CAMERA.height) as renderer:
+        renderer.scene_option.geomgroup[:] = 1
+        for i, (_, angles, pos, obj_pos) in enumerate(frames):
+            hand_rot_q = _quat(r_cw @ plan.hand_rot)
+            hand.set_pose(angles, r_cw @ pos + t_cw, hand_rot_q)
+            obj_rot_world = np.empty(9)
+            mujoco.mju_quat2Mat(obj_rot_world, plan.object_quat)
+            d.mocap_pos[mocap] = r_cw @ obj_pos + t_cw
+            d.mocap_quat[mocap] = _quat(r_cw @ obj_rot_world.reshape(3, 3))
+            mujoco.mj_kinematics(m, d)
+            joints[i] = hand.keypoints()
+            metres = renderer.render(d, CAMERA)
+            if noise:
+                metres = sensor.apply(metres, rng)
+            depth[i] = np.clip(np.round(metres * 1000.0), 0, 65535).astype(np.uint16)
+            poses.append(np.r_[obj_pos, plan.object_quat].round(6).tolist())
+    meta = {
+        "source": "teleop.record_synthetic", "seed": seed,
+        "object": {"name": obj.name, "category": obj.category, "split": obj.split},
+        "object_poses": poses, "grasp_family": plan.family, "hand_shape": "mean",
+        "phases": [name for name, *_ in frames], "lift_m": lift,
+    }
+    return Recording(depth=depth, intrinsics=CAMERA.as_array().astype(np.float64),
+                     timestamps=np.arange(len(frames)) / FPS, joints=joints,
+                     camera_to_world=cam_to_world, meta=meta)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import json
+
+    from estimator.cli import ArgumentParser
+    from teleop.recording import save_recording
+
+    p = ArgumentParser(prog="python -m teleop.record_synthetic",
+                       description=__doc__.split("\n")[0])
+    what = p.add_mutually_exclusive_group(required=True)
+    what.add_argument("--object", help="a procedural object, e.g. mug_001 (test split: "
+                                       "every instance ending in 4 or 9)")
+    what.add_argument("--object-mesh", help="an OBJ/STL/PLY file, scaled to a graspable size")
+    p.add_argument("--out", required=True, help="the .npz to write")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--lift", type=float, default=0.15, help="metres the object is lifted")
+    p.add_argument("--no-noise", action="store_true", help="perfect depth")
+    args = p.parse_args(argv)
+    obj = load_object(args.object, args.object_mesh)
+    rec = record(obj, args.seed, args.lift, noise=not args.no_noise)
+    save_recording(rec, args.out)
+    size = Path(args.out).stat().st_size
+    print(json.dumps({"written": args.out, "frames": rec.frames, "bytes": size,
+                      "object": obj.name, "grasp_family": rec.meta["grasp_family"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    from estimator.cli import run
+
+    sys.exit(run(main, errors=(TeleopError, EstimatorError)))

@@ -1,0 +1,122 @@
+"""Off-screen pictures of a teleop run: panels and an MP4.
+
+MuJoCo renders with OSMesa by default (``MUJOCO_GL=osmesa``, set in ``teleop``; ``egl`` where
+asked). The run video puts three panels side by side: the depth input with the estimated
+skeleton, the reconstructed clean hand (the Augmented Autoencoder's FoldingNet output) over the
+input cloud, and the robot grasping, seen by one of the scene's cameras. MP4s are H.264 through
+``imageio-ffmpeg`` (its bundled ffmpeg).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from PIL import Image, ImageDraw
+
+from estimator.camera import Intrinsics
+from estimator.skeleton import BONES, finger_of
+
+FINGER_COLOURS = {"thumb": (230, 80, 60), "index": (240, 180, 40), "middle": (90, 200, 90),
+                  "ring": (60, 160, 230), "little": (170, 100, 220), None: (250, 250, 250)}
+
+
+def shade_depth(depth_m: np.ndarray, near: float | None = None, far: float | None = None
+                ) -> np.ndarray:
+    """Grey shading of metric depth (nearer is brighter), (H, W, 3) uint8; black = no reading."""
+    valid = depth_m > 0
+    out = np.zeros((*depth_m.shape, 3), dtype=np.uint8)
+    if not valid.any():
+        return out
+    near = float(depth_m[valid].min()) if near is None else near
+    far = float(depth_m[valid].max()) if far is None else far
+    v = 1.0 - np.clip((depth_m - near) / max(far - near, 1e-6), 0, 1)
+    out[valid] = (40 + 215 * v[valid, None]).astype(np.uint8)
+    return out
+
+
+def draw_skeleton(image: np.ndarray, joints_cam: np.ndarray, intrinsics: Intrinsics,
+                  width: int = 2) -> np.ndarray:
+    """Bones of ``joints_cam`` (21, 3) projected onto ``image``, coloured per finger."""
+    pil = Image.fromarray(image)
+    draw = ImageDraw.Draw(pil)
+    uv = intrinsics.project(np.asarray(joints_cam, dtype=np.float64))
+    for a, b in BONES:
+        draw.line([tuple(uv[a]), tuple(uv[b])], fill=FINGER_COLOURS[finger_of(b)], width=width)
+    for j, (u, v) in enumerate(uv):
+        r = 2
+        draw.ellipse([u - r, v - r, u + r, v + r], fill=FINGER_COLOURS[finger_of(j)])
+    return np.asarray(pil)
+
+
+def cloud_panel(points_cam: np.ndarray, intrinsics: Intrinsics, background: np.ndarray | None
+                = None, colour=(90, 220, 255), radius: int = 1) -> np.ndarray:
+    """Camera-frame points drawn as dots on ``background`` (default black)."""
+    h, w = intrinsics.height, intrinsics.width
+    image = np.zeros((h, w, 3), np.uint8) if background is None else background.copy()
+    if len(points_cam):
+        uv = np.round(intrinsics.project(np.asarray(points_cam, np.float64))).astype(int)
+        for du in range(-radius + 1, radius):
+            for dv in range(-radius + 1, radius):
+                u, v = uv[:, 0] + du, uv[:, 1] + dv
+                ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+                image[v[ok], u[ok]] = colour
+    return image
+
+
+def label(image: np.ndarray, text: str) -> np.ndarray:
+    pil = Image.fromarray(image)
+    ImageDraw.Draw(pil).text((6, 4), text, fill=(255, 255, 255))
+    return np.asarray(pil)
+
+
+class SceneCamera:
+    """RGB frames of a model from one of its cameras (close it, or use ``with``)."""
+
+    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str = "front"):
+        self.camera = camera
+        self._renderer = mujoco.Renderer(model, height=height, width=width)
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        self._renderer.update_scene(data, camera=self.camera)
+        return self._renderer.render().copy()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __enter__(self) -> SceneCamera:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class VideoWriter:
+    """H.264 MP4 frames, written as they come (``append``), finished by ``close``."""
+
+    def __init__(self, path: str | Path, fps: float, width: int, height: int):
+        import imageio_ffmpeg
+
+        self._gen = imageio_ffmpeg.write_frames(
+            str(path), (width, height), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+            macro_block_size=2, quality=7, ffmpeg_log_level="error")
+        self._gen.send(None)
+        self.size = (width, height)
+
+    def append(self, frame: np.ndarray) -> None:
+        if frame.shape[1::-1] != self.size:
+            raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]}, video is "
+                             f"{self.size[0]}x{self.size[1]}")
+        self._gen.send(np.ascontiguousarray(frame))
+
+    def close(self) -> None:
+        if self._gen is not None:
+            self._gen.close()
+            self._gen = None
+
+
+__all__ = ["SceneCamera", "VideoWriter", "cloud_panel", "draw_skeleton", "label",
+           "shade_depth"]

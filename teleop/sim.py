@@ -1,0 +1,169 @@
+"""The robot scene in physics: table + robot hand + the recording's object.
+
+``RobotScene(hand, obj, object_pose)`` compiles ``scenes/table.xml`` with the hand attached
+(``teleop.hands``) and the object as a free body resting at ``object_pose`` (world xyz + wxyz),
+lets it settle, and then ``step(qpos_target, seconds)`` drives every actuated robot joint towards
+the retargeted configuration under position control for that long. An affine MuJoCo actuator
+``gain * ctrl + b0 + b1 * q`` holds ``q`` at ``ctrl = -(b0 + b1 q) / gain``: that is the ``ctrl``
+sent, clipped to the actuator's range, so models whose servos are not unit-gain (Adroit's arm)
+are driven correctly. The robot's bodies are gravity-compensated (``body_gravcomp``).
+
+A state that stops being finite, or an object flung faster than ``MAX_OBJECT_SPEED``, counts as
+a diverged simulation: the scene resets to its last good state and reports it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from teleop import TeleopError
+from teleop.hands import PREFIX, RobotHand, build_scene_spec, load_hand, robot_from_spec
+
+OBJECT_BODY = "object"
+OBJECT_COLLISION = 0b111  # collides with the table and with every robot's geoms
+MAX_OBJECT_SPEED = 5.0  # m/s
+
+
+@dataclass
+class Contacts:
+    count: int  # robot-object contacts
+    bodies: list[str]  # robot bodies touching the object (without the prefix)
+    force: float  # N, summed normal force
+
+
+class RobotScene:
+    """See the module docstring."""
+
+    def __init__(self, hand: str, obj=None, object_pose: np.ndarray | None = None,
+                 settle: float = 0.3):
+        config = load_hand(hand)
+        spec = build_scene_spec(config)
+        if obj is not None:
+            body = obj.add_to_spec(spec, OBJECT_BODY, free=True, group=0)
+            for geom in body.geoms:
+                geom.contype = geom.conaffinity = OBJECT_COLLISION
+        # The robot's controller compensates gravity, as arms under position control do;
+        # without it Adroit's arm servos (200 N/m) sag 20 cm under the arm's weight.
+        for body in spec.bodies:
+            if body.name.startswith(PREFIX):
+                body.gravcomp = 1.0
+        self.robot: RobotHand = robot_from_spec(config, spec)
+        m = self.model = self.robot.model
+        self.data = mujoco.MjData(m)
+        self.object = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
+        self._object_qpos = None
+        if self.object >= 0:
+            joint = m.body_jntadr[self.object]
+            self._object_qpos = int(m.jnt_qposadr[joint])
+            self._object_dof = int(m.jnt_dofadr[joint])
+        robot_bodies = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX)]
+        self._robot_geoms = np.isin(m.geom_bodyid, robot_bodies)
+        # actuated joints: the IK model's qpos address -> ctrl
+        self._act = []
+        for a in range(m.nu):
+            if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
+                continue
+            j = int(m.actuator_trnid[a, 0])
+            if m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_AFFINE or m.actuator_gainprm[a, 0] <= 0:
+                raise TeleopError(f"{config.source}: actuator {m.actuator(a).name} is not an "
+                                  "affine position servo; teleop drives joints by position")
+            self._act.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
+        if config.finger_kp is not None:
+            self._stiffen_fingers(config.finger_kp)
+        self.reset(object_pose, settle)
+
+    def _stiffen_fingers(self, kp: float) -> None:
+        """Servos of the joints below the palm body get stiffness ``kp`` (same equilibrium)."""
+        m = self.model
+        palm = m.body(PREFIX + self.robot.config.palm).id
+        for a, _, _ in self._act:
+            body = m.jnt_bodyid[m.actuator_trnid[a, 0]]
+            while body not in (0, palm):
+                body = m.body_parentid[body]
+            if body == palm and m.jnt_bodyid[m.actuator_trnid[a, 0]] != palm:
+                ratio = kp / abs(m.actuator_biasprm[a, 1])
+                m.actuator_gainprm[a, 0] *= ratio
+                m.actuator_biasprm[a, :3] *= ratio
+
+    def qpos_index(self, ik_model: mujoco.MjModel) -> np.ndarray:
+        """Where each actuated joint sits in ``ik_model``'s qpos (same names)."""
+        out = []
+        for _, _, name in self._act:
+            j = mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if j < 0:
+                raise TeleopError(f"the IK model lacks joint {name}")
+            out.append(int(ik_model.jnt_qposadr[j]))
+        return np.array(out, dtype=int)
+
+    def reset(self, object_pose: np.ndarray | None = None, settle: float = 0.3) -> None:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        if object_pose is not None and self._object_qpos is not None:
+            a = self._object_qpos
+            d.qpos[a:a + 7] = object_pose
+        self._set_ctrl(d.qpos[[q for _, q, _ in self._act]])
+        mujoco.mj_forward(m, d)
+        for _ in range(int(settle / m.opt.timestep)):
+            mujoco.mj_step(m, d)
+        self._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        self.object_start = self.object_pose()
+
+    def _set_ctrl(self, targets: np.ndarray) -> None:
+        m, d = self.model, self.data
+        for (a, _, _), q in zip(self._act, targets, strict=True):
+            gain, b0, b1 = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 0], m.actuator_biasprm[a, 1]
+            ctrl = -(b0 + b1 * q) / gain
+            lo, hi = m.actuator_ctrlrange[a]
+            d.ctrl[a] = min(max(ctrl, lo), hi) if m.actuator_ctrllimited[a] else ctrl
+
+    def step(self, targets: np.ndarray, seconds: float) -> bool:
+        """Drive the actuated joints to ``targets`` (in ``qpos_index`` order) for ``seconds``.
+        Returns False when the simulation diverged (and was reset to its last good state)."""
+        m, d = self.model, self.data
+        self._set_ctrl(targets)
+        for _ in range(max(1, int(round(seconds / m.opt.timestep)))):
+            mujoco.mj_step(m, d)
+        if not self._healthy():
+            qpos, qvel, act, ctrl = self._good
+            d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = qpos, qvel, act, ctrl
+            mujoco.mj_forward(m, d)
+            return False
+        self._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        return True
+
+    def _healthy(self) -> bool:
+        d = self.data
+        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            return False
+        if self._object_qpos is not None:
+            speed = np.linalg.norm(d.qvel[self._object_dof:self._object_dof + 3])
+            if speed > MAX_OBJECT_SPEED:
+                return False
+        return True
+
+    def object_pose(self) -> np.ndarray:
+        """World xyz + wxyz of the object (NaN without one)."""
+        if self.object < 0:
+            return np.full(7, np.nan)
+        return np.r_[self.data.xpos[self.object], self.data.xquat[self.object]]
+
+    def contacts(self) -> Contacts:
+        m, d = self.model, self.data
+        count, bodies, force = 0, set(), 0.0
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if self.object not in (b1, b2):
+                continue
+            other = c.geom2 if b1 == self.object else c.geom1
+            if not self._robot_geoms[other]:
+                continue
+            count += 1
+            bodies.add(m.body(m.geom_bodyid[other]).name.removeprefix(PREFIX))
+            mujoco.mj_contactForce(m, d, i, f6)
+            force += abs(f6[0])
+        return Contacts(count, sorted(bodies), force)
