@@ -127,10 +127,10 @@ def _rests(obj, pos: np.ndarray, quat: np.ndarray) -> bool:
 def plan_grasp(obj, rng: np.random.Generator, attempts: int = 60) -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
     table and whose hand stays above it."""
+    from estimator.skeleton import JOINT_INDEX
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
     from estimator.synth.prior import FAMILY_NAMES
-    from estimator.skeleton import JOINT_INDEX
 
     sim, hand = GraspSimulator(cache_size=1), HandModel()
     for _ in range(attempts):
@@ -185,25 +185,28 @@ def _smooth(u: float) -> float:
     return u * u * (3 - 2 * u)
 
 
-def trajectory(plan: Plan, lift: float = 0.15):
-    """Per frame: (phase, hand angles (22,), palm body position, object position)."""
+def trajectory(plan: Plan, lift: float = 0.15, time_scale: float = 1.0):
+    """Per frame: (phase, hand angles (22,), palm body position, object position); the
+    phases last ``time_scale`` times their ``PHASES`` durations."""
     open_angles = 0.2 * plan.angles
     up = np.array([0.0, 0.0, 1.0])
     above = plan.hand_pos + 0.06 * up
     start = plan.hand_pos + np.array([0.0, -0.12, 0.16])
-    t_total = sum(d for _, d in PHASES)
+    phases = [(name, duration * time_scale) for name, duration in PHASES]
+    t_total = sum(d for _, d in phases)
     frames = []
-    for i in range(int(round(t_total * FPS))):
+    for i in range(round(t_total * FPS)):
         t = i / FPS
         t0 = 0.0
-        for name, duration in PHASES:
-            if t < t0 + duration or name == PHASES[-1][0]:
+        for name, duration in phases:
+            if t < t0 + duration or name == phases[-1][0]:
                 u = _smooth((t - t0) / duration)
                 break
             t0 += duration
         obj = plan.object_pos.copy()
         if name == "approach":
-            angles, pos = open_angles * u + 0.05 * plan.angles * (1 - u), start + (above - start) * u
+            angles = open_angles * u + 0.05 * plan.angles * (1 - u)
+            pos = start + (above - start) * u
         elif name == "descend":
             angles, pos = open_angles, above + (plan.hand_pos - above) * u
         elif name == "close":
@@ -230,7 +233,7 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return pose
 
 
-def record(obj, seed: int, lift: float = 0.15, noise: bool = True):
+def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: float = 1.0):
     """Render the recording; returns a ``teleop.recording.Recording``."""
     from estimator.synth.hand import HandModel, build_hand_spec
     from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera
@@ -238,7 +241,7 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True):
 
     rng = np.random.default_rng(seed)
     plan = plan_grasp(obj, rng)
-    frames = trajectory(plan, lift)
+    frames = trajectory(plan, lift, time_scale)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
     world_to_cam = np.linalg.inv(cam_to_world)
@@ -301,9 +304,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--lift", type=float, default=0.15, help="metres the object is lifted")
     p.add_argument("--no-noise", action="store_true", help="perfect depth")
+    p.add_argument("--time-scale", type=float, default=1.0,
+                   help="phase durations times this (0.5: twice as fast, half the frames)")
     args = p.parse_args(argv)
+    if not 0.1 <= args.time_scale <= 10:
+        raise TeleopError("--time-scale must lie in [0.1, 10]")
     obj = load_object(args.object, args.object_mesh)
-    rec = record(obj, args.seed, args.lift, noise=not args.no_noise)
+    rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale)
     save_recording(rec, args.out)
     size = Path(args.out).stat().st_size
     print(json.dumps({"written": args.out, "frames": rec.frames, "bytes": size,

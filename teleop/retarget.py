@@ -43,8 +43,8 @@ import mink
 import mujoco
 import numpy as np
 
-from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, NUM_JOINTS, TIPS
 from estimator.errors import EstimatorError
+from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, NUM_JOINTS, TIPS
 from teleop import TeleopError
 from teleop.hands import (
     FRAME_JOINTS,

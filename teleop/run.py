@@ -21,7 +21,9 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
 ==================  ==========================================================================
 ``video.mp4``       depth + estimated skeleton | reconstructed clean hand | robot (off-screen)
 ``trajectory.npz``  per frame: ``joints`` (T,21,3) estimated, camera frame (NaN when none),
-                    ``confidence`` (T,), ``held`` (T,), ``robot_qpos`` (T,nq robot),
+                    ``confidence`` (T,), ``held`` (T,), ``robot_qpos`` (T,n) the actuated
+                    joints as simulated and ``robot_target`` (T,n) as commanded (names in
+                    ``robot_joint_names``),
                     ``object_pose`` (T,7), ``contacts`` (T,), ``timestamps`` (T,)
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),
                     ``fingertip_retarget_error_mm``, ``grasp_success``, ``object_lift_m``,
@@ -111,8 +113,6 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = 0.2, progress: bool = True, squeeze: float = 0.015) -> dict:
     from teleop.recording import load_recording
-    from teleop.retarget import Retargeter
-    from teleop.sim import RobotScene
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
@@ -159,13 +159,14 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     if source == "estimate":
         from estimator.infer import HandPoseEstimator
 
-        estimator = HandPoseEstimator.from_checkpoint(checkpoint)
+        # one frame at a time: one thread is as fast, and never waits on busy cores
+        estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1)
     obj = _object_for(rec.meta)
     scene = RobotScene(hand, obj, _object_start(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence, squeeze=squeeze)
     index = scene.qpos_index(robot.model)
-    robot_q = np.array([q for _, q, _ in scene._act])  # sim qpos of the actuated joints
+    robot_q = scene.actuated_qpos
 
     T = rec.frames
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / (rec.fps or 30.0)))
@@ -173,6 +174,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     conf = np.full(T, np.nan, np.float32)
     held = np.zeros(T, bool)
     qpos = np.zeros((T, len(robot_q)))
+    target = np.zeros((T, len(robot_q)))
     obj_pose = np.full((T, 7), np.nan)
     contacts = np.zeros(T, np.int32)
     tip_err = []
@@ -209,6 +211,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
             world = None if joints_cam is None else joints_cam @ r_wc.T + t_wc
             result = retargeter.step(world, float(dts[t]), confidence)
             held[t] = result.held
+            target[t] = result.qpos[index]
             if not scene.step(result.qpos[index], float(dts[t])):
                 diverged += 1
             loop_s += time.perf_counter() - t0
@@ -244,7 +247,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
 
     write_npz(folder / "trajectory.npz", {
         "timestamps": rec.timestamps, "joints": est, "confidence": conf, "held": held,
-        "robot_qpos": qpos, "robot_joint_names": np.array([n for _, _, n in scene._act]),
+        "robot_qpos": qpos, "robot_target": target,
+        "robot_joint_names": np.array(scene.joint_names),
         "object_pose": obj_pose, "contacts": contacts}, compress=True)
     metrics: dict = {"hand": hand, "source": source, "frames": int(T),
                      "frames_held": int(held.sum()), "diverged_steps": diverged,

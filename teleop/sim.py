@@ -62,15 +62,16 @@ class RobotScene:
         robot_bodies = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX)]
         self._robot_geoms = np.isin(m.geom_bodyid, robot_bodies)
         # actuated joints: the IK model's qpos address -> ctrl
-        self._act = []
+        self.actuated = []
         for a in range(m.nu):
             if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
                 continue
             j = int(m.actuator_trnid[a, 0])
-            if m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_AFFINE or m.actuator_gainprm[a, 0] <= 0:
+            if (m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_AFFINE
+                    or m.actuator_gainprm[a, 0] <= 0):
                 raise TeleopError(f"{config.source}: actuator {m.actuator(a).name} is not an "
                                   "affine position servo; teleop drives joints by position")
-            self._act.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
+            self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
         if config.finger_kp is not None:
             self._stiffen_fingers(config.finger_kp)
         self.reset(object_pose, settle)
@@ -79,7 +80,7 @@ class RobotScene:
         """Servos of the joints below the palm body get stiffness ``kp`` (same equilibrium)."""
         m = self.model
         palm = m.body(PREFIX + self.robot.config.palm).id
-        for a, _, _ in self._act:
+        for a, _, _ in self.actuated:
             body = m.jnt_bodyid[m.actuator_trnid[a, 0]]
             while body not in (0, palm):
                 body = m.body_parentid[body]
@@ -88,10 +89,20 @@ class RobotScene:
                 m.actuator_gainprm[a, 0] *= ratio
                 m.actuator_biasprm[a, :3] *= ratio
 
+    @property
+    def joint_names(self) -> list[str]:
+        """The actuated joints, in the order ``step`` takes targets."""
+        return [name for _, _, name in self.actuated]
+
+    @property
+    def actuated_qpos(self) -> np.ndarray:
+        """Their addresses in this scene's qpos."""
+        return np.array([q for _, q, _ in self.actuated], dtype=int)
+
     def qpos_index(self, ik_model: mujoco.MjModel) -> np.ndarray:
         """Where each actuated joint sits in ``ik_model``'s qpos (same names)."""
         out = []
-        for _, _, name in self._act:
+        for _, _, name in self.actuated:
             j = mujoco.mj_name2id(ik_model, mujoco.mjtObj.mjOBJ_JOINT, name)
             if j < 0:
                 raise TeleopError(f"the IK model lacks joint {name}")
@@ -104,7 +115,7 @@ class RobotScene:
         if object_pose is not None and self._object_qpos is not None:
             a = self._object_qpos
             d.qpos[a:a + 7] = object_pose
-        self._set_ctrl(d.qpos[[q for _, q, _ in self._act]])
+        self._set_ctrl(d.qpos[[q for _, q, _ in self.actuated]])
         mujoco.mj_forward(m, d)
         for _ in range(int(settle / m.opt.timestep)):
             mujoco.mj_step(m, d)
@@ -113,8 +124,9 @@ class RobotScene:
 
     def _set_ctrl(self, targets: np.ndarray) -> None:
         m, d = self.model, self.data
-        for (a, _, _), q in zip(self._act, targets, strict=True):
-            gain, b0, b1 = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 0], m.actuator_biasprm[a, 1]
+        for (a, _, _), q in zip(self.actuated, targets, strict=True):
+            gain, b0 = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 0]
+            b1 = m.actuator_biasprm[a, 1]
             ctrl = -(b0 + b1 * q) / gain
             lo, hi = m.actuator_ctrlrange[a]
             d.ctrl[a] = min(max(ctrl, lo), hi) if m.actuator_ctrllimited[a] else ctrl
@@ -124,7 +136,7 @@ class RobotScene:
         Returns False when the simulation diverged (and was reset to its last good state)."""
         m, d = self.model, self.data
         self._set_ctrl(targets)
-        for _ in range(max(1, int(round(seconds / m.opt.timestep)))):
+        for _ in range(max(1, round(seconds / m.opt.timestep))):
             mujoco.mj_step(m, d)
         if not self._healthy():
             qpos, qvel, act, ctrl = self._good

@@ -1,0 +1,98 @@
+"""The main job end to end on a short synthetic recording, and its refusals."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from teleop import TeleopError
+from teleop.record_synthetic import load_object, record
+from teleop.recording import Recording, load_recording, save_recording
+from teleop.run import cut_table, run
+
+
+@pytest.fixture(scope="module")
+def short_recording(tmp_path_factory):
+    """About 30 frames of the hand reaching for, grasping and lifting a mug."""
+    path = tmp_path_factory.mktemp("rec") / "short.npz"
+    save_recording(record(load_object("mug_001", None), seed=0, time_scale=0.3), path)
+    return path
+
+
+def test_synthetic_recording_follows_the_contract(short_recording):
+    rec = load_recording(short_recording)
+    assert 25 <= rec.frames <= 35 and rec.joints is not None
+    assert rec.meta["object"]["name"] == "mug_001"
+    poses = np.array(rec.meta["object_poses"])
+    assert poses.shape == (rec.frames, 7)
+    assert poses[-1, 2] - poses[0, 2] == pytest.approx(0.15, abs=1e-6)  # lifted with the hand
+    # the true joints project onto the depth image where the hand is seen
+    k = rec.intrinsics_obj()
+    uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
+    seen = rec.depth[0][uv[:, 1].clip(0, k.height - 1), uv[:, 0].clip(0, k.width - 1)]
+    assert (seen > 0).mean() > 0.8
+
+
+def test_table_cut_removes_the_table_and_keeps_the_hand(short_recording):
+    rec = load_recording(short_recording)
+    k = rec.intrinsics_obj()
+    depth = rec.depth[0].astype(np.float32) / 1000.0
+    cut = cut_table(depth, k, rec.camera_to_world)
+    assert (cut > 0).sum() < 0.2 * (depth > 0).sum()  # the table filled most of the view
+    uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
+    assert (cut[uv[:, 1], uv[:, 0]] > 0).mean() > 0.7
+
+
+def test_run_end_to_end_with_video(short_recording, tmp_path):
+    out = tmp_path / "run"
+    metrics = run(str(short_recording), "adroit", str(out), video=True, progress=False)
+    assert {p.name for p in out.iterdir()} == {"video.mp4", "trajectory.npz", "metrics.json"}
+    assert (out / "video.mp4").stat().st_size > 10_000
+    saved = json.loads((out / "metrics.json").read_text())
+    for key in ("pose_error_mm", "fingertip_retarget_error_mm", "grasp_success", "frames",
+                "frames_held", "loop_fps", "render_fps"):
+        assert key in saved
+    assert saved["frames"] == metrics["frames"] == load_recording(short_recording).frames
+    assert len(saved["pose_error_mm"]["per_frame"]) == saved["frames"]
+    assert 0 < saved["pose_error_mm"]["mean"] < 80  # an estimate, not the truth
+    with np.load(out / "trajectory.npz", allow_pickle=False) as t:
+        assert t["joints"].shape == (saved["frames"], 21, 3)
+        assert t["robot_qpos"].shape[0] == saved["frames"]
+        assert np.isfinite(t["object_pose"]).all()
+
+
+def test_truth_drives_the_robot_to_lift_the_mug(short_recording, tmp_path):
+    metrics = run(str(short_recording), "adroit", str(tmp_path / "truth"), video=False,
+                  source="truth", progress=False)
+    assert metrics["pose_error_mm"]["mean"] == 0.0
+    assert metrics["object_lift_m"] > 0.05 and metrics["grasp_success"]
+
+
+def test_existing_folder_is_refused_and_a_failed_run_leaves_nothing(short_recording, tmp_path):
+    out = tmp_path / "run"
+    run(str(short_recording), "adroit", str(out), video=False, source="truth", progress=False)
+    with pytest.raises(TeleopError, match="--overwrite"):
+        run(str(short_recording), "adroit", str(out), video=False, progress=False)
+    rec = load_recording(short_recording)
+    bare = Recording(rec.depth, rec.intrinsics, rec.timestamps)  # no camera_to_world
+    save_recording(bare, tmp_path / "bare.npz")
+    with pytest.raises(TeleopError, match="camera_to_world"):
+        run(str(tmp_path / "bare.npz"), "adroit", str(tmp_path / "bare_run"), progress=False)
+    assert not (tmp_path / "bare_run").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bare.npz", "run"]  # no temp folder
+
+
+def test_cli_bad_recording_is_one_line_and_no_folder(tmp_path):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, depth=np.zeros((2, 4, 4), np.uint16))
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "teleop.run", "--input", str(bad), "--out",
+                           str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 1
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error:") and "bad.npz" in lines[0]
+    assert not out.exists()
