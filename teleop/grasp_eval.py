@@ -1,0 +1,432 @@
+"""Headless grasp-quality evaluation in MuJoCo physics.
+
+    python -m teleop.grasp_eval --run runs/demo --json grasp.json --plots plots/
+    python -m teleop.grasp_eval --grasps grasps.npz --json grasp.json
+
+A grasp is a robot hand configuration (commanded and actual actuated joints), an object and
+its pose, all in the world of ``scenes/table.xml``. From a teleop run (``teleop.run``'s
+``trajectory.npz``) the grasp is the frame of firmest hold, the one with the most robot-object
+contacts (the latest of ties), or ``--frame K``. A ``--grasps`` file holds several: ``hand``
+(a string), ``object`` (G,) names, ``object_pose`` (G, 7) xyz + wxyz, ``robot_joint_names``
+(n,), ``robot_qpos`` (G, n) and optionally ``robot_target`` (G, n) (default: ``robot_qpos``).
+
+Each grasp is set up with the hand at its joints, the commanded targets on its servos (the
+squeeze the grasp was holding with) and gravity off; after ``SETTLE`` s:
+
+===============  ===============================================================================
+penetration      the deepest robot-object interpenetration (m), at set-up
+contacts         robot-object contacts per finger (``[collision.fingers]`` of the hand; other
+                 robot bodies count as ``palm``)
+q1               the Ferrari-Canny epsilon (GraspIt!'s ``QualEpsilon``): the radius of the
+                 largest origin-centred ball in the convex hull of the contact wrenches, with
+                 each contact's friction cone linearised by ``CONE_EDGES`` edges (and, for
+                 MuJoCo's soft contacts, its torsional friction, at most ``MAX_TORSION`` m:
+                 Adroit's geoms say 0.5 m, a patch no fingertip has), torques divided by the
+                 object's radius so that forces and torques compare; 0 when the hull does not
+                 contain the origin (the grasp cannot resist some wrench)
+lift             gravity on; the hand's palm frame is driven ``LIFT`` m up (mink IK, fingers
+                 kept) over 1 s and held 0.5 s: success when the object rose at least 80% of it
+                 and still touches the robot
+disturbance      gravity off; a force of ``k`` m g along +x, -x, +y, -y, +z, -z in turn, each for
+                 ``duration`` s from the set-up state (DexGraspBench / BODex: k = 10, 2 s):
+                 success per direction when the object moved under 2 cm and turned under 15
+                 degrees; the grasp passes when all six do
+===============  ===============================================================================
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from tqdm import tqdm
+
+from estimator.errors import EstimatorError
+from teleop import TeleopError
+
+CONE_EDGES = 8
+MAX_TORSION = 0.01  # m: torsional friction counts as from a contact patch of at most 1 cm
+SETTLE = 0.2  # s
+LIFT = 0.10  # m
+MAX_SHIFT = 0.02  # m
+MAX_TURN_DEG = 15.0
+DIRECTIONS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0),
+              "+z": (0, 0, 1), "-z": (0, 0, -1)}
+
+
+@dataclass(frozen=True)
+class Grasp:
+    hand: str
+    object: str
+    object_pose: np.ndarray  # (7,)
+    joint_names: tuple[str, ...]
+    qpos: np.ndarray  # (n,) actual
+    target: np.ndarray  # (n,) commanded
+    source: str  # where it came from (file and frame)
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading.
+
+
+def grasp_from_run(folder: str | Path, frame: int | None = None) -> Grasp:
+    folder = Path(folder)
+    try:
+        metrics = json.loads((folder / "metrics.json").read_text())
+        with np.load(folder / "trajectory.npz", allow_pickle=False) as t:
+            traj = {k: t[k] for k in t.files}
+    except (OSError, ValueError) as e:
+        raise TeleopError(f"{folder}: not a teleop run folder ({e})") from None
+    if not metrics.get("object"):
+        raise TeleopError(f"{folder}: the run had no object to grasp")
+    contacts = traj["contacts"]
+    if frame is None:
+        frame = int(len(contacts) - 1 - np.argmax(contacts[::-1]))
+    if not 0 <= frame < len(contacts):
+        raise TeleopError(f"{folder}: --frame {frame} outside 0..{len(contacts) - 1}")
+    return Grasp(metrics["hand"], metrics["object"], traj["object_pose"][frame],
+                 tuple(str(n) for n in traj["robot_joint_names"]), traj["robot_qpos"][frame],
+                 traj.get("robot_target", traj["robot_qpos"])[frame], f"{folder}#{frame}")
+
+
+def load_grasps(path: str | Path) -> list[Grasp]:
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except (OSError, ValueError) as e:
+        raise TeleopError(f"{path}: not a grasps .npz ({e})") from None
+    for key in ("hand", "object", "object_pose", "robot_joint_names", "robot_qpos"):
+        if key not in data:
+            raise TeleopError(f"{path}: missing key {key!r}")
+    g = len(data["object"])
+    if data["object_pose"].shape != (g, 7) or data["robot_qpos"].shape[0] != g:
+        raise TeleopError(f"{path}: object_pose must be ({g}, 7) and robot_qpos ({g}, n)")
+    names = tuple(str(n) for n in data["robot_joint_names"])
+    if data["robot_qpos"].shape[1] != len(names):
+        raise TeleopError(f"{path}: robot_qpos has {data['robot_qpos'].shape[1]} columns for "
+                          f"{len(names)} robot_joint_names")
+    target = data.get("robot_target", data["robot_qpos"])
+    return [Grasp(str(data["hand"]), str(data["object"][i]), data["object_pose"][i], names,
+                  data["robot_qpos"][i], target[i], f"{path}#{i}") for i in range(g)]
+
+
+# ---------------------------------------------------------------------------------------------
+# Ferrari-Canny.
+
+
+def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    helper = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+    t1 = np.cross(n, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(n, t1)
+
+
+def contact_wrenches(points: np.ndarray, normals: np.ndarray, mu: np.ndarray, centre: np.ndarray,
+                     radius: float, torsion: np.ndarray | None = None,
+                     edges: int = CONE_EDGES, rotation: np.ndarray | None = None) -> np.ndarray:
+    """Primitive wrenches (k, 6) of unit normal force at each contact: the friction cone's
+    edges, forces and torques about ``centre`` divided by ``radius``; with ``torsion``
+    (coefficients, m) each edge also twists by +-torsion about the normal. ``normals``
+    point into the object. Everything is expressed in the object's frame (``rotation``,
+    world from object), so that the cones' edges, and Q1, do not depend on its pose."""
+    rot = np.eye(3) if rotation is None else np.asarray(rotation)
+    points = (np.asarray(points) - centre) @ rot
+    normals = np.asarray(normals) @ rot
+    centre = np.zeros(3)
+    out = []
+    angles = 2 * np.pi * np.arange(edges) / edges
+    for i, (p, n) in enumerate(zip(points, normals, strict=True)):
+        n = n / np.linalg.norm(n)
+        t1, t2 = _tangents(n)
+        for a in angles:
+            f = n + mu[i] * (np.cos(a) * t1 + np.sin(a) * t2)
+            tau = np.cross(p - centre, f) / radius
+            if torsion is not None and torsion[i] > 0:
+                for s in (-1.0, 1.0):
+                    out.append(np.r_[f, tau + s * torsion[i] * n / radius])
+            else:
+                out.append(np.r_[f, tau])
+    return np.array(out).reshape(-1, 6)
+
+
+def ferrari_canny(wrenches: np.ndarray) -> float:
+    """Radius of the largest origin-centred ball inside the convex hull of ``wrenches`` (k, 6);
+    0 when the origin is outside it or the hull is degenerate."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    if len(wrenches) < 7:
+        return 0.0
+    try:
+        hull = ConvexHull(wrenches)
+    except (QhullError, ValueError):
+        return 0.0  # flat: some direction has no wrench at all
+    offsets = hull.equations[:, -1]  # normal . x + offset <= 0 inside, normals unit length
+    return float(max(0.0, -offsets.max()))
+
+
+# ---------------------------------------------------------------------------------------------
+# Physics.
+
+
+class _Setup:
+    def __init__(self, grasp: Grasp):
+        from teleop.record_synthetic import load_object
+        from teleop.sim import RobotScene
+
+        self.obj = load_object(grasp.object, None)
+        self.scene = RobotScene(grasp.hand, self.obj, np.asarray(grasp.object_pose), settle=0.0)
+        names = self.scene.joint_names
+        missing = [n for n in grasp.joint_names if n not in names]
+        if missing or len(grasp.joint_names) != len(names):
+            raise TeleopError(f"{grasp.source}: joints {missing or grasp.joint_names} do not "
+                              f"match hand {grasp.hand}'s actuated joints")
+        order = [grasp.joint_names.index(n) for n in names]
+        self.qpos, self.target = grasp.qpos[order], grasp.target[order]
+        m = self.scene.model
+        self.config = self.scene.robot.config
+        self.mass = float(m.body_subtreemass[self.scene.object])
+        verts = np.concatenate([mesh.vertices for mesh in self.obj.meshes])
+        self.radius = float(np.linalg.norm(verts - verts.mean(axis=0), axis=1).max())
+        self.finger_of = {}
+        for finger, bodies in self.config.fingers.items():
+            for b in bodies:
+                self.finger_of["robot/" + b] = finger
+
+    def reset(self, pose: np.ndarray, gravity: bool) -> None:
+        s, m, d = self.scene, self.scene.model, self.scene.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[s.actuated_qpos] = self.qpos
+        a = s._object_qpos
+        d.qpos[a:a + 7] = pose
+        m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)
+        s._set_ctrl(self.target)
+        mujoco.mj_forward(m, d)
+
+    def penetration(self) -> float:
+        s, m, d = self.scene, self.scene.model, self.scene.data
+        deepest = 0.0
+        for c in d.contact[: d.ncon]:
+            bodies = (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2])
+            if s.object in bodies and (s._robot_geoms[c.geom1] or s._robot_geoms[c.geom2]):
+                deepest = max(deepest, -float(c.dist))
+        return deepest
+
+    def robot_contacts(self):
+        s, m, d = self.scene, self.scene.model, self.scene.data
+        out = []
+        for c in d.contact[: d.ncon]:
+            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
+            if s.object not in (b1, b2):
+                continue
+            robot_geom = c.geom2 if b1 == s.object else c.geom1
+            if not s._robot_geoms[robot_geom]:
+                continue
+            normal = np.array(c.frame[:3]) * (1.0 if b2 == s.object else -1.0)  # into the object
+            body = m.body(m.geom_bodyid[robot_geom]).name
+            out.append((np.array(c.pos), normal, float(c.friction[0]),
+                        min(float(c.friction[2]), MAX_TORSION) if c.dim >= 4 else 0.0,
+                        self.finger_of.get(body, "palm")))
+        return out
+
+
+def _run_for(scene, seconds: float, force: np.ndarray | None = None) -> None:
+    m, d = scene.model, scene.data
+    for _ in range(round(seconds / m.opt.timestep)):
+        if force is not None:
+            d.xfrc_applied[scene.object, :3] = force
+        mujoco.mj_step(m, d)
+    d.xfrc_applied[scene.object] = 0
+
+
+def _moved(start: np.ndarray, end: np.ndarray) -> tuple[float, float]:
+    shift = float(np.linalg.norm(end[:3] - start[:3]))
+    turn = float(np.degrees(2 * np.arccos(min(1.0, abs(float(start[3:] @ end[3:]))))))
+    return shift, turn
+
+
+def _lift_targets(setup: _Setup) -> np.ndarray:
+    """Actuated targets that raise the palm frame by ``LIFT`` with the fingers kept."""
+    import mink
+
+    from teleop.hands import PREFIX, PALM_SITE
+
+    s = setup.scene
+    robot_model = s.model
+    cfg = mink.Configuration(robot_model, s.data.qpos.copy())
+    task = mink.FrameTask(PREFIX + PALM_SITE, "site", position_cost=10.0, orientation_cost=2.0)
+    start = cfg.get_transform_frame_to_world(PREFIX + PALM_SITE, "site")
+    target = mink.SE3.from_rotation_and_translation(start.rotation(),
+                                                    start.translation() + [0, 0, LIFT])
+    task.set_target(target)
+    posture = mink.PostureTask(robot_model, cost=0.05)
+    posture.set_target(s.data.qpos.copy())
+    for _ in range(60):
+        v = mink.solve_ik(cfg, [task, posture], 0.05, "daqp", damping=1e-2,
+                          limits=[mink.ConfigurationLimit(robot_model)])
+        cfg.integrate_inplace(v, 0.05)
+    q = cfg.q[s.actuated_qpos]
+    # the fingers keep squeezing as commanded
+    keep = setup.target - setup.qpos
+    return q + keep
+
+
+def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
+    """The measures of the module docstring for one grasp."""
+    setup = _Setup(grasp)
+    s = setup.scene
+    pose0 = np.asarray(grasp.object_pose, dtype=np.float64)
+    setup.reset(pose0, gravity=False)
+    penetration = setup.penetration()
+    _run_for(s, SETTLE)
+    settled = s.data.qpos.copy(), s.data.qvel.copy(), s.object_pose()
+    contacts = setup.robot_contacts()
+    per_finger: dict[str, int] = {}
+    for *_, finger in contacts:
+        per_finger[finger] = per_finger.get(finger, 0) + 1
+    com = s.data.xipos[s.object].copy()
+    q1 = 0.0
+    if contacts:
+        w = contact_wrenches(np.array([c[0] for c in contacts]), np.array([c[1] for c in contacts]),
+                             np.array([c[2] for c in contacts]), com, setup.radius,
+                             np.array([c[3] for c in contacts]),
+                             rotation=s.data.xmat[s.object].reshape(3, 3))
+        q1 = ferrari_canny(w)
+
+    def restore(gravity: bool) -> None:
+        m, d = s.model, s.data
+        d.qpos[:], d.qvel[:] = settled[0], settled[1]
+        m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)
+        s._set_ctrl(setup.target)
+        d.xfrc_applied[:] = 0
+        mujoco.mj_forward(m, d)
+
+    # lift
+    restore(gravity=True)
+    lift_q = _lift_targets(setup)
+    start_pose = s.object_pose()
+    steps = 20
+    for i in range(1, steps + 1):
+        s._set_ctrl(setup.target + (lift_q - setup.target) * i / steps)
+        _run_for(s, 1.0 / steps)
+    _run_for(s, 0.5)
+    rise = float(s.object_pose()[2] - start_pose[2])
+    lift_ok = bool(rise >= 0.8 * LIFT and s.contacts().count > 0)
+
+    # disturbances
+    outcomes = {}
+    force = k * setup.mass * 9.81
+    for name, direction in DIRECTIONS.items():
+        restore(gravity=False)
+        before = s.object_pose()
+        _run_for(s, duration, force * np.asarray(direction, dtype=np.float64))
+        shift, turn = _moved(before, s.object_pose())
+        ok = bool(np.isfinite(shift) and shift < MAX_SHIFT and turn < MAX_TURN_DEG)
+        outcomes[name] = {"held": ok, "shift_m": round(shift, 4), "turn_deg": round(turn, 2)}
+    s.model.opt.gravity[:] = (0, 0, -9.81)
+    return {
+        "source": grasp.source, "hand": grasp.hand, "object": grasp.object,
+        "object_mass_kg": round(setup.mass, 4), "penetration_m": round(penetration, 5),
+        "contacts": len(contacts), "contacts_per_finger": per_finger, "q1": round(q1, 5),
+        "lift": {"success": lift_ok, "rise_m": round(rise, 4)},
+        "disturbance": {"k": k, "duration_s": duration, "force_n": round(force, 3),
+                        "success": all(o["held"] for o in outcomes.values()),
+                        "directions": outcomes},
+    }
+
+
+def summarise(results: list[dict]) -> dict:
+    def rate(key):
+        return round(float(np.mean([r[key]["success"] for r in results])), 3)
+
+    q1 = np.array([r["q1"] for r in results])
+    per_object: dict[str, dict] = {}
+    for r in results:
+        o = per_object.setdefault(r["object"], {"grasps": 0, "lift": 0, "disturbance": 0})
+        o["grasps"] += 1
+        o["lift"] += int(r["lift"]["success"])
+        o["disturbance"] += int(r["disturbance"]["success"])
+    return {
+        "grasps": len(results), "lift_success_rate": rate("lift"),
+        "disturbance_success_rate": rate("disturbance"),
+        "q1": {"mean": round(float(q1.mean()), 5), "median": round(float(np.median(q1)), 5),
+               "positive_fraction": round(float((q1 > 0).mean()), 3)},
+        "penetration_m": {"mean": round(float(np.mean([r["penetration_m"] for r in results])), 5),
+                          "max": round(float(np.max([r["penetration_m"] for r in results])), 5)},
+        "per_object": per_object,
+    }
+
+
+def plot(summary: dict, results: list[dict], folder: str | Path) -> list[str]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    names = sorted(summary["per_object"])
+    fig, ax = plt.subplots(figsize=(max(4, 0.8 * len(names) + 2), 3.2))
+    x = np.arange(len(names))
+    for off, key in ((-0.2, "lift"), (0.2, "disturbance")):
+        ax.bar(x + off, [summary["per_object"][n][key] / summary["per_object"][n]["grasps"]
+                         for n in names], 0.4, label=key)
+    ax.set_xticks(x, names, rotation=30, ha="right")
+    ax.set_ylim(0, 1)
+    ax.set_ylabel("success rate")
+    ax.legend()
+    fig.tight_layout()
+    bars = folder / "success_per_object.png"
+    fig.savefig(bars, dpi=120)
+    plt.close(fig)
+    fig, ax = plt.subplots(figsize=(4, 3))
+    ax.hist([r["q1"] for r in results], bins=20)
+    ax.set_xlabel("Ferrari-Canny Q1")
+    ax.set_ylabel("grasps")
+    fig.tight_layout()
+    hist = folder / "q1_histogram.png"
+    fig.savefig(hist, dpi=120)
+    plt.close(fig)
+    return [str(bars), str(hist)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    from estimator.cli import ArgumentParser
+    from estimator.io import write_json
+
+    p = ArgumentParser(prog="python -m teleop.grasp_eval", description=__doc__.split("\n")[0])
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", action="append", help="a teleop run folder (repeat for several)")
+    src.add_argument("--grasps", help="an .npz of grasps (module docstring)")
+    src.add_argument("--dataset", help="episodes of the imitation environment")
+    p.add_argument("--frame", type=int, default=None, help="with --run: this frame's grasp")
+    p.add_argument("--k", type=float, default=10.0, help="disturbance force in m g (anchor 10)")
+    p.add_argument("--duration", type=float, default=2.0, help="seconds per direction")
+    p.add_argument("--json", default=None, help="write the results here")
+    p.add_argument("--plots", default=None, help="folder for the plots")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    if args.dataset:
+        raise TeleopError("--dataset needs the imitation environment's datasets, which this "
+                          "version does not build yet; use --run or --grasps")
+    grasps = ([grasp_from_run(r, args.frame) for r in args.run] if args.run
+              else load_grasps(args.grasps))
+    results = [evaluate(g, args.k, args.duration)
+               for g in tqdm(grasps, desc="grasps", disable=args.quiet)]
+    out = {"summary": summarise(results), "grasps": results}
+    if args.plots:
+        out["plots"] = plot(out["summary"], results, args.plots)
+    if args.json:
+        write_json(args.json, out)
+    print(json.dumps(out["summary"]))
+    return 0
+
+
+if __name__ == "__main__":
+    from estimator.cli import run
+
+    sys.exit(run(main, errors=(TeleopError, EstimatorError)))
