@@ -253,7 +253,7 @@ def _lift_targets(setup: _Setup) -> np.ndarray:
     """Actuated targets that raise the palm frame by ``LIFT`` with the fingers kept."""
     import mink
 
-    from teleop.hands import PREFIX, PALM_SITE
+    from teleop.hands import PALM_SITE, PREFIX
 
     s = setup.scene
     robot_model = s.model

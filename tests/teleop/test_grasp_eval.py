@@ -15,8 +15,9 @@ OPPOSED = (np.array([[0.03, 0.0, 0.0], [-0.03, 0.0, 0.0]]),
            np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))  # normals into the box
 
 
-def _q1(points, normals, torsion=0.005, mu=0.5, centre=np.zeros(3), rotation=None):
+def _q1(points, normals, torsion=0.005, mu=0.5, centre=None, rotation=None):
     n = len(points)
+    centre = np.zeros(3) if centre is None else centre
     return ferrari_canny(contact_wrenches(points, normals, np.full(n, mu), centre, 0.05,
                                           np.full(n, torsion), rotation=rotation))
 
