@@ -25,8 +25,8 @@ test: setup
 	$(PY) -m pytest -q
 
 demo: setup
-	$(PY) -m estimator.synth preview --out runs/demo/preview.png --seed 0
-	@echo "demo: preview written to runs/demo/preview.png"
+	$(PY) -m teleop.run --input assets/recordings/demo.npz --out runs/demo --overwrite
+	@echo "demo: video in runs/demo/video.mp4, metrics in runs/demo/metrics.json"
 
 lint: setup
 	$(VENV)/bin/ruff check estimator teleop tests

@@ -71,15 +71,47 @@ def label(image: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(pil)
 
 
+def add_skeleton(scene: mujoco.MjvScene, joints_world: np.ndarray, radius: float = 0.004,
+                 alpha: float = 0.9) -> None:
+    """Bones of ``joints_world`` (21, 3) as capsules in a MuJoCo scene (after
+    ``update_scene``), coloured per finger."""
+    joints = np.asarray(joints_world, dtype=np.float64)
+    for a, b in BONES:
+        if scene.ngeom >= scene.maxgeom:
+            return
+        g = scene.geoms[scene.ngeom]
+        rgba = np.r_[np.array(FINGER_COLOURS[finger_of(b)]) / 255.0, alpha].astype(np.float32)
+        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
+                            np.eye(3).ravel(), rgba)
+        mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, joints[a], joints[b])
+        scene.ngeom += 1
+
+
+def look_at_camera(lookat: np.ndarray, distance: float = 0.45, azimuth: float = 135.0,
+                   elevation: float = -30.0) -> mujoco.MjvCamera:
+    """A free camera looking at a world point."""
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FREE
+    cam.lookat[:] = lookat
+    cam.distance, cam.azimuth, cam.elevation = distance, azimuth, elevation
+    return cam
+
+
 class SceneCamera:
     """RGB frames of a model from one of its cameras (close it, or use ``with``)."""
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int, camera: str = "front"):
+    def __init__(self, model: mujoco.MjModel, width: int, height: int,
+                 camera: str | mujoco.MjvCamera = "front", transparent: bool = False):
         self.camera = camera
         self._renderer = mujoco.Renderer(model, height=height, width=width)
+        self.option = mujoco.MjvOption()
+        self.option.flags[mujoco.mjtVisFlag.mjVIS_TRANSPARENT] = transparent
 
-    def render(self, data: mujoco.MjData) -> np.ndarray:
-        self._renderer.update_scene(data, camera=self.camera)
+    def render(self, data: mujoco.MjData, skeleton: np.ndarray | None = None) -> np.ndarray:
+        """An RGB frame (H, W, 3); ``skeleton`` (21, 3) world joints are drawn into it."""
+        self._renderer.update_scene(data, camera=self.camera, scene_option=self.option)
+        if skeleton is not None:
+            add_skeleton(self._renderer.scene, skeleton)
         return self._renderer.render().copy()
 
     def close(self) -> None:
@@ -118,5 +150,5 @@ class VideoWriter:
             self._gen = None
 
 
-__all__ = ["SceneCamera", "VideoWriter", "cloud_panel", "draw_skeleton", "label",
+__all__ = ["SceneCamera", "add_skeleton", "look_at_camera", "VideoWriter", "cloud_panel", "draw_skeleton", "label",
            "shade_depth"]

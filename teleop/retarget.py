@@ -505,6 +505,34 @@ def bench(hand: str, frames: int = 600, seed: int = 0) -> dict:
     }
 
 
+def preview(hand: str, out: str, families: tuple[str, ...] = (
+        "open", "fist", "pinch", "power", "tripod", "point")) -> str:
+    """A PNG: the robot retargeted from pose-prior families, the human skeleton drawn in."""
+    from PIL import Image
+
+    from estimator.synth.prior import family_angles
+    from teleop.render import SceneCamera, label, look_at_camera
+
+    robot = load_robot(hand)
+    r = Retargeter(robot)
+    human = HumanHand()
+    frame, origin = reference_palm(robot)
+    data = mujoco.MjData(robot.model)
+    tiles = []
+    centre = origin + frame @ np.array([0.09, 0.0, 0.0])
+    with SceneCamera(robot.model, 320, 240, look_at_camera(centre, 0.42, 200.0, -35.0),
+                     transparent=True) as cam:
+        for name in families:
+            joints = human.joints(np.r_[family_angles(name), 0.0, 0.0], frame, origin)
+            res = r.solve(joints.astype(np.float64), qpos=robot.model.qpos0)
+            data.qpos[:] = res.qpos
+            mujoco.mj_kinematics(robot.model, data)
+            tiles.append(label(cam.render(data, skeleton=joints), f"{hand}: {name}"))
+    rows = [np.concatenate(tiles[i:i + 3], axis=1) for i in range(0, len(tiles), 3)]
+    Image.fromarray(np.concatenate(rows, axis=0)).save(out)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     import json
 
@@ -517,7 +545,13 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--frames", type=positive_int, default=600)
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--json", action="store_true", help="print one JSON object")
+    v = sub.add_parser("preview", help="a PNG of the robot in retargeted pose families")
+    v.add_argument("--hand", default="adroit")
+    v.add_argument("--out", required=True)
     args = p.parse_args(argv)
+    if args.command == "preview":
+        print(preview(args.hand, args.out))
+        return 0
     result = bench(args.hand, args.frames, args.seed)
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0
