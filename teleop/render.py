@@ -150,5 +150,5 @@ class VideoWriter:
             self._gen = None
 
 
-__all__ = ["SceneCamera", "add_skeleton", "look_at_camera", "VideoWriter", "cloud_panel", "draw_skeleton", "label",
-           "shade_depth"]
+__all__ = ["SceneCamera", "VideoWriter", "add_skeleton", "cloud_panel", "draw_skeleton", "label",
+           "look_at_camera", "shade_depth"]
