@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml Makefile
 	@$(PY) -m pip install -qq --upgrade pip
 	@# The CPU build of torch lies on this disk; an unpinned torch would pull CUDA.
 	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -qq torch==2.13.0
-	@$(PY) -m pip install -qq -e '.[dev]'
+	@$(PY) -m pip install -qq -e '.[dev,imitation]'
 	@touch $(STAMP)
 	@echo "setup: $(VENV) is ready"
 

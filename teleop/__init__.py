@@ -15,3 +15,8 @@ class TeleopError(Exception):
 
 
 __all__ = ["TeleopError"]
+
+# gymnasium environments (teleop.envs imports only gymnasium; MuJoCo loads on make)
+from teleop.envs import register_envs  # noqa: E402
+
+register_envs()

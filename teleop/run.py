@@ -55,6 +55,9 @@ from teleop import TeleopError
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 LIFT_SUCCESS = 0.05  # m
+# Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
+# no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
+MIN_CONFIDENCE = 0.1
 PANEL = (320, 240)
 
 
@@ -111,7 +114,8 @@ def _atomic_folder(out: Path, overwrite: bool):
 
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
-        min_confidence: float = 0.2, progress: bool = True, squeeze: float = 0.015) -> dict:
+        min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
+        squeeze: float = 0.015) -> dict:
     from teleop.recording import load_recording
 
     if source not in ("estimate", "truth"):
@@ -298,7 +302,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--source", default="estimate", help="estimate (default) or truth")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
-    p.add_argument("--min-confidence", type=float, default=0.2,
+    p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="frames under this confidence hold the robot's pose")
     p.add_argument("--squeeze", type=float, default=0.015,
                    help="metres the fingertip targets close past the human's (grip force)")

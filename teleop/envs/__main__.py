@@ -1,0 +1,87 @@
+"""Command line of the teleop environments.
+
+    python -m teleop.envs bench [--hand adroit] [--steps 300] [--control-hz 30] [--json]
+
+``bench`` steps ``teleop/GraspImitation-v0`` with random actions (resets included, as the
+150-step time limit falls) alone and as a ``SyncVectorEnv`` of two, and reports env steps per
+second of wall time: ``single.env_steps_per_s``; ``vector.vector_steps_per_s`` (steps of the
+whole vector), ``vector.env_steps_per_s`` (env steps, all envs) and
+``vector.env_steps_per_s_per_env``. ``--json`` prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+import gymnasium
+import numpy as np
+
+from teleop import TeleopError
+from teleop.envs import GRASP_ID
+
+
+def _timed(env, steps: int, seed: int) -> float:
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if np.ndim(terminated) == 0 and (terminated or truncated):
+            env.reset()
+    return time.perf_counter() - start
+
+
+def bench(hand: str = "adroit", steps: int = 300, control_hz: float = 30,
+          num_envs: int = 2, seed: int = 0) -> dict:
+    """Random-action speed of one env and of a sync vector of ``num_envs``."""
+    env = gymnasium.make(GRASP_ID, hand=hand, control_hz=control_hz)
+    single = _timed(env, steps, seed)
+    env.close()
+    vec = gymnasium.make_vec(GRASP_ID, num_envs=num_envs, vectorization_mode="sync",
+                             hand=hand, control_hz=control_hz)
+    vector = _timed(vec, steps, seed)
+    vec.close()
+    return {
+        "env": GRASP_ID, "hand": hand, "control_hz": control_hz, "steps": steps,
+        "single": {"env_steps_per_s": round(steps / single, 1)},
+        "vector": {"num_envs": num_envs, "vector_steps_per_s": round(steps / vector, 1),
+                   "env_steps_per_s": round(num_envs * steps / vector, 1),
+                   "env_steps_per_s_per_env": round(steps / vector, 1)},
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m teleop.envs", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("bench", help="env steps per second, alone and as a vector of two")
+    b.add_argument("--hand", default="adroit")
+    b.add_argument("--steps", type=int, default=300, help="per measurement (default 300)")
+    b.add_argument("--control-hz", type=float, default=30)
+    b.add_argument("--num-envs", type=int, default=2)
+    b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    args = parser.parse_args(argv)
+    if args.steps < 1 or args.num_envs < 1:
+        parser.error("--steps and --num-envs must be >= 1")
+    try:
+        result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed)
+    except TeleopError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    if args.json:
+        print(json.dumps(result))
+    else:
+        v = result["vector"]
+        print(f"{GRASP_ID} hand={args.hand} control_hz={args.control_hz:g}: "
+              f"{result['single']['env_steps_per_s']:.0f} env steps/s alone; "
+              f"vector of {v['num_envs']}: {v['vector_steps_per_s']:.0f} vector steps/s = "
+              f"{v['env_steps_per_s']:.0f} env steps/s")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,495 @@
+"""Grasp-and-lift with a robot hand on the table scene, for imitation learning.
+
+    env = gymnasium.make("teleop/GraspImitation-v0", hand="adroit", split="train")
+
+See ``GraspImitationEnv``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import ClassVar
+
+import gymnasium
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from estimator.errors import EstimatorError
+from estimator.skeleton import TIPS
+from estimator.synth.objects import SPLITS, ObjectLibrary
+from teleop import TeleopError
+from teleop.hands import PREFIX, load_hand
+from teleop.sim import RobotScene
+
+# Reward terms (dense): summed each step.
+APPROACH = 0.1  # per m of palm-frame origin -> object centre distance, subtracted
+CONTACT = 0.1  # per finger touching the object, for at most CONTACT_CAP fingers
+CONTACT_CAP = 3  # fingers
+LIFT = 2.0  # per m of object rise above its start (clipped to [0, LIFT_CAP]), >= 2 fingers on
+LIFT_CAP = 0.2  # m
+HOLD = 1.0  # per step while held (>= MIN_HOLD_FINGERS fingers on, risen >= HOLD_HEIGHT)
+MIN_HOLD_FINGERS = 2
+HOLD_HEIGHT = 0.10  # m
+SUCCESS_SECONDS = 0.5  # s held, consecutively
+FALL_HEIGHT = -0.05  # m: an object centre below it has fallen off the table
+TOUCH_DISTANCE = 1e-3  # m: contacts closer than this count as touching
+
+# Reset.
+OBJECT_XY_RANGE = 0.03  # m, uniform about the table's centre
+OBJECT_CLEARANCE = 0.001  # m, from the object's lowest vertex to the table top
+OBJECT_TILT = 0.03  # rad, about a random horizontal axis: an object balanced on a point topples
+ARM_SLIDE_OFFSET = 0.05  # m, uniform about the reference, for the arm / base slides
+ARM_HINGE_OFFSET = 0.15  # rad, for the arm / base / wrist hinges
+POSE_TRIES = 20  # hand poses drawn until one touches nothing
+SETTLE_SECONDS = 0.25  # s of physics after placing, holding the hand still, at least ...
+SETTLE_MAX_SECONDS = 1.5  # ... and at most, until the object is at rest (toppled, if it does)
+REST_SPEED = (0.01, 0.1)  # m/s, rad/s: at rest below both
+SCENE_CACHE_SIZE = 8  # compiled scenes (one per object) kept per env
+
+RENDER_SIZE = (240, 320)  # height, width
+RENDER_CAMERA = "front"
+REWARDS = ("dense", "sparse")
+# MjData fields that make up the simulation state (qacc_warmstart: the solver's warm start, so
+# that a restored environment continues bit for bit).
+STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qfrc_applied",
+                "xfrc_applied", "mocap_pos", "mocap_quat")
+
+
+@lru_cache(maxsize=4)
+def _library(objects: str) -> ObjectLibrary:
+    try:
+        if objects == "procedural":
+            return ObjectLibrary.procedural()
+        return ObjectLibrary.from_folder(objects)
+    except EstimatorError as e:
+        raise TeleopError(f"objects={objects!r}: {e}") from None
+
+
+@dataclass
+class _Scene:
+    """A compiled scene for one object and the indices the env reads it by."""
+
+    name: str
+    scene: RobotScene
+    vertices: np.ndarray  # (V, 3) the object's, in its frame
+    act_qpos: np.ndarray  # (n,) qpos address per actuated joint
+    act_dof: np.ndarray  # (n,) dof address per actuated joint
+    tip_sites: np.ndarray  # (k,) fingertip sites
+    finger_of_geom: np.ndarray  # (ngeom,) finger index of a geom, -1 if on no finger
+    robot_geom: np.ndarray  # (ngeom,) bool
+    object_geom: np.ndarray  # (ngeom,) bool
+    object_qpos: int
+    renderer: mujoco.Renderer | None = None
+
+    def close(self) -> None:
+        if self.renderer is not None:
+            self.renderer.close()
+            self.renderer = None
+
+
+class GraspImitationEnv(gymnasium.Env):
+    """Grasp an object on the table with a robot hand and lift it 10 cm.
+
+    The scene is ``teleop.sim.RobotScene``: ``scenes/table.xml`` (table top z = 0 about the
+    origin), the hand (``teleop.hands``) and the object as a free body. Registered as
+    ``teleop/GraspImitation-v0`` (``import teleop``), 150 steps per episode (5 s at 30 Hz).
+
+    Parameters
+    ----------
+    ================== ============================================================================
+    hand               ``"adroit"`` (default), ``"quad16"``, ``"human"`` or a hand TOML's path
+    objects            ``"procedural"`` (``estimator.synth.objects``, default) or a folder of meshes
+    split              ``"train"`` (default), ``"test"`` or ``"all"``: objects episodes draw from
+    reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 on success, else 0
+    render_mode        ``None`` or ``"rgb_array"``: (240, 320, 3) uint8 from camera ``front``
+    control_hz         env steps per simulated second (30): each holds the targets for
+                       ``round(1 / control_hz / 0.002)`` physics steps of 2 ms
+    ================== ============================================================================
+
+    Reset
+    -----
+    An object of the split (uniform; ``options={"object": name}`` picks one, and
+    ``"object_pose"``: world xyz + wxyz puts it there instead, e.g. a recording's) upright (its own
+    frame, tilted ``OBJECT_TILT`` = 0.03 rad about a random horizontal axis, so that one balanced
+    on a point topples) with a uniform yaw, its lowest vertex 1 mm above the table, its centre
+    uniform within +-3 cm of the origin in x and y. The hand's arm or floating-base joints and
+    its wrist's (the actuated joints on the palm body and above it) are offset uniformly from the
+    reference pose (``model.qpos0``; Adroit's palm at about (0, -0.27, 0.20) m, facing down,
+    fingers along +y) by up to ``ARM_SLIDE_OFFSET`` = 0.05 m / ``ARM_HINGE_OFFSET`` = 0.15 rad
+    within the joint ranges, redrawn until the hand touches neither table nor object; the
+    fingers are at the reference.
+    The scene then settles, the hand held, for ``SETTLE_SECONDS`` = 0.25 s and on until the
+    object is at rest (under 1 cm/s and 0.1 rad/s; an object that topples has fallen) or 1.5 s
+    have passed (round ones may still roll): its height then is its start. Randomness is
+    ``self.np_random`` (``reset(seed=...)``).
+
+    Spaces
+    ------
+    n: actuated joints (``RobotScene.joint_names``; Adroit 30, quad16 22, human 28); k: fingertips
+    mapped (``estimator.skeleton.TIPS`` in ``[keypoints]``; Adroit 5, quad16 4, human 5).
+
+    ============================ ====== ==========================================================
+    action                       n      in [-1, 1], linear onto each joint's ``jnt_range``
+                                        (rad or m): -1 the lower end, +1 the upper; position
+                                        targets of the servos
+    observation (float32)        2n+20+k concatenated, in this order:
+    - joint positions            n      rad or m, actuated joints
+    - joint velocities           n      rad/s or m/s
+    - palm position              3      m, world, origin of the palm frame ``retarget_palm``
+    - palm orientation           4      quaternion wxyz, world
+    - object position            3      m, object centre minus palm, in the palm frame
+    - object orientation         4      quaternion wxyz, world
+    - object linear velocity     3      m/s, in the palm frame (axes)
+    - object angular velocity    3      rad/s, in the palm frame (axes)
+    - fingertip distances        k      m, each tip site to the object centre, in TIPS order
+    ============================ ====== ==========================================================
+
+    Reward (dense), per step; module constants
+    ------------------------------------------
+    =========== ================================================================================
+    APPROACH    -0.1 per m of palm -> object centre distance
+    CONTACT     +0.1 per finger touching the object (a contact closer than 1 mm with a tip's
+                body chain below the palm), at most ``CONTACT_CAP`` = 3 fingers
+    LIFT        +2.0 per m of the object's rise above its start (after settling), clipped to
+                [0, 0.2] m, while >= 2 fingers touch it
+    HOLD        +1.0 while held: >= 2 fingers touch it and it has risen >= ``HOLD_HEIGHT`` = 0.10 m
+    =========== ================================================================================
+
+    Success: held for ``SUCCESS_SECONDS`` = 0.5 s of consecutive steps (15 at 30 Hz). As in
+    Adroit relocate an episode does not end on success (the time limit truncates it); it
+    terminates when the simulation diverges (``RobotScene.step`` returned False and went back to
+    its last good state) or the object falls off the table (centre below -0.05 m).
+
+    Info
+    ----
+    ==================== ======================================================================
+    success              bool, held for 0.5 s up to now (consecutively)
+    object               str, the object's name
+    lift_m               float, m, object centre height above its start
+    diverged             bool, this step's simulation diverged
+    fingers_in_contact   int
+    held_steps           int, consecutive steps held
+    distance_m           float, palm -> object centre
+    ==================== ======================================================================
+
+    Copies: ``pickle`` / ``copy.deepcopy`` rebuild the MuJoCo scene from the constructor's
+    arguments and restore the simulation state and ``np_random``: the copy continues identically.
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 30}
+
+    def __init__(self, hand: str = "adroit", objects: str = "procedural", split: str = "train",
+                 reward: str = "dense", render_mode: str | None = None, control_hz: float = 30):
+        self._kwargs = {"hand": hand, "objects": objects, "split": split, "reward": reward,
+                        "render_mode": render_mode, "control_hz": control_hz}
+        if reward not in REWARDS:
+            raise TeleopError(f"reward={reward!r}: use one of {', '.join(REWARDS)}")
+        if split not in SPLITS:
+            raise TeleopError(f"split={split!r}: use one of {', '.join(SPLITS)}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise TeleopError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
+        if (not isinstance(control_hz, int | float) or not math.isfinite(control_hz)
+                or not 1 <= control_hz <= 500):
+            raise TeleopError(f"control_hz={control_hz!r}: use a number in [1, 500]")
+        self._config = load_hand(hand)  # TeleopError for an unknown hand
+        self._library = _library(str(objects))
+        self._names = self._library.names(split)
+        if not self._names:
+            raise TeleopError(f"objects={objects!r} has no {split} objects")
+        self.hand, self.split, self.reward_mode = hand, split, reward
+        self.render_mode = render_mode
+        self.control_hz = float(control_hz)
+        self.metadata = {**self.metadata, "render_fps": self.control_hz}
+        self._success_steps = max(1, math.ceil(SUCCESS_SECONDS * self.control_hz - 1e-9))
+        self._scenes: OrderedDict[str, _Scene] = OrderedDict()
+        self._cur = self._use(self._names[0])
+        m = self._cur.scene.model
+        self.joint_names = self._cur.scene.joint_names
+        joints = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in self.joint_names]
+        self._low = m.jnt_range[joints, 0].copy()
+        self._high = m.jnt_range[joints, 1].copy()
+        unlimited = ~m.jnt_limited[joints].astype(bool) | (self._high <= self._low)
+        if unlimited.any():
+            bad = [n for n, u in zip(self.joint_names, unlimited, strict=True) if u]
+            raise TeleopError(f"{self._config.source}: actuated joints {bad} have no range; "
+                              "actions map onto joint ranges")
+        self._reference = m.qpos0[self._cur.act_qpos].copy()
+        self._arm, self._arm_low, self._arm_high = self._arm_offsets(m)
+        n, k = len(self.joint_names), len(self._cur.tip_sites)
+        self.tips = tuple(t for t in TIPS if t in self._config.keypoints)
+        self.action_space = spaces.Box(-1.0, 1.0, (n,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (2 * n + 20 + k,), np.float32)
+        self._targets = self._reference.copy()
+        self._start_z = 0.0
+        self._held_steps = 0
+        self._place(self._names[0], np.random.default_rng(0))  # a valid state before reset
+
+    # --- scenes --------------------------------------------------------------------------
+
+    def _use(self, name: str) -> _Scene:
+        """The compiled scene of object ``name`` (least recently used ones are dropped)."""
+        if name in self._scenes:
+            self._scenes.move_to_end(name)
+            return self._scenes[name]
+        obj = self._library.get(name)
+        scene = RobotScene(self.hand, obj, None, settle=0.0)
+        m = scene.model
+        vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
+        palm = m.body(PREFIX + self._config.palm).id
+        above = set()  # the palm and its ancestors
+        b = palm
+        while b > 0:
+            above.add(b)
+            b = int(m.body_parentid[b])
+        finger_of_body = np.full(m.nbody, -1)
+        tip_sites = []
+        for i, t in enumerate(t for t in TIPS if t in scene.robot.keypoint_sites):
+            site = scene.robot.keypoint_sites[t]
+            tip_sites.append(site)
+            b = int(m.site_bodyid[site])
+            while b > 0 and b not in above:
+                finger_of_body[b] = i
+                b = int(m.body_parentid[b])
+        robot_body = np.array([m.body(b).name.startswith(PREFIX) for b in range(m.nbody)])
+        joints = [int(m.actuator_trnid[a, 0]) for a, _, _ in scene.actuated]
+        entry = _Scene(
+            name=name, scene=scene, vertices=vertices, act_qpos=scene.actuated_qpos,
+            act_dof=np.array([m.jnt_dofadr[j] for j in joints], dtype=int),
+            tip_sites=np.array(tip_sites, dtype=int),
+            finger_of_geom=finger_of_body[m.geom_bodyid],
+            robot_geom=robot_body[m.geom_bodyid],
+            object_geom=m.geom_bodyid == scene.object,
+            object_qpos=int(m.jnt_qposadr[m.body_jntadr[scene.object]]))
+        self._scenes[name] = entry
+        while len(self._scenes) > SCENE_CACHE_SIZE:
+            _, old = self._scenes.popitem(last=False)
+            old.close()
+        return entry
+
+    def _arm_offsets(self, m: mujoco.MjModel):
+        """Actuated joints on the palm body or above it, and their reset offsets' bounds."""
+        palm = m.body(PREFIX + self._config.palm).id
+        above = set()
+        b = palm
+        while b > 0:
+            above.add(b)
+            b = int(m.body_parentid[b])
+        arm, low, high = [], [], []
+        for i, name in enumerate(self.joint_names):
+            j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if int(m.jnt_bodyid[j]) not in above:
+                continue
+            slide = m.jnt_type[j] == mujoco.mjtJoint.mjJNT_SLIDE
+            reach = ARM_SLIDE_OFFSET if slide else ARM_HINGE_OFFSET
+            q0 = self._reference[i]
+            arm.append(i)
+            low.append(max(self._low[i], q0 - reach))
+            high.append(min(self._high[i], q0 + reach))
+        return np.array(arm, dtype=int), np.array(low), np.array(high)
+
+    # --- gymnasium API -------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        name = (options or {}).get("object")
+        if name is None:
+            name = self._names[int(rng.integers(len(self._names)))]
+        elif name not in self._library.names("all"):
+            raise TeleopError(f"options['object'] = {name!r}: no such object in "
+                              f"{self._kwargs['objects']!r}")
+        pose = (options or {}).get("object_pose")
+        if pose is not None:
+            pose = np.asarray(pose, dtype=np.float64)
+            if (pose.shape != (7,) or not np.all(np.isfinite(pose))
+                    or np.linalg.norm(pose[3:]) < 1e-6):
+                raise TeleopError("options['object_pose'] must be 7 finite numbers, world xyz "
+                                  "+ wxyz quaternion (non-zero)")
+            pose = np.r_[pose[:3], pose[3:] / np.linalg.norm(pose[3:])]
+        self._place(str(name), rng, pose)
+        return self._observation(), self._info(False, 0, 0.0, False)
+
+    def _place(self, name: str, rng: np.random.Generator,
+               object_pose: np.ndarray | None = None) -> None:
+        self._cur = e = self._use(name)
+        scene = e.scene
+        m, d = scene.model, scene.data
+        yaw = rng.uniform(-np.pi, np.pi)
+        tilt_axis = rng.uniform(-np.pi, np.pi)
+        xy = rng.uniform(-OBJECT_XY_RANGE, OBJECT_XY_RANGE, 2)
+        quat = np.empty(4)
+        tilt = np.r_[np.cos(OBJECT_TILT / 2),
+                     np.sin(OBJECT_TILT / 2) * np.array([np.cos(tilt_axis), np.sin(tilt_axis), 0])]
+        mujoco.mju_mulQuat(quat, tilt, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]))
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, quat)
+        lowest = float((e.vertices @ rot.reshape(3, 3)[2]).min())
+        pose = np.r_[xy, OBJECT_CLEARANCE - lowest, quat] if object_pose is None else object_pose
+        targets = self._reference.copy()
+        for _ in range(POSE_TRIES):
+            mujoco.mj_resetData(m, d)
+            d.qpos[e.object_qpos:e.object_qpos + 7] = pose
+            targets[self._arm] = rng.uniform(self._arm_low, self._arm_high)
+            d.qpos[e.act_qpos] = targets
+            mujoco.mj_forward(m, d)
+            if not self._robot_touches(e):
+                break
+        else:
+            targets = self._reference.copy()
+        scene.reset(pose, settle=0.0)
+        d.qpos[e.act_qpos] = targets
+        mujoco.mj_forward(m, d)
+        dof = int(m.jnt_dofadr[m.body_jntadr[scene.object]])
+        waited = 0.0
+        while waited < SETTLE_MAX_SECONDS:  # the servos hold the drawn pose
+            chunk = SETTLE_SECONDS if waited == 0.0 else 0.05
+            scene.step(targets, chunk)
+            waited += chunk
+            v = d.qvel[dof:dof + 6]
+            if np.linalg.norm(v[:3]) < REST_SPEED[0] and np.linalg.norm(v[3:]) < REST_SPEED[1]:
+                break
+        mujoco.mj_forward(m, d)
+        self._targets = targets
+        self._start_z = float(d.xpos[scene.object, 2])
+        self._held_steps = 0
+
+    def step(self, action):
+        action = np.asarray(action, dtype=np.float64)
+        if action.shape != self.action_space.shape:
+            raise TeleopError(f"action has shape {action.shape}; expected "
+                              f"{self.action_space.shape}")
+        if not np.all(np.isfinite(action)):
+            raise TeleopError("action has non-finite values")
+        e = self._cur
+        scene = e.scene
+        self._targets = self.action_to_targets(action)
+        ok = scene.step(self._targets, 1.0 / self.control_hz)
+        mujoco.mj_forward(scene.model, scene.data)  # observe the state reached, not the last
+        fingers = self._fingers_in_contact(e)
+        d = scene.data
+        obj = d.xpos[scene.object]
+        lift = float(obj[2]) - self._start_z
+        distance = float(np.linalg.norm(obj - d.site_xpos[scene.robot.palm_site]))
+        held = fingers >= MIN_HOLD_FINGERS and lift >= HOLD_HEIGHT
+        self._held_steps = self._held_steps + 1 if held else 0
+        success = self._held_steps >= self._success_steps
+        if self.reward_mode == "sparse":
+            reward = 1.0 if success else 0.0
+        else:
+            reward = -APPROACH * distance + CONTACT * min(fingers, CONTACT_CAP)
+            if fingers >= MIN_HOLD_FINGERS:
+                reward += LIFT * min(max(lift, 0.0), LIFT_CAP)
+            if held:
+                reward += HOLD
+        terminated = (not ok) or float(obj[2]) < FALL_HEIGHT
+        return (self._observation(), float(reward), bool(terminated), False,
+                self._info(success, fingers, lift, not ok))
+
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        e = self._cur
+        if e.renderer is None:
+            e.renderer = mujoco.Renderer(e.scene.model, *RENDER_SIZE)
+        e.renderer.update_scene(e.scene.data, camera=RENDER_CAMERA)
+        return e.renderer.render().copy()
+
+    def close(self) -> None:
+        for entry in self._scenes.values():
+            entry.close()
+
+    # --- the rest ------------------------------------------------------------------------
+
+    def action_to_targets(self, action: np.ndarray) -> np.ndarray:
+        """Joint position targets (rad / m, ``joint_names`` order) of an action in [-1, 1]."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return self._low + (a + 1.0) * 0.5 * (self._high - self._low)
+
+    @property
+    def object_name(self) -> str:
+        return self._cur.name
+
+    @property
+    def scene(self) -> RobotScene:
+        """The current object's scene (``.model``, ``.data``)."""
+        return self._cur.scene
+
+    def _robot_touches(self, e: _Scene) -> bool:
+        d = e.scene.data
+        if d.ncon == 0:
+            return False
+        geoms = np.asarray(d.contact.geom)[:d.ncon]
+        return bool(e.robot_geom[geoms].any())
+
+    def _fingers_in_contact(self, e: _Scene) -> int:
+        d = e.scene.data
+        if d.ncon == 0:
+            return 0
+        c = d.contact
+        geoms = np.asarray(c.geom)[:d.ncon]
+        near = np.asarray(c.dist)[:d.ncon] < TOUCH_DISTANCE
+        on_obj = e.object_geom[geoms]
+        pairs = near & (on_obj[:, 0] ^ on_obj[:, 1])
+        other = np.where(on_obj[:, 0], geoms[:, 1], geoms[:, 0])[pairs]
+        fingers = e.finger_of_geom[other]
+        return len(np.unique(fingers[fingers >= 0]))
+
+    def _observation(self) -> np.ndarray:
+        e = self._cur
+        scene = e.scene
+        m, d = scene.model, scene.data
+        palm_p = d.site_xpos[scene.robot.palm_site]
+        rot = d.site_xmat[scene.robot.palm_site].reshape(3, 3)
+        palm_q = np.empty(4)
+        mujoco.mju_mat2Quat(palm_q, d.site_xmat[scene.robot.palm_site])
+        obj_p = d.xpos[scene.object]
+        vel = np.empty(6)  # angular, linear; world axes, at the body's origin
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, scene.object, vel, 0)
+        return np.concatenate([
+            d.qpos[e.act_qpos], d.qvel[e.act_dof], palm_p, palm_q, rot.T @ (obj_p - palm_p),
+            d.xquat[scene.object], rot.T @ vel[3:], rot.T @ vel[:3],
+            np.linalg.norm(d.site_xpos[e.tip_sites] - obj_p, axis=1),
+        ]).astype(np.float32)
+
+    def _info(self, success: bool, fingers: int, lift: float, diverged: bool) -> dict:
+        return {"success": bool(success), "object": self._cur.name, "lift_m": float(lift),
+                "diverged": bool(diverged), "fingers_in_contact": int(fingers),
+                "held_steps": int(self._held_steps),
+                "distance_m": float(np.linalg.norm(
+                    self._cur.scene.data.xpos[self._cur.scene.object]
+                    - self._cur.scene.data.site_xpos[self._cur.scene.robot.palm_site]))}
+
+    # --- pickling: rebuild the scene, restore the state ------------------------------------
+
+    def __getstate__(self) -> dict:
+        d = self._cur.scene.data
+        return {"kwargs": dict(self._kwargs), "spec": self.spec,
+                "np_random": self._np_random, "np_random_seed": self._np_random_seed,
+                "object": self._cur.name, "time": float(d.time),
+                "sim": {f: getattr(d, f).copy() for f in STATE_FIELDS},
+                "episode": {"targets": self._targets.copy(), "start_z": self._start_z,
+                            "held_steps": self._held_steps}}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(**state["kwargs"])
+        self.spec = state["spec"]
+        self._np_random = state["np_random"]
+        self._np_random_seed = state["np_random_seed"]
+        self._cur = e = self._use(state["object"])
+        m, d = e.scene.model, e.scene.data
+        mujoco.mj_resetData(m, d)
+        for f in STATE_FIELDS:
+            getattr(d, f)[:] = state["sim"][f]
+        d.time = state["time"]
+        mujoco.mj_forward(m, d)
+        d.qacc_warmstart[:] = state["sim"]["qacc_warmstart"]
+        # RobotScene returns to its last good state on divergence: that is the state now.
+        e.scene._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        ep = state["episode"]
+        self._targets = ep["targets"].copy()
+        self._start_z, self._held_steps = ep["start_z"], ep["held_steps"]
+

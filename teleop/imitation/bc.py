@@ -1,0 +1,398 @@
+"""Behaviour cloning on a teleoperation dataset, evaluated in the grasp env.
+
+    python -m teleop.imitation.bc --dataset teleop/grasp-adroit-truth-v0 --eval-episodes 50 \\
+        --json bc.json [--root DIR] [--epochs 100] [--results RESULTS.md]
+
+**Training**: every step of every episode of the Minari dataset (``--dataset``, under
+``--root`` or Minari's root) is a pair (observation, action). Observations are standardised
+(the data's mean and standard deviation, floored at ``STD_FLOOR``; standardised values clipped
+to +-``CLIP``); a torch MLP (``--layers`` hidden layers of ``--hidden`` ReLU units, tanh output)
+regresses the actions, mean-squared error, Adam (``--lr``), minibatches of ``--batch-size``, for
+``--epochs`` passes, seeded by ``--seed``, on one CPU thread.
+
+**Evaluation**: success (``info["success"]`` at any step, the 150-step episode run to its end)
+in fresh resets of the dataset's env (its ``env_spec``: hand, reward) on these sets:
+
+======================== =========================================================================
+dataset_starts           the dataset's own episodes: their reset seeds and options (object and
+                         recorded start pose); policies ``replay`` (the episode's actions
+                         open-loop, then its last action held) and ``bc``
+seen_objects_new_poses   the dataset's objects in turn, each at a pose the env draws (its own
+                         reset: upright, random yaw and arm offset) from seeds never in the data
+train_split_new_poses    the env's train split (objects drawn uniformly, most never in the data),
+                         seeds never in the data
+test_split               the env's test split, objects no dataset of train recordings holds
+======================== =========================================================================
+
+The last three take ``--eval-episodes`` episodes each, policies ``bc`` and ``random`` (uniform
+actions, seeded). ``--json`` gets everything; the ``## Grasp imitation (issue 8)`` section of
+``--results`` (default ``RESULTS.md``; ``--results ''``: none) is written or replaced with the
+table, the commands (the recordings' and the dataset's, from its metadata, and this one), the
+data sizes, timings, the date and the hand.
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import re
+import shlex
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from estimator.errors import EstimatorError
+from teleop import TeleopError
+from teleop.imitation import dataset_root, datasets_path, load_dataset
+
+STD_FLOOR = 1e-3
+CLIP = 10.0
+EVAL_SEED = {"seen_objects_new_poses": 1_000_000, "train_split_new_poses": 2_000_000,
+             "test_split": 3_000_000}
+SECTION = "## Grasp imitation (issue 8)"
+
+
+@dataclass
+class Data:
+    obs: np.ndarray  # (N, d) float32
+    act: np.ndarray  # (N, n) float32
+    episodes: list[dict]  # per episode: seed, options, actions (T, n)
+
+
+def read_dataset(dataset) -> Data:
+    """The (observation, action) pairs of a Minari dataset and its episodes' resets."""
+    obs, act, episodes = [], [], []
+    metadata = list(dataset.storage.get_episode_metadata(dataset.episode_indices))
+    for ep, meta in zip(dataset.iterate_episodes(), metadata, strict=True):
+        o, a = np.asarray(ep.observations, np.float32), np.asarray(ep.actions, np.float32)
+        if o.ndim != 2 or a.ndim != 2 or len(o) != len(a) + 1:
+            raise TeleopError(f"{dataset.spec.dataset_id}: episode {ep.id} has observations "
+                              f"{o.shape} and actions {a.shape}; expected (T+1, d) and (T, n)")
+        obs.append(o[:-1])
+        act.append(a)
+        options = meta.get("options") or {}
+        episodes.append({"id": int(ep.id), "seed": meta.get("seed"), "actions": a,
+                         "options": {k: (v.tolist() if isinstance(v, np.ndarray) else v)
+                                     for k, v in options.items()}})
+    if not episodes:
+        raise TeleopError(f"{dataset.spec.dataset_id}: the dataset has no episodes")
+    return Data(np.concatenate(obs), np.concatenate(act), episodes)
+
+
+class Policy:
+    """observation -> action in [-1, 1] through the standardisation and the MLP.
+
+    One observation at a time runs in numpy on the net's weights: torch's per-call overhead
+    (and its threads on busy cores) would cost more than the env step."""
+
+    def __init__(self, net, mean: np.ndarray, std: np.ndarray):
+        import torch
+
+        self.net, self.mean, self.std = net, mean.astype(np.float32), std.astype(np.float32)
+        self._layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
+                        for m in net if isinstance(m, torch.nn.Linear)]
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        h = np.clip((np.asarray(obs, np.float32) - self.mean) / self.std, -CLIP, CLIP)
+        for i, (w, b) in enumerate(self._layers):
+            h = h @ w + b
+            if i < len(self._layers) - 1:
+                h = np.maximum(h, 0.0)
+        return np.tanh(h).astype(np.float32)
+
+
+def make_net(d: int, n: int, hidden: int = 256, layers: int = 2):
+    import torch
+
+    mods, width = [], d
+    for _ in range(layers):
+        mods += [torch.nn.Linear(width, hidden), torch.nn.ReLU()]
+        width = hidden
+    mods += [torch.nn.Linear(width, n), torch.nn.Tanh()]
+    return torch.nn.Sequential(*mods)
+
+
+def train(data: Data, epochs: int = 100, batch_size: int = 256, lr: float = 1e-3,
+          hidden: int = 256, layers: int = 2, seed: int = 0,
+          progress: bool = True) -> tuple[Policy, dict]:
+    """The BC policy and its training record (loss per epoch, seconds)."""
+    import torch
+
+    if epochs < 1 or batch_size < 1 or not lr > 0:
+        raise TeleopError("--epochs and --batch-size must be at least 1, --lr positive")
+    threads = torch.get_num_threads()
+    # one thread: so small a net gains nothing from more, and on busy cores they wait (10x)
+    torch.set_num_threads(1)
+    try:
+        return _train(data, epochs, batch_size, lr, hidden, layers, seed, progress)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress):
+    import torch
+
+    start = time.perf_counter()
+    torch.manual_seed(seed)
+    mean = data.obs.mean(axis=0)
+    std = np.maximum(data.obs.std(axis=0), STD_FLOOR)
+    x = torch.from_numpy(np.clip((data.obs - mean) / std, -CLIP, CLIP).astype(np.float32))
+    y = torch.from_numpy(data.act.astype(np.float32))
+    net = make_net(x.shape[1], y.shape[1], hidden, layers)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    g = torch.Generator().manual_seed(seed)
+    losses = []
+    for _ in tqdm(range(epochs), desc="bc", disable=not progress, dynamic_ncols=True):
+        order = torch.randperm(len(x), generator=g)
+        total = 0.0
+        for i in range(0, len(x), batch_size):
+            idx = order[i:i + batch_size]
+            loss = torch.nn.functional.mse_loss(net(x[idx]), y[idx])
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            total += float(loss.detach()) * len(idx)
+        losses.append(total / len(x))
+    net.eval()
+    record = {"epochs": epochs, "batch_size": batch_size, "lr": lr, "hidden": hidden,
+              "layers": layers, "seed": seed, "samples": len(x),
+              "parameters": sum(p.numel() for p in net.parameters()),
+              "loss_first": round(losses[0], 5), "loss_last": round(losses[-1], 5),
+              "seconds": round(time.perf_counter() - start, 1)}
+    return Policy(net, mean, std), record
+
+
+def rollout(env, act, seed: int, options: dict | None = None) -> dict:
+    """One episode to its end; ``act(obs, step)`` gives the action."""
+    obs, _ = env.reset(seed=seed, options=options)
+    success, ret, lift, steps = False, 0.0, 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(act(obs, steps))
+        steps += 1
+        ret += float(reward)
+        success |= bool(info["success"])
+        lift = max(lift, float(info["lift_m"]))
+        if terminated or truncated:
+            return {"success": success, "return": ret, "max_lift_m": lift, "steps": steps,
+                    "object": info["object"]}
+
+
+def _summary(results: list[dict]) -> dict:
+    return {"success_rate": round(float(np.mean([r["success"] for r in results])), 4),
+            "successes": int(sum(r["success"] for r in results)),
+            "episodes": len(results),
+            "mean_return": round(float(np.mean([r["return"] for r in results])), 3),
+            "mean_max_lift_m": round(float(np.mean([r["max_lift_m"] for r in results])), 4)}
+
+
+def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int = 0,
+             progress: bool = True) -> dict:
+    """Success rates per eval set and policy (see the module docstring); each a dict of
+    ``success_rate`` in [0, 1], ``successes``, ``episodes``, ``mean_return``,
+    ``mean_max_lift_m``; plus ``seconds``."""
+    import gymnasium
+
+    import teleop.envs  # noqa: F401  (registers the env)
+
+    if episodes < 1:
+        raise TeleopError(f"--eval-episodes must be at least 1, not {episodes}")
+    start = time.perf_counter()
+    used = {e["seed"] for e in data.episodes}
+    for name, base in EVAL_SEED.items():
+        if used & set(range(base + seed, base + seed + episodes)):
+            raise TeleopError(f"the dataset's reset seeds overlap the {name} eval seeds "
+                              f"{base + seed}..: pass another --seed")
+    kwargs = dict(env_spec.kwargs)
+    objects = [e["options"].get("object") for e in data.episodes]
+    bar = tqdm(total=len(data.episodes) * 2 + episodes * 6, desc="eval", disable=not progress,
+               dynamic_ncols=True)
+
+    def bc(obs, _):
+        return policy(obs)
+
+    def run_set(env, policies: dict, resets: list[tuple[int, dict | None, int]]) -> dict:
+        out = {}
+        for pname, make in policies.items():
+            results = []
+            for seed_i, options, index in resets:
+                results.append(rollout(env, make(index, seed_i), seed_i, options))
+                bar.update(1)
+            out[pname] = _summary(results) | {"objects": sorted({r["object"] for r in results})
+                                              if len(results) <= 64 else None}
+        return out
+
+    def random_policy(_, seed_i):
+        space = env.action_space
+        space.seed(seed_i)
+        return lambda obs, step: space.sample()
+
+    sets, env = {}, None
+    try:
+        env = gymnasium.make(env_spec.id, **(kwargs | {"split": "train"}))
+
+        def replay(index, _):
+            actions = data.episodes[index]["actions"]
+            return lambda obs, step: actions[min(step, len(actions) - 1)]
+
+        sets["dataset_starts"] = run_set(
+            env, {"replay": replay, "bc": lambda i, s: bc},
+            [(e["seed"], e["options"] or None, i) for i, e in enumerate(data.episodes)])
+        known = [o for o in objects if o]
+        base = EVAL_SEED["seen_objects_new_poses"] + seed
+        sets["seen_objects_new_poses"] = run_set(
+            env, {"bc": lambda i, s: bc, "random": random_policy},
+            [(base + i, {"object": known[i % len(known)]} if known else None, i)
+             for i in range(episodes)])
+        base = EVAL_SEED["train_split_new_poses"] + seed
+        sets["train_split_new_poses"] = run_set(
+            env, {"bc": lambda i, s: bc, "random": random_policy},
+            [(base + i, None, i) for i in range(episodes)])
+        env.close()
+        env = gymnasium.make(env_spec.id, **(kwargs | {"split": "test"}))
+        base = EVAL_SEED["test_split"] + seed
+        sets["test_split"] = run_set(
+            env, {"bc": lambda i, s: bc, "random": random_policy},
+            [(base + i, None, i) for i in range(episodes)])
+    finally:
+        if env is not None:
+            env.close()
+        bar.close()
+    return {"sets": sets, "seconds": round(time.perf_counter() - start, 1),
+            "eval_seeds": {k: v + seed for k, v in EVAL_SEED.items()}}
+
+
+def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
+           epochs: int = 100, batch_size: int = 256, lr: float = 1e-3, hidden: int = 256,
+           layers: int = 2, seed: int = 0, progress: bool = True) -> dict:
+    """Load, train, evaluate; the result (what ``--json`` gets)."""
+    start = time.perf_counter()
+    with dataset_root(root):
+        dataset = load_dataset(dataset_id)
+        where = datasets_path()
+        data = read_dataset(dataset)
+        meta = dict(dataset.storage.metadata)
+    env_spec = dataset.spec.env_spec
+    if env_spec is None:
+        raise TeleopError(f"{dataset_id}: the dataset has no env_spec to evaluate in")
+    policy, training = train(data, epochs, batch_size, lr, hidden, layers, seed, progress)
+    evaluation = evaluate(policy, data, env_spec, eval_episodes, seed, progress)
+    collect_info = meta.get("teleop_collect") or {}
+    size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
+    episodes_info = collect_info.get("episodes") or []
+    return {
+        "dataset": dataset_id, "root": str(where),
+        "hand": env_spec.kwargs.get("hand", "adroit"),
+        "source": collect_info.get("source"),
+        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
+        "data": {"episodes": len(data.episodes), "steps": len(data.obs),
+                 "obs_dim": int(data.obs.shape[1]), "act_dim": int(data.act.shape[1]),
+                 "dataset_bytes": size,
+                 "recordings_bytes": sum(e.get("recording_bytes", 0) for e in episodes_info),
+                 "recording_frames": sum(e.get("frames", 0) for e in episodes_info),
+                 "objects": sorted({e["options"].get("object") for e in data.episodes
+                                    if e["options"].get("object")}),
+                 "collect_replay_successes": sum(bool(e.get("success")) for e in episodes_info),
+                 "run_grasp_successes": sum(bool(e.get("run_grasp_success"))
+                                            for e in episodes_info)},
+        "training": training, "evaluation": evaluation,
+        "commands": {"recordings": collect_info.get("recordings_command"),
+                     "collect": collect_info.get("command")},
+        "seconds": round(time.perf_counter() - start, 1)}
+
+
+def results_section(result: dict) -> str:
+    """The RESULTS.md section of a result."""
+    d, t, ev = result["data"], result["training"], result["evaluation"]
+    rows = []
+    for set_name, policies in ev["sets"].items():
+        for pname, s in policies.items():
+            rows.append(f"| {pname} | {set_name} | {s['success_rate']:.3f} "
+                        f"({s['successes']}/{s['episodes']}) | {s['episodes']} | "
+                        f"{s['mean_return']:.1f} | {s['mean_max_lift_m']:.3f} |")
+    commands = [c for c in (result["commands"].get("recordings"),
+                            result["commands"].get("collect"),
+                            result["commands"].get("bc")) if c]
+    lines = [
+        SECTION, "",
+        f"Date: {result['date']}. Hand: {result['hand']}. Dataset `{result['dataset']}` "
+        f"(Minari, joints source: {result.get('source')}): {d['episodes']} episodes, "
+        f"{d['steps']} steps, observation {d['obs_dim']}, action {d['act_dim']}; "
+        f"{d['dataset_bytes'] / 1e6:.2f} MB on disk, from {d['episodes']} recordings "
+        f"({d['recording_frames']} frames at 30 Hz, {d['recordings_bytes'] / 1e6:.1f} MB). "
+        f"Objects: {', '.join(d['objects'])}. Demonstrations that succeed: "
+        f"{d['collect_replay_successes']}/{d['episodes']} replayed in the env when collected, "
+        f"{d['run_grasp_successes']}/{d['episodes']} by `teleop.run`'s own `grasp_success` "
+        "(lift >= 5 cm, touching at the end).", "",
+        f"BC: MLP {t['layers']} x {t['hidden']} ReLU, tanh out ({t['parameters']} parameters), "
+        f"{t['epochs']} epochs, batch {t['batch_size']}, Adam lr {t['lr']}, seed {t['seed']}; "
+        f"MSE {t['loss_first']} -> {t['loss_last']}; training {t['seconds']} s, evaluation "
+        f"{ev['seconds']} s, all {result['seconds']} s.", "",
+        "| policy | eval set | success rate | episodes | mean return | mean max lift (m) |",
+        "| --- | --- | --- | --- | --- | --- |", *rows, "",
+        "Eval sets: `dataset_starts` the dataset's own episodes (seeds, objects, recorded start "
+        "poses; `replay` = their actions open-loop); `seen_objects_new_poses` the dataset's "
+        "objects at poses the env draws; `train_split_new_poses` env split train; `test_split` "
+        "env split test. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, at any step of "
+        "the 150-step episode.", "",
+        "Commands:", "", "```", *commands, "```", ""]
+    return "\n".join(lines)
+
+
+def write_results(path: str | Path, result: dict) -> None:
+    """Write or replace the section in ``path`` (created when absent)."""
+    path = Path(path)
+    text = path.read_text() if path.exists() else ""
+    section = results_section(result)
+    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
+    if pattern.search(text):
+        text = pattern.sub(lambda _: section + "\n", text, count=1)
+    elif text.strip():
+        text = text.rstrip("\n") + "\n\n" + section
+    else:
+        text = section
+    path.write_text(text.rstrip("\n") + "\n")
+
+
+def main(argv: list[str] | None = None) -> int:
+    from estimator.cli import ArgumentParser, positive_int
+
+    p = ArgumentParser(prog="python -m teleop.imitation.bc", description=__doc__.split("\n")[0])
+    p.add_argument("--dataset", required=True, help="a Minari dataset id")
+    p.add_argument("--eval-episodes", type=positive_int, default=50,
+                   help="episodes per eval set (the dataset's own starts: all of them)")
+    p.add_argument("--json", default=None, help="write the result here")
+    p.add_argument("--root", default=None,
+                   help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    p.add_argument("--epochs", type=positive_int, default=100)
+    p.add_argument("--batch-size", type=positive_int, default=256)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--hidden", type=positive_int, default=256)
+    p.add_argument("--layers", type=positive_int, default=2)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--results", default="RESULTS.md",
+                   help="markdown file whose imitation section is written ('' for none)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    args = p.parse_args(argv)
+    result = run_bc(args.dataset, args.eval_episodes, args.root, args.epochs, args.batch_size,
+                    args.lr, args.hidden, args.layers, args.seed, not args.quiet)
+    result["commands"]["bc"] = shlex.join(["python", "-m", "teleop.imitation.bc",
+                                           *(sys.argv[1:] if argv is None else argv)])
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
+    if args.results:
+        write_results(args.results, result)
+    print(json.dumps({"dataset": result["dataset"], "success_rate": {
+        f"{s}/{pname}": v["success_rate"] for s, ps in result["evaluation"]["sets"].items()
+        for pname, v in ps.items()}, "seconds": result["seconds"]}))
+    return 0
+
+
+if __name__ == "__main__":
+    from estimator.cli import run
+
+    sys.exit(run(main, errors=(TeleopError, EstimatorError)))

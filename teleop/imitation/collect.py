@@ -1,0 +1,224 @@
+"""Teleoperation recordings replayed in the grasp env and saved as a Minari dataset.
+
+    python -m teleop.imitation.collect --recordings recs --out teleop/grasp-adroit-truth-v0 \\
+        --source truth [--hand adroit] [--root DIR] [--checkpoint aae.pt] [--overwrite]
+
+Per recording (``*.npz`` of the folder, in name order), one episode:
+
+1. **retarget**: ``teleop.run.run`` (no video, into a temporary folder) turns the recording's
+   hand (``--source estimate``: the estimator's joints, the shipped checkpoint or
+   ``--checkpoint``; ``truth``: the recorded true joints) into the commanded robot joint targets
+   ``robot_target`` of its ``trajectory.npz``;
+2. **resample**: those targets, linearly interpolated onto the env's control rate (30 Hz) over
+   the recording's timestamps;
+3. **replay**: ``teleop/GraspImitation-v0`` (``--hand``, train split, dense reward) under
+   ``minari.DataCollector`` (infos recorded) is reset with seed ``--seed + i`` and
+   ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>}``;
+   each target becomes an action (the inverse of ``action_to_targets``, clipped to [-1, 1]);
+   after the last one the last action is held until the 150-step time limit truncates the
+   episode (a longer recording is cut there).
+
+A recording without a procedural object, or one ``teleop.run`` refuses, is skipped with a line
+on stderr. The dataset (``--out``, a Minari id ``(namespace/)name-vN``) goes to Minari's root
+(``MINARI_DATASETS_PATH`` or ``~/.minari/datasets``; ``--root DIR`` instead), with
+``algorithm_name`` "teleop-replay" and, besides Minari's own metadata, ``teleop_collect``: the
+source, hand, per-episode recording files / objects / replay success, and the command.
+"""
+
+from __future__ import annotations
+
+import json
+import shlex
+import shutil
+import sys
+import tempfile
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from estimator.errors import EstimatorError
+from teleop import TeleopError
+from teleop.imitation import (
+    check_dataset_id,
+    dataset_exists,
+    dataset_root,
+    datasets_path,
+    require_minari,
+    targets_to_actions,
+)
+
+ALGORITHM = "teleop-replay"
+AUTHOR = "aae-teleop (teleop.imitation.collect)"
+CODE_PERMALINK = "local"
+SOURCES = ("estimate", "truth")
+
+
+def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | None,
+             control_hz: float = 30.0) -> dict:
+    """The recording's robot targets at ``control_hz``: ``targets`` (T, n), ``joint_names``,
+    ``object`` (name), ``object_pose`` (7,) its first recorded pose, ``run`` (the metrics)."""
+    from teleop.recording import load_recording
+    from teleop.run import _object_start, run
+
+    rec = load_recording(recording)
+    obj = rec.meta.get("object") if isinstance(rec.meta.get("object"), dict) else {}
+    name, pose = obj.get("name"), _object_start(rec.meta)
+    if not name or pose is None:
+        raise TeleopError(f"{recording}: the recording's meta names no object and start pose")
+    tmp = Path(tempfile.mkdtemp(prefix="teleop-collect-"))
+    try:
+        metrics = run(str(recording), hand, str(tmp / "run"), video=False, source=source,
+                      overwrite=True, checkpoint=checkpoint, progress=False)
+        with np.load(tmp / "run" / "trajectory.npz") as z:
+            targets = z["robot_target"].astype(np.float64)
+            names = [str(n) for n in z["robot_joint_names"]]
+            stamps = z["timestamps"].astype(np.float64)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    if metrics.get("object") != name:
+        raise TeleopError(f"{recording}: object {name!r} is not in the procedural library")
+    grid = stamps[0] + np.arange(int(np.floor((stamps[-1] - stamps[0]) * control_hz + 1e-6)) + 1
+                                 ) / control_hz
+    resampled = np.stack([np.interp(grid, stamps, targets[:, j])
+                          for j in range(targets.shape[1])], axis=1)
+    return {"targets": resampled, "joint_names": names, "object": name,
+            "object_pose": np.asarray(pose, dtype=np.float64), "run": metrics}
+
+
+def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
+            source: str = "estimate", root: str | Path | None = None,
+            checkpoint: str | None = None, seed: int = 0, overwrite: bool = False,
+            progress: bool = True, command: str | None = None) -> dict:
+    """Make the dataset; returns a summary (what ``main`` prints)."""
+    if source not in SOURCES:
+        raise TeleopError(f"--source must be estimate or truth, not {source!r}")
+    folder = Path(recordings)
+    if not folder.is_dir():
+        raise TeleopError(f"--recordings {folder}: no such folder")
+    files = sorted(folder.glob("*.npz"))
+    if not files:
+        raise TeleopError(f"--recordings {folder}: no recordings (*.npz) in it")
+    minari = require_minari()
+    check_dataset_id(dataset_id)
+    with dataset_root(root):
+        where = datasets_path()
+        if dataset_exists(dataset_id):
+            if not overwrite:
+                raise TeleopError(f"dataset {dataset_id!r} exists in {where}: pass --overwrite "
+                                  "to replace it")
+        index_file = folder / "index.json"
+        made_by = None
+        if index_file.is_file():
+            try:
+                made_by = json.loads(index_file.read_text()).get("command")
+            except (ValueError, AttributeError):
+                made_by = None
+        return _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite,
+                        progress, command, made_by, where)
+
+
+def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite, progress,
+             command, made_by, where) -> dict:
+    import gymnasium
+
+    from teleop.envs import GRASP_ID
+
+    start = time.perf_counter()
+    env = gymnasium.make(GRASP_ID, hand=hand)  # TeleopError for an unknown hand
+    collector = minari.DataCollector(env, record_infos=True)
+    episodes, skipped = [], []
+    retarget_s = replay_s = 0.0
+    try:
+        names = list(env.unwrapped.joint_names)
+        for f in tqdm(files, desc="collect", disable=not progress, dynamic_ncols=True):
+            t0 = time.perf_counter()
+            try:
+                r = retarget(f, hand, source, checkpoint, env.unwrapped.control_hz)
+            except (TeleopError, EstimatorError) as e:
+                skipped.append({"file": f.name, "error": str(e)})
+                print(f"skipped {f.name}: {e}", file=sys.stderr)
+                continue
+            t1 = time.perf_counter()
+            retarget_s += t1 - t0
+            missing = sorted(set(names) - set(r["joint_names"]))
+            if missing:
+                raise TeleopError(f"{f.name}: the retargeted joints lack {missing[:3]}")
+            targets = r["targets"][:, [r["joint_names"].index(n) for n in names]]
+            actions = targets_to_actions(env, targets)
+            ep_seed = seed + len(episodes)
+            collector.reset(seed=ep_seed, options={
+                "object": r["object"], "object_pose": r["object_pose"].tolist()})
+            success, lift, steps, terminated = False, 0.0, 0, False
+            while True:
+                a = actions[min(steps, len(actions) - 1)]
+                _, _, terminated, truncated, info = collector.step(a)
+                steps += 1
+                success |= bool(info["success"])
+                lift = max(lift, float(info["lift_m"]))
+                if terminated or truncated:
+                    break
+            replay_s += time.perf_counter() - t1
+            episodes.append({"file": f.name, "object": r["object"], "seed": ep_seed,
+                             "frames": len(actions), "steps": steps, "success": success,
+                             "terminated": bool(terminated), "max_lift_m": round(lift, 4),
+                             "run_grasp_success": r["run"].get("grasp_success"),
+                             "recording_bytes": f.stat().st_size})
+        if not episodes:
+            raise TeleopError(f"no recording could be replayed ({skipped[-1]['error']})")
+        if dataset_exists(dataset_id) and overwrite:
+            shutil.rmtree(where / dataset_id)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # author_email: none
+            dataset = collector.create_dataset(
+                dataset_id=dataset_id, eval_env=env.spec, algorithm_name=ALGORITHM,
+                author=AUTHOR, code_permalink=CODE_PERMALINK,
+                description=(f"{hand} hand grasping and lifting procedural objects in "
+                             f"{GRASP_ID}: teleoperation recordings ({source} joints) "
+                             "retargeted and replayed open-loop, one episode per recording"))
+    finally:
+        collector.close()
+    info = {"source": source, "hand": hand, "checkpoint": checkpoint, "seed": seed,
+            "episodes": episodes, "skipped": skipped, "command": command,
+            "recordings_command": made_by}
+    dataset.storage.update_metadata({"teleop_collect": info})
+    size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
+    return {"dataset": dataset_id, "root": str(where), "episodes": len(episodes),
+            "steps": int(dataset.total_steps), "skipped": len(skipped),
+            "replay_success_rate": round(float(np.mean([e["success"] for e in episodes])), 3),
+            "bytes": size, "retarget_s": round(retarget_s, 1), "replay_s": round(replay_s, 1),
+            "seconds": round(time.perf_counter() - start, 1)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    from estimator.cli import ArgumentParser
+
+    p = ArgumentParser(prog="python -m teleop.imitation.collect",
+                       description=__doc__.split("\n")[0])
+    p.add_argument("--recordings", required=True, help="a folder of recording .npz files")
+    p.add_argument("--out", required=True,
+                   help="the dataset's Minari id, e.g. teleop/grasp-adroit-truth-v0")
+    p.add_argument("--hand", default="adroit", help="a robot hand of assets/hands or a TOML file")
+    p.add_argument("--source", default="estimate",
+                   help="estimate (default: the estimator's joints) or truth (the recorded ones)")
+    p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
+    p.add_argument("--root", default=None,
+                   help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed + i")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    command = shlex.join(["python", "-m", "teleop.imitation.collect",
+                          *(sys.argv[1:] if argv is None else argv)])
+    summary = collect(args.recordings, args.out, args.hand, args.source, args.root,
+                      args.checkpoint, args.seed, args.overwrite, not args.quiet, command)
+    print(json.dumps(summary))
+    return 0
+
+
+if __name__ == "__main__":
+    from estimator.cli import run as run_cli
+
+    sys.exit(run_cli(main, errors=(TeleopError, EstimatorError)))

@@ -1,0 +1,232 @@
+"""The grasp imitation environment: gymnasium's checks, determinism, copies, vectors, options."""
+
+from __future__ import annotations
+
+import copy
+import pickle
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import teleop
+from estimator.synth.objects import ObjectLibrary
+from teleop import TeleopError
+from teleop.envs import GRASP_ID, register_envs
+from teleop.envs.grasp import HOLD, LIFT, GraspImitationEnv
+
+
+@pytest.fixture(scope="module")
+def env():
+    e = gymnasium.make(GRASP_ID)
+    yield e
+    e.close()
+
+
+def _rollout(env, seed: int, steps: int) -> list[np.ndarray]:
+    env.action_space.seed(seed)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for _ in range(steps):
+        obs, *_ = env.step(env.action_space.sample())
+        out.append(obs)
+    return out
+
+
+def test_registered_once_and_spaces(env):
+    register_envs()
+    teleop.envs.register_envs()
+    assert GRASP_ID in gymnasium.registry
+    assert env.spec.max_episode_steps == 150
+    n = len(env.unwrapped.joint_names)
+    assert n == 30  # Adroit: 6 arm + 24 hand
+    assert env.action_space.shape == (n,) and env.action_space.dtype == np.float32
+    assert np.all(env.action_space.low == -1) and np.all(env.action_space.high == 1)
+    assert env.observation_space.shape == (2 * n + 20 + 5,)
+    assert env.observation_space.dtype == np.float32
+
+
+def test_check_env(env):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # infinite observation bounds are meant
+        check_env(env.unwrapped)
+        check_env(env)
+
+
+def test_same_seed_same_observations(env):
+    other = gymnasium.make(GRASP_ID)
+    a, b = _rollout(env, 7, 20), _rollout(other, 7, 20)
+    other.close()
+    for x, y in zip(a, b, strict=True):
+        np.testing.assert_array_equal(x, y)
+    c = _rollout(env, 8, 0)
+    assert not np.array_equal(a[0], c[0])
+
+
+@pytest.mark.parametrize("how", ["pickle", "pickle-unwrapped", "deepcopy"])
+def test_a_copy_continues_identically(env, how):
+    env.action_space.seed(3)
+    env.reset(seed=3)
+    for _ in range(10):
+        env.step(env.action_space.sample())
+    if how == "pickle-unwrapped":
+        env = env.unwrapped
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    actions = [env.action_space.sample() for _ in range(15)]
+    for a in actions:
+        o1, r1, t1, u1, i1 = env.step(a)
+        o2, r2, t2, u2, i2 = twin.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        assert (r1, t1, u1, i1) == (r2, t2, u2, i2)
+    # np_random came along: the next episode is the same too
+    np.testing.assert_array_equal(env.reset()[0], twin.reset()[0])
+    twin.close()
+
+
+def test_vector_of_two():
+    vec = gymnasium.make_vec(GRASP_ID, num_envs=2, vectorization_mode="sync")
+    obs, info = vec.reset(seed=0)
+    assert obs.shape == (2, *vec.single_observation_space.shape)
+    assert not np.array_equal(obs[0], obs[1])  # seeds 0 and 1
+    for _ in range(5):
+        obs, reward, *_, info = vec.step(vec.action_space.sample())
+    assert obs.shape[0] == reward.shape[0] == 2 and "success" in info
+    vec.close()
+    sync = gymnasium.vector.SyncVectorEnv([lambda: gymnasium.make(GRASP_ID)] * 2)
+    sync.reset(seed=1)
+    sync.step(sync.action_space.sample())
+    sync.close()
+
+
+def test_actions_at_plus_minus_one_hit_the_joint_range_ends(env):
+    u = env.unwrapped
+    m = u.scene.model
+    ids = [m.joint(n).id for n in u.joint_names]
+    lo, hi = m.jnt_range[ids, 0], m.jnt_range[ids, 1]
+    n = len(ids)
+    np.testing.assert_allclose(u.action_to_targets(-np.ones(n)), lo)
+    np.testing.assert_allclose(u.action_to_targets(np.ones(n)), hi)
+    np.testing.assert_allclose(u.action_to_targets(np.zeros(n)), (lo + hi) / 2)
+    np.testing.assert_allclose(u.action_to_targets(np.full(n, 5.0)), hi)  # clipped
+    # the servos are sent those targets: fingers (free to move) get near the upper ends
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.ones(n, dtype=np.float32))
+    q = u.scene.data.qpos[u.scene.actuated_qpos]
+    finger = np.array(["FF" in j or "MF" in j for j in u.joint_names])
+    assert np.all(np.abs(q[finger] - hi[finger]) < 0.1)
+
+
+def test_sparse_and_dense_rewards():
+    dense = gymnasium.make(GRASP_ID, reward="dense")
+    sparse = gymnasium.make(GRASP_ID, reward="sparse")
+    for e in (dense, sparse):
+        e.reset(seed=2)
+    a = np.zeros(dense.action_space.shape, dtype=np.float32)
+    _, rd, *_ = dense.step(a)
+    _, rs, _, _, info = sparse.step(a)
+    assert type(rd) is float and type(rs) is float
+    assert rd < 0  # approach term, nothing touched yet
+    assert rs == 0.0 and info["success"] is False
+    assert set(info) >= {"success", "object", "lift_m", "diverged"}
+    dense.close()
+    sparse.close()
+
+
+def _hold_action(u) -> np.ndarray:
+    return ((u._targets - u._low) / (u._high - u._low) * 2 - 1).astype(np.float32)
+
+
+def test_success_after_half_a_second_held(monkeypatch):
+    e = GraspImitationEnv(reward="sparse")
+    e.reset(seed=0, options={"object": "box_000"})
+    scene = e.scene
+    scene.model.opt.gravity[:] = 0  # the object floats where it is put
+    a = scene.model.body_jntadr[scene.object]
+    scene.data.qpos[scene.model.jnt_qposadr[a] + 2] += 0.12
+    monkeypatch.setattr(e, "_fingers_in_contact", lambda _: 3)  # "held"
+    hold = _hold_action(e)
+    steps = [e.step(hold) for _ in range(15)]
+    assert [s[4]["success"] for s in steps] == [False] * 14 + [True]
+    assert [s[1] for s in steps] == [0.0] * 14 + [1.0]
+    assert steps[-1][4]["lift_m"] == pytest.approx(0.12, abs=1e-3)
+    assert not any(s[2] for s in steps)  # no termination on success
+    e.reward_mode = "dense"
+    _, reward, *_ = e.step(hold)
+    assert reward > HOLD + LIFT * 0.1
+    e.close()
+
+
+def test_terminates_when_the_object_falls_or_the_sim_diverges():
+    e = GraspImitationEnv()
+    e.reset(seed=0, options={"object": "box_000"})
+    scene = e.scene
+    q = scene.model.jnt_qposadr[scene.model.body_jntadr[scene.object]]
+    dof = scene.model.jnt_dofadr[scene.model.body_jntadr[scene.object]]
+    scene.data.qvel[dof:dof + 3] = [0.0, 0.0, 100.0]  # flung: RobotScene calls it diverged
+    _, _, terminated, _, info = e.step(_hold_action(e))
+    assert terminated and info["diverged"]
+    scene.data.qpos[q:q + 3] = [0.8, 0.0, -0.2]  # beside the table, below its top
+    _, _, terminated, _, info = e.step(_hold_action(e))
+    assert terminated and not info["diverged"]
+    e.close()
+
+
+def test_test_split_draws_test_objects():
+    names = set(ObjectLibrary.procedural().names("test"))
+    e = gymnasium.make(GRASP_ID, split="test")
+    for seed in range(3):
+        _, info = e.reset(seed=seed)
+        assert info["object"] in names
+    e.close()
+
+
+def test_render_rgb_array():
+    e = GraspImitationEnv(render_mode="rgb_array")
+    e.reset(seed=0)
+    image = e.render()
+    assert image.shape == (240, 320, 3) and image.dtype == np.uint8 and image.std() > 0
+    e.close()
+    e.close()
+
+
+@pytest.mark.parametrize("hand, tips", [("quad16", 4), ("human", 5)])
+def test_other_hands(hand, tips):
+    e = gymnasium.make(GRASP_ID, hand=hand)
+    n = len(e.unwrapped.joint_names)
+    assert e.observation_space.shape == (2 * n + 20 + tips,)
+    obs, _ = e.reset(seed=0)
+    assert e.observation_space.contains(obs)
+    for _ in range(3):
+        obs, *_ = e.step(e.action_space.sample())
+    assert e.observation_space.contains(obs)
+    e.close()
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+@pytest.mark.parametrize("kwargs, words", [
+    ({"hand": "no_such_hand"}, "unknown hand"),
+    ({"reward": "shaped"}, "reward='shaped'"),
+    ({"split": "val"}, "split='val'"),
+    ({"render_mode": "depth_array"}, "render_mode"),
+    ({"control_hz": 0}, "control_hz"),
+])
+def test_bad_options_raise_teleop_errors(kwargs, words):
+    with pytest.raises(TeleopError, match=words):
+        gymnasium.make(GRASP_ID, **kwargs)
+
+
+def test_bench_prints_one_json_object(capsys):
+    import json
+
+    from teleop.envs.__main__ import main
+
+    assert main(["bench", "--steps", "5", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["hand"] == "adroit" and out["control_hz"] == 30
+    assert out["single"]["env_steps_per_s"] > 0 and out["vector"]["num_envs"] == 2
+    assert out["vector"]["env_steps_per_s"] == pytest.approx(
+        2 * out["vector"]["vector_steps_per_s"], rel=0.01)
+    assert main(["bench", "--steps", "2", "--hand", "nope"]) == 1

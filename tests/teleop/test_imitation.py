@@ -1,0 +1,172 @@
+"""Imitation from teleoperation: recordings -> Minari dataset -> behaviour cloning.
+
+Minari is the ``imitation`` extra; these tests need it (no skip: CI installs it)."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium
+import minari
+import numpy as np
+import pytest
+
+from estimator.cli import run as run_cli
+from estimator.errors import EstimatorError
+from teleop import TeleopError
+from teleop.envs import GRASP_ID
+from teleop.imitation import bc, collect, dataset_root, load_dataset, targets_to_actions
+from teleop.imitation.make_recordings import make_recordings
+from teleop.record_synthetic import load_object, record
+from teleop.recording import save_recording
+
+DATASET = "teleop/test-grasp-v0"
+
+
+@pytest.fixture(scope="module")
+def recordings(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("recordings")
+    obj = load_object("mug_001", None)
+    poses = []
+    for seed in (0, 1):
+        rec = record(obj, seed=seed, time_scale=0.3)
+        save_recording(rec, folder / f"rec_{seed}.npz")
+        poses.append(rec.meta["object_poses"][0])
+    return folder, poses
+
+
+@pytest.fixture(scope="module")
+def made(recordings, tmp_path_factory):
+    root = tmp_path_factory.mktemp("minari")
+    summary = collect.collect(recordings[0], DATASET, source="truth", root=root,
+                              progress=False, command="collect (test)")
+    return root, summary
+
+
+@pytest.fixture(scope="module")
+def bc_run(made, tmp_path_factory):
+    root, _ = made
+    out = tmp_path_factory.mktemp("bc")
+    results = out / "RESULTS.md"
+    results.write_text("# Results\n\n## Another section\n\nkept\n")
+    code = bc.main(["--dataset", DATASET, "--root", str(root), "--eval-episodes", "1",
+                    "--epochs", "2", "--json", str(out / "bc.json"),
+                    "--results", str(results), "--quiet"])
+    assert code == 0
+    return json.loads((out / "bc.json").read_text()), results
+
+
+def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
+    root, summary = made
+    assert summary["episodes"] == 2 and summary["skipped"] == 0
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    ds = minari.load_dataset(DATASET)
+    assert ds.total_episodes == 2 and ds.total_steps == summary["steps"] == 2 * 150
+    env = gymnasium.make(GRASP_ID)
+    d, n = env.observation_space.shape[0], env.action_space.shape[0]
+    env.close()
+    for ep in ds.iterate_episodes():
+        assert ep.observations.shape == (151, d) and ep.actions.shape == (150, n)
+        assert ep.rewards.shape == ep.terminations.shape == ep.truncations.shape == (150,)
+        assert np.all(np.abs(ep.actions) <= 1.0)
+        assert ep.truncations[-1] and not ep.terminations.any()
+        assert {"success", "object", "lift_m"} <= set(ep.infos)
+    meta = ds.storage.metadata
+    assert meta["algorithm_name"] == "teleop-replay" and meta["code_permalink"] == "local"
+    assert meta["author"] and meta["teleop_collect"]["source"] == "truth"
+    episodes = list(ds.storage.get_episode_metadata(ds.episode_indices))
+    assert [e["seed"] for e in episodes] == [0, 1]
+    for e, pose in zip(episodes, recordings[1], strict=True):
+        assert e["options"]["object"] == "mug_001"
+        np.testing.assert_allclose(e["options"]["object_pose"], pose)
+
+
+def test_reset_with_an_exact_object_pose(recordings):
+    env = gymnasium.make(GRASP_ID)
+    pose = np.asarray(recordings[1][0])
+    env.reset(seed=0, options={"object": "mug_001", "object_pose": pose})
+    placed = env.unwrapped.scene.object_pose()
+    assert np.linalg.norm(placed[:3] - pose[:3]) < 0.01  # it settles, barely moving
+    with pytest.raises(TeleopError, match="object_pose"):
+        env.reset(seed=0, options={"object": "mug_001", "object_pose": [0.0, 0.0]})
+    # targets_to_actions inverts action_to_targets
+    a = np.linspace(-0.9, 0.9, env.action_space.shape[0]).astype(np.float32)
+    back = targets_to_actions(env, env.unwrapped.action_to_targets(a))
+    np.testing.assert_allclose(back, a, atol=1e-6)
+    env.close()
+
+
+def test_bc_trains_and_the_numpy_policy_matches_torch(made):
+    import torch
+
+    root, _ = made
+    with dataset_root(root):
+        data = bc.read_dataset(load_dataset(DATASET))
+    assert data.obs.shape == (300, 85) and data.act.shape == (300, 30)
+    policy, record_ = bc.train(data, epochs=2, progress=False)
+    assert record_["samples"] == 300 and np.isfinite(record_["loss_last"])
+    obs = data.obs[:5]
+    with torch.no_grad():
+        expected = policy.net(torch.from_numpy(
+            np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP)))
+    np.testing.assert_allclose(np.stack([policy(o) for o in obs]), expected.numpy(), atol=1e-5)
+
+
+def test_evaluate_gives_rates_in_0_1(bc_run, made):
+    result, _ = bc_run
+    sets = result["evaluation"]["sets"]
+    assert set(sets) == {"dataset_starts", "seen_objects_new_poses", "train_split_new_poses",
+                         "test_split"}
+    assert set(sets["dataset_starts"]) == {"replay", "bc"}
+    assert sets["dataset_starts"]["replay"]["episodes"] == 2
+    for policies in sets.values():
+        for s in policies.values():
+            assert 0.0 <= s["success_rate"] <= 1.0 and s["episodes"] >= 1
+    # the replay in fresh resets is the collection again (the env is deterministic)
+    assert sets["dataset_starts"]["replay"]["success_rate"] == made[1]["replay_success_rate"]
+    assert result["hand"] == "adroit" and result["data"]["steps"] == 300
+
+
+def test_results_section_written_once_and_replaced(bc_run):
+    result, results = bc_run
+    text = results.read_text()
+    assert text.count(bc.SECTION) == 1 and "## Another section\n\nkept" in text
+    assert "| replay | dataset_starts |" in text and "collect (test)" in text
+    bc.write_results(results, result | {"date": "REPLACED"})
+    text = results.read_text()
+    assert text.count(bc.SECTION) == 1 and "Date: REPLACED" in text and "kept" in text
+
+
+def test_make_recordings(tmp_path):
+    index = make_recordings(tmp_path / "recs", 1, seed=0, time_scale=0.3, progress=False)
+    files = sorted((tmp_path / "recs").glob("*.npz"))
+    assert len(files) == len(index["recordings"]) == 1
+    assert index["recordings"][0]["file"] == files[0].name
+    assert (tmp_path / "recs" / "index.json").is_file()
+    with pytest.raises(TeleopError, match="--overwrite"):
+        make_recordings(tmp_path / "recs", 1, progress=False)
+
+
+def _one_line_error(main, argv, capsys) -> str:
+    assert run_cli(main, argv, errors=(TeleopError, EstimatorError)) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1
+    return err
+
+
+def test_bad_inputs_give_one_line_errors(tmp_path, made, recordings, capsys):
+    root, _ = made
+    (tmp_path / "empty").mkdir()
+    err = _one_line_error(collect.main, ["--recordings", str(tmp_path / "empty"), "--out",
+                                         "teleop/x-v0", "--root", str(root)], capsys)
+    assert "no recordings" in err
+    err = _one_line_error(collect.main, ["--recordings", str(tmp_path / "nope"), "--out",
+                                         "teleop/x-v0"], capsys)
+    assert "no such folder" in err
+    err = _one_line_error(bc.main, ["--dataset", "teleop/no-such-v0", "--root", str(root)],
+                          capsys)
+    assert "no Minari dataset 'teleop/no-such-v0'" in err
+    err = _one_line_error(bc.main, ["--dataset", "not an id", "--root", str(root)], capsys)
+    assert "Minari ids look like" in err
+    with pytest.raises(TeleopError, match="exists"):
+        collect.collect(recordings[0], DATASET, root=root)  # checked before any replay
