@@ -65,9 +65,12 @@ def test_run_end_to_end_with_video(short_recording, tmp_path):
         assert np.isfinite(t["object_pose"]).all()
 
 
-def test_truth_drives_the_robot_to_lift_the_mug(short_recording, tmp_path):
-    metrics = run(str(short_recording), "adroit", str(tmp_path / "truth"), video=False,
-                  source="truth", progress=False)
+def test_truth_drives_the_robot_to_lift_the_mug(tmp_path):
+    # at full speed: the short recording's 3x faster lift slips out of Adroit's hand
+    path = tmp_path / "mug.npz"
+    save_recording(record(load_object("mug_001", None), seed=0), path)
+    metrics = run(str(path), "adroit", str(tmp_path / "truth"), video=False, source="truth",
+                  progress=False)
     assert metrics["pose_error_mm"]["mean"] == 0.0
     assert metrics["object_lift_m"] > 0.05 and metrics["grasp_success"]
 
