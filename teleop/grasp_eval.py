@@ -2,6 +2,7 @@
 
     python -m teleop.grasp_eval --run runs/demo --json grasp.json --plots plots/
     python -m teleop.grasp_eval --grasps grasps.npz --json grasp.json
+    python -m teleop.grasp_eval --dataset teleop/grasp-adroit-truth-v0 --root runs/minari
 
 A grasp is a robot hand configuration (commanded and actual actuated joints), an object and
 its pose, all in the world of ``scenes/table.xml``. From a teleop run (``teleop.run``'s
@@ -9,6 +10,8 @@ its pose, all in the world of ``scenes/table.xml``. From a teleop run (``teleop.
 contacts (the latest of ties), or ``--frame K``. A ``--grasps`` file holds several: ``hand``
 (a string), ``object`` (G,) names, ``object_pose`` (G, 7) xyz + wxyz, ``robot_joint_names``
 (n,), ``robot_qpos`` (G, n) and optionally ``robot_target`` (G, n) (default: ``robot_qpos``).
+From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
+episode's step with the most fingers on the object.
 
 Each grasp is set up with the hand at its joints, the commanded targets on its servos (the
 squeeze the grasp was holding with) and gravity off; after ``SETTLE`` s:
@@ -91,6 +94,39 @@ def grasp_from_run(folder: str | Path, frame: int | None = None) -> Grasp:
     return Grasp(metrics["hand"], metrics["object"], traj["object_pose"][frame],
                  tuple(str(n) for n in traj["robot_joint_names"]), traj["robot_qpos"][frame],
                  traj.get("robot_target", traj["robot_qpos"])[frame], f"{folder}#{frame}")
+
+
+def grasps_from_dataset(dataset_id: str, root: str | None = None) -> list[Grasp]:
+    """One grasp per episode of a Minari dataset of ``teleop/GraspImitation-v0``: the step with
+    the most fingers on the object (the latest of ties), its joints from the observation and its
+    commanded targets from the action."""
+    import os
+
+    from teleop.imitation import load_dataset
+
+    if root is not None:
+        os.environ["MINARI_DATASETS_PATH"] = str(root)
+    dataset = load_dataset(dataset_id)
+    env = dataset.recover_environment().unwrapped
+    names, n = tuple(env.joint_names), len(env.joint_names)
+    hand = env.spec.kwargs.get("hand", "adroit") if env.spec else "adroit"
+    out = []
+    for episode in dataset.iterate_episodes():
+        fingers = np.asarray(episode.infos["fingers_in_contact"])
+        k = int(len(fingers) - 1 - np.argmax(fingers[::-1]))  # infos[k] follows actions[k - 1]
+        obs = episode.observations[k]
+        palm_p, palm_q = obs[2 * n:2 * n + 3], obs[2 * n + 3:2 * n + 7]
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, palm_q.astype(np.float64))
+        obj_p = palm_p + rot.reshape(3, 3) @ obs[2 * n + 7:2 * n + 10]
+        pose = np.r_[obj_p, obs[2 * n + 10:2 * n + 14]].astype(np.float64)
+        action = episode.actions[max(0, k - 1)]
+        obj = np.asarray(episode.infos["object"])[k]
+        obj = obj.decode() if isinstance(obj, bytes) else str(obj)  # HDF5 keeps bytes
+        out.append(Grasp(hand, obj, pose, names, obs[:n].astype(np.float64),
+                         env.action_to_targets(action), f"{dataset_id}#{episode.id}@{k}"))
+    env.close()
+    return out
 
 
 def load_grasps(path: str | Path) -> list[Grasp]:
@@ -402,7 +438,8 @@ def main(argv: list[str] | None = None) -> int:
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", action="append", help="a teleop run folder (repeat for several)")
     src.add_argument("--grasps", help="an .npz of grasps (module docstring)")
-    src.add_argument("--dataset", help="episodes of the imitation environment")
+    src.add_argument("--dataset", help="a Minari dataset of teleop/GraspImitation-v0 episodes")
+    p.add_argument("--root", default=None, help="with --dataset: the Minari datasets folder")
     p.add_argument("--frame", type=int, default=None, help="with --run: this frame's grasp")
     p.add_argument("--k", type=float, default=10.0, help="disturbance force in m g (anchor 10)")
     p.add_argument("--duration", type=float, default=2.0, help="seconds per direction")
@@ -410,11 +447,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--plots", default=None, help="folder for the plots")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
-    if args.dataset:
-        raise TeleopError("--dataset needs the imitation environment's datasets, which this "
-                          "version does not build yet; use --run or --grasps")
-    grasps = ([grasp_from_run(r, args.frame) for r in args.run] if args.run
-              else load_grasps(args.grasps))
+    if args.run:
+        grasps = [grasp_from_run(r, args.frame) for r in args.run]
+    elif args.dataset:
+        grasps = grasps_from_dataset(args.dataset, args.root)
+    else:
+        grasps = load_grasps(args.grasps)
     results = [evaluate(g, args.k, args.duration)
                for g in tqdm(grasps, desc="grasps", disable=args.quiet)]
     out = {"summary": summarise(results), "grasps": results}
