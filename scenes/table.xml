@@ -21,7 +21,7 @@
           contype="1" conaffinity="1"/>
     <geom name="table" type="box" size="0.45 0.45 0.025" pos="0 0 -0.025" material="table"
           friction="1 0.005 0.0001" contype="1" conaffinity="1"/>
-    <camera name="front" pos="0.32 -0.40 0.32" xyaxes="0.747 0.664 0 -0.295 0.332 0.893" fovy="50"/>
+    <camera name="front" pos="0.35 0.30 0.30" xyaxes="-0.686 0.727 0 -0.279 -0.263 0.923" fovy="50"/>
     <camera name="side" pos="0.7 0 0.3" xyaxes="0 1 0 -0.35 0 0.94"/>
   </worldbody>
 </mujoco>
