@@ -98,6 +98,8 @@ def _atomic_folder(out: Path, overwrite: bool):
     if out.exists() and not overwrite:
         raise TeleopError(f"{out} exists: pass --overwrite to replace it")
     out.parent.mkdir(parents=True, exist_ok=True)
+    for stale in out.parent.glob(f".{out.name}.*.tmp"):  # left by a run that was killed
+        shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
 
     def commit() -> None:
