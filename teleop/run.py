@@ -61,11 +61,17 @@ MIN_CONFIDENCE = 0.1
 PANEL = (320, 240)
 
 
-def _object_for(meta: dict):
-    """The recording's object from the procedural library, or None."""
-    name = (meta.get("object") or {}).get("name") if isinstance(meta.get("object"), dict) else None
-    if not name:
-        return None
+def _object_for(meta: dict, mesh: str | None = None):
+    """The recording's object: ``mesh`` (a file the user named) if given, else the procedural
+    object named in ``meta``, else None (the robot then grasps at nothing)."""
+    from teleop.record_synthetic import load_object
+
+    if mesh is not None:
+        return load_object(None, mesh)
+    entry = meta.get("object")
+    name = entry.get("name") if isinstance(entry, dict) else None
+    if not name or entry.get("category") == "mesh":
+        return None  # a mesh object needs --object-mesh: a recording never names files to read
     from estimator.synth.objects import ObjectLibrary
 
     library = ObjectLibrary.procedural()
@@ -117,7 +123,7 @@ def _atomic_folder(out: Path, overwrite: bool):
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        squeeze: float = 0.015) -> dict:
+        squeeze: float = 0.015, object_mesh: str | None = None) -> dict:
     from teleop.recording import load_recording
 
     if source not in ("estimate", "truth"):
@@ -132,7 +138,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       squeeze)
+                       squeeze, object_mesh)
         metrics["input"] = str(input_path)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
         commit()
@@ -144,7 +150,8 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
-         min_confidence: float, progress: bool, squeeze: float) -> dict:
+         min_confidence: float, progress: bool, squeeze: float,
+         object_mesh: str | None = None) -> dict:
     from estimator.io import write_npz
     from teleop.hands import load_robot
     from teleop.render import (
@@ -167,7 +174,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
 
         # one frame at a time: one thread is as fast, and never waits on busy cores
         estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1)
-    obj = _object_for(rec.meta)
+    obj = _object_for(rec.meta, object_mesh)
     scene = RobotScene(hand, obj, _object_start(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence, squeeze=squeeze)
@@ -308,11 +315,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="frames under this confidence hold the robot's pose")
     p.add_argument("--squeeze", type=float, default=0.015,
                    help="metres the fingertip targets close past the human's (grip force)")
+    p.add_argument("--object-mesh", default=None,
+                   help="the mesh of a recording made with record_synthetic --object-mesh")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
                   args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
-                  args.squeeze)
+                  args.squeeze, args.object_mesh)
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

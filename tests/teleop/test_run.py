@@ -99,3 +99,19 @@ def test_cli_bad_recording_is_one_line_and_no_folder(tmp_path):
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "bad.npz" in lines[0]
     assert not out.exists()
+
+
+def test_a_mesh_object_comes_from_the_command_line_not_the_recording(tmp_path):
+    import trimesh
+
+    mesh = tmp_path / "brick.obj"
+    trimesh.creation.box(extents=(0.05, 0.08, 0.05)).export(mesh)
+    path = tmp_path / "brick.npz"
+    save_recording(record(load_object(None, str(mesh)), seed=0, time_scale=0.3), path)
+    assert load_recording(path).meta["object"] == {"name": "brick", "category": "mesh",
+                                                   "split": "user"}
+    with_mesh = run(str(path), "adroit", str(tmp_path / "a"), video=False, source="truth",
+                    progress=False, object_mesh=str(mesh))
+    without = run(str(path), "adroit", str(tmp_path / "b"), video=False, source="truth",
+                  progress=False)
+    assert with_mesh["object"] == "brick" and without["object"] is None
