@@ -2,7 +2,7 @@
 
     python -m estimator.experiments table1 --data data/clean-train --data data/inter-train \\
         --test data/clean-test --test data/inter-test --budget-steps 1500
-    python -m estimator.experiments table2 ...   # ours vs Baseline 1 vs Baseline 2 on Dataset B
+    python -m estimator.experiments table2 ...   # ours, Baseline 1, Baseline 2 on Dataset B
     python -m estimator.experiments recon ...    # interacting samples with vs without a clean target
 
 Every row trains a fresh model (``estimator.train``, one preset, the same seed, data and budget)
@@ -95,7 +95,8 @@ def write_results(path: Path, experiment: str, results: dict, command: str, budg
     head = f"## {TITLES[experiment]}"
     lines = [head, "",
              f"Date {datetime.datetime.now(datetime.UTC).isoformat(timespec='minutes')}; "
-             f"budget {budget}; data {', '.join(f'`{k}` ({v} samples)' for k, v in sizes.items())}.",
+             f"budget {budget}; data "
+             f"{', '.join(f'`{k}` ({v} samples)' for k, v in sizes.items())}.",
              "", "```", command, "```", "",
              "| row | " + " | ".join(f"{t} (mm)" for t in tests) + " | paper clean / interacting |",
              "|---|" + "---|" * len(tests) + "---|"]
