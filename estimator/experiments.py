@@ -3,7 +3,7 @@
     python -m estimator.experiments table1 --data data/clean-train --data data/inter-train \\
         --test data/clean-test --test data/inter-test --budget-steps 1500
     python -m estimator.experiments table2 ...   # ours, Baseline 1, Baseline 2 on Dataset B
-    python -m estimator.experiments recon ...    # interacting samples with vs without a clean target
+    python -m estimator.experiments recon ...    # with vs without a clean target
 
 Every row trains a fresh model (``estimator.train``, one preset, the same seed, data and budget)
 and scores it on the test folders (``estimator.evaluate``); the table goes into ``RESULTS.md``
