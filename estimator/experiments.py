@@ -25,6 +25,7 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import re
 import sys
 from dataclasses import replace
 from pathlib import Path
@@ -72,7 +73,7 @@ def run_experiment(experiment: str, data: list[str], tests: list[str], out: str 
                        emd_subset=None if is_paper else 64, data=tuple(data), val=())
     results = {}
     for label, overrides in rows(experiment).items():
-        folder = out / experiment / label.split(" ")[0].replace("/", "_")
+        folder = out / experiment / re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
         cfg = replace(base, **overrides)
         resume = (folder / CHECKPOINT_NAME).exists()
         train(cfg, folder, resume=resume, device=device, progress=progress)
