@@ -75,7 +75,10 @@ class HandPoseEstimator:
             pts_cam = n.to_camera(n.points)
             if recon is not None:
                 rec_cam = n.to_camera(recon[i])
-                d = np.sqrt(((pts_cam[:, None] - rec_cam[None]) ** 2).sum(-1)).min(axis=1)
+                # nearest reconstructed point per input point: |a|^2 + |b|^2 - 2 a.b, one matmul
+                sq = ((pts_cam ** 2).sum(1)[:, None] + (rec_cam ** 2).sum(1)[None]
+                      - 2.0 * pts_cam @ rec_cam.T)
+                d = np.sqrt(np.maximum(sq.min(axis=1), 0.0))
                 confidence = float(np.exp(-d.mean() / CONFIDENCE_SCALE))
             else:
                 rec_cam, confidence = np.zeros((0, 3), np.float32), float("nan")

@@ -43,6 +43,7 @@ import shutil
 import sys
 import tempfile
 import time
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -89,14 +90,22 @@ def _object_start(meta: dict) -> np.ndarray | None:
 def cut_table(depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray,
               height: float = TABLE_CUT) -> np.ndarray:
     """Depth with every reading at world z < ``height`` removed (set to 0)."""
-    h, w = depth_m.shape
-    u, v = np.meshgrid(np.arange(w), np.arange(h))
-    z = depth_m
-    x = (u - intrinsics.cx) / intrinsics.fx * z
-    y = (v - intrinsics.cy) / intrinsics.fy * z
-    r, t = cam_to_world[:3, :3], cam_to_world[:3, 3]
-    world_z = r[2, 0] * x + r[2, 1] * y + r[2, 2] * z + t[2]
-    return np.where((z > 0) & (world_z >= height), depth_m, 0.0).astype(np.float32)
+    return np.where(depth_m * _height_rate(intrinsics, cam_to_world, depth_m.shape)
+                    + cam_to_world[2, 3] >= height, depth_m, 0.0).astype(np.float32)
+
+
+@lru_cache(maxsize=4)
+def _height_rate_cached(fx, fy, cx, cy, r20, r21, r22, h, w) -> np.ndarray:
+    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    return (r20 * (u - cx) / fx + r21 * (v - cy) / fy + r22).astype(np.float32)
+
+
+def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.ndarray:
+    """World height per metre of depth along each pixel's ray (H, W): world z = depth * this
+    + the camera's height."""
+    r = cam_to_world[2, :3]
+    return _height_rate_cached(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+                               float(r[0]), float(r[1]), float(r[2]), *shape)
 
 
 def _atomic_folder(out: Path, overwrite: bool):
@@ -201,11 +210,11 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     try:
         for t in tqdm(range(T), desc="teleop", disable=not progress, dynamic_ncols=True):
             t0 = time.perf_counter()
-            depth = cut_table(rec.depth[t].astype(np.float32) / 1000.0, intr, c2w)
             pose = None
             if source == "truth":
                 joints_cam, confidence = rec.joints[t].astype(np.float64), None
             else:
+                depth = cut_table(rec.depth[t].astype(np.float32) / 1000.0, intr, c2w)
                 try:
                     pose = estimator.predict(depth, intr, center)
                 except EstimatorError:
