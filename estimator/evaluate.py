@@ -107,7 +107,8 @@ def evaluate(checkpoints: list[str | None], data: list[str], limit: int | None =
     sets = [(Path(folder).name, *_load(folder, limit)) for folder in data]
     for ckpt in checkpoints:
         est = HandPoseEstimator.from_checkpoint(ckpt)
-        label = "shipped" if ckpt is None else Path(ckpt).stem
+        label = "shipped" if ckpt is None else (
+            Path(ckpt).parent.name if Path(ckpt).stem == "checkpoint" else Path(ckpt).stem)
         results[label], raw[label] = {}, {}
         for name, kind, points, joints, focal in sets:
             pred, conf = predict_pool(est, points, progress=progress, desc=f"{label}:{name}")
