@@ -244,27 +244,14 @@ class _Setup:
         mujoco.mj_forward(m, d)
 
     def penetration(self) -> float:
-        s, m, d = self.scene, self.scene.model, self.scene.data
-        deepest = 0.0
-        for c in d.contact[: d.ncon]:
-            bodies = (m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2])
-            if s.object in bodies and (s._robot_geoms[c.geom1] or s._robot_geoms[c.geom2]):
-                deepest = max(deepest, -float(c.dist))
-        return deepest
+        return max([0.0, *(-float(c.dist) for _, c, _, _ in self.scene.robot_object_contacts())])
 
     def robot_contacts(self):
-        s, m, d = self.scene, self.scene.model, self.scene.data
+        m = self.scene.model
         out = []
-        for c in d.contact[: d.ncon]:
-            b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
-            if s.object not in (b1, b2):
-                continue
-            robot_geom = c.geom2 if b1 == s.object else c.geom1
-            if not s._robot_geoms[robot_geom]:
-                continue
-            normal = np.array(c.frame[:3]) * (1.0 if b2 == s.object else -1.0)  # into the object
-            body = m.body(m.geom_bodyid[robot_geom]).name
-            out.append((np.array(c.pos), normal, float(c.friction[0]),
+        for _, c, robot, sign in self.scene.robot_object_contacts():
+            body = m.body(m.geom_bodyid[robot]).name
+            out.append((np.array(c.pos), sign * np.array(c.frame[:3]), float(c.friction[0]),
                         min(float(c.friction[2]), MAX_TORSION) if c.dim >= 4 else 0.0,
                         self.finger_of.get(body, "palm")))
         return out

@@ -162,20 +162,26 @@ class RobotScene:
             return np.full(7, np.nan)
         return np.r_[self.data.xpos[self.object], self.data.xquat[self.object]]
 
-    def contacts(self) -> Contacts:
+    def robot_object_contacts(self):
+        """Each robot-object contact as (index, contact, robot geom, sign): ``sign`` is +1 when
+        the contact normal (geom1 to geom2) points into the object, else -1."""
         m, d = self.model, self.data
-        count, bodies, force = 0, set(), 0.0
-        f6 = np.zeros(6)
         for i in range(d.ncon):
             c = d.contact[i]
             b1, b2 = m.geom_bodyid[c.geom1], m.geom_bodyid[c.geom2]
             if self.object not in (b1, b2):
                 continue
-            other = c.geom2 if b1 == self.object else c.geom1
-            if not self._robot_geoms[other]:
-                continue
+            robot = c.geom2 if b1 == self.object else c.geom1
+            if self._robot_geoms[robot]:
+                yield i, c, int(robot), 1.0 if b2 == self.object else -1.0
+
+    def contacts(self) -> Contacts:
+        m, d = self.model, self.data
+        count, bodies, force = 0, set(), 0.0
+        f6 = np.zeros(6)
+        for i, _, robot, _ in self.robot_object_contacts():
             count += 1
-            bodies.add(m.body(m.geom_bodyid[other]).name.removeprefix(PREFIX))
+            bodies.add(m.body(m.geom_bodyid[robot]).name.removeprefix(PREFIX))
             mujoco.mj_contactForce(m, d, i, f6)
             force += abs(f6[0])
         return Contacts(count, sorted(bodies), force)
