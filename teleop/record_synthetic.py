@@ -38,6 +38,7 @@ import numpy as np
 from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.hands import palm_frame
 
 FPS = 30.0
 CAMERA = Intrinsics(fx=SYNTHHANDS.fx / 2, fy=SYNTHHANDS.fy / 2, cx=159.5, cy=119.5,
@@ -140,12 +141,7 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 60) -> Plan:
         hand.set_pose(grasp.angles)
         k = hand.keypoints().astype(np.float64)
         # the palm frame (teleop.hands) of the grasp, in the palm body's frame
-        a, b = k[JOINT_INDEX["index_mcp"]] - k[0], k[JOINT_INDEX["little_mcp"]] - k[0]
-        x = (a + b) / np.linalg.norm(a + b)
-        z = np.cross(a, b)
-        z -= (z @ x) * x
-        z /= np.linalg.norm(z)
-        frame = np.column_stack([x, np.cross(z, x), z])
+        frame = palm_frame(k[0], k[JOINT_INDEX["index_mcp"]], k[JOINT_INDEX["little_mcp"]])
         obj_rot = np.empty(9)
         mujoco.mju_quat2Mat(obj_rot, grasp.object_pose[3:])
         in_hand = np.eye(4)
