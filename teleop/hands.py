@@ -21,7 +21,9 @@ code. Its tables:
                (default 1: the robot touches where the human touched; ``"scale"``: as the
                rest); task weights, pinch distances, velocity limit, iterations per frame.
 ``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
-               the palm body in simulation, where the MJCF's are too weak to hold an object.
+               the palm body in simulation, where the MJCF's are too weak to hold an object;
+               ``arm_kp_scale``: a factor on the stiffness of the servos on the palm body and
+               above it (arm, wrist, floating base), where the MJCF's lag a moving hand.
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
                finger's; ``table``: whether they also keep off the table; ``margin`` (m).
 =============  ===================================================================================
@@ -97,6 +99,7 @@ class HandConfig:
     table_collision: bool = True
     collision_margin: float = 0.002
     finger_kp: float | None = None
+    arm_kp_scale: float = 1.0
 
 
 def hands_dir() -> Path:
@@ -230,12 +233,15 @@ def _parse(where: Path, raw: dict) -> HandConfig:
             raise _fail(where, f"collision.fingers.{finger} must be a list of body names")
         fingers[finger] = tuple(bodies)
     sim = _table(where, raw, "sim", required=False)
-    bad = sorted(set(sim) - {"finger_kp"})
+    bad = sorted(set(sim) - {"finger_kp", "arm_kp_scale"})
     if bad:
-        raise _fail(where, f"unknown sim keys {bad}; known: ['finger_kp']")
+        raise _fail(where, f"unknown sim keys {bad}; known: ['arm_kp_scale', 'finger_kp']")
     finger_kp = sim.get("finger_kp")
-    if finger_kp is not None and (not isinstance(finger_kp, int | float) or finger_kp <= 0):
-        raise _fail(where, f"sim.finger_kp must be a number > 0, got {finger_kp!r}")
+    arm_kp_scale = sim.get("arm_kp_scale", 1.0)
+    for key, value in (("finger_kp", finger_kp), ("arm_kp_scale", arm_kp_scale)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int | float)
+                                  or not 0 < value < float("inf")):
+            raise _fail(where, f"sim.{key} must be a number > 0, got {value!r}")
     return HandConfig(
         name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
         mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
@@ -244,7 +250,8 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         retarget=settings,
         fingers=fingers, table_collision=bool(col.get("table", True)),
         collision_margin=float(col.get("margin", 0.002)),
-        finger_kp=None if finger_kp is None else float(finger_kp))
+        finger_kp=None if finger_kp is None else float(finger_kp),
+        arm_kp_scale=float(arm_kp_scale))
 
 
 # ---------------------------------------------------------------------------------------------

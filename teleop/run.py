@@ -59,6 +59,9 @@ LIFT_SUCCESS = 0.05  # m
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
 MIN_CONFIDENCE = 0.1
+# Fingertip targets closed past the human's towards their centroid (m). 0: at 1.5 cm, the
+# earlier default, truth-driven runs lifted 1 of 10 recordings instead of 4 (RESULTS.md).
+SQUEEZE = 0.0
 PANEL = (320, 240)
 
 
@@ -132,7 +135,7 @@ def _atomic_folder(out: Path, overwrite: bool):
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        squeeze: float = 0.015, object_mesh: str | None = None) -> dict:
+        squeeze: float = SQUEEZE, object_mesh: str | None = None) -> dict:
     from teleop.recording import load_recording
 
     if source not in ("estimate", "truth"):
@@ -322,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="frames under this confidence hold the robot's pose")
-    p.add_argument("--squeeze", type=float, default=0.015,
+    p.add_argument("--squeeze", type=float, default=SQUEEZE,
                    help="metres the fingertip targets close past the human's (grip force)")
     p.add_argument("--object-mesh", default=None,
                    help="the mesh of a recording made with record_synthetic --object-mesh")

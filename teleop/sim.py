@@ -72,22 +72,27 @@ class RobotScene:
                 raise TeleopError(f"{config.source}: actuator {m.actuator(a).name} is not an "
                                   "affine position servo; teleop drives joints by position")
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
-        if config.finger_kp is not None:
-            self._stiffen_fingers(config.finger_kp)
+        self._stiffen(config.finger_kp, config.arm_kp_scale)
         self.reset(object_pose, settle)
 
-    def _stiffen_fingers(self, kp: float) -> None:
-        """Servos of the joints below the palm body get stiffness ``kp`` (same equilibrium)."""
+    def _stiffen(self, finger_kp: float | None, arm_scale: float) -> None:
+        """Servos of the joints below the palm body get stiffness ``finger_kp``; those on the
+        palm body and above it theirs times ``arm_scale``. Equilibria stay where they were."""
         m = self.model
         palm = m.body(PREFIX + self.robot.config.palm).id
         for a, _, _ in self.actuated:
-            body = m.jnt_bodyid[m.actuator_trnid[a, 0]]
+            own = body = m.jnt_bodyid[m.actuator_trnid[a, 0]]
             while body not in (0, palm):
                 body = m.body_parentid[body]
-            if body == palm and m.jnt_bodyid[m.actuator_trnid[a, 0]] != palm:
-                ratio = kp / abs(m.actuator_biasprm[a, 1])
-                m.actuator_gainprm[a, 0] *= ratio
-                m.actuator_biasprm[a, :3] *= ratio
+            finger = body == palm and own != palm
+            if finger and finger_kp is not None:
+                ratio = finger_kp / abs(m.actuator_biasprm[a, 1])
+            elif not finger:
+                ratio = arm_scale
+            else:
+                continue
+            m.actuator_gainprm[a, 0] *= ratio
+            m.actuator_biasprm[a, :3] *= ratio
 
     @property
     def joint_names(self) -> list[str]:

@@ -148,6 +148,9 @@ def test_a_minimal_toml_hand_builds(tmp_path):
     (('base = "floating"', 'base = "rocket"'), "model.base must be"),
     (('[model]', '[modle]'), "unknown keys ['modle']"),
     (('[model]', '[model'), "not valid TOML"),
+    (('scale = 1.0', 'scale = 1.0\n[sim]\narm_kp_scale = 0'), "sim.arm_kp_scale must be"),
+    (('scale = 1.0', 'scale = 1.0\n[sim]\nfinger_kp = true'), "sim.finger_kp must be"),
+    (('scale = 1.0', 'scale = 1.0\n[sim]\narm_kp = 3'), "unknown sim keys ['arm_kp']"),
 ])
 def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
     (tmp_path / "h.xml").write_text(XML)
