@@ -73,6 +73,14 @@ class RobotScene:
                                   "affine position servo; teleop drives joints by position")
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
         self._stiffen(config.finger_kp, config.arm_kp_scale)
+        # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
+        ids = np.array([a for a, _, _ in self.actuated], dtype=int)
+        self._act = ids
+        self._gain = m.actuator_gainprm[ids, 0].copy()
+        self._bias = m.actuator_biasprm[ids, :2].copy()
+        limited = m.actuator_ctrllimited[ids].astype(bool)
+        self._ctrl_lo = np.where(limited, m.actuator_ctrlrange[ids, 0], -np.inf)
+        self._ctrl_hi = np.where(limited, m.actuator_ctrlrange[ids, 1], np.inf)
         self.reset(object_pose, settle)
 
     def _stiffen(self, finger_kp: float | None, arm_scale: float) -> None:
@@ -122,27 +130,21 @@ class RobotScene:
             d.qpos[a:a + 7] = object_pose
         self._set_ctrl(d.qpos[[q for _, q, _ in self.actuated]])
         mujoco.mj_forward(m, d)
-        for _ in range(int(settle / m.opt.timestep)):
-            mujoco.mj_step(m, d)
+        if settle > 0:
+            mujoco.mj_step(m, d, nstep=max(1, int(settle / m.opt.timestep)))
         self._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
         self.object_start = self.object_pose()
 
     def _set_ctrl(self, targets: np.ndarray) -> None:
-        m, d = self.model, self.data
-        for (a, _, _), q in zip(self.actuated, targets, strict=True):
-            gain, b0 = m.actuator_gainprm[a, 0], m.actuator_biasprm[a, 0]
-            b1 = m.actuator_biasprm[a, 1]
-            ctrl = -(b0 + b1 * q) / gain
-            lo, hi = m.actuator_ctrlrange[a]
-            d.ctrl[a] = min(max(ctrl, lo), hi) if m.actuator_ctrllimited[a] else ctrl
+        ctrl = -(self._bias[:, 0] + self._bias[:, 1] * np.asarray(targets)) / self._gain
+        self.data.ctrl[self._act] = np.clip(ctrl, self._ctrl_lo, self._ctrl_hi)
 
     def step(self, targets: np.ndarray, seconds: float) -> bool:
         """Drive the actuated joints to ``targets`` (in ``qpos_index`` order) for ``seconds``.
         Returns False when the simulation diverged (and was reset to its last good state)."""
         m, d = self.model, self.data
         self._set_ctrl(targets)
-        for _ in range(max(1, round(seconds / m.opt.timestep))):
-            mujoco.mj_step(m, d)
+        mujoco.mj_step(m, d, nstep=max(1, round(seconds / m.opt.timestep)))
         if not self._healthy():
             qpos, qvel, act, ctrl = self._good
             d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = qpos, qvel, act, ctrl
