@@ -3,11 +3,14 @@
 ``write_npz`` writes a NumPy ``.npz`` archive whose bytes depend only on the arrays (fixed zip
 timestamps, fixed order), to a temporary file in the target folder that is renamed into place
 only once complete: after a crash or Ctrl-C either the old file or the new one exists, never a
-half-written one. ``write_json`` does the same for JSON.
+half-written one. ``write_json`` does the same for JSON. A process killed outright (kill -9)
+leaves its temporary file, hidden and named ``.<name>.*.tmp`` so that nothing reads it;
+``remove_temporaries`` sweeps them.
 """
 
 from __future__ import annotations
 
+import glob
 import io
 import json
 import os
@@ -46,6 +49,13 @@ def atomic_write(path: str | os.PathLike, write) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def remove_temporaries(path: str | os.PathLike) -> None:
+    """Delete the temporary files that killed writers of ``path`` left beside it."""
+    path = Path(path)
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        tmp.unlink(missing_ok=True)
 
 
 def write_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], *,
@@ -100,4 +110,5 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-__all__ = ["atomic_write", "ensure_writable_dir", "read_npz", "write_json", "write_npz"]
+__all__ = ["atomic_write", "ensure_writable_dir", "read_npz", "remove_temporaries", "write_json",
+           "write_npz"]

@@ -15,9 +15,10 @@ batched in torch.
 
 The learning rate tapers log-linearly (exponentially in the step) from ``lr_start`` to
 ``lr_end`` over the run, with Adam, as the paper's "tapered down from 0.01 to 0.00001".
-A checkpoint (``checkpoint.pt``, written atomically) is saved every ``checkpoint_minutes``
-and at the end; ``--resume`` restores model, optimiser, step and random state, so the resumed
-run continues exactly as the uninterrupted one would. A non-finite loss stops training with one
+A checkpoint (``checkpoint.pt``, written atomically: a run killed even while saving keeps the
+last complete one) is saved every ``checkpoint_minutes`` (0: every step) and at the end;
+``--resume`` restores model, optimiser, step and random state, so the resumed run continues
+exactly as the uninterrupted one would. A non-finite loss stops training with one
 line and leaves the last good checkpoint in place. Only rank 0 logs and saves.
 """
 
@@ -330,9 +331,10 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     out = Path(out)
     ckpt_path = out / CHECKPOINT_NAME
     if rank == 0:
-        from estimator.io import ensure_writable_dir
+        from estimator.io import ensure_writable_dir, remove_temporaries
 
         ensure_writable_dir(out)
+        remove_temporaries(ckpt_path)  # of a save that was killed
         if ckpt_path.exists() and not resume:
             raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or use "
                                  "another --out")
@@ -511,7 +513,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lr-start", type=float, default=None)
     p.add_argument("--lr-end", type=float, default=d.lr_end)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--checkpoint-minutes", type=float, default=d.checkpoint_minutes)
+    p.add_argument("--checkpoint-minutes", type=float, default=d.checkpoint_minutes,
+                   help=f"minutes between checkpoints (default {d.checkpoint_minutes:g}; 0: "
+                        "every step)")
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
     p.add_argument("--init", default=None,

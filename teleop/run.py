@@ -119,7 +119,7 @@ def _atomic_folder(out: Path, overwrite: bool):
 
     def commit() -> None:
         if out.exists():
-            old = out.with_name(f".{out.name}.old-{os.getpid()}")
+            old = out.with_name(f".{out.name}.old-{os.getpid()}.tmp")  # swept if killed
             out.rename(old)
             tmp.rename(out)
             shutil.rmtree(old, ignore_errors=True)

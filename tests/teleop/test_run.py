@@ -89,6 +89,17 @@ def test_existing_folder_is_refused_and_a_failed_run_leaves_nothing(short_record
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bare.npz", "run"]  # no temp folder
 
 
+def test_overwrite_sweeps_what_a_killed_run_left(short_recording, tmp_path):
+    out = tmp_path / "run"
+    run(str(short_recording), "adroit", str(out), video=False, source="truth", progress=False)
+    # a run killed while writing, and one killed while swapping its folder for the old one
+    (tmp_path / ".run.abc123.tmp").mkdir()
+    (tmp_path / ".run.old-4242.tmp").mkdir()
+    run(str(short_recording), "adroit", str(out), video=False, source="truth", progress=False,
+        overwrite=True)
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
 def test_cli_bad_recording_is_one_line_and_no_folder(tmp_path):
     bad = tmp_path / "bad.npz"
     np.savez(bad, depth=np.zeros((2, 4, 4), np.uint16))
