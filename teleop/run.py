@@ -13,7 +13,9 @@ Per frame (in the recording's own time, ``dt`` from its timestamps):
 3. **retarget**: the joints, moved to the world, go to ``teleop.retarget`` (a frame without a
    hand, or under ``--min-confidence``, holds the last robot pose and counts in ``frames_held``);
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
-   first recorded pose) steps ``dt`` under position control.
+   first recorded pose) steps ``dt`` under position control. A step that diverges (NaN state,
+   exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
+   is flagged ``diverged`` and counted in ``diverged_steps``.
 
 The run folder (written whole under a temporary name and renamed into place, so that a failed
 run leaves nothing; an existing one is refused without ``--overwrite``):
@@ -24,10 +26,12 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``confidence`` (T,), ``held`` (T,), ``robot_qpos`` (T,n) the actuated
                     joints as simulated and ``robot_target`` (T,n) as commanded (names in
                     ``robot_joint_names``),
-                    ``object_pose`` (T,7), ``contacts`` (T,), ``timestamps`` (T,)
+                    ``object_pose`` (T,7), ``contacts`` (T,), ``diverged`` (T,) the frame's
+                    step diverged (its state is the last good one), ``timestamps`` (T,)
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),
                     ``fingertip_retarget_error_mm``, ``grasp_success``, ``object_lift_m``,
-                    ``frames``, ``frames_held``, ``loop_fps``, ``render_fps``, and the settings
+                    ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
+                    ``render_fps``, and the settings
 ==================  ==========================================================================
 
 ``grasp_success``: the object rose at least ``LIFT_SUCCESS`` above where it rested and the robot
@@ -200,7 +204,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     obj_pose = np.full((T, 7), np.nan)
     contacts = np.zeros(T, np.int32)
     tip_err = []
-    diverged = 0
+    diverged = np.zeros(T, bool)
     loop_s, render_s = 0.0, 0.0
     writer = camera = None
     if video:
@@ -234,8 +238,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
             result = retargeter.step(world, float(dts[t]), confidence)
             held[t] = result.held
             target[t] = result.qpos[index]
-            if not scene.step(result.qpos[index], float(dts[t])):
-                diverged += 1
+            diverged[t] = not scene.step(result.qpos[index], float(dts[t]))
             loop_s += time.perf_counter() - t0
             if world is not None and not result.held:
                 tip_err.append(retargeter.fingertip_error(world))
@@ -271,9 +274,9 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
         "timestamps": rec.timestamps, "joints": est, "confidence": conf, "held": held,
         "robot_qpos": qpos, "robot_target": target,
         "robot_joint_names": np.array(scene.joint_names),
-        "object_pose": obj_pose, "contacts": contacts}, compress=True)
+        "object_pose": obj_pose, "contacts": contacts, "diverged": diverged}, compress=True)
     metrics: dict = {"hand": hand, "source": source, "frames": int(T),
-                     "frames_held": int(held.sum()), "diverged_steps": diverged,
+                     "frames_held": int(held.sum()), "diverged_steps": int(diverged.sum()),
                      "min_confidence": min_confidence, "squeeze_m": squeeze,
                      "loop_fps": round(T / loop_s, 1) if loop_s > 0 else None,
                      "render_fps": round(T / render_s, 1) if render_s > 0 else None}

@@ -8,8 +8,11 @@ the retargeted configuration under position control for that long. An affine MuJ
 sent, clipped to the actuator's range, so models whose servos are not unit-gain (Adroit's arm)
 are driven correctly. The robot's bodies are gravity-compensated (``body_gravcomp``).
 
-A state that stops being finite, or an object flung faster than ``MAX_OBJECT_SPEED``, counts as
-a diverged simulation: the scene resets to its last good state and reports it.
+A diverged simulation is one that MuJoCo itself found unstable (a NaN, infinite or huge
+``qpos``, ``qvel`` or ``qacc``: MuJoCo then resets the data to the model's defaults, a finite
+state the simulation never reached), a state that is not finite, a degree of freedom faster than
+``MAX_JOINT_SPEED`` or an object flung faster than ``MAX_OBJECT_SPEED``. ``step`` then puts the
+scene back into its last good state, returns False and says why in ``divergence``.
 """
 
 from __future__ import annotations
@@ -25,6 +28,10 @@ from teleop.hands import PREFIX, RobotHand, build_scene_spec, load_hand, robot_f
 OBJECT_BODY = "object"
 OBJECT_COLLISION = 0b111  # collides with the table and with every robot's geoms
 MAX_OBJECT_SPEED = 5.0  # m/s
+MAX_JOINT_SPEED = 1000.0  # rad/s or m/s, any degree of freedom; full-range random actions reach 50
+# The warnings with which mj_step resets an unstable simulation to the model's defaults.
+UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+            mujoco.mjtWarning.mjWARN_BADQACC)
 
 
 @dataclass
@@ -74,6 +81,7 @@ class RobotScene:
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
         if config.finger_kp is not None:
             self._stiffen_fingers(config.finger_kp)
+        self.divergence: str | None = None  # why the last step diverged; None if it did not
         self.reset(object_pose, settle)
 
     def _stiffen_fingers(self, kp: float) -> None:
@@ -119,7 +127,8 @@ class RobotScene:
         mujoco.mj_forward(m, d)
         for _ in range(int(settle / m.opt.timestep)):
             mujoco.mj_step(m, d)
-        self._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        self.mark_good()
+        self.divergence = None
         self.object_start = self.object_pose()
 
     def _set_ctrl(self, targets: np.ndarray) -> None:
@@ -133,28 +142,44 @@ class RobotScene:
 
     def step(self, targets: np.ndarray, seconds: float) -> bool:
         """Drive the actuated joints to ``targets`` (in ``qpos_index`` order) for ``seconds``.
-        Returns False when the simulation diverged (and was reset to its last good state)."""
+        Returns False when the simulation diverged (and was reset to its last good state; the
+        reason is in ``divergence``)."""
         m, d = self.model, self.data
         self._set_ctrl(targets)
+        for warning in UNSTABLE:
+            d.warning[warning].number = 0
         for _ in range(max(1, round(seconds / m.opt.timestep))):
             mujoco.mj_step(m, d)
-        if not self._healthy():
-            qpos, qvel, act, ctrl = self._good
+        self.divergence = self._divergence()
+        if self.divergence is not None:
+            d.time, qpos, qvel, act, ctrl = self._good
             d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = qpos, qvel, act, ctrl
             mujoco.mj_forward(m, d)
             return False
-        self._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        self.mark_good()
         return True
 
-    def _healthy(self) -> bool:
+    def mark_good(self) -> None:
+        """The state now is the one a diverged step returns to."""
         d = self.data
+        self._good = (d.time, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+
+    def _divergence(self) -> str | None:
+        """Why the state just reached is not a good one, or None when it is."""
+        d = self.data
+        for warning in UNSTABLE:
+            if d.warning[warning].number:
+                return f"MuJoCo {mujoco.mjtWarning(warning).name} (it reset the data)"
         if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return False
+            return "a state that is not finite"
+        speed = float(np.abs(d.qvel).max(initial=0.0))
+        if speed > MAX_JOINT_SPEED:
+            return f"a degree of freedom at {speed:.3g} rad/s or m/s"
         if self._object_qpos is not None:
-            speed = np.linalg.norm(d.qvel[self._object_dof:self._object_dof + 3])
+            speed = float(np.linalg.norm(d.qvel[self._object_dof:self._object_dof + 3]))
             if speed > MAX_OBJECT_SPEED:
-                return False
-        return True
+                return f"the object flung at {speed:.3g} m/s"
+        return None
 
     def object_pose(self) -> np.ndarray:
         """World xyz + wxyz of the object (NaN without one)."""

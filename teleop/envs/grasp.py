@@ -161,8 +161,10 @@ class GraspImitationEnv(gymnasium.Env):
 
     Success: held for ``SUCCESS_SECONDS`` = 0.5 s of consecutive steps (15 at 30 Hz). As in
     Adroit relocate an episode does not end on success (the time limit truncates it); it
-    terminates when the simulation diverges (``RobotScene.step`` returned False and went back to
-    its last good state) or the object falls off the table (centre below -0.05 m).
+    terminates when the object falls off the table (centre below -0.05 m). A simulation that
+    diverges (``RobotScene.step`` returned False and went back to its last good state: NaN state,
+    exploding contacts) truncates the episode with ``info["diverged"]``: a failure of the
+    simulator, not a state of the task, so it is neither terminal nor data to learn from.
 
     Info
     ----
@@ -170,7 +172,7 @@ class GraspImitationEnv(gymnasium.Env):
     success              bool, held for 0.5 s up to now (consecutively)
     object               str, the object's name
     lift_m               float, m, object centre height above its start
-    diverged             bool, this step's simulation diverged
+    diverged             bool, this step's simulation diverged (the episode is truncated)
     fingers_in_contact   int
     held_steps           int, consecutive steps held
     distance_m           float, palm -> object centre
@@ -385,8 +387,8 @@ class GraspImitationEnv(gymnasium.Env):
                 reward += LIFT * min(max(lift, 0.0), LIFT_CAP)
             if held:
                 reward += HOLD
-        terminated = (not ok) or float(obj[2]) < FALL_HEIGHT
-        return (self._observation(), float(reward), bool(terminated), False,
+        terminated = float(obj[2]) < FALL_HEIGHT
+        return (self._observation(), float(reward), bool(terminated), not ok,
                 self._info(success, fingers, lift, not ok))
 
     def render(self):
@@ -488,7 +490,7 @@ class GraspImitationEnv(gymnasium.Env):
         mujoco.mj_forward(m, d)
         d.qacc_warmstart[:] = state["sim"]["qacc_warmstart"]
         # RobotScene returns to its last good state on divergence: that is the state now.
-        e.scene._good = (d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        e.scene.mark_good()
         ep = state["episode"]
         self._targets = ep["targets"].copy()
         self._start_z, self._held_steps = ep["start_z"], ep["held_steps"]

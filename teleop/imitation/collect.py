@@ -16,13 +16,17 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
    ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>}``;
    each target becomes an action (the inverse of ``action_to_targets``, clipped to [-1, 1]);
    after the last one the last action is held until the 150-step time limit truncates the
-   episode (a longer recording is cut there).
+   episode (a longer recording is cut there). The episode is replayed once unrecorded first
+   (the env is deterministic given the seed and options): one whose simulation diverges (the
+   env truncates it with ``info["diverged"]``) is skipped, not saved as data.
 
-A recording without a procedural object, or one ``teleop.run`` refuses, is skipped with a line
-on stderr. The dataset (``--out``, a Minari id ``(namespace/)name-vN``) goes to Minari's root
+A recording without a procedural object, one ``teleop.run`` refuses, or one whose replay
+diverges is skipped with a line on stderr (the summary counts the ``diverged`` ones). The
+dataset (``--out``, a Minari id ``(namespace/)name-vN``) goes to Minari's root
 (``MINARI_DATASETS_PATH`` or ``~/.minari/datasets``; ``--root DIR`` instead), with
 ``algorithm_name`` "teleop-replay" and, besides Minari's own metadata, ``teleop_collect``: the
-source, hand, per-episode recording files / objects / replay success, and the command.
+source, hand, per-episode recording files / objects / replay success, the skipped recordings
+and why, and the command.
 """
 
 from __future__ import annotations
@@ -88,6 +92,24 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
             "object_pose": np.asarray(pose, dtype=np.float64), "run": metrics}
 
 
+def _replay(env, actions: np.ndarray, seed: int, options: dict) -> dict:
+    """One episode of ``actions`` from ``env.reset(seed, options)``, the last action held until
+    it ends: ``steps``, ``success``, ``terminated``, ``max_lift_m`` and ``diverged`` (why its
+    simulation diverged, or None)."""
+    env.reset(seed=seed, options=options)
+    success, lift, steps = False, 0.0, 0
+    while True:
+        _, _, terminated, truncated, info = env.step(actions[min(steps, len(actions) - 1)])
+        steps += 1
+        success |= bool(info["success"])
+        lift = max(lift, float(info["lift_m"]))
+        if terminated or truncated:
+            break
+    diverged = env.unwrapped.scene.divergence if info["diverged"] else None
+    return {"steps": steps, "success": success, "terminated": bool(terminated),
+            "max_lift_m": lift, "diverged": diverged}
+
+
 def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
             source: str = "estimate", root: str | Path | None = None,
             checkpoint: str | None = None, seed: int = 0, overwrite: bool = False,
@@ -149,21 +171,21 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
             targets = r["targets"][:, [r["joint_names"].index(n) for n in names]]
             actions = targets_to_actions(env, targets)
             ep_seed = seed + len(episodes)
-            collector.reset(seed=ep_seed, options={
-                "object": r["object"], "object_pose": r["object_pose"].tolist()})
-            success, lift, steps, terminated = False, 0.0, 0, False
-            while True:
-                a = actions[min(steps, len(actions) - 1)]
-                _, _, terminated, truncated, info = collector.step(a)
-                steps += 1
-                success |= bool(info["success"])
-                lift = max(lift, float(info["lift_m"]))
-                if terminated or truncated:
-                    break
+            options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
+            trial = _replay(env, actions, ep_seed, options)  # not recorded
+            if trial["diverged"]:
+                replay_s += time.perf_counter() - t1
+                error = (f"the replay's simulation diverged at step {trial['steps']} "
+                         f"({trial['diverged']}): not saved as data")
+                skipped.append({"file": f.name, "error": error, "diverged": True})
+                print(f"skipped {f.name}: {error}", file=sys.stderr)
+                continue
+            result = _replay(collector, actions, ep_seed, options)
             replay_s += time.perf_counter() - t1
             episodes.append({"file": f.name, "object": r["object"], "seed": ep_seed,
-                             "frames": len(actions), "steps": steps, "success": success,
-                             "terminated": bool(terminated), "max_lift_m": round(lift, 4),
+                             "frames": len(actions), "steps": result["steps"],
+                             "success": result["success"], "terminated": result["terminated"],
+                             "max_lift_m": round(result["max_lift_m"], 4),
                              "run_grasp_success": r["run"].get("grasp_success"),
                              "recording_bytes": f.stat().st_size})
         if not episodes:
@@ -187,6 +209,7 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
     size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
     return {"dataset": dataset_id, "root": str(where), "episodes": len(episodes),
             "steps": int(dataset.total_steps), "skipped": len(skipped),
+            "diverged": sum(bool(s.get("diverged")) for s in skipped),
             "replay_success_rate": round(float(np.mean([e["success"] for e in episodes])), 3),
             "bytes": size, "retarget_s": round(retarget_s, 1), "replay_s": round(replay_s, 1),
             "seconds": round(time.perf_counter() - start, 1)}

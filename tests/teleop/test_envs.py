@@ -159,18 +159,22 @@ def test_success_after_half_a_second_held(monkeypatch):
     e.close()
 
 
-def test_terminates_when_the_object_falls_or_the_sim_diverges():
+def test_a_fall_terminates_and_a_divergence_truncates():
     e = GraspImitationEnv()
     e.reset(seed=0, options={"object": "box_000"})
     scene = e.scene
     q = scene.model.jnt_qposadr[scene.model.body_jntadr[scene.object]]
     dof = scene.model.jnt_dofadr[scene.model.body_jntadr[scene.object]]
     scene.data.qvel[dof:dof + 3] = [0.0, 0.0, 100.0]  # flung: RobotScene calls it diverged
-    _, _, terminated, _, info = e.step(_hold_action(e))
-    assert terminated and info["diverged"]
+    obs, _, terminated, truncated, info = e.step(_hold_action(e))
+    assert truncated and not terminated and info["diverged"]
+    assert np.isfinite(obs).all() and "flung" in scene.divergence
+    scene.data.qpos[0] = np.nan  # MuJoCo resets the data to the model's defaults
+    obs, _, terminated, truncated, info = e.step(_hold_action(e))
+    assert truncated and not terminated and info["diverged"] and np.isfinite(obs).all()
     scene.data.qpos[q:q + 3] = [0.8, 0.0, -0.2]  # beside the table, below its top
-    _, _, terminated, _, info = e.step(_hold_action(e))
-    assert terminated and not info["diverged"]
+    _, _, terminated, truncated, info = e.step(_hold_action(e))
+    assert terminated and not truncated and not info["diverged"]
     e.close()
 
 

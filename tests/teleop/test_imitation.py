@@ -170,3 +170,47 @@ def test_bad_inputs_give_one_line_errors(tmp_path, made, recordings, capsys):
     assert "Minari ids look like" in err
     with pytest.raises(TeleopError, match="exists"):
         collect.collect(recordings[0], DATASET, root=root)  # checked before any replay
+
+
+def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(recordings, tmp_path,
+                                                                    monkeypatch, capsys):
+    from teleop.sim import RobotScene
+
+    env = gymnasium.make(GRASP_ID)
+    scene = env.unwrapped.scene
+    hold = np.tile(scene.model.qpos0[scene.actuated_qpos], (30, 1))  # the reference pose
+    names = list(env.unwrapped.joint_names)
+    env.close()
+    replaying = {"file": None}
+
+    def retarget(recording, *args):  # no teleop run: the reference pose held, at the start pose
+        replaying["file"] = recording.name
+        pose = recordings[1][int(recording.stem[-1])]
+        return {"targets": hold, "joint_names": names, "object": "mug_001",
+                "object_pose": np.asarray(pose), "run": {"grasp_success": None}}
+
+    step = RobotScene.step
+
+    def exploding_step(self, targets, seconds):  # rec_1's replay blows up 2 s in
+        if replaying["file"] == "rec_1.npz" and self.data.time > 2.0:
+            self.data.qvel[:] = 1e12
+        return step(self, targets, seconds)
+
+    monkeypatch.setattr(collect, "retarget", retarget)
+    monkeypatch.setattr(RobotScene, "step", exploding_step)
+    dataset_id = "teleop/test-diverged-v0"
+    summary = collect.collect(recordings[0], dataset_id, source="truth", root=tmp_path,
+                              progress=False)
+    assert summary["episodes"] == 1 and summary["skipped"] == summary["diverged"] == 1
+    err = capsys.readouterr().err
+    assert "skipped rec_1.npz: the replay's simulation diverged at step" in err
+    assert "mjWARN_BADQVEL" in err and "not saved as data" in err
+    with dataset_root(tmp_path):
+        ds = load_dataset(dataset_id)
+    assert ds.total_episodes == 1 and ds.total_steps == summary["steps"] == 150
+    for ep in ds.iterate_episodes():
+        assert not np.any(ep.infos["diverged"]) and np.isfinite(ep.observations).all()
+        assert ep.truncations[-1] and ep.truncations.sum() == 1
+    info = ds.storage.metadata["teleop_collect"]
+    assert [e["file"] for e in info["episodes"]] == ["rec_0.npz"]
+    assert [(s["file"], s["diverged"]) for s in info["skipped"]] == [("rec_1.npz", True)]

@@ -75,6 +75,32 @@ def test_truth_drives_the_robot_to_lift_the_mug(tmp_path):
     assert metrics["object_lift_m"] > 0.05 and metrics["grasp_success"]
 
 
+def test_a_diverged_frame_is_reset_flagged_and_counted(short_recording, tmp_path, monkeypatch):
+    from teleop.sim import RobotScene
+
+    step, calls = RobotScene.step, []
+
+    def exploding_step(self, targets, seconds):  # the steps of frames 5 and 6 blow up
+        calls.append(len(calls))
+        if calls[-1] in (5, 6):
+            self.data.qvel[:] = 1e12
+        return step(self, targets, seconds)
+
+    monkeypatch.setattr(RobotScene, "step", exploding_step)
+    out = tmp_path / "run"
+    metrics = run(str(short_recording), "adroit", str(out), video=False, source="truth",
+                  progress=False)
+    assert metrics["diverged_steps"] == 2
+    assert json.loads((out / "metrics.json").read_text())["diverged_steps"] == 2
+    with np.load(out / "trajectory.npz", allow_pickle=False) as t:
+        assert np.flatnonzero(t["diverged"]).tolist() == [5, 6]
+        # what is written for them is the last good state, not the blown-up one or MuJoCo's reset
+        np.testing.assert_array_equal(t["robot_qpos"][5], t["robot_qpos"][4])
+        np.testing.assert_array_equal(t["robot_qpos"][6], t["robot_qpos"][4])
+        assert np.isfinite(t["robot_qpos"]).all() and np.isfinite(t["object_pose"]).all()
+        assert not np.array_equal(t["robot_qpos"][7], t["robot_qpos"][4])  # and it goes on
+
+
 def test_existing_folder_is_refused_and_a_failed_run_leaves_nothing(short_recording, tmp_path):
     out = tmp_path / "run"
     run(str(short_recording), "adroit", str(out), video=False, source="truth", progress=False)

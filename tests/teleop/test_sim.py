@@ -1,0 +1,70 @@
+"""The robot scene: a simulation that diverges is detected, reset and reported."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimator.synth.objects import ObjectLibrary
+from teleop.sim import MAX_JOINT_SPEED, RobotScene
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return RobotScene("adroit", ObjectLibrary.procedural().get("mug_001"))
+
+
+def _finger_dof(scene: RobotScene) -> int:
+    m = scene.model
+    actuator = scene.actuated[-1][0]  # the last servo drives a finger joint
+    return int(m.jnt_dofadr[m.actuator_trnid[actuator, 0]])
+
+
+def _corrupt_nan_qpos(scene):
+    scene.data.qpos[0] = np.nan
+
+
+def _corrupt_exploding_velocity(scene):
+    scene.data.qvel[_finger_dof(scene)] = 1e8  # MuJoCo finds the accelerations it causes bad
+
+
+def _corrupt_fast_finger(scene):
+    scene.data.qvel[_finger_dof(scene)] = 1e4  # finite, and below what MuJoCo calls bad
+
+
+def _corrupt_flung_object(scene):
+    dof = scene.model.jnt_dofadr[scene.model.body_jntadr[scene.object]]
+    scene.data.qvel[dof:dof + 3] = [0.0, 0.0, 100.0]
+
+
+@pytest.mark.parametrize(("corrupt", "reason"), [
+    (_corrupt_nan_qpos, "mjWARN_BADQPOS"),
+    (_corrupt_exploding_velocity, "mjWARN_BADQACC"),
+    (_corrupt_fast_finger, "rad/s or m/s"),
+    (_corrupt_flung_object, "object flung"),
+])
+def test_a_diverged_step_is_detected_reset_and_reported(scene, corrupt, reason):
+    targets = scene.data.qpos[scene.actuated_qpos].copy()
+    assert scene.step(targets, 1 / 30) and scene.divergence is None
+    good = scene.data.qpos.copy(), scene.data.qvel.copy(), scene.data.time
+    corrupt(scene)
+    assert not scene.step(targets, 1 / 30)
+    assert reason in scene.divergence
+    # back in the last good state, not in the model's defaults where MuJoCo's reset put it
+    np.testing.assert_array_equal(scene.data.qpos, good[0])
+    np.testing.assert_array_equal(scene.data.qvel, good[1])
+    assert scene.data.time == good[2]
+    assert scene.step(targets, 1 / 30) and scene.divergence is None  # and it goes on
+
+
+def test_full_range_jumps_of_every_servo_are_not_a_divergence(scene):
+    m = scene.model
+    low, high = m.jnt_range[[m.actuator_trnid[a, 0] for a, _, _ in scene.actuated]].T
+    rng = np.random.default_rng(0)
+    fastest = 0.0
+    for _ in range(6):
+        targets = rng.uniform(low, high)
+        for _ in range(10):
+            assert scene.step(targets, 1 / 30), scene.divergence
+            fastest = max(fastest, float(np.abs(scene.data.qvel).max()))
+    assert 1.0 < fastest < MAX_JOINT_SPEED / 10
