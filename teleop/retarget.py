@@ -3,7 +3,7 @@
     r = Retargeter(load_robot("adroit"))
     out = r.step(joints_world, dt=1 / 30, confidence=c)   # a stream: warm-started, filtered
     out = r.solve(joints_world)                           # one frame, to convergence
-    python -m teleop.retarget bench --hand adroit --json
+    python -m teleop.retarget bench --hand adroit --json [--baseline scipy]
 
 The problem, solved by mink's differential IK (QP with the daqp solver) each iteration:
 
@@ -29,6 +29,13 @@ Input filtering: the one-euro filter (Casiez et al., CHI 2012) per coordinate, w
 ``min_cutoff + beta * |speed|`` Hz: still hands are smoothed hard, fast ones follow with little
 lag. A frame whose joints are not finite or whose confidence is under ``min_confidence`` holds
 the last pose and is flagged ``held``; it never reaches the filter or the solver.
+
+``bench --baseline scipy`` also runs ``least_squares_ik`` on the same stream: a plain SciPy
+least-squares IK towards the same position targets (same filter, same mapping), solved to its
+tolerance each frame from the last frame's solution. ``fingertip_target_error_mm`` (world
+distance of the robot fingertips from the targets a solver was given) says how well each met
+its targets; ``fingertip_error_mm`` (in the palm frame) also counts a tilted palm, which the
+baseline, having no orientation term, trades for positions.
 """
 
 from __future__ import annotations
@@ -297,17 +304,25 @@ class Retargeter:
         return tasks
 
     # -- solving -----------------------------------------------------------------------------
+    def stream_targets(self, joints_world: np.ndarray | None, dt: float,
+                       confidence: float | None = None) -> str | None:
+        """The first half of ``step``: check the frame, filter it and set the tasks' targets
+        from it. Returns why the frame must hold (nothing is then set), or None."""
+        joints = None if joints_world is None else np.asarray(joints_world, dtype=np.float64)
+        reason = self._check(joints, confidence)
+        if reason is None:
+            joints = self.filter(joints, dt)
+            self._set_targets(joints, self._current_scale(joints, update=True))
+        return reason
+
     def step(self, joints_world: np.ndarray | None, dt: float,
              confidence: float | None = None) -> RetargetResult:
         """One frame of a stream: filter, then ``iterations`` warm-started IK iterations whose
         motion respects the velocity limit over ``dt``. Bad frames hold the last pose."""
-        joints = None if joints_world is None else np.asarray(joints_world, dtype=np.float64)
-        reason = self._check(joints, confidence)
+        reason = self.stream_targets(joints_world, dt, confidence)
         if reason is not None:
             self.last = RetargetResult(self.last.qpos.copy(), held=True, reason=reason)
             return self.last
-        joints = self.filter(joints, dt)
-        self._set_targets(joints, self._current_scale(joints, update=True))
         n = self.settings.iterations
         tasks = self._tasks()
         for _ in range(n):
@@ -469,12 +484,120 @@ def pose_stream(robot: RobotHand, frames: int, fps: float = 30.0, seed: int = 0,
     return out
 
 
-def bench(hand: str, frames: int = 600, seed: int = 0) -> dict:
-    """The figures of ``python -m teleop.retarget bench``."""
+# ---------------------------------------------------------------------------------------------
+# A reference to compare with: plain least-squares IK (SciPy), no mink.
+
+
+def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
+    """Lower and upper bounds (nq,) of every qpos: the joint's range where it is limited,
+    unbounded where not. Only for models of hinge and slide joints (qpos = qvel coordinates)."""
+    if model.nq != model.nv or any(int(t) not in _SCALAR_JOINTS for t in model.jnt_type):
+        raise TeleopError("the least-squares baseline needs a model of hinge and slide joints "
+                          f"only (nq {model.nq}, nv {model.nv})")
+    lower, upper = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
+    for j in range(model.njnt):
+        if model.jnt_limited[j]:
+            lower[model.jnt_qposadr[j]], upper[model.jnt_qposadr[j]] = model.jnt_range[j]
+    return lower, upper
+
+
+def least_squares_ik(r: Retargeter, q0: np.ndarray, data: mujoco.MjData,
+                     bounds: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, int]:
+    """Plain least-squares IK towards the position targets ``r``'s tasks hold now (set by
+    ``r.stream_targets``): the baseline ``bench`` compares mink with.
+
+    Solves, with ``scipy.optimize.least_squares`` (trust-region reflective, its default
+    tolerances),
+
+        min_q  sum_k  w_k^2 |p_k(q) - p*_k|^2   subject to  lower <= q <= upper,
+
+    where p_k are the world positions of the palm site and of the keypoint sites, p*_k the
+    wrist task's target position and the keypoint targets, and w_k the same weights mink gives
+    them (``wrist_position``, ``fingertip``, ``intermediate``: mink scales each residual row by
+    its cost). The Jacobian is MuJoCo's (``mj_jacSite``; d qpos = d qvel for hinge and slide
+    joints). No palm orientation, pinch, posture, velocity or collision terms: the IK one
+    writes first. Warm-started from ``q0`` (clipped into the bounds); ``data`` is scratch.
+
+    Returns:
+        The solution (nq,) and the number of residual evaluations it took.
+    """
+    from scipy.optimize import least_squares
+
+    model = r.model
+    sites = np.r_[r.robot.palm_site, r.keypoints.a]  # (k,)
+    target = np.vstack([r.wrist.transform_target_to_world.translation(), r.keypoints.target])
+    weight = np.r_[r.settings.wrist_position, r.keypoints.cost[::3]][:, None]  # (k, 1)
+    jac = np.zeros((len(sites), 3, model.nv))  # (k, 3, nv)
+
+    def residuals(q: np.ndarray) -> np.ndarray:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        return (weight * (data.site_xpos[sites] - target)).ravel()
+
+    def jacobian(q: np.ndarray) -> np.ndarray:
+        data.qpos[:] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)  # the dof axes mj_jacSite reads
+        for k, s in enumerate(sites):
+            mujoco.mj_jacSite(model, data, jac[k], None, int(s))
+        return (weight[:, :, None] * jac).reshape(-1, model.nv)
+
+    x0 = np.clip(q0, *bounds)
+    solution = least_squares(residuals, x0, jac=jacobian, bounds=bounds, method="trf")
+    return solution.x, int(solution.nfev)
+
+
+def _tip_target_error(r: Retargeter) -> float:
+    """Mean world distance (m) of the robot's fingertips, at ``r``'s configuration, from the
+    targets its keypoint task holds: how well a solver met what it was asked."""
+    tips = r._kp_is_tip
+    p = r.configuration.data.site_xpos[r.keypoints.a[tips]]
+    return float(np.linalg.norm(p - r.keypoints.target[tips], axis=1).mean())
+
+
+def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
+    """``least_squares_ik`` over ``stream``, warm-started frame to frame, with the targets of a
+    fresh ``Retargeter`` (the same filter and mapping as the mink run) and its measures."""
+    r = Retargeter(robot)  # sets targets and measures; its mink solver never runs
+    data = mujoco.MjData(r.model)
+    bounds = qpos_bounds(r.model)
+    r.stream_targets(stream[0], 1 / 30)
+    q, _ = least_squares_ik(r, r.model.qpos0, data, bounds)
+    times, tips, tip_targets, evaluations, limits, cols = [], [], [], [], 0, 0
+    for k, joints in enumerate(stream[1:]):
+        t0 = time.perf_counter()
+        r.stream_targets(joints, 1 / 30)
+        q, nfev = least_squares_ik(r, q, data, bounds)
+        times.append(time.perf_counter() - t0)
+        evaluations.append(nfev)
+        if k % 5 == 0:  # the frames the mink run measures
+            r.configuration.update(q)
+            tips.append(r.fingertip_error(joints))
+            tip_targets.append(_tip_target_error(r))
+            limits += r.limit_violations()
+            cols += r.collisions()
+    ms = 1000.0 * np.array(times)
+    return {
+        "solver": "scipy.optimize.least_squares (trf), analytic Jacobian, warm-started",
+        "retarget_ms_p50": round(float(np.percentile(ms, 50)), 3),
+        "retarget_ms_p95": round(float(np.percentile(ms, 95)), 3),
+        "fingertip_error_mm": round(1000 * float(np.mean(tips)), 2),
+        "fingertip_target_error_mm": round(1000 * float(np.mean(tip_targets)), 2),
+        "evaluations_per_frame": round(float(np.mean(evaluations)), 1),
+        "measured_frames": len(tips),
+        "joint_limit_violations": limits, "self_collisions": cols,
+    }
+
+
+def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = None) -> dict:
+    """The figures of ``python -m teleop.retarget bench``; ``baseline="scipy"`` adds those of
+    ``least_squares_ik`` on the same stream (``scipy_baseline``) and ``scipy_over_mink_p50``."""
+    if baseline not in (None, "scipy"):
+        raise TeleopError(f"unknown baseline {baseline!r}; known: scipy")
     robot = load_robot(hand)
     stream = pose_stream(robot, frames, seed=seed)
     r = Retargeter(robot)
-    times, tips, pinches, limits, cols = [], [], [], 0, 0
+    times, tips, tip_targets, pinches, limits, cols = [], [], [], [], 0, 0
     r.step(stream[0], 1 / 30)
     for k, joints in enumerate(stream[1:]):
         t0 = time.perf_counter()
@@ -485,6 +608,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0) -> dict:
             p = r.pinch_error(joints)
             if p is not None:
                 pinches.append(p)
+            tip_targets.append(_tip_target_error(r))
             limits += r.limit_violations()
             cols += r.collisions()
     converged = []
@@ -492,17 +616,23 @@ def bench(hand: str, frames: int = 600, seed: int = 0) -> dict:
         r.solve(joints)
         converged.append(r.fingertip_error(joints))
     ms = 1000.0 * np.array(times)
-    return {
+    result = {
         "hand": hand, "frames": frames, "iterations_per_frame": r.settings.iterations,
         "retarget_ms_p50": round(float(np.percentile(ms, 50)), 3),
         "retarget_ms_p95": round(float(np.percentile(ms, 95)), 3),
         "fingertip_error_mm": round(1000 * float(np.mean(tips)), 2),
         "fingertip_error_mm_converged": round(1000 * float(np.mean(converged)), 2),
+        "fingertip_target_error_mm": round(1000 * float(np.mean(tip_targets)), 2),
         "pinch_error_mm": round(1000 * float(np.mean(pinches)), 2) if pinches else None,
         "pinch_frames": len(pinches), "measured_frames": len(tips),
         "joint_limit_violations": limits, "self_collisions": cols,
         "scale": round(r._current_scale(stream[0], update=False), 4),
     }
+    if baseline == "scipy":
+        result["scipy_baseline"] = _scipy_stream(robot, stream)
+        result["scipy_over_mink_p50"] = round(result["scipy_baseline"]["retarget_ms_p50"]
+                                              / result["retarget_ms_p50"], 2)
+    return result
 
 
 def preview(hand: str, out: str, families: tuple[str, ...] = (
@@ -545,6 +675,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--frames", type=positive_int, default=600)
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.add_argument("--baseline", default=None,
+                   help="'scipy': also a plain SciPy least-squares IK on the same stream")
     v = sub.add_parser("preview", help="a PNG of the robot in retargeted pose families")
     v.add_argument("--hand", default="adroit")
     v.add_argument("--out", required=True)
@@ -552,7 +684,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "preview":
         print(preview(args.hand, args.out))
         return 0
-    result = bench(args.hand, args.frames, args.seed)
+    result = bench(args.hand, args.frames, args.seed, args.baseline)
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
     return 0
 

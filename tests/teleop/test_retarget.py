@@ -1,15 +1,23 @@
 """Retargeting onto the TOML hands: identity on the human hand, expected joint signs on
-Adroit, pinches, held frames, collision avoidance and config errors."""
+Adroit, pinches, held frames, collision avoidance, config errors, and the SciPy baseline."""
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 import pytest
 
 from estimator.synth.prior import PosePrior, family_angles
 from teleop import TeleopError
 from teleop.hands import hand_names, load_hand, load_robot
-from teleop.retarget import HumanHand, Retargeter, pose_stream, reference_palm
+from teleop.retarget import (
+    HumanHand,
+    Retargeter,
+    least_squares_ik,
+    pose_stream,
+    qpos_bounds,
+    reference_palm,
+)
 
 
 @pytest.fixture(scope="module")
@@ -161,3 +169,25 @@ def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
 def test_unknown_hand_names_the_known_ones():
     with pytest.raises(TeleopError, match="known: adroit"):
         load_hand("shadow")
+
+
+def test_least_squares_baseline_reaches_the_human_hand_and_keeps_the_limits(human):
+    robot = load_robot("human")
+    r = Retargeter(robot)
+    data = mujoco.MjData(r.model)
+    lower, upper = qpos_bounds(r.model)
+    joints = _pose(robot, human, PosePrior().sample(np.random.default_rng(5), human.hand).angles)
+    assert r.stream_targets(joints, 1 / 30) is None  # first frame: the filter passes it as is
+    q, evaluations = least_squares_ik(r, r.model.qpos0, data, (lower, upper))
+    r.configuration.update(q)
+    got = r.robot_keypoints()
+    err = max(np.linalg.norm(got[j] - joints[j]) for j in got)
+    assert err < 0.001, f"{err * 1000:.2f} mm after {evaluations} evaluations"
+    assert np.all(q >= lower) and np.all(q <= upper)
+    _, again = least_squares_ik(r, q, data, (lower, upper))
+    assert again < evaluations  # warm-started at the answer, it has little left to do
+    # a target far out of reach: the solution stays inside the joint ranges
+    r.keypoints.target[:] += np.array([0.0, 0.0, 1.0])
+    q_far, _ = least_squares_ik(r, q, data, (lower, upper))
+    assert np.all(q_far >= lower) and np.all(q_far <= upper)
+    assert r.limit_violations(q_far) == 0
