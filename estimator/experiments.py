@@ -105,17 +105,9 @@ def write_results(path: Path, experiment: str, results: dict, command: str, budg
         paper = PAPER[experiment].get(label)
         lines.append(f"| {label} | " + " | ".join(f"{r[t]:.2f}" for t in tests) + " | "
                      + (f"{paper[0]:.2f} / {paper[1]:.2f}" if paper else "—") + " |")
-    section = "\n".join(lines) + "\n"
-    text = path.read_text() if path.exists() else "# Results\n"
-    start = text.find(head)
-    if start >= 0:
-        end = text.find("\n## ", start + len(head))
-        text = text[:start] + section + (text[end + 1:] if end >= 0 else "")
-    else:
-        text = text.rstrip("\n") + "\n\n" + section
-    from estimator.io import atomic_write
+    from estimator.io import write_section
 
-    atomic_write(path, lambda f: f.write(text.encode()))
+    write_section(path, "\n".join(lines) + "\n", head)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -3,7 +3,8 @@
 ``write_npz`` writes a NumPy ``.npz`` archive whose bytes depend only on the arrays (fixed zip
 timestamps, fixed order), to a temporary file in the target folder that is renamed into place
 only once complete: after a crash or Ctrl-C either the old file or the new one exists, never a
-half-written one. ``write_json`` does the same for JSON.
+half-written one. ``write_json`` does the same for JSON, and ``write_section`` for one section
+of a markdown file such as ``RESULTS.md``.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import os
+import re
 import tempfile
 import zipfile
 from collections.abc import Mapping
@@ -73,6 +75,35 @@ def write_json(path: str | os.PathLike, obj) -> None:
     atomic_write(Path(path), lambda f: f.write(data))
 
 
+def write_section(path: str | os.PathLike, section: str, start: str, end: str | None = None,
+                  new_file: str = "# Results\n") -> None:
+    """Atomically put ``section`` into the markdown file ``path`` in place of its old one.
+
+    The old section begins at the line ``start`` and runs to the line ``end`` (included) or,
+    without ``end``, up to the next ``## `` heading; ``section`` itself begins with ``start``
+    (and ends with ``end``). With no old section it is appended; a missing file starts as
+    ``new_file``. A blank line separates the section from what follows it.
+    """
+    path = Path(path)
+    text = path.read_text() if path.exists() else new_file
+    found = re.search(rf"^{re.escape(start)}$", text, re.M)
+    if found is None:
+        head, rest = (text.rstrip("\n") + "\n\n" if text.strip() else ""), ""
+    else:
+        head = text[:found.start()]
+        if end is None:
+            after = re.search(r"^## ", text[found.end():], re.M)
+            stop = len(text) if after is None else found.end() + after.start()
+        else:
+            after = re.search(rf"^{re.escape(end)}$\n?", text[found.end():], re.M)
+            if after is None:
+                raise EstimatorError(f"{path}: {start!r} without {end!r} after it")
+            stop = found.end() + after.end()
+        rest = text[stop:].lstrip("\n")
+    text = head + section.rstrip("\n") + "\n" + ("\n" + rest if rest else "")
+    atomic_write(path, lambda f: f.write(text.encode()))
+
+
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load an .npz fully, never unpickling; errors name the file."""
     path = Path(path)
@@ -100,4 +131,5 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-__all__ = ["atomic_write", "ensure_writable_dir", "read_npz", "write_json", "write_npz"]
+__all__ = ["atomic_write", "ensure_writable_dir", "read_npz", "write_json", "write_npz",
+           "write_section"]
