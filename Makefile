@@ -7,7 +7,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.setup-done
 export MUJOCO_GL ?= osmesa
 
-.PHONY: setup test demo lint clean
+.PHONY: setup test demo bench lint clean
 
 setup: $(STAMP)
 
@@ -27,6 +27,11 @@ test: setup
 demo: setup
 	$(PY) -m teleop.run --input assets/recordings/demo.npz --out runs/demo --overwrite
 	@echo "demo: video in runs/demo/video.mp4, metrics in runs/demo/metrics.json"
+
+# Every benchmark, each in its own process, one after the other (a few minutes on 2 cores):
+# assets/results/bench.json and the bench section of RESULTS.md. Run it on an idle machine.
+bench: setup
+	$(PY) -m teleop.bench
 
 lint: setup
 	$(VENV)/bin/ruff check estimator teleop tests

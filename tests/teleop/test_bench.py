@@ -1,0 +1,191 @@
+"""The benchmark report: targets met or not, the JSON's schema, the RESULTS.md section replaced
+in place, failed benches reported (with their subprocesses faked), and a few real subprocesses
+in quick mode."""
+
+from __future__ import annotations
+
+import datetime
+import json
+
+import pytest
+
+from estimator.errors import EstimatorError
+from estimator.io import write_section
+from teleop import bench as tb
+
+
+def _fake_result(b: tb.Bench) -> dict:
+    """A bench's JSON holding, at every key its figures read, the figure's target (just met)
+    or 1.0."""
+    out: dict = {"extra": "kept"}
+    for spec in b.figures + b.ratios:
+        node = out
+        *parents, leaf = spec.key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = 1.0 if spec.target is None else spec.target
+    return out
+
+
+@pytest.fixture
+def fake_runs(monkeypatch):
+    """Replace the subprocesses: each bench's JSON from ``results`` by module name, or a
+    ``BenchFailed`` where the entry is an exception."""
+    results: dict = {}
+    calls: list[list[str]] = []
+
+    def run_bench(argv, timeout):
+        calls.append(argv)
+        outcome = results[argv[0]]
+        if isinstance(outcome, Exception):
+            raise outcome
+        return outcome, 0.5
+
+    monkeypatch.setattr(tb, "run_bench", run_bench)
+    for b in tb.BENCHES:
+        results[b.argv()[0]] = _fake_result(b)
+    return results, calls
+
+
+def test_met_compares_with_the_target():
+    assert tb.met(200.0, 200, ">=") and not tb.met(199.9, 200, ">=")
+    assert tb.met(0, 0, "<=") and not tb.met(1, 0, "<=")
+    assert tb.met(3.0, None, None) is None  # reported, no target
+    assert tb.met(None, 10, "<=") is False  # no value: not met
+
+
+def test_a_spec_needs_a_comparison_with_its_target():
+    with pytest.raises(ValueError, match="comparison"):
+        tb.Spec("x", "x", "ms", 1.0)
+    with pytest.raises(ValueError, match="'>=' or '<='"):
+        tb.Spec("x", "x", "ms", 1.0, "<")
+
+
+def test_figures_read_nested_keys_and_flag_missing_ones():
+    specs = (
+        tb.Spec("cpu.infer_ms_p50", "p50", "ms", 10, "<="),
+        tb.Spec("gone", "gone", "ms", 1, ">="),
+        tb.Spec("free", "free", "ms"),
+    )
+    got = tb.figures("estimator", specs, {"cpu": {"infer_ms_p50": 12.5}, "free": 3}, "cmd", None)
+    assert [f["name"] for f in got] == [
+        "estimator.cpu.infer_ms_p50",
+        "estimator.gone",
+        "estimator.free",
+    ]
+    assert got[0]["value"] == 12.5 and got[0]["met"] is False and "error" not in got[0]
+    assert got[1]["met"] is False and "gone" in got[1]["error"]
+    assert got[2]["met"] is None and got[2]["source"] == "cmd"
+
+
+def test_report_schema_targets_and_one_section_after_two_runs(tmp_path, fake_runs, capsys):
+    results, calls = fake_runs
+    results["estimator.synth"]["clean_samples_per_s"] = 250.0  # >= 200: met
+    results["estimator.synth"]["interacting_samples_per_s"] = 5.0  # >= 20: not met
+    md = tmp_path / "RESULTS.md"
+    md.write_text("# Results\n\n## Kept before\n\nkeep me\n")
+    out = tmp_path / "results" / "bench.json"
+    argv = ["--json", str(out), "--results", str(md), "--quiet"]
+    assert tb.main(argv) == 0  # unmet targets are reported, not failures
+    first = md.read_text()
+    md.write_text(first + "\n## Kept after\n\nme too\n")
+    assert tb.main(argv) == 0
+    assert len(calls) == 2 * len(tb.BENCHES)
+
+    report = json.loads(out.read_text())
+    m = report["machine"]
+    assert m["cpu_count"] >= 1 and m["cpu_model"] and m["platform"] and m["python"]
+    assert {"torch", "mujoco", "mink"} <= set(m["versions"])
+    assert datetime.datetime.fromisoformat(report["date"]).utcoffset() == datetime.timedelta(0)
+    assert "hash" in report["commit"] and report["command"].startswith("python -m teleop.bench")
+    assert set(report["benches"]) == {b.name for b in tb.BENCHES}
+    synth = report["benches"]["synth"]
+    assert synth["ok"] and synth["result"]["extra"] == "kept"  # the bench's full JSON
+    assert synth["command"].startswith("python -m estimator.synth bench --json")
+    figures = {f["name"]: f for f in report["figures"]}
+    for f in report["figures"] + report["ratios"]:
+        assert set(f) >= {"name", "label", "value", "unit", "target", "comparison", "met", "source"}
+        assert f["comparison"] in (None, ">=", "<=")
+    assert figures["synth.clean_samples_per_s"]["met"] is True
+    assert figures["synth.interacting_samples_per_s"]["met"] is False
+    assert figures["estimator.cpu.infer_ms_p50"]["target"] == 10
+    assert figures["teleop_run.render_fps"]["met"] is None
+    assert "$TMP" in report["benches"]["teleop_run"]["command"]
+    assert {r["name"] for r in report["ratios"]} == {
+        "estimator.paper_over_cpu_infer",
+        "estimator.cpu_over_paper_train",
+        "retarget.scipy_over_mink_p50",
+    }
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["unmet"] == [
+        "synth.interacting_samples_per_s"
+    ]
+
+    text = md.read_text()
+    assert text.count(tb.START) == 1 and text.count(tb.END) == 1
+    assert text.count("## Benchmarks") == 1
+    assert "keep me" in text and "me too" in text
+    assert text.index("## Kept before") < text.index(tb.START) < text.index("## Kept after")
+    assert "| clean samples/s (synth) | 250 samples/s | ≥ 200 samples/s | yes |" in text
+    assert "| interacting samples/s (synth) | 5 samples/s | ≥ 20 samples/s | **no** |" in text
+
+
+def test_a_failed_bench_is_reported_and_the_command_fails(tmp_path, fake_runs):
+    results, _ = fake_runs
+    out, md = tmp_path / "bench.json", tmp_path / "RESULTS.md"
+    argv = ["--json", str(out), "--results", str(md), "--quiet"]
+    results["teleop.retarget"].pop("self_collisions")  # a key its JSON lost: a failure too
+    assert tb.main(argv) == 1
+    results["teleop.envs"] = tb.BenchFailed("error: no such hand 'x'")
+    assert tb.main(argv) == 1
+    report = json.loads(out.read_text())
+    envs = report["benches"]["envs"]
+    assert not envs["ok"] and envs["error"] == "error: no such hand 'x'"
+    assert report["benches"]["teleop_run"]["ok"]  # the benches after it still ran
+    figures = {f["name"]: f for f in report["figures"]}
+    steps = figures["envs.single.env_steps_per_s"]
+    assert steps["value"] is None and steps["met"] is False and "no such hand" in steps["error"]
+    assert figures["retarget.self_collisions"]["met"] is False
+    assert "self_collisions" in figures["retarget.self_collisions"]["error"]
+    text = md.read_text()
+    assert (
+        "failed: error: no such hand 'x'" in text
+        and "failed: envs, retarget.self_collisions." in text
+    )
+
+
+def test_real_subprocesses_in_quick_mode(tmp_path):
+    broken = tb.Bench(
+        "broken",
+        "teleop.retarget bench --hand no-such-hand",
+        "teleop.retarget bench --hand no-such-hand",
+        (tb.Spec("retarget_ms_p50", "p50", "ms", 1, "<="),),
+    )
+    not_json = tb.Bench(
+        "help",
+        "estimator.synth --help",
+        "estimator.synth --help",
+        (tb.Spec("x", "x", "ms"),),
+    )
+    envs = next(b for b in tb.BENCHES if b.name == "envs")
+    report = tb.run_all((envs, broken, not_json), quick=True, timeout=120, progress=False)
+    assert report["benches"]["envs"]["ok"], report["benches"]["envs"]
+    steps = next(f for f in report["figures"] if f["name"] == "envs.single.env_steps_per_s")
+    assert steps["value"] > 0 and isinstance(steps["met"], bool)
+    assert "--steps 10" in report["benches"]["envs"]["command"]
+    failed = report["benches"]["broken"]
+    assert not failed["ok"] and "no-such-hand" in failed["error"] and "\n" not in failed["error"]
+    assert "not a JSON object" in report["benches"]["help"]["error"]
+    with pytest.raises(tb.BenchFailed, match=r"timed out after 0\.01 s"):
+        tb.run_bench(["estimator.synth", "--help"], timeout=0.01)
+
+
+def test_write_section_between_markers(tmp_path):
+    path = tmp_path / "R.md"
+    write_section(path, f"{tb.START}\none\n{tb.END}\n", tb.START, tb.END)
+    assert path.read_text() == f"# Results\n\n{tb.START}\none\n{tb.END}\n"
+    path.write_text(path.read_text() + "\n## Next\n")
+    write_section(path, f"{tb.START}\ntwo\n{tb.END}\n", tb.START, tb.END)
+    assert path.read_text() == f"# Results\n\n{tb.START}\ntwo\n{tb.END}\n\n## Next\n"
+    path.write_text(f"{tb.START}\nno end marker\n## Next\n")
+    with pytest.raises(EstimatorError, match="without '<!-- bench:end -->'"):
+        write_section(path, f"{tb.START}\nthree\n{tb.END}\n", tb.START, tb.END)
