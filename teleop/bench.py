@@ -162,9 +162,9 @@ class BenchFailed(Exception):
     """A bench that did not give its JSON; the message is one line."""
 
 
-def _one_line(text: str) -> str:
-    lines = [line.strip() for line in text.strip().splitlines() if line.strip()]
-    return lines[-1][:300] if lines else ""
+def _last_line(text: str) -> str:
+    lines = [line.strip() for line in text.splitlines() if line.strip()]
+    return lines[-1] if lines else ""
 
 
 def run_bench(argv: list[str], timeout: float) -> tuple[dict, float]:
@@ -183,15 +183,14 @@ def run_bench(argv: list[str], timeout: float) -> tuple[dict, float]:
         raise BenchFailed(f"timed out after {timeout:g} s") from None
     seconds = time.perf_counter() - start
     if done.returncode != 0:
-        raise BenchFailed(_one_line(done.stderr) or f"exit status {done.returncode}")
+        raise BenchFailed(_last_line(done.stderr)[:300] or f"exit status {done.returncode}")
+    last = _last_line(done.stdout)
     try:
-        result = json.loads(_one_line(done.stdout) or "null")
+        result = json.loads(last or "null")
     except json.JSONDecodeError:
         result = None
     if not isinstance(result, dict):
-        raise BenchFailed(
-            f"its last line of stdout is not a JSON object: {_one_line(done.stdout)[:80]!r}"
-        )
+        raise BenchFailed(f"its last line of stdout is not a JSON object: {last[:80]!r}")
     return result, seconds
 
 

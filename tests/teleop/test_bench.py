@@ -175,6 +175,9 @@ def test_real_subprocesses_in_quick_mode(tmp_path):
     failed = report["benches"]["broken"]
     assert not failed["ok"] and "no-such-hand" in failed["error"] and "\n" not in failed["error"]
     assert "not a JSON object" in report["benches"]["help"]["error"]
+    long = {f"figure_{i}": {"value": i * 0.5} for i in range(100)}  # several kB on one line
+    (tmp_path / "long.json").write_text(json.dumps(long, indent=1))
+    assert tb.run_bench(["json.tool", "--compact", str(tmp_path / "long.json")], 60)[0] == long
     with pytest.raises(tb.BenchFailed, match=r"timed out after 0\.01 s"):
         tb.run_bench(["estimator.synth", "--help"], timeout=0.01)
 
