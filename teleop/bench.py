@@ -14,10 +14,10 @@ Written:
 ``--json``     (default ``assets/results/bench.json``, atomically) ``machine`` (cores, CPU
                model, platform, load average before and after, package versions, thread
                variables), ``date`` (UTC), ``commit``, ``command``, ``seconds``, ``benches``
-               (per bench: its command, exit status, seconds, full JSON or one-line
-               ``error``), ``figures`` and ``ratios`` (flat lists: ``name``, ``label``,
-               ``value``, ``unit``, ``target``, ``comparison`` ``>=``/``<=``, ``met``,
-               ``source`` command, and ``error`` when its bench failed)
+               (per bench: its ``command``, ``ok``, ``seconds``, and its full JSON,
+               ``result``, or its one-line ``error``), ``figures`` and ``ratios`` (flat
+               lists: ``name``, ``label``, ``value``, ``unit``, ``target``, ``comparison``
+               ``>=``/``<=``, ``met``, ``source`` command, and ``error`` when it failed)
 ``--results``  (default ``RESULTS.md``; ``''``: none) its section between
                ``<!-- bench:start -->`` and ``<!-- bench:end -->``, replaced or appended: the
                table figure | measured | target | met, the ratios, machine, date, commands
@@ -167,10 +167,9 @@ def _last_line(text: str) -> str:
     return lines[-1] if lines else ""
 
 
-def run_bench(argv: list[str], timeout: float) -> tuple[dict, float]:
-    """Run ``python -m`` ``argv`` in a subprocess; its JSON (the last line of stdout) and the
-    seconds it took. Raises ``BenchFailed`` with a one-line reason."""
-    start = time.perf_counter()
+def run_bench(argv: list[str], timeout: float) -> dict:
+    """Run ``python -m`` ``argv`` in a subprocess; its JSON (the last line of stdout). Raises
+    ``BenchFailed`` with a one-line reason."""
     try:
         done = subprocess.run(
             [sys.executable, "-m", *argv],
@@ -181,7 +180,6 @@ def run_bench(argv: list[str], timeout: float) -> tuple[dict, float]:
         )
     except subprocess.TimeoutExpired:
         raise BenchFailed(f"timed out after {timeout:g} s") from None
-    seconds = time.perf_counter() - start
     if done.returncode != 0:
         raise BenchFailed(_last_line(done.stderr)[:300] or f"exit status {done.returncode}")
     last = _last_line(done.stdout)
@@ -191,7 +189,7 @@ def run_bench(argv: list[str], timeout: float) -> tuple[dict, float]:
         result = None
     if not isinstance(result, dict):
         raise BenchFailed(f"its last line of stdout is not a JSON object: {last[:80]!r}")
-    return result, seconds
+    return result
 
 
 def _lookup(result: dict, key: str):
@@ -340,16 +338,18 @@ def run_all(
                 print(f"bench {bench.name}: {source}", file=sys.stderr, flush=True)
             entry: dict = {"command": source}
             result, error = None, None
+            t0 = time.perf_counter()
             try:
-                result, seconds = run_bench(argv, timeout)
-                entry.update(ok=True, seconds=round(seconds, 1), result=result)
+                result = run_bench(argv, timeout)
+                entry.update(ok=True, result=result)
             except BenchFailed as e:
                 error = str(e)
                 entry.update(ok=False, error=error)
+            entry["seconds"] = round(time.perf_counter() - t0, 1)
         if progress:
             print(
-                f"bench {bench.name}: "
-                + (f"{entry['seconds']} s" if error is None else f"FAILED: {error}"),
+                f"bench {bench.name}: {entry['seconds']} s"
+                + ("" if error is None else f", FAILED: {error}"),
                 file=sys.stderr,
                 flush=True,
             )
@@ -369,12 +369,14 @@ def _number(value: float | None, unit: str = "") -> str:
     return text + ("" if unit in ("", "count") else "×" if unit == "x" else f" {unit}")
 
 
-def _measured(f: dict) -> str:
-    return (
-        f"failed: {f['error']}".replace("|", "\\|")
-        if "error" in f
-        else _number(f["value"], f["unit"])
-    )
+def _measured(f: dict, shown: set[str]) -> str:
+    """The measured cell: the number, or ``failed:`` and the error (once per error)."""
+    if "error" not in f:
+        return _number(f["value"], f["unit"])
+    if f["error"] in shown:
+        return "failed (above)"
+    shown.add(f["error"])
+    return "failed: " + f["error"].replace("|", "\\|")
 
 
 def _target(f: dict) -> str:
@@ -410,7 +412,7 @@ def results_section(report: dict) -> str:
     ]
     if report["quick"]:
         about.append("**Quick mode: tiny sample counts, not figures to compare.**")
-    met = {True: "yes", False: "**no**", None: "—"}
+    met, shown = {True: "yes", False: "**no**", None: "—"}, set()
     return "\n".join(
         [
             START,
@@ -425,13 +427,13 @@ def results_section(report: dict) -> str:
             "| figure | measured | target | met |",
             "|---|---|---|---|",
             *(
-                f"| {f['label']} | {_measured(f)} | {_target(f)} | {met[f['met']]} |"
+                f"| {f['label']} | {_measured(f, shown)} | {_target(f)} | {met[f['met']]} |"
                 for f in report["figures"]
             ),
             "",
             "Ratios, from the same run:",
             "",
-            *(f"- {f['label']}: {_measured(f)}" for f in report["ratios"]),
+            *(f"- {f['label']}: {_measured(f, shown)}" for f in report["ratios"]),
             "",
             "Each bench, run alone in its own process, one after the other:",
             "",

@@ -39,7 +39,7 @@ def fake_runs(monkeypatch):
         outcome = results[argv[0]]
         if isinstance(outcome, Exception):
             raise outcome
-        return outcome, 0.5
+        return outcome
 
     monkeypatch.setattr(tb, "run_bench", run_bench)
     for b in tb.BENCHES:
@@ -147,10 +147,9 @@ def test_a_failed_bench_is_reported_and_the_command_fails(tmp_path, fake_runs):
     assert figures["retarget.self_collisions"]["met"] is False
     assert "self_collisions" in figures["retarget.self_collisions"]["error"]
     text = md.read_text()
-    assert (
-        "failed: error: no such hand 'x'" in text
-        and "failed: envs, retarget.self_collisions." in text
-    )
+    assert "failed: envs, retarget.self_collisions." in text
+    assert text.count("failed: error: no such hand 'x'") == 1  # the next row: "failed (above)"
+    assert "| env steps/s, vector of two (all envs) | failed (above) | — | — |" in text
 
 
 def test_real_subprocesses_in_quick_mode(tmp_path):
@@ -177,7 +176,7 @@ def test_real_subprocesses_in_quick_mode(tmp_path):
     assert "not a JSON object" in report["benches"]["help"]["error"]
     long = {f"figure_{i}": {"value": i * 0.5} for i in range(100)}  # several kB on one line
     (tmp_path / "long.json").write_text(json.dumps(long, indent=1))
-    assert tb.run_bench(["json.tool", "--compact", str(tmp_path / "long.json")], 60)[0] == long
+    assert tb.run_bench(["json.tool", "--compact", str(tmp_path / "long.json")], 60) == long
     with pytest.raises(tb.BenchFailed, match=r"timed out after 0\.01 s"):
         tb.run_bench(["estimator.synth", "--help"], timeout=0.01)
 
