@@ -26,6 +26,13 @@ Written:
 A bench that fails (non-zero exit, a timeout, stdout that is not JSON, a figure's key missing)
 is reported as failed with its one-line error, the others still run, the report is still
 written, and the command exits 1. Unmet targets are reported, not failures: exit 0.
+
+The settings are the benches' own defaults where the issues' figures were measured with them
+(synth: 1000 clean and 1000 interacting samples, end to end; the 600-frame retargeting stream),
+shorter timing windows elsewhere. Most of the time goes to the ``paper`` preset's two training
+steps and the interacting samples: 5 minutes on the project's 2-core machine with a training
+run on one core, less idle. Measure on an idle machine: the report's load average before and
+after shows whether it was.
 ``--quick`` runs every bench with tiny sample counts (and the teleop run without video, on the
 recording's true joints): a check that the pipeline works, not figures to compare.
 """
@@ -90,7 +97,7 @@ MINK, SCIPY, PER_S = "Adroit, mink", "Adroit, SciPy least squares", "samples/s"
 BENCHES = (
     Bench(
         "synth",
-        "estimator.synth bench --json --count 600 --interacting-count 200",
+        "estimator.synth bench --json --count 1000 --interacting-count 1000",
         "estimator.synth bench --json --count 20 --interacting-count 4 --workers 1",
         (
             Spec("clean_samples_per_s", "clean samples/s (synth)", PER_S, 200, ">="),
@@ -105,7 +112,7 @@ BENCHES = (
     ),
     Bench(
         "estimator",
-        "estimator.bench --json --repeats 40 --seconds 2",
+        "estimator.bench --json --repeats 100 --seconds 3",
         "estimator.bench --json --repeats 2 --seconds 0.05 --batch 2",
         (
             Spec("cpu.infer_ms_p50", "`cpu` inference p50 (batch 1, N = 900)", "ms", 10, "<="),
