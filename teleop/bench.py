@@ -1,4 +1,4 @@
-"""Every benchmark of the project in one run: ``make bench``, or
+"""Every benchmark of the project in one run, into one report (``make bench`` runs it).
 
     python -m teleop.bench [--json assets/results/bench.json] [--results RESULTS.md] [--quick]
 
