@@ -151,7 +151,11 @@ BENCHES = (
         (
             Spec("single.env_steps_per_s", "env steps/s, one env", "steps/s", 1000, ">="),
             Spec("vector.env_steps_per_s", "env steps/s, vector of two (all envs)", "steps/s"),
+            Spec("single.sim_seconds_per_s", "simulated s per wall s, one env (30 Hz)", "x"),
+            Spec("anchor.env_steps_per_s", "AdroitHandRelocate-v1 steps/s (100 Hz)", "steps/s"),
         ),
+        (Spec("sim_speed_over_anchor", "simulated time per wall time, ours / Adroit relocate",
+              "x"),),
     ),
     Bench(
         "teleop_run",

@@ -6,7 +6,12 @@
 150-step time limit falls) alone and as a ``SyncVectorEnv`` of two, and reports env steps per
 second of wall time: ``single.env_steps_per_s``; ``vector.vector_steps_per_s`` (steps of the
 whole vector), ``vector.env_steps_per_s`` (env steps, all envs) and
-``vector.env_steps_per_s_per_env``. ``--json`` prints one JSON object.
+``vector.env_steps_per_s_per_env``; ``single.sim_seconds_per_s``, simulated seconds per second
+of wall time (env steps/s over ``control_hz``), compares control rates. ``anchor`` is
+gymnasium-robotics' ``AdroitHandRelocate-v1`` (the same hand, a ball, 100 Hz control: 5 physics
+steps of 2 ms) stepped the same way in the same run, unless ``--no-anchor``;
+``sim_speed_over_anchor`` is the ratio of the two ``sim_seconds_per_s``. ``--json`` prints one
+JSON object.
 """
 
 from __future__ import annotations
@@ -34,9 +39,28 @@ def _timed(env, steps: int, seed: int) -> float:
     return time.perf_counter() - start
 
 
+ANCHOR_ID = "AdroitHandRelocate-v1"
+
+
+def _anchor(steps: int, seed: int) -> dict | None:
+    """The anchor env's speed, or None where gymnasium-robotics is not installed."""
+    try:
+        import gymnasium_robotics
+    except ImportError:
+        return None
+    gymnasium.register_envs(gymnasium_robotics)
+    env = gymnasium.make(ANCHOR_ID)
+    seconds = _timed(env, steps, seed)
+    dt = float(env.unwrapped.dt)
+    env.close()
+    return {"env": ANCHOR_ID, "control_hz": round(1 / dt, 3),
+            "env_steps_per_s": round(steps / seconds, 1),
+            "sim_seconds_per_s": round(steps * dt / seconds, 2)}
+
+
 def bench(hand: str = "adroit", steps: int = 300, control_hz: float = 30,
-          num_envs: int = 2, seed: int = 0) -> dict:
-    """Random-action speed of one env and of a sync vector of ``num_envs``."""
+          num_envs: int = 2, seed: int = 0, anchor: bool = True) -> dict:
+    """Random-action speed of one env and of a sync vector of ``num_envs`` (and the anchor)."""
     env = gymnasium.make(GRASP_ID, hand=hand, control_hz=control_hz)
     single = _timed(env, steps, seed)
     env.close()
@@ -44,13 +68,19 @@ def bench(hand: str = "adroit", steps: int = 300, control_hz: float = 30,
                              hand=hand, control_hz=control_hz)
     vector = _timed(vec, steps, seed)
     vec.close()
-    return {
+    result = {
         "env": GRASP_ID, "hand": hand, "control_hz": control_hz, "steps": steps,
-        "single": {"env_steps_per_s": round(steps / single, 1)},
+        "single": {"env_steps_per_s": round(steps / single, 1),
+                   "sim_seconds_per_s": round(steps / single / control_hz, 2)},
         "vector": {"num_envs": num_envs, "vector_steps_per_s": round(steps / vector, 1),
                    "env_steps_per_s": round(num_envs * steps / vector, 1),
                    "env_steps_per_s_per_env": round(steps / vector, 1)},
     }
+    result["anchor"] = _anchor(steps, seed) if anchor else None
+    if result["anchor"]:
+        result["sim_speed_over_anchor"] = round(
+            result["single"]["sim_seconds_per_s"] / result["anchor"]["sim_seconds_per_s"], 2)
+    return result
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,12 +93,15 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--control-hz", type=float, default=30)
     b.add_argument("--num-envs", type=int, default=2)
     b.add_argument("--seed", type=int, default=0)
+    b.add_argument("--no-anchor", action="store_true",
+                   help=f"skip timing {ANCHOR_ID} in the same run")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     args = parser.parse_args(argv)
     if args.steps < 1 or args.num_envs < 1:
         parser.error("--steps and --num-envs must be >= 1")
     try:
-        result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed)
+        result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed,
+                       not args.no_anchor)
     except TeleopError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

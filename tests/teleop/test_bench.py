@@ -115,6 +115,7 @@ def test_report_schema_targets_and_one_section_after_two_runs(tmp_path, fake_run
         "estimator.paper_over_cpu_infer",
         "estimator.cpu_over_paper_train",
         "retarget.scipy_over_mink_p50",
+        "envs.sim_speed_over_anchor",
     }
     assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["unmet"] == [
         "synth.interacting_samples_per_s"
