@@ -117,7 +117,9 @@ def evaluate(checkpoints: list[str | None], data: list[str], limit: int | None =
     return results, raw
 
 
-def plot(results: dict, raw: dict, folder: str | Path) -> list[str]:
+def plot(results: dict, raw: dict, folder: str | Path, gallery: bool = True) -> list[str]:
+    """Correct-frame curves and per-joint errors of every model and set, and (``gallery``) each
+    one's best and worst frames; returns the files written."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -157,7 +159,7 @@ def plot(results: dict, raw: dict, folder: str | Path) -> list[str]:
     fig.savefig(written[-1], dpi=130)
     plt.close(fig)
 
-    for model, sets in raw.items():
+    for model, sets in raw.items() if gallery else ():
         for name, (points, joints, pred, _) in sets.items():
             err = np.nanmean(np.linalg.norm(pred - joints, axis=-1), axis=1)
             order = np.argsort(err)

@@ -7,7 +7,9 @@
 
 Every row trains a fresh model (``estimator.train``, one preset, the same seed, data and budget)
 and scores it on the test folders (``estimator.evaluate``); the table goes into ``RESULTS.md``
-(its section replaced) beside the paper's numbers, with the command, budget, data sizes and date.
+(its section replaced) beside the paper's numbers, with the command, budget, data sizes and date,
+and its figures (correct-frame curves and per-joint errors, all rows on one plot) go to
+``assets/results/EXPERIMENT/`` beside it (``--plots``).
 The same command with the paper's budget (``--preset paper --device cuda --budget-steps ...``)
 is the paper-scale run.
 
@@ -60,8 +62,11 @@ def rows(experiment: str) -> dict[str, dict]:
 def run_experiment(experiment: str, data: list[str], tests: list[str], out: str | Path,
                    preset: str = "cpu", budget_steps: int = 1500, batch: int = 32,
                    seed: int = 0, device: str = "cpu", limit: int | None = None,
-                   progress: bool = True) -> dict:
-    from estimator.evaluate import evaluate
+                   progress: bool = True, plots: str | Path | None = None) -> dict:
+    """Mean joint error (mm) by row, then test set. With ``plots``, the rows' correct-frame
+    curves and per-joint errors (``estimator.evaluate.plot``) are drawn there, all rows on one
+    figure each."""
+    from estimator.evaluate import evaluate, plot
     from estimator.train import CHECKPOINT_NAME, TrainConfig, train
 
     out = Path(out)
@@ -71,15 +76,18 @@ def run_experiment(experiment: str, data: list[str], tests: list[str], out: str 
                        test_points=900 if is_paper else 384,
                        lr_start=1e-2 if is_paper else 3e-3,
                        emd_subset=None if is_paper else 64, data=tuple(data), val=())
-    results = {}
+    results, scores, raw = {}, {}, {}
     for label, overrides in rows(experiment).items():
         folder = out / experiment / re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
         cfg = replace(base, **overrides)
         resume = (folder / CHECKPOINT_NAME).exists()
         train(cfg, folder, resume=resume, device=device, progress=progress)
-        scores, _ = evaluate([str(folder / CHECKPOINT_NAME)], tests, limit, progress)
-        results[label] = {name: r["mean_joint_error_mm"]
-                          for name, r in next(iter(scores.values())).items()}
+        row_scores, row_raw = evaluate([str(folder / CHECKPOINT_NAME)], tests, limit, progress)
+        row_scores, row_raw = next(iter(row_scores.values())), next(iter(row_raw.values()))
+        results[label] = {name: r["mean_joint_error_mm"] for name, r in row_scores.items()}
+        scores[label], raw[label] = row_scores, row_raw
+    if plots is not None:
+        plot(scores, raw, plots, gallery=False)
     return results
 
 
@@ -90,8 +98,9 @@ def _sizes(folders: list[str]) -> dict[str, int]:
 
 
 def write_results(path: Path, experiment: str, results: dict, command: str, budget: str,
-                  sizes: dict[str, int]) -> None:
-    """Replace (or add) the experiment's section of ``RESULTS.md``."""
+                  sizes: dict[str, int], plots: Path | None = None) -> None:
+    """Replace (or add) the experiment's section of ``RESULTS.md`` (linking the plots in
+    ``plots``, if given, relative to it)."""
     tests = list(next(iter(results.values())))
     head = f"## {TITLES[experiment]}"
     lines = [head, "",
@@ -105,6 +114,12 @@ def write_results(path: Path, experiment: str, results: dict, command: str, budg
         paper = PAPER[experiment].get(label)
         lines.append(f"| {label} | " + " | ".join(f"{r[t]:.2f}" for t in tests) + " | "
                      + (f"{paper[0]:.2f} / {paper[1]:.2f}" if paper else "—") + " |")
+    if plots is not None:
+        rel = Path(os.path.relpath(plots, path.resolve().parent))
+        lines += ["", f"![{TITLES[experiment]}: correct-frame proportion]"
+                      f"({(rel / 'correct_frames.png').as_posix()})",
+                  f"![{TITLES[experiment]}: per-joint error]"
+                  f"({(rel / 'per_joint_error.png').as_posix()})"]
     from estimator.io import write_section
 
     write_section(path, "\n".join(lines) + "\n", head)
@@ -125,12 +140,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--limit", type=positive_int, default=None, help="test frames per set")
     p.add_argument("--results", default="RESULTS.md")
+    p.add_argument("--plots", default=None,
+                   help="folder for the figures (default assets/results/EXPERIMENT beside "
+                        "--results; '' for none)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     rows(args.experiment)  # validates the name
+    plots = (Path(args.results).resolve().parent / "assets" / "results" / args.experiment
+             if args.plots is None else Path(args.plots) if args.plots else None)
     results = run_experiment(args.experiment, args.data, args.test, args.out, args.preset,
                              args.budget_steps, args.batch, args.seed, args.device, args.limit,
-                             not args.quiet)
+                             not args.quiet, plots)
     command = " ".join(["python -m estimator.experiments",
                         *(argv if argv is not None else sys.argv[1:])])
     budget = (f"{args.budget_steps} steps of batch {args.batch}, preset {args.preset}, "
@@ -138,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
               else f"{args.budget_steps} steps of batch {args.batch}, preset {args.preset}, "
               f"{args.device}")
     write_results(Path(args.results), args.experiment, results, command, budget,
-                  _sizes(args.data + args.test))
+                  _sizes(args.data + args.test), plots)
     print(json.dumps(results))
     return 0
 
