@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from estimator.errors import EstimatorError
 from estimator.skeleton import BONES, JOINT_NAMES, TIPS
 
 THRESHOLDS_MM = np.arange(0, 81, 5)
@@ -86,16 +85,22 @@ def predict_pool(estimator, points: np.ndarray, batch: int = 256, progress: bool
     return np.stack(joints), np.array(conf)
 
 
-def _load(folder: str, limit: int | None):
+def _load(folder: str, limit: int | None) -> list[tuple]:
+    """The test sets of one ``--data``: (name, kind, points, joints, focal) per kind of shard
+    in it; named by the folder, or ``synthhands`` etc. for a real dataset (``NAME:ROOT``), with
+    ``-clean`` / ``-interacting`` added when it holds both kinds."""
+    from estimator.datasets import READERS
     from estimator.train import load_pools
 
+    prefix = folder.partition(":")[0]
+    name = prefix if ":" in folder and prefix in READERS else Path(folder).name
     pools = load_pools([folder])
-    if len(pools) != 1:
-        raise EstimatorError(f"{folder}: holds shards of several kinds {sorted(pools)}; "
-                             "evaluate one kind per folder")
-    kind, pool = next(iter(pools.items()))
-    n = len(pool) if limit is None else min(limit, len(pool))
-    return kind, pool.points[:n].numpy(), pool.joints[:n].numpy(), (pool.fx, pool.fy)
+    sets = []
+    for kind, pool in sorted(pools.items()):
+        n = len(pool) if limit is None else min(limit, len(pool))
+        sets.append((name if len(pools) == 1 else f"{name}-{kind}", kind,
+                     pool.points[:n].numpy(), pool.joints[:n].numpy(), (pool.fx, pool.fy)))
+    return sets
 
 
 def evaluate(checkpoints: list[str | None], data: list[str], limit: int | None = None,
@@ -104,7 +109,7 @@ def evaluate(checkpoints: list[str | None], data: list[str], limit: int | None =
     from estimator.infer import HandPoseEstimator
 
     results, raw = {}, {}
-    sets = [(Path(folder).name, *_load(folder, limit)) for folder in data]
+    sets = [entry for folder in data for entry in _load(folder, limit)]
     for ckpt in checkpoints:
         est = HandPoseEstimator.from_checkpoint(ckpt)
         label = "shipped" if ckpt is None else (

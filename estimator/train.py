@@ -112,18 +112,24 @@ class Pool:
     clean: torch.Tensor | None  # (n, P, 3) for interacting samples
     fx: float
     fy: float
+    # (n,) 1 where ``clean`` is a real reconstruction target, 0 where it is a converted real
+    # dataset's placeholder (``estimator.datasets``: ``clean_points_placeholder``)
+    clean_weight: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.points)
 
 
 def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
-    """Shards of the given folders, by kind ("clean", "interacting")."""
+    """Shards of the given folders, by kind ("clean", "interacting"). A folder may also be a
+    real dataset as ``synthhands:ROOT``, ``hands2017:ROOT`` or ``egodexter:ROOT``
+    (``estimator.datasets.resolve``: converted once, then cached)."""
+    from estimator.datasets import resolve
     from estimator.synth.generate import list_shards
 
     parts: dict[str, list[dict]] = {}
     for folder in folders:
-        shards = list_shards(folder)
+        shards = list_shards(resolve(folder))
         if not shards:
             raise EstimatorError(f"--data {folder}: no shards in it")
         for path in shards:
@@ -150,7 +156,10 @@ def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
             torch.from_numpy(np.concatenate([z["points"] for z in zs])),
             torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
             torch.from_numpy(np.concatenate([z["clean_points"] for z in zs]))
-            if kind == "interacting" else None, fx, fy)
+            if kind == "interacting" else None, fx, fy,
+            torch.cat([torch.full((len(z["points"]),),
+                                  0.0 if bool(z.get("clean_points_placeholder", False)) else 1.0)
+                       for z in zs]) if kind == "interacting" else None)
     return pools
 
 
@@ -212,8 +221,8 @@ class BatchMaker:
             take_c = (start + torch.arange(self.grid_points)) % c.shape[1]
             cleans.append(c.gather(1, take_c[..., None].expand(-1, -1, 3)))
             joints.append(j)
-            weights.append(torch.full((n_inter,), 1.0 if cfg.interacting_reconstruction
-                                      else 0.0))
+            weights.append(self.inter.clean_weight[idx] if cfg.interacting_reconstruction
+                           else torch.zeros(n_inter))
         x, j, c = normalize_batch(torch.cat(inputs), torch.cat(joints), torch.cat(cleans))
         return x, j, c, torch.cat(weights)
 

@@ -45,14 +45,21 @@ Converted shards (``convert``) follow ``estimator.synth.generate``'s contract
 
 Real data has no clean cloud of an interacting hand, but ``estimator.train.load_pools``
 refuses interacting shards without ``clean_points``; so interacting shards carry the input
-cloud as a placeholder and ``clean_points_placeholder = True``. Train on them only with
-``interacting_reconstruction=False`` (``--no-interacting-reconstruction``), which gives
-interacting samples zero reconstruction weight; ``load_pools`` does not read the marker.
+cloud as a placeholder and ``clean_points_placeholder = True``, which ``load_pools`` reads:
+those samples get zero reconstruction weight in training (pose and KL only), as
+``--no-interacting-reconstruction`` gives every interacting sample.
 The synthetic keys real data lacks (shape, angles, wrist_pose, family, blend_family, blend,
 view, family_names, shape_names, angle_names, is_object and the object keys) are omitted:
 neither ``load_pools`` nor ``estimator.evaluate`` reads them. ``manifest.json`` describes the
 source, options and counts. EgoDexter shards (NaN joints but the tips) are for
 ``estimator.evaluate``, which scores annotated joints only; training on them gives NaN losses.
+
+Without converting by hand: ``resolve("synthhands:/data/SynthHands_Release")`` (also
+``hands2017:`` and ``egodexter:``; what ``--data`` of ``estimator.train`` and
+``estimator.evaluate`` pass through it) converts the dataset with the defaults above once, into
+``$AAE_DATA_CACHE`` (default ``~/.cache/aae-teleop/datasets``), a folder named by the dataset
+and a hash of its absolute root, written whole or not at all; later calls reuse it. Any other
+string is returned as it is (a shard folder).
 """
 
 from __future__ import annotations
@@ -377,3 +384,45 @@ __all__ = [
     "mirror_joints",
     "read_depth_png",
 ]
+
+
+READERS: Final = {"synthhands": SynthHands, "hands2017": Hands2017, "egodexter": EgoDexter}
+CACHE_ENV: Final = "AAE_DATA_CACHE"
+
+
+def cache_root() -> Path:
+    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "aae-teleop" / "datasets")
+
+
+def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
+    """``NAME:ROOT`` (NAME a key of ``READERS``) -> a shard folder converted from that dataset
+    (module docstring); anything else unchanged."""
+    import hashlib
+    import shutil
+
+    name, sep, root = str(spec).partition(":")
+    if not sep or name not in READERS:
+        return str(spec)
+    if not root:
+        raise EstimatorError(f"--data {spec}: give the dataset's folder after '{name}:'")
+    root_path = Path(root).expanduser().resolve()
+    if not root_path.is_dir():
+        raise EstimatorError(f"--data {spec}: {root_path} is not a folder")
+    from estimator.synth.generate import MANIFEST
+
+    digest = hashlib.sha1(f"{name}\0{root_path}".encode()).hexdigest()[:12]
+    target = cache_root() / f"{name}-{digest}"
+    if (target / MANIFEST).exists():
+        return str(target)
+    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    shutil.rmtree(tmp, ignore_errors=True)
+    reader = (EgoDexter(root_path, unannotated="nan") if name == "egodexter"
+              else READERS[name](root_path))
+    try:
+        convert(reader, tmp, progress=progress)
+        shutil.rmtree(target, ignore_errors=True)  # a half folder of an older layout
+        os.replace(tmp, target)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return str(target)

@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -366,6 +367,33 @@ def test_convert_synthhands_shards_load_for_training(tmp_path):
     assert pools["interacting"].clean.shape == (1, 64, 3)
     with pytest.raises(EstimatorError, match="already holds a dataset"):
         convert(SynthHands(root), out, points=64, progress=False)
+
+
+def test_data_spec_converts_once_and_trains_and_evaluates_unchanged(tmp_path, monkeypatch):
+    from estimator.datasets import resolve
+    from estimator.evaluate import evaluate
+    from estimator.train import load_pools
+
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
+    root, joints, _ = synthhands_root(tmp_path)
+    spec = f"synthhands:{root}"
+    folder = resolve(spec, progress=False)
+    assert folder.startswith(str(tmp_path / "cache" / "synthhands-"))
+    stamp = (Path(folder) / "manifest.json").stat().st_mtime_ns
+    assert resolve(spec, progress=False) == folder  # cached: not converted again
+    assert (Path(folder) / "manifest.json").stat().st_mtime_ns == stamp
+    assert resolve("data/clean-test") == "data/clean-test"  # a folder stays a folder
+    pools = load_pools([spec])
+    np.testing.assert_array_equal(pools["interacting"].clean_weight, [0.0])  # a placeholder
+    np.testing.assert_allclose(pools["clean"].joints[0].numpy(), joints / 1000, atol=1e-6)
+    results, _ = evaluate([None], [spec], progress=False)
+    assert sorted(results["shipped"]) == ["synthhands-clean", "synthhands-interacting"]
+    assert results["shipped"]["synthhands-clean"]["frames"] == 1
+    for bad, message in ((f"synthhands:{tmp_path / 'nope'}", "is not a folder"),
+                         ("egodexter:", "give the dataset's folder")):
+        with pytest.raises(EstimatorError, match=message):
+            resolve(bad)
+    assert not [p for p in (tmp_path / "cache").iterdir() if p.name.endswith(".tmp")]
 
 
 def test_convert_cli_hands2017_is_reproducible(tmp_path, capsys):
