@@ -307,25 +307,33 @@ def _learning_rate(cfg: TrainConfig, step: int) -> float:
     return cfg.lr_start * (cfg.lr_end / cfg.lr_start) ** t
 
 
-def _any_rank(world: int, flag: bool) -> bool:
-    """True when ``flag`` is true on any process (every process gets the same answer)."""
+def _any_rank(world: int, flag: bool, device: str = "cpu") -> bool:
+    """True when ``flag`` is true on any process (every process gets the same answer; NCCL
+    reduces tensors on the process's GPU)."""
     if world == 1:
         return flag
     import torch.distributed as dist
 
-    t = torch.tensor([1.0 if flag else 0.0])
+    t = torch.tensor([1.0 if flag else 0.0], device=device)
     dist.all_reduce(t, op=dist.ReduceOp.MAX)
     return bool(t.item() > 0)
 
 
-def _distributed() -> tuple[int, int]:
+def _distributed(device: str = "cpu") -> tuple[int, int, str]:
+    """(rank, world size, this process's device). Under ``torchrun`` (``RANK`` set) each
+    process joins the group: NCCL with one GPU per process (``cuda:LOCAL_RANK``) when
+    ``device`` is CUDA, else gloo."""
     if "RANK" not in os.environ:
-        return 0, 1
+        return 0, 1, device
     import torch.distributed as dist
 
+    cuda = str(device).startswith("cuda")
+    if cuda:
+        device = f"cuda:{int(os.environ.get('LOCAL_RANK', 0))}"
+        torch.cuda.set_device(device)
     if not dist.is_initialized():
-        dist.init_process_group("gloo")
-    return dist.get_rank(), dist.get_world_size()
+        dist.init_process_group("nccl" if cuda else "gloo")
+    return dist.get_rank(), dist.get_world_size(), device
 
 
 def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
@@ -336,7 +344,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     ``stop_after_steps`` / ``stop_after_minutes`` end this process early with a checkpoint, so
     that a long run can be split over sessions and finished with ``resume=True``.
     """
-    rank, world = _distributed()
+    rank, world, device = _distributed(device)
     out = Path(out)
     ckpt_path = out / CHECKPOINT_NAME
     if rank == 0:
@@ -388,7 +396,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     if world > 1:
         from torch.nn.parallel import DistributedDataParallel
 
-        ddp_model = DistributedDataParallel(model)
+        ddp_model = DistributedDataParallel(
+            model, device_ids=[device] if str(device).startswith("cuda") else None)
 
     pools = load_pools(cfg.data)
     bank = None
@@ -439,7 +448,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         outputs = ddp_model(x.to(device), generator=g_model)
         losses = total_loss(outputs, j.to(device), c.to(device), w, cfg.emd_subset,
                             cfg.kl_weight, g)
-        if _any_rank(world, not bool(torch.isfinite(losses.total))):
+        if _any_rank(world, not bool(torch.isfinite(losses.total)), device):
             bar.close()
             raise EstimatorError(
                 f"non-finite loss at step {step} (pose {losses.pose.item():.4g}, chamfer "
@@ -462,11 +471,12 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                         rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
         bar.update(1)
         # Clocks differ between processes: they save and stop when any of them says so.
-        due = _any_rank(world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60)
+        due = _any_rank(world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60,
+                        device)
         stopping = _any_rank(world, (
             (stop_after_steps is not None and step - first_step >= stop_after_steps)
             or (stop_after_minutes is not None
-                and time.monotonic() - session_start > stop_after_minutes * 60)))
+                and time.monotonic() - session_start > stop_after_minutes * 60)), device)
         if due or stopping or step == cfg.steps:
             payload = state_payload()
             if rank == 0:
