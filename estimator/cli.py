@@ -24,11 +24,17 @@ def run(main: Callable[[list[str] | None], int | None], argv: list[str] | None =
     try:
         return int(main(argv) or 0)
     except errors as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {one_line(str(e))}", file=sys.stderr)
         return 1
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+
+
+def one_line(text: str) -> str:
+    """``text`` with line breaks and other control characters escaped (``\\n``, ``\\x1b``), so
+    that a message quoting a file's contents or names prints as one line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
 
 
 def positive_int(text: str) -> int:
@@ -41,4 +47,4 @@ def positive_int(text: str) -> int:
     return value
 
 
-__all__ = ["ArgumentParser", "positive_int", "run"]
+__all__ = ["ArgumentParser", "one_line", "positive_int", "run"]

@@ -32,8 +32,10 @@ towards the midpoint of the index and little MCPs, z the palm normal
 is computed once at the model's reference pose and fixed to the palm body as the site
 ``retarget_palm``, which the wrist task drives.
 
-Files named in a TOML resolve inside the TOML's folder (or the named package): a config cannot
-reach files elsewhere on disk.
+Files named in a TOML resolve inside the TOML's folder (or the named package), symlinks
+resolved first, and so must every file its MJCF names (``include``, meshes, textures, height
+fields, skins, and the compiler's asset folders): a config cannot reach files elsewhere on disk.
+``package`` is a top-level package name, which is looked up without importing anything.
 """
 
 from __future__ import annotations
@@ -45,10 +47,12 @@ import tomllib
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
+from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
 
+from estimator.cli import one_line
 from estimator.resources import asset_path, scene_path
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, JOINT_NAMES
 from teleop import TeleopError
@@ -57,6 +61,7 @@ PREFIX = "robot/"
 PALM_SITE = "retarget_palm"
 FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
+MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
 
 
 @dataclass(frozen=True)
@@ -108,25 +113,93 @@ def hand_names() -> list[str]:
 
 
 def _fail(where: Path, msg: str) -> TeleopError:
-    return TeleopError(f"{where}: {msg}")
+    return TeleopError(one_line(f"{where}: {msg}"))  # TOML keys may hold line breaks
+
+
+def _is_number(value) -> bool:
+    """A finite TOML integer or float (a boolean is not a number here)."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer beyond float's range
+        return False
 
 
 def _vec(where: Path, key: str, value, n: int = 3) -> tuple[float, ...]:
-    if (not isinstance(value, list) or len(value) != n
-            or not all(isinstance(v, int | float) and math.isfinite(v) for v in value)):
+    if not isinstance(value, list) or len(value) != n or not all(map(_is_number, value)):
         raise _fail(where, f"{key} must be a list of {n} finite numbers, got {value!r}")
     return tuple(float(v) for v in value)
+
+
+def _resolved(where: Path, base: Path, rel: str, key: str) -> Path:
+    """``base / rel`` with symlinks resolved; ``key`` names the entry at fault."""
+    try:
+        return (base / rel).resolve()
+    except (OSError, ValueError) as e:  # a NUL byte, a symlink loop
+        raise _fail(where, f"{key} = {rel!r}: not a usable path ({e})") from None
 
 
 def _inside(where: Path, base: Path, rel: str, key: str) -> Path:
     if not isinstance(rel, str) or not rel:
         raise _fail(where, f"{key} must be a non-empty string")
-    path = (base / rel).resolve()
+    path = _resolved(where, base, rel, key)
     if not path.is_relative_to(base.resolve()):
         raise _fail(where, f"{key} = {rel!r} leaves {base}; configs may only name files "
                            "inside their own folder or package")
-    if not path.is_file():
+    try:
+        is_file = path.is_file()
+    except OSError:
+        is_file = False
+    if not is_file:
         raise _fail(where, f"{key} = {rel!r}: no such file {path}")
+    return path
+
+
+_MJCF_DIRS = ("meshdir", "texturedir", "assetdir")  # <compiler> attributes
+_MAX_INCLUDES = 64
+
+
+def _check_mjcf_files(where: Path, mjcf: Path, base: Path) -> None:
+    """Refuse an MJCF that names a file outside ``base``, before MuJoCo reads any of it.
+
+    MuJoCo resolves ``<include file>`` from the main MJCF's folder, and asset files (every
+    attribute whose name starts with ``file``) from there or from a ``<compiler>`` asset
+    folder; each of these places must stay inside ``base``.
+    """
+    folder = mjcf.parent
+    parsed: dict[Path, list[ElementTree.Element]] = {}
+    pending = [mjcf]
+    while pending:
+        xml = pending.pop()
+        if xml in parsed:
+            continue
+        if len(parsed) == _MAX_INCLUDES:
+            raise _fail(where, f"model.file: {mjcf.name} includes more than {_MAX_INCLUDES} files")
+        try:
+            parsed[xml] = list(ElementTree.parse(xml).getroot().iter())
+        except (ElementTree.ParseError, OSError) as e:
+            raise _fail(where, f"model.file: {xml} is not readable XML ({e})") from None
+        pending += [_mjcf_file(where, folder, e.get("file"), xml, base) for e in parsed[xml]
+                    if e.tag == "include" and e.get("file") is not None]
+    elements = [(xml, e) for xml, found in parsed.items() for e in found]
+    dirs = [(xml, e.get(a)) for xml, e in elements if e.tag == "compiler" for a in _MJCF_DIRS
+            if e.get(a) is not None]
+    for xml, d in dirs:
+        _mjcf_file(where, folder, d, xml, base)
+    starts = [folder, *(folder / d for _, d in dirs)]
+    for xml, element in elements:
+        for name, value in element.attrib.items():
+            if name.startswith("file") and element.tag != "include":
+                for start in starts:
+                    _mjcf_file(where, start, value, xml, base)
+
+
+def _mjcf_file(where: Path, start: Path, rel: str, xml: Path, base: Path) -> Path:
+    path = _resolved(where, start, rel, f"model.file: {xml.name}: {rel!r}")
+    if not path.is_relative_to(base.resolve()):
+        raise _fail(where, f"model.file: {xml.name} names {rel!r} outside {base}; an MJCF may "
+                           "only name files inside its hand's folder or package")
     return path
 
 
@@ -144,11 +217,17 @@ def load_hand(name: str | Path) -> HandConfig:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
         raise _fail(path, f"not valid TOML ({e})") from None
+    except RecursionError:
+        raise _fail(path, "not valid TOML (nested too deeply)") from None
+    except OSError as e:
+        raise _fail(path, f"cannot read ({e.strerror or e})") from None
     return _parse(path, raw)
 
 
 _TOP_KEYS = {"name", "description", "model", "sites", "keypoints", "retarget", "collision",
              "sim"}
+_MODEL_KEYS = {"package", "file", "root", "palm", "base", "pos", "euler"}
+_COLLISION_KEYS = {"fingers", "table", "margin"}
 
 
 def _table(where: Path, raw: dict, key: str, required: bool = True) -> dict:
@@ -158,18 +237,34 @@ def _table(where: Path, raw: dict, key: str, required: bool = True) -> dict:
     return value
 
 
+def _known_keys(where: Path, table: dict, key: str, known: set[str]) -> None:
+    bad = sorted(set(table) - known)
+    if bad:
+        raise _fail(where, f"unknown {key} keys {bad}; known: {sorted(known)}")
+
+
 def _parse(where: Path, raw: dict) -> HandConfig:
     unknown = sorted(set(raw) - _TOP_KEYS)
     if unknown:
         raise _fail(where, f"unknown keys {unknown}; expected {sorted(_TOP_KEYS)}")
+    for key in ("name", "description"):
+        if not isinstance(raw.get(key, ""), str):
+            raise _fail(where, f"{key} must be a string, got {raw[key]!r}")
     model = _table(where, raw, "model")
+    _known_keys(where, model, "model", _MODEL_KEYS)
     base = where.parent
     if "package" in model:
-        spec = importlib.util.find_spec(str(model["package"]))
+        package = model["package"]
+        # A dotted name would import its parent package: only top-level names are looked up.
+        if not isinstance(package, str) or not package.isidentifier():
+            raise _fail(where, f"model.package must be the name of an installed top-level "
+                               f"package, got {package!r}")
+        spec = importlib.util.find_spec(package)
         if spec is None or spec.origin is None:
-            raise _fail(where, f"model.package {model['package']!r} is not installed")
+            raise _fail(where, f"model.package {package!r} is not installed")
         base = Path(spec.origin).parent
     mjcf = _inside(where, base, model.get("file"), "model.file")
+    _check_mjcf_files(where, mjcf, base)
     for key in ("root", "palm"):
         if not isinstance(model.get(key), str):
             raise _fail(where, f"model.{key} must be a body name")
@@ -179,7 +274,8 @@ def _parse(where: Path, raw: dict) -> HandConfig:
 
     sites = {}
     for name, entry in _table(where, raw, "sites", required=False).items():
-        if not isinstance(entry, dict) or not isinstance(entry.get("body"), str):
+        if (not isinstance(entry, dict) or not isinstance(entry.get("body"), str)
+                or set(entry) - {"body", "pos"}):
             raise _fail(where, f"sites.{name} must be {{body = \"...\", pos = [x, y, z]}}")
         sites[name] = (entry["body"], _vec(where, f"sites.{name}.pos", entry.get("pos", [0, 0, 0])))
 
@@ -202,39 +298,51 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         if any(JOINT_INDEX[j] not in keypoints for j in SCALE_CHAIN):
             raise _fail(where, f"retarget.scale = \"auto\" needs keypoints {list(SCALE_CHAIN)}")
         scale = None
-    elif not isinstance(scale, int | float) or not 0.1 <= scale <= 10:
+    elif not _is_number(scale) or not 0.1 <= scale <= 10:
         raise _fail(where, f"retarget.scale must be \"auto\" or a number in [0.1, 10], "
                            f"got {scale!r}")
     tip_scale = rt.pop("tip_scale", 1.0)
     if tip_scale == "scale":
         tip_scale = None
-    elif not isinstance(tip_scale, int | float) or not 0.1 <= tip_scale <= 10:
+    elif not _is_number(tip_scale) or not 0.1 <= tip_scale <= 10:
         raise _fail(where, f"retarget.tip_scale must be \"scale\" or a number in [0.1, 10], "
                            f"got {tip_scale!r}")
     known = set(RetargetSettings.__dataclass_fields__) - {"scale", "tip_scale"}
     bad = sorted(set(rt) - known)
     if bad:
         raise _fail(where, f"unknown retarget keys {bad}; known: {sorted(known)}")
+    iterations = rt.pop("iterations", RetargetSettings.iterations)
+    if not isinstance(iterations, int) or isinstance(iterations, bool) or not (
+            1 <= iterations <= MAX_ITERATIONS):
+        raise _fail(where, f"retarget.iterations must be an integer from 1 to {MAX_ITERATIONS}, "
+                           f"got {iterations!r}")
     for key, value in rt.items():
-        if not isinstance(value, int | float) or value < 0 or not math.isfinite(value):
+        if not _is_number(value) or value < 0:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
-    if "iterations" in rt:
-        rt["iterations"] = max(1, int(rt["iterations"]))
     settings = RetargetSettings(scale=None if scale is None else float(scale),
-                                tip_scale=None if tip_scale is None else float(tip_scale), **rt)
+                                tip_scale=None if tip_scale is None else float(tip_scale),
+                                iterations=iterations, **{k: float(v) for k, v in rt.items()})
 
     col = _table(where, raw, "collision", required=False)
+    _known_keys(where, col, "collision", _COLLISION_KEYS)
     fingers = {}
-    for finger, bodies in col.get("fingers", {}).items():
+    fingers_table = col.get("fingers", {})
+    if not isinstance(fingers_table, dict):
+        raise _fail(where, "collision.fingers must be a table")
+    for finger, bodies in fingers_table.items():
         if not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies):
             raise _fail(where, f"collision.fingers.{finger} must be a list of body names")
         fingers[finger] = tuple(bodies)
+    table = col.get("table", True)
+    if not isinstance(table, bool):
+        raise _fail(where, f"collision.table must be true or false, got {table!r}")
+    margin = col.get("margin", 0.002)
+    if not _is_number(margin) or margin < 0:
+        raise _fail(where, f"collision.margin must be a number >= 0, got {margin!r}")
     sim = _table(where, raw, "sim", required=False)
-    bad = sorted(set(sim) - {"finger_kp"})
-    if bad:
-        raise _fail(where, f"unknown sim keys {bad}; known: ['finger_kp']")
+    _known_keys(where, sim, "sim", {"finger_kp"})
     finger_kp = sim.get("finger_kp")
-    if finger_kp is not None and (not isinstance(finger_kp, int | float) or finger_kp <= 0):
+    if finger_kp is not None and (not _is_number(finger_kp) or finger_kp <= 0):
         raise _fail(where, f"sim.finger_kp must be a number > 0, got {finger_kp!r}")
     return HandConfig(
         name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
@@ -242,8 +350,7 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
         palm=model["palm"], floating_base=base == "floating", sites=sites, keypoints=keypoints,
         retarget=settings,
-        fingers=fingers, table_collision=bool(col.get("table", True)),
-        collision_margin=float(col.get("margin", 0.002)),
+        fingers=fingers, table_collision=table, collision_margin=float(margin),
         finger_kp=None if finger_kp is None else float(finger_kp))
 
 

@@ -19,6 +19,8 @@ import time
 import gymnasium
 import numpy as np
 
+from estimator.cli import one_line
+from estimator.errors import EstimatorError
 from teleop import TeleopError
 from teleop.envs import GRASP_ID
 
@@ -69,8 +71,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--steps and --num-envs must be >= 1")
     try:
         result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed)
-    except TeleopError as e:
-        print(f"error: {e}", file=sys.stderr)
+    except (TeleopError, EstimatorError) as e:  # a bad --hand TOML, say: one line
+        print(f"error: {one_line(str(e))}", file=sys.stderr)
         return 1
     if args.json:
         print(json.dumps(result))
