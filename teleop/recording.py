@@ -348,6 +348,8 @@ def _read_intrinsics_json(path: Path) -> dict[str, float]:
         raise RecordingError(f"{path.parent}: missing intrinsics.json for the PNG frames") from None
     except (OSError, ValueError) as e:
         raise RecordingError(f"{path}: not readable JSON ({e})") from None
+    except RecursionError:
+        raise RecordingError(f"{path}: not readable JSON (nested too deeply)") from None
     if not isinstance(spec, dict):
         raise RecordingError(f"{path}: expected a JSON object, got {type(spec).__name__}")
     allowed = (*_INTRINSICS_NAMES, "fps")
@@ -357,12 +359,18 @@ def _read_intrinsics_json(path: Path) -> dict[str, float]:
     for key in _INTRINSICS_NAMES:
         if key not in spec:
             raise RecordingError(f"{path}: missing key '{key}'")
+    numbers = {}
     for key, value in spec.items():
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise RecordingError(f"{path}: {key}: expected a number, got {value!r}")
-    if "fps" in spec and not (np.isfinite(spec["fps"]) and spec["fps"] > 0):
-        raise RecordingError(f"{path}: fps: expected a positive number, got {spec['fps']}")
-    return {k: float(v) for k, v in spec.items()}
+        try:
+            numbers[key] = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            raise RecordingError(f"{path}: {key}: an integer of {len(str(value))} digits is out "
+                                 "of range") from None
+    if "fps" in numbers and not (np.isfinite(numbers["fps"]) and numbers["fps"] > 0):
+        raise RecordingError(f"{path}: fps: expected a positive number, got {numbers['fps']}")
+    return numbers
 
 
 def _read_png(path: Path) -> np.ndarray:
@@ -372,7 +380,7 @@ def _read_png(path: Path) -> np.ndarray:
                 raise RecordingError(f"{path}: not a 16-bit depth PNG (Pillow mode {img.mode}, "
                                      "expected I;16)")
             return np.array(img, dtype=np.uint16)
-    except (OSError, SyntaxError, ValueError) as e:
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
         raise RecordingError(f"{path}: not a readable PNG ({e})") from None
 
 

@@ -38,6 +38,7 @@ video); ``render_fps`` the video's rendering and encoding per frame.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import sys
@@ -50,6 +51,7 @@ import numpy as np
 from tqdm import tqdm
 
 from estimator.camera import Intrinsics
+from estimator.cli import one_line
 from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
 from teleop import TeleopError
@@ -79,12 +81,31 @@ def _object_for(meta: dict, mesh: str | None = None):
     return library.get(name) if name in library.names() else None
 
 
-def _object_start(meta: dict) -> np.ndarray | None:
+def _is_finite_number(value) -> bool:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # a JSON integer beyond float's range
+        return False
+
+
+def _object_start(meta: dict, source: str = "recording") -> np.ndarray | None:
+    """The object's first recorded pose (x, y, z, qw, qx, qy, qz) from ``meta``: the first of
+    ``object_poses``, else ``object.pose``; None when there is neither. A malformed one is a
+    ``TeleopError`` naming ``source``."""
     poses = meta.get("object_poses")
-    if isinstance(poses, list) and poses and len(poses[0]) == 7:
-        return np.asarray(poses[0], dtype=np.float64)
-    pose = (meta.get("object") or {}).get("pose")
-    return None if pose is None else np.asarray(pose, dtype=np.float64)
+    entry = meta.get("object")
+    if poses is not None:
+        key, pose = "object_poses[0]", poses[0] if isinstance(poses, list) and poses else poses
+    elif isinstance(entry, dict) and entry.get("pose") is not None:
+        key, pose = "object.pose", entry["pose"]
+    else:
+        return None
+    if not (isinstance(pose, list) and len(pose) == 7 and all(map(_is_finite_number, pose))):
+        raise TeleopError(one_line(f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
+                                   f"qw, qx, qy, qz), got {str(pose)[:80]}"))
+    return np.asarray(pose, dtype=np.float64)
 
 
 def cut_table(depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray,
@@ -143,6 +164,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
                           "in the table's frame")
     if source == "truth" and rec.joints is None:
         raise TeleopError(f"{input_path}: --source truth needs the recording's joints")
+    _object_start(rec.meta, input_path)  # a malformed object pose fails before any work
     out_dir = Path(out) if out else Path("runs") / Path(input_path).stem
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:

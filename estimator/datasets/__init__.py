@@ -140,7 +140,7 @@ def read_depth_png(path: str | os.PathLike, scale: float = MM,
     try:
         with Image.open(path) as im:
             arr = np.asarray(im)
-    except (OSError, ValueError, SyntaxError) as e:
+    except (OSError, ValueError, SyntaxError, Image.DecompressionBombError) as e:
         raise EstimatorError(f"{path}: unreadable PNG ({e})") from None
     if arr.ndim != 2:
         raise EstimatorError(f"{path}: depth must be a single-channel image, got {arr.shape}")

@@ -77,6 +77,8 @@ class Hands2017(Reader):
         self.depth_scale = float(depth_scale)
         self.annotation = self.root / split / ANNOTATION[split]
         self.images = self.root / split / "images"
+        if not self.root.is_dir():
+            raise EstimatorError(f"{self.root}: no such Hands2017 folder")
         if not self.annotation.is_file():
             raise EstimatorError(f"{self.annotation}: no such annotation file")
         if not self.images.is_dir():

@@ -65,7 +65,7 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
 
     rec = load_recording(recording)
     obj = rec.meta.get("object") if isinstance(rec.meta.get("object"), dict) else {}
-    name, pose = obj.get("name"), _object_start(rec.meta)
+    name, pose = obj.get("name"), _object_start(rec.meta, str(recording))
     if not name or pose is None:
         raise TeleopError(f"{recording}: the recording's meta names no object and start pose")
     tmp = Path(tempfile.mkdtemp(prefix="teleop-collect-"))

@@ -1,8 +1,10 @@
 """The real-dataset readers and their conversion, on tiny fixtures in the datasets' formats."""
 
 import json
+import struct
 import subprocess
 import sys
+import zlib
 
 import numpy as np
 import pytest
@@ -76,6 +78,18 @@ def test_depth_png_reads_as_metres_and_other_pngs_are_refused(tmp_path):
         assert str(tmp_path / name) in str(e.value) and "\n" not in str(e.value)
     with pytest.raises(EstimatorError, match="is 2x2, expected 640x480"):
         read_depth_png(tmp_path / "d.png", shape=(H, W))
+    # a 16-bit PNG claiming 30000 x 30000 pixels: Pillow's decompression-bomb guard
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+
+    header = struct.pack(">IIBBBBB", 30_000, 30_000, 16, 0, 0, 0, 0)
+    (tmp_path / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+                                        + chunk(b"IDAT", zlib.compress(bytes(64)))
+                                        + chunk(b"IEND", b""))
+    with pytest.raises(EstimatorError, match=r"unreadable PNG .*exceeds limit") as e:
+        read_depth_png(tmp_path / "bomb.png")
+    assert str(e.value).startswith(str(tmp_path / "bomb.png"))
 
 
 # ---------------------------------------------------------------------------------------------
@@ -216,6 +230,9 @@ def test_hands2017_bad_input_is_one_clear_line(tmp_path):
     assert str(e.value) == f"{ann}: no such annotation file"
     with pytest.raises(EstimatorError, match="unknown Hands2017 split 'testing'"):
         Hands2017(root, split="testing")
+    with pytest.raises(EstimatorError) as e:
+        Hands2017(tmp_path / "nowhere")
+    assert str(e.value) == f"{tmp_path / 'nowhere'}: no such Hands2017 folder"
 
 
 # ---------------------------------------------------------------------------------------------

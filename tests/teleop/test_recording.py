@@ -4,14 +4,16 @@ from __future__ import annotations
 
 import contextlib
 import json
+import struct
 import subprocess
 import sys
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from PIL import Image
 
@@ -363,6 +365,84 @@ def test_bad_png_folders(tmp_path):
     expect_error(empty, "*.png")
 
 
+def _png_with_header(width: int, height: int) -> bytes:
+    """A 16-bit grey PNG that claims ``width`` x ``height`` pixels and holds almost nothing."""
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data)))
+
+    header = struct.pack(">IIBBBBB", width, height, 16, 0, 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
+            + chunk(b"IDAT", zlib.compress(bytes(64))) + chunk(b"IEND", b""))
+
+
+def _replace_frame(image_bytes: bytes):
+    def change(folder: Path) -> None:
+        (folder / "frame_0001.png").write_bytes(image_bytes)
+    return change
+
+
+def _rgb(folder: Path) -> None:
+    Image.fromarray(np.zeros((H, W, 3), np.uint8)).save(folder / "frame_0001.png")
+
+
+def _jpeg(folder: Path) -> None:
+    Image.fromarray(np.zeros((H, W), np.uint8)).save(folder / "frame_0001.png", format="JPEG")
+
+
+def _truncate(folder: Path) -> None:
+    png = folder / "frame_0001.png"
+    png.write_bytes(png.read_bytes()[:60])
+
+
+def _intrinsics_text(text: str):
+    def change(folder: Path) -> None:
+        (folder / "intrinsics.json").write_text(text)
+    return change
+
+
+MORE_BAD_FOLDERS = {
+    "rgb frame": (_rgb, ["frame_0001.png", "mode RGB"]),
+    "jpeg named png": (_jpeg, ["frame_0001.png", "mode L"]),
+    "truncated frame": (_truncate, ["frame_0001.png", "not a readable PNG"]),
+    "a huge frame header": (_replace_frame(_png_with_header(30_000, 30_000)),
+                            ["frame_0001.png", "exceeds limit"]),
+    "a header without its pixels": (_replace_frame(_png_with_header(W, H)),
+                                    ["frame_0001.png", "truncated"]),
+    "a folder named png": (lambda f: (f / "frame_0009.png").mkdir(), ["frame_0009.png"]),
+    "garbled json": (_intrinsics_text('{"fx": 10, fy'), ["intrinsics.json", "JSON"]),
+    "json of hundreds of digits": (_intrinsics_text('{"fx": 1' + "0" * 400 + ', "fy": 11, '
+                                                    '"cx": 3.5, "cy": 2.5}'),
+                                   ["intrinsics.json", "fx", "out of range"]),
+    "deeply nested json": (_intrinsics_text("[" * 100_000 + "]" * 100_000),
+                           ["intrinsics.json", "nested"]),
+    "nan in json": (_intrinsics_text('{"fx": NaN, "fy": 11, "cx": 3.5, "cy": 2.5}'),
+                    ["intrinsics", "fx is nan"]),
+    "binary timestamps": (lambda f: (f / "timestamps.txt").write_bytes(b"\xff\xfe0\n"),
+                          ["timestamps.txt", "not readable"]),
+}
+
+
+@pytest.mark.parametrize("case", MORE_BAD_FOLDERS)
+def test_more_bad_png_folders_are_one_line_naming_the_file(tmp_path, case):
+    change, expected = MORE_BAD_FOLDERS[case]
+    folder = write_pngs(tmp_path / "pngs", valid_arrays()["depth"])
+    change(folder)
+    with pytest.raises(RecordingError) as excinfo:
+        load_recording(folder)
+    text = message(excinfo)
+    assert text.startswith(str(folder))
+    for part in expected:
+        assert part in text
+
+
+def test_other_files_beside_the_pngs_are_ignored(tmp_path):
+    folder = write_pngs(tmp_path / "pngs", valid_arrays()["depth"])
+    (folder / "notes.txt").write_text("taken on a Tuesday")
+    (folder / "preview.jpg").write_bytes(b"\xff\xd8 not really")
+    assert load_recording(folder).frames == T
+
+
 # --- command line -------------------------------------------------------------------------
 
 
@@ -451,6 +531,41 @@ def malformed_arrays(draw) -> dict:
 @given(arrays=malformed_arrays())
 def test_random_malformed_files_give_recording_or_recording_error(tmp_path_factory, arrays):
     path = write_raw(tmp_path_factory.getbasetemp() / "random.npz", arrays)
+    try:
+        rec = load_recording(path)
+    except RecordingError as e:
+        assert "\n" not in str(e) and str(path) in str(e)
+    else:
+        rec.validate()
+
+
+@st.composite
+def damaged_bytes(draw, original: bytes) -> bytes:
+    """``original`` cut short, or with up to eight bytes overwritten."""
+    if draw(st.booleans()):
+        return original[:draw(st.integers(0, len(original) - 1))]
+    data = bytearray(original)
+    for _ in range(draw(st.integers(1, 8))):
+        data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
+    return bytes(data)
+
+
+@pytest.fixture(scope="module")
+def saved_recording(tmp_path_factory) -> bytes:
+    """The bytes of a valid compressed recording, every optional key present."""
+    raw = write_raw(tmp_path_factory.mktemp("valid") / "raw.npz", valid_arrays(3, 4, 5))
+    path = raw.with_name("saved.npz")
+    save_recording(load_recording(raw), path)
+    return path.read_bytes()
+
+
+@settings(max_examples=200, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(data=st.data())
+def test_damaged_files_give_recording_or_recording_error(tmp_path_factory, saved_recording,
+                                                         data):
+    path = tmp_path_factory.getbasetemp() / "damaged.npz"
+    path.write_bytes(data.draw(damaged_bytes(saved_recording)))
     try:
         rec = load_recording(path)
     except RecordingError as e:

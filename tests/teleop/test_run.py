@@ -115,3 +115,42 @@ def test_a_mesh_object_comes_from_the_command_line_not_the_recording(tmp_path):
     without = run(str(path), "adroit", str(tmp_path / "b"), video=False, source="truth",
                   progress=False)
     assert with_mesh["object"] == "brick" and without["object"] is None
+
+
+@pytest.mark.parametrize("meta", [
+    {"object": {"name": "/etc/passwd", "category": "mesh", "file": "/etc/passwd"}},
+    {"object": {"name": "../../../etc/passwd", "category": "box"}},
+    {"object": {"name": "mug_001", "category": "mesh", "mesh": "../mug.obj"}},
+    {"object": {"name": ["mug_001"]}},
+    {"object": "mug_001"},
+])
+def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
+    from estimator.synth import objects
+    from teleop.run import _object_for
+
+    def no_file(*args, **kwargs):
+        raise AssertionError("a file was read because a recording named it")
+
+    monkeypatch.setattr(objects, "mesh_parts", no_file)
+    monkeypatch.setattr(objects, "load_mesh", no_file)
+    assert _object_for(meta) is None
+
+
+@pytest.mark.parametrize(("meta", "key"), [
+    ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
+    ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
+    ({"object_poses": 3}, "object_poses[0]"),
+    ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
+    ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
+    ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
+])
+def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
+    from teleop.run import _object_start
+
+    with pytest.raises(TeleopError) as e:
+        _object_start(meta, "rec.npz")
+    assert str(e.value).startswith(f"rec.npz: meta: {key} must be 7 finite numbers")
+    assert "\n" not in str(e.value)
+    assert _object_start({"object": {"name": "mug_001"}}) is None
+    np.testing.assert_array_equal(_object_start({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
+                                  [0, 0, 1, 1, 0, 0, 0])
