@@ -55,11 +55,14 @@ class HandPoseEstimator:
 
         path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
         payload = load_checkpoint(path)
-        model = build_model(payload).eval()
+        model = build_model(payload, path).eval()
+        points = payload["train_config"].get("test_points", 900)
+        if isinstance(points, bool) or not isinstance(points, int) or points < 1:
+            raise EstimatorError(f"{path}: train_config: 'test_points' must be a positive "
+                                 f"integer, got {points!r}")
         if threads:
             torch.set_num_threads(threads)
-        return cls(model, int(payload["train_config"].get("test_points", 900)), CropConfig(),
-                   payload)
+        return cls(model, points, CropConfig(), payload)
 
     @torch.no_grad()
     def predict_points(self, clouds: list[np.ndarray], seed: int = 0) -> list[HandPose]:

@@ -55,14 +55,22 @@ class ModelConfig:
     @classmethod
     def from_dict(cls, d: dict) -> ModelConfig:
         try:
-            return cls(
+            cfg = cls(
                 stages=tuple(tuple(int(a) for a in s) for s in d["stages"]),
                 fusion=tuple(int(a) for a in d["fusion"]), head=tuple(int(a) for a in d["head"]),
                 latent=int(d["latent"]), fold=tuple(int(a) for a in d["fold"]),
                 pose=tuple(int(a) for a in d["pose"]), grid=int(d["grid"]),
             )
         except (KeyError, TypeError, ValueError) as e:
-            raise EstimatorError(f"malformed model config ({e})") from None
+            raise EstimatorError(f"malformed model config ({type(e).__name__}: {e})") from None
+        stages_ok = bool(cfg.stages) and all(len(s) == 2 and s[0] >= 1 and s[1] >= 0
+                                             for s in cfg.stages)
+        widths = [*cfg.fusion, *cfg.head, *cfg.fold, *cfg.pose]
+        if not (stages_ok and cfg.fusion and min(widths) >= 1 and cfg.latent >= 1
+                and cfg.grid >= 2):
+            raise EstimatorError(f"malformed model config (stages are (width >= 1, modules >= "
+                                 f"0), widths and latent >= 1, grid >= 2): {cfg}")
+        return cfg
 
 
 PRESETS: dict[str, ModelConfig] = {

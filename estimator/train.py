@@ -247,17 +247,60 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     for key in ("model_state", "model_config", "train_config"):
         if key not in payload:
             raise EstimatorError(f"{path}: checkpoint lacks {key!r}")
+    state = payload["model_state"]
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise EstimatorError(f"{path}: model_state must be a dict of tensors")
+    for key in ("model_config", "train_config"):
+        if not isinstance(payload[key], dict):
+            raise EstimatorError(f"{path}: {key} must be a dict, got "
+                                 f"{type(payload[key]).__name__}")
     return payload
 
 
-def build_model(payload: dict) -> AugmentedAutoencoder:
-    cfg = ModelConfig.from_dict(payload["model_config"])
-    model = AugmentedAutoencoder(cfg, reconstruct=bool(payload["train_config"]["reconstruct"]))
+def check_weights(source: str | os.PathLike, cfg: ModelConfig, reconstruct: bool,
+                  state: dict) -> None:
+    """Raise ``EstimatorError`` (naming ``source``) unless ``state`` holds exactly the tensors
+    of the network ``cfg`` makes, of their shapes and finite. The network is made on PyTorch's
+    meta device, so a config of absurd widths costs no memory."""
+    with torch.device("meta"):
+        expected = AugmentedAutoencoder(cfg, reconstruct=reconstruct).state_dict()
+    missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    if missing:
+        raise EstimatorError(f"{source}: model_state lacks {len(missing)} of the tensors "
+                             f"model_config makes ({missing[0]!r}, ...)")
+    if extra:
+        raise EstimatorError(f"{source}: model_state holds {len(extra)} tensors model_config "
+                             f"does not make ({extra[0]!r}, ...)")
+    for key, ref in expected.items():
+        value = state[key]
+        if value.shape != ref.shape:
+            raise EstimatorError(f"{source}: model_state: {key!r} has shape "
+                                 f"{tuple(value.shape)}, model_config needs {tuple(ref.shape)}")
+        if value.layout != torch.strided:
+            raise EstimatorError(f"{source}: model_state: {key!r} is a {value.layout} tensor, "
+                                 "expected a dense one")
+        if value.is_floating_point() != ref.is_floating_point() or value.is_complex():
+            raise EstimatorError(f"{source}: model_state: {key!r} has dtype {value.dtype}, "
+                                 f"expected {ref.dtype}")
+        if value.is_floating_point() and not torch.isfinite(value).all():
+            raise EstimatorError(f"{source}: model_state: {key!r} holds non-finite values")
+
+
+def build_model(payload: dict, source: str | os.PathLike = "checkpoint"
+                ) -> AugmentedAutoencoder:
+    """The network of a checkpoint ``load_checkpoint`` returned, weights loaded; errors name
+    ``source``."""
     try:
-        model.load_state_dict(payload["model_state"])
-    except RuntimeError as e:
-        raise EstimatorError(f"checkpoint weights do not fit its config: {str(e)[:200]}"
-                             ) from None
+        cfg = ModelConfig.from_dict(payload["model_config"])
+    except EstimatorError as e:
+        raise EstimatorError(f"{source}: {e}") from None
+    reconstruct = payload["train_config"].get("reconstruct")
+    if not isinstance(reconstruct, bool):
+        raise EstimatorError(f"{source}: train_config: 'reconstruct' must be true or false, got "
+                             f"{reconstruct!r}")
+    check_weights(source, cfg, reconstruct, payload["model_state"])
+    model = AugmentedAutoencoder(cfg, reconstruct=reconstruct)
+    model.load_state_dict(payload["model_state"])
     return model
 
 
@@ -372,6 +415,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                 start["model_config"] != model_cfg.to_dict():
             raise EstimatorError(f"--init {cfg.init}: its architecture differs from preset "
                                  f"{cfg.preset!r} (reconstruct={cfg.reconstruct})")
+        check_weights(cfg.init, model_cfg, cfg.reconstruct, start["model_state"])
         model.load_state_dict(start["model_state"])
     ddp_model = model
     if world > 1:
