@@ -29,15 +29,19 @@ nearly convex, else a convex decomposition (CoACD), cached in ``~/.cache/aae-tel
 is the mesh's folder; about one mesh in five (by a CRC32 hash of its path) is a test instance,
 and with five or more categories, those whose name hashes to 0 mod 5 (about one in five) are held
 out whole. A broken mesh (unreadable, empty,
-non-finite, degenerate) is skipped with a one-line warning naming the file.
+non-finite, degenerate, over ``MAX_MESH_BYTES`` or with coordinates beyond ``MAX_COORDINATE``)
+is skipped with a one-line warning naming the file. Meshes are parsed from their bytes, so a
+file they name (an OBJ's ``mtllib``, a texture) is never read.
 """
 
 from __future__ import annotations
 
 import functools
 import hashlib
+import io
 import logging
 import os
+import zipfile
 import zlib
 from dataclasses import dataclass
 from functools import cached_property
@@ -59,6 +63,8 @@ TEST_CATEGORIES: Final = frozenset({"ellipsoid", "bowl"})
 INSTANCES_PER_CATEGORY: Final = 40
 LIBRARY_SEED: Final = 20_171_001  # fixed: every machine makes the same objects
 MESH_SUFFIXES: Final = (".obj", ".stl", ".ply")
+MAX_MESH_BYTES: Final = 256 * 2**20  # a graspable object's mesh needs no more
+MAX_COORDINATE: Final = 1e6  # in any unit (m, mm), a graspable object's vertices lie within this
 SPLITS: Final = ("train", "test", "all")
 
 # Object geoms collide with the hand (contype 1) and the world (4), not with each other.
@@ -434,19 +440,16 @@ def _category_of(root: Path, file: Path) -> str:
 
 def mesh_parts(path: Path, target_extent: float, cache_dir: Path) -> list[Part]:
     """Convex parts of a mesh file, centred and scaled; cached by file content."""
-    try:
-        raw = path.read_bytes()
-    except OSError as e:
-        raise EstimatorError(f"unreadable ({e.strerror or e})") from None
+    raw = _read_mesh_file(path)
     key = hashlib.sha1(raw + f"{target_extent:.6f}".encode()).hexdigest()
     cached = cache_dir / f"{key}.npz"
     if cached.exists():
         try:
             with np.load(cached, allow_pickle=False) as z:
                 return [Part("mesh", (0.0, 0.0, 0.0), vertices=z[k]) for k in sorted(z.files)]
-        except (OSError, ValueError):
+        except (OSError, ValueError, zipfile.BadZipFile):
             cached.unlink(missing_ok=True)
-    mesh = load_mesh(path, target_extent)
+    mesh = load_mesh(path, target_extent, raw)
     hull = mesh.convex_hull
     convex = mesh.is_watertight and mesh.volume > 0 and hull.volume / mesh.volume < 1.1
     if convex or not mesh.is_watertight:
@@ -463,20 +466,43 @@ def mesh_parts(path: Path, target_extent: float, cache_dir: Path) -> list[Part]:
     return [Part("mesh", (0.0, 0.0, 0.0), vertices=np.asarray(v)) for v in pieces]
 
 
-def load_mesh(path: Path, target_extent: float) -> trimesh.Trimesh:
-    """Load, check, centre on the bounding box and scale a mesh file.
+def _read_mesh_file(path: Path) -> bytes:
+    try:
+        size = path.stat().st_size
+        if size > MAX_MESH_BYTES:
+            raise EstimatorError(f"too large for an object mesh ({size / 2**20:.0f} MB; at most "
+                                 f"{MAX_MESH_BYTES // 2**20} MB)")
+        return path.read_bytes()
+    except OSError as e:
+        raise EstimatorError(f"unreadable ({e.strerror or e})") from None
+
+
+def load_mesh(path: Path, target_extent: float, data: bytes | None = None) -> trimesh.Trimesh:
+    """Load, check, centre on the bounding box and scale a mesh file (``data``: its bytes, if
+    read already).
 
     Meshes already between 3 and 20 cm keep their size (they are in metres); any other is
     scaled so that its longest side is ``target_extent`` (ShapeNet's unit boxes, millimetre CAD).
     """
-    try:
-        mesh = trimesh.load(path, force="mesh", process=False)
+    data = _read_mesh_file(path) if data is None else data
+    if not data.strip():
+        raise EstimatorError("empty file")
+    kind = path.suffix.lower().lstrip(".")
+    try:  # from bytes: without the file's name trimesh resolves no file the mesh names
+        mesh = trimesh.load(io.BytesIO(data), file_type=kind, force="mesh", process=False)
+    except ImportError:  # a parser's optional helper, wanted only by files it cannot parse
+        raise EstimatorError(f"unreadable mesh (not a {kind.upper()} file trimesh can parse)"
+                             ) from None
     except Exception as e:  # trimesh raises many types for bad files
         raise EstimatorError(f"unreadable mesh ({type(e).__name__}: {e})") from None
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0 or len(mesh.vertices) < 4:
         raise EstimatorError("empty mesh (no faces)")
     if not np.all(np.isfinite(mesh.vertices)):
         raise EstimatorError("non-finite vertex coordinates")
+    largest = float(np.abs(mesh.vertices).max())
+    if largest > MAX_COORDINATE:
+        raise EstimatorError(f"vertex coordinates reach {largest:.3g}, beyond the "
+                             f"{MAX_COORDINATE:g} of a graspable object in any unit")
     mesh.process(validate=True)
     if len(mesh.faces) == 0:
         raise EstimatorError("degenerate mesh (no faces left after cleaning)")
@@ -500,6 +526,8 @@ def _decompose(mesh: trimesh.Trimesh) -> list[np.ndarray]:
 
 __all__ = [
     "CATEGORIES",
+    "MAX_COORDINATE",
+    "MAX_MESH_BYTES",
     "OBJECT_CONAFFINITY",
     "OBJECT_CONTYPE",
     "OBJECT_GEOM_GROUP",
