@@ -116,35 +116,62 @@ class Pool:
         return len(self.points)
 
 
+def _check_shard(path: Path, z: dict[str, np.ndarray]) -> None:
+    """Refuse a shard whose arrays training and evaluation cannot use, naming file and key."""
+    from estimator.synth.generate import KINDS
+
+    for key in ("points", "joints", "kind", "intrinsics"):
+        if key not in z:
+            raise EstimatorError(f"{path}: missing key {key!r}")
+    if z["kind"].shape != () or str(z["kind"]) not in KINDS:
+        raise EstimatorError(f"{path}: kind: expected one of {', '.join(KINDS)}, got "
+                             f"{z['kind'].tolist()!r}")
+    points = z["points"]
+    if points.dtype != np.float32 or points.ndim != 3 or points.shape[2] != 3 or not len(points):
+        raise EstimatorError(f"{path}: points: expected float32 (M, P, 3) with M >= 1, got "
+                             f"{points.dtype} {points.shape}")
+    if not np.isfinite(points).all():
+        raise EstimatorError(f"{path}: points: non-finite values")
+    expected = {"joints": (len(points), 21, 3), "clean_points": points.shape}
+    for key, shape in expected.items():
+        if key in z and (z[key].dtype != np.float32 or z[key].shape != shape):
+            raise EstimatorError(f"{path}: {key}: expected float32 {shape}, got {z[key].dtype} "
+                                 f"{z[key].shape}")
+    intrinsics = z["intrinsics"]
+    if (intrinsics.dtype.kind != "f" or intrinsics.shape != (4,)
+            or not np.isfinite(intrinsics).all() or (intrinsics[:2] <= 0).any()):
+        raise EstimatorError(f"{path}: intrinsics: expected finite (4,) fx, fy, cx, cy with "
+                             f"fx, fy > 0, got {intrinsics.dtype} {intrinsics.tolist()!r:.80}")
+
+
 def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
     """Shards of the given folders, by kind ("clean", "interacting")."""
     from estimator.synth.generate import list_shards
 
-    parts: dict[str, list[dict]] = {}
+    parts: dict[str, list[tuple[Path, dict]]] = {}
     for folder in folders:
         shards = list_shards(folder)
         if not shards:
             raise EstimatorError(f"--data {folder}: no shards in it")
         for path in shards:
             z = read_npz(path)
-            for key in ("points", "joints", "kind", "intrinsics"):
-                if key not in z:
-                    raise EstimatorError(f"{path}: missing key {key!r}")
-            parts.setdefault(str(z["kind"]), []).append(z)
+            _check_shard(path, z)
+            parts.setdefault(str(z["kind"]), []).append((path, z))
     pools = {}
-    for kind, zs in parts.items():
-        fx, fy = float(zs[0]["intrinsics"][0]), float(zs[0]["intrinsics"][1])
-        for z in zs:
+    for kind, shards in parts.items():
+        first_path, first = shards[0]
+        fx, fy = float(first["intrinsics"][0]), float(first["intrinsics"][1])
+        for path, z in shards:
             if not np.allclose(z["intrinsics"][:2], (fx, fy)):
-                raise EstimatorError(f"shard {int(z['shard'])} of a {kind} folder has focal "
-                                     f"lengths {z['intrinsics'][:2]}, others {(fx, fy)}: train "
-                                     "on one camera at a time")
-            if z["points"].shape[1:] != zs[0]["points"].shape[1:]:
-                raise EstimatorError(f"{kind} shards hold {z['points'].shape[1]} and "
-                                     f"{zs[0]['points'].shape[1]} points per sample: remake one")
+                raise EstimatorError(f"{path}: focal lengths {z['intrinsics'][:2]}, those of "
+                                     f"{first_path.name} {(fx, fy)}: train on one camera at a "
+                                     "time")
+            if z["points"].shape[1] != first["points"].shape[1]:
+                raise EstimatorError(f"{path}: {z['points'].shape[1]} points per sample, "
+                                     f"{first_path.name} {first['points'].shape[1]}: remake one")
             if kind == "interacting" and "clean_points" not in z:
-                raise EstimatorError(f"an interacting shard (shard {int(z['shard'])}) lacks "
-                                     "'clean_points'")
+                raise EstimatorError(f"{path}: an interacting shard lacks 'clean_points'")
+        zs = [z for _, z in shards]
         pools[kind] = Pool(
             torch.from_numpy(np.concatenate([z["points"] for z in zs])),
             torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
