@@ -48,7 +48,9 @@ import mujoco
 import numpy as np
 from tqdm import tqdm
 
+from estimator.cli import one_line
 from estimator.errors import EstimatorError
+from estimator.io import read_npz
 from teleop import TeleopError
 
 CONE_EDGES = 8
@@ -76,40 +78,91 @@ class Grasp:
 # Loading.
 
 
-def grasp_from_run(folder: str | Path, frame: int | None = None) -> Grasp:
+def _file_hand(source: str | Path, hand, override: str | None) -> str:
+    """The hand to evaluate with: ``override`` (from the command line) if given, else the one
+    ``source`` names, which must be a shipped hand: a file cannot make the evaluation read a
+    TOML, or the MJCF it names, from elsewhere on disk."""
+    from teleop.hands import hand_names
+
+    if override is not None:
+        return override
+    if not isinstance(hand, str) or hand not in hand_names():
+        raise TeleopError(one_line(f"{source}: hand {str(hand)[:80]!r} is not a shipped hand "
+                                   f"({', '.join(hand_names())}); name its TOML file with --hand"))
+    return hand
+
+
+def _check_grasp_arrays(source: str | Path, data: dict, frames: int | None = None) -> int:
+    """Check the grasp arrays of a run's trajectory or a grasps file (``frames``: the expected
+    count, if known); returns the count."""
+    for key in ("object_pose", "robot_joint_names", "robot_qpos"):
+        if key not in data:
+            raise TeleopError(f"{source}: missing key {key!r}")
+    names, qpos = data["robot_joint_names"], data["robot_qpos"]
+    if names.ndim != 1 or names.dtype.kind != "U":
+        raise TeleopError(f"{source}: robot_joint_names must be a 1-d array of strings")
+    g = len(qpos) if frames is None else frames
+    shapes = {"object_pose": (g, 7), "robot_qpos": (g, len(names)),
+              "robot_target": (g, len(names))}
+    for key, shape in shapes.items():
+        value = data.get(key)
+        if value is None:
+            continue
+        if value.shape != shape or value.dtype.kind != "f":
+            raise TeleopError(f"{source}: {key} must be floats of shape {shape}, got "
+                              f"{value.dtype} {value.shape}")
+    if not np.isfinite(data["robot_qpos"]).all():
+        raise TeleopError(f"{source}: robot_qpos: non-finite values")
+    return g
+
+
+def grasp_from_run(folder: str | Path, frame: int | None = None,
+                   hand: str | None = None) -> Grasp:
+    """The grasp of a ``teleop.run`` folder (module docstring); ``hand`` replaces the run's."""
     folder = Path(folder)
     try:
         metrics = json.loads((folder / "metrics.json").read_text())
-        with np.load(folder / "trajectory.npz", allow_pickle=False) as t:
-            traj = {k: t[k] for k in t.files}
-    except (OSError, ValueError) as e:
-        raise TeleopError(f"{folder}: not a teleop run folder ({e})") from None
+        traj = read_npz(folder / "trajectory.npz")
+    except (OSError, ValueError, RecursionError, EstimatorError) as e:
+        raise TeleopError(one_line(f"{folder}: not a teleop run folder ({e})")) from None
+    if not isinstance(metrics, dict):
+        raise TeleopError(f"{folder / 'metrics.json'}: not a JSON object")
     if not metrics.get("object"):
         raise TeleopError(f"{folder}: the run had no object to grasp")
+    trajectory = folder / "trajectory.npz"
+    if "contacts" not in traj or traj["contacts"].ndim != 1:
+        raise TeleopError(f"{trajectory}: contacts must be a 1-d array of the frames")
     contacts = traj["contacts"]
+    _check_grasp_arrays(trajectory, traj, len(contacts))
     if frame is None:
         frame = int(len(contacts) - 1 - np.argmax(contacts[::-1]))
     if not 0 <= frame < len(contacts):
         raise TeleopError(f"{folder}: --frame {frame} outside 0..{len(contacts) - 1}")
-    return Grasp(metrics["hand"], metrics["object"], traj["object_pose"][frame],
+    return Grasp(_file_hand(folder / "metrics.json", metrics.get("hand"), hand),
+                 str(metrics["object"]), traj["object_pose"][frame],
                  tuple(str(n) for n in traj["robot_joint_names"]), traj["robot_qpos"][frame],
                  traj.get("robot_target", traj["robot_qpos"])[frame], f"{folder}#{frame}")
 
 
-def grasps_from_dataset(dataset_id: str, root: str | None = None) -> list[Grasp]:
+def grasps_from_dataset(dataset_id: str, root: str | None = None,
+                        hand: str | None = None) -> list[Grasp]:
     """One grasp per episode of a Minari dataset of ``teleop/GraspImitation-v0``: the step with
     the most fingers on the object (the latest of ties), its joints from the observation and its
-    commanded targets from the action."""
+    commanded targets from the action; ``hand`` replaces the dataset's."""
     import os
 
-    from teleop.imitation import load_dataset
+    import gymnasium
+
+    from teleop.envs import GRASP_ID
+    from teleop.imitation import dataset_env_kwargs, load_dataset
 
     if root is not None:
         os.environ["MINARI_DATASETS_PATH"] = str(root)
     dataset = load_dataset(dataset_id)
-    env = dataset.recover_environment().unwrapped
+    kwargs = dataset_env_kwargs(dataset, dataset_id, hand)
+    env = gymnasium.make(GRASP_ID, **kwargs).unwrapped  # by id: not the spec's entry point
     names, n = tuple(env.joint_names), len(env.joint_names)
-    hand = env.spec.kwargs.get("hand", "adroit") if env.spec else "adroit"
+    hand = kwargs.get("hand", "adroit")
     out = []
     for episode in dataset.iterate_episodes():
         fingers = np.asarray(episode.infos["fingers_in_contact"])
@@ -129,25 +182,25 @@ def grasps_from_dataset(dataset_id: str, root: str | None = None) -> list[Grasp]
     return out
 
 
-def load_grasps(path: str | Path) -> list[Grasp]:
+def load_grasps(path: str | Path, hand: str | None = None) -> list[Grasp]:
+    """The grasps of an .npz (module docstring); ``hand`` replaces the file's."""
     path = Path(path)
     try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-    except (OSError, ValueError) as e:
-        raise TeleopError(f"{path}: not a grasps .npz ({e})") from None
-    for key in ("hand", "object", "object_pose", "robot_joint_names", "robot_qpos"):
+        data = read_npz(path)
+    except EstimatorError as e:
+        raise TeleopError(one_line(str(e))) from None
+    for key in ("hand", "object"):
         if key not in data:
             raise TeleopError(f"{path}: missing key {key!r}")
-    g = len(data["object"])
-    if data["object_pose"].shape != (g, 7) or data["robot_qpos"].shape[0] != g:
-        raise TeleopError(f"{path}: object_pose must be ({g}, 7) and robot_qpos ({g}, n)")
+    if data["hand"].shape != () or data["hand"].dtype.kind != "U":
+        raise TeleopError(f"{path}: hand must be a 0-d string")
+    if data["object"].ndim != 1 or data["object"].dtype.kind != "U":
+        raise TeleopError(f"{path}: object must be a 1-d array of object names")
+    g = _check_grasp_arrays(path, data, len(data["object"]))
+    hand = _file_hand(path, str(data["hand"]), hand)
     names = tuple(str(n) for n in data["robot_joint_names"])
-    if data["robot_qpos"].shape[1] != len(names):
-        raise TeleopError(f"{path}: robot_qpos has {data['robot_qpos'].shape[1]} columns for "
-                          f"{len(names)} robot_joint_names")
     target = data.get("robot_target", data["robot_qpos"])
-    return [Grasp(str(data["hand"]), str(data["object"][i]), data["object_pose"][i], names,
+    return [Grasp(hand, str(data["object"][i]), data["object_pose"][i], names,
                   data["robot_qpos"][i], target[i], f"{path}#{i}") for i in range(g)]
 
 
@@ -428,6 +481,9 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--dataset", help="a Minari dataset of teleop/GraspImitation-v0 episodes")
     p.add_argument("--root", default=None, help="with --dataset: the Minari datasets folder")
     p.add_argument("--frame", type=int, default=None, help="with --run: this frame's grasp")
+    p.add_argument("--hand", default=None,
+                   help="evaluate with this hand (a name or a TOML file) instead of the one the "
+                        "run or grasps file names (which must be a shipped hand)")
     p.add_argument("--k", type=float, default=10.0, help="disturbance force in m g (anchor 10)")
     p.add_argument("--duration", type=float, default=2.0, help="seconds per direction")
     p.add_argument("--json", default=None, help="write the results here")
@@ -435,11 +491,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.run:
-        grasps = [grasp_from_run(r, args.frame) for r in args.run]
+        grasps = [grasp_from_run(r, args.frame, args.hand) for r in args.run]
     elif args.dataset:
-        grasps = grasps_from_dataset(args.dataset, args.root)
+        grasps = grasps_from_dataset(args.dataset, args.root, args.hand)
     else:
-        grasps = load_grasps(args.grasps)
+        grasps = load_grasps(args.grasps, args.hand)
     results = [evaluate(g, args.k, args.duration)
                for g in tqdm(grasps, desc="grasps", disable=args.quiet)]
     out = {"summary": summarise(results), "grasps": results}

@@ -17,6 +17,11 @@ bc                  behaviour cloning (a torch MLP, observation -> action) on a 
                     evaluated beside a random policy and the open-loop replay of the dataset
 =================== ===========================================================================
 
+A dataset's ``env_spec`` is read, never made: a spec names its entry point (any callable, code
+to run), so ``dataset_env_kwargs`` accepts only ``teleop/GraspImitation-v0``, made by id, with a
+shipped hand and the procedural objects (a hand TOML or mesh folder named on the command line
+may replace them).
+
 Datasets live where Minari keeps them: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``;
 ``--root DIR`` (``dataset_root``) puts them under DIR instead. Minari is an optional extra:
 ``pip install -e '.[imitation]'`` (``minari[create,hdf5]``).
@@ -92,6 +97,29 @@ def load_dataset(dataset_id: str):
     return minari.load_dataset(dataset_id)
 
 
+def dataset_env_kwargs(dataset, dataset_id: str, hand: str | None = None) -> dict:
+    """The ``gymnasium.make(GRASP_ID, **kwargs)`` options a dataset was recorded with (module
+    docstring); ``hand``, from the command line, replaces the dataset's."""
+    from teleop.envs import GRASP_ID
+    from teleop.hands import hand_names
+
+    spec = dataset.spec.env_spec
+    if spec is None:
+        raise TeleopError(f"{dataset_id}: the dataset has no env_spec")
+    if spec.id != GRASP_ID:
+        raise TeleopError(f"{dataset_id}: recorded in env {spec.id!r}, not {GRASP_ID}")
+    kwargs = dict(spec.kwargs)
+    if hand is not None:
+        kwargs["hand"] = hand
+    elif kwargs.get("hand", "adroit") not in hand_names():
+        raise TeleopError(f"{dataset_id}: env_spec hand {str(kwargs['hand'])[:80]!r} is not a "
+                          f"shipped hand ({', '.join(hand_names())}); name its TOML with --hand")
+    if kwargs.get("objects", "procedural") != "procedural":
+        raise TeleopError(f"{dataset_id}: env_spec objects {str(kwargs['objects'])[:80]!r}: a "
+                          "dataset may name only the procedural objects")
+    return kwargs
+
+
 def targets_to_actions(env, targets: np.ndarray) -> np.ndarray:
     """Actions in [-1, 1] (float32) of joint targets: the inverse of ``action_to_targets``,
     clipped."""
@@ -102,5 +130,6 @@ def targets_to_actions(env, targets: np.ndarray) -> np.ndarray:
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
-__all__ = ["MINARI_INSTALL", "check_dataset_id", "dataset_exists", "dataset_root",
-           "datasets_path", "load_dataset", "require_minari", "targets_to_actions"]
+__all__ = ["MINARI_INSTALL", "check_dataset_id", "dataset_env_kwargs", "dataset_exists",
+           "dataset_root", "datasets_path", "load_dataset", "require_minari",
+           "targets_to_actions"]

@@ -47,7 +47,7 @@ from tqdm import tqdm
 
 from estimator.errors import EstimatorError
 from teleop import TeleopError
-from teleop.imitation import dataset_root, datasets_path, load_dataset
+from teleop.imitation import dataset_env_kwargs, dataset_root, datasets_path, load_dataset
 
 STD_FLOOR = 1e-3
 CLIP = 10.0
@@ -275,9 +275,8 @@ def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
         where = datasets_path()
         data = read_dataset(dataset)
         meta = dict(dataset.storage.metadata)
+    dataset_env_kwargs(dataset, dataset_id)  # our env by id, a shipped hand: nothing else runs
     env_spec = dataset.spec.env_spec
-    if env_spec is None:
-        raise TeleopError(f"{dataset_id}: the dataset has no env_spec to evaluate in")
     policy, training = train(data, epochs, batch_size, lr, hidden, layers, seed, progress)
     evaluation = evaluate(policy, data, env_spec, eval_episodes, seed, progress)
     collect_info = meta.get("teleop_collect") or {}

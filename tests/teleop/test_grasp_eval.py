@@ -1,12 +1,22 @@
-"""Grasp quality measures on cases whose answer is known."""
+"""Grasp quality measures on cases whose answer is known, and malformed grasp files."""
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 import pytest
+from gymnasium.envs.registration import EnvSpec
 
-from teleop.grasp_eval import Grasp, contact_wrenches, evaluate, ferrari_canny
+from teleop import TeleopError
+from teleop.envs import GRASP_ID
+from teleop.grasp_eval import (
+    Grasp,
+    contact_wrenches,
+    evaluate,
+    ferrari_canny,
+    grasp_from_run,
+    load_grasps,
+)
 from teleop.hands import load_robot
 from teleop.retarget import reference_palm
 from teleop.sim import RobotScene
@@ -71,3 +81,91 @@ def test_an_untouched_object_fails_the_lift():
     result = evaluate(_grasp_at([0.3, 0.3, 0.06, 1, 0, 0, 0]), duration=0.2)
     assert result["contacts"] == 0 and result["q1"] == 0.0
     assert not result["lift"]["success"] and not result["disturbance"]["success"]
+
+
+# --- grasp files: one line naming the file; a file names only shipped hands ------------------
+
+
+def _grasps(**changes) -> dict:
+    arrays = {"hand": np.array("adroit"), "object": np.array(["box_001", "mug_001"]),
+              "object_pose": np.tile([0.0, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0], (2, 1)),
+              "robot_joint_names": np.array(["j0", "j1", "j2"]), "robot_qpos": np.zeros((2, 3))}
+    arrays.update(changes)
+    return {k: v for k, v in arrays.items() if v is not None}
+
+
+BAD_GRASPS = {
+    "no hand": ({"hand": None}, "missing key 'hand'"),
+    "a hand file": ({"hand": np.array("/tmp/elsewhere/evil.toml")}, "is not a shipped hand"),
+    "poses of other grasps": ({"object_pose": np.zeros((3, 7))}, "object_pose must be floats"),
+    "text joints": ({"robot_qpos": np.array([["a"] * 3] * 2)}, "robot_qpos must be floats"),
+    "NaN joints": ({"robot_qpos": np.full((2, 3), np.nan)}, "robot_qpos: non-finite"),
+    "numbered joint names": ({"robot_joint_names": np.arange(3)}, "robot_joint_names must be"),
+    "one object name": ({"object": np.array("box_001")}, "object must be a 1-d array"),
+}
+
+
+@pytest.mark.parametrize("case", BAD_GRASPS)
+def test_a_malformed_grasps_file_is_one_line_naming_it(tmp_path, case):
+    changes, expected = BAD_GRASPS[case]
+    path = tmp_path / "grasps.npz"
+    np.savez(path, **_grasps(**changes))
+    with pytest.raises(TeleopError) as e:
+        load_grasps(path)
+    text = str(e.value)
+    assert text.startswith(f"{path}: ") and expected in text and "\n" not in text, text
+
+
+def test_grasp_files_that_are_no_archive_and_the_command_line_hand(tmp_path):
+    (tmp_path / "junk.npz").write_bytes(b"PK\x03\x04 not really a zip")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    for name in ("junk.npz", "array.npy", "missing.npz"):
+        with pytest.raises(TeleopError) as e:
+            load_grasps(tmp_path / name)
+        assert str(e.value).startswith(f"{tmp_path / name}: ") and "\n" not in str(e.value)
+    path = tmp_path / "grasps.npz"
+    np.savez(path, **_grasps(hand=np.array("/tmp/elsewhere/evil.toml")))
+    assert {g.hand for g in load_grasps(path, hand="quad16")} == {"quad16"}
+
+
+def test_a_malformed_run_folder_is_one_line(tmp_path):
+    run = tmp_path / "run"
+    with pytest.raises(TeleopError, match="not a teleop run folder"):
+        grasp_from_run(run)
+    run.mkdir()
+    (run / "metrics.json").write_text('{"hand": "adroit", "object": "box_001"}')
+    np.savez(run / "trajectory.npz", **{k: v for k, v in _grasps().items()
+                                         if k.startswith(("object_", "robot_"))})
+    with pytest.raises(TeleopError, match=r"trajectory\.npz: contacts must be"):
+        grasp_from_run(run)
+    np.savez(run / "trajectory.npz", contacts=np.array([0, 2]),
+             **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))})
+    assert grasp_from_run(run).source == f"{run}#1"
+    (run / "metrics.json").write_text('{"hand": "../../evil.toml", "object": "box_001"}')
+    with pytest.raises(TeleopError, match=r"metrics\.json: hand '\.\./\.\./evil\.toml' is not"):
+        grasp_from_run(run)
+    assert grasp_from_run(run, hand="adroit").hand == "adroit"
+    (run / "metrics.json").write_text("[1, 2]")
+    with pytest.raises(TeleopError, match=r"metrics\.json: not a JSON object"):
+        grasp_from_run(run)
+
+
+@pytest.mark.parametrize(("spec", "expected"), [
+    (EnvSpec("evil/Shell-v0", entry_point="subprocess:run", kwargs={"args": ["true"]}),
+     "recorded in env 'evil/Shell-v0'"),
+    (EnvSpec(GRASP_ID, kwargs={"hand": "/tmp/evil.toml"}), "is not a shipped hand"),
+    (EnvSpec(GRASP_ID, kwargs={"objects": "/home"}), "only the procedural objects"),
+    (None, "no env_spec"),
+])
+def test_a_dataset_env_spec_is_read_not_made(spec, expected):
+    from types import SimpleNamespace
+
+    from teleop.imitation import dataset_env_kwargs
+
+    dataset = SimpleNamespace(spec=SimpleNamespace(env_spec=spec))
+    with pytest.raises(TeleopError, match=expected):
+        dataset_env_kwargs(dataset, "teleop/x-v0")
+    good = SimpleNamespace(spec=SimpleNamespace(env_spec=EnvSpec(
+        GRASP_ID, entry_point="subprocess:run", kwargs={"hand": "quad16", "reward": "sparse"})))
+    assert dataset_env_kwargs(good, "teleop/x-v0") == {"hand": "quad16", "reward": "sparse"}
+    assert dataset_env_kwargs(good, "teleop/x-v0", hand="my.toml")["hand"] == "my.toml"
