@@ -77,9 +77,13 @@ def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load an .npz fully, never unpickling; errors name the file."""
     path = Path(path)
     try:
-        z = np.load(path, allow_pickle=False)
-        if not isinstance(z, np.lib.npyio.NpzFile):
+        with path.open("rb") as f:
+            magic = f.read(6)
+        if magic.startswith(b"\x93NUMPY"):
             raise EstimatorError(f"{path}: a .npy array, not an .npz archive")
+        if not magic.startswith(b"PK"):  # np.load would try it as a pickle, and say so
+            raise EstimatorError(f"{path}: not an .npz archive (no zip file)")
+        z = np.load(path, allow_pickle=False)
         with z:
             return {k: z[k] for k in z.files}
     except FileNotFoundError:

@@ -484,6 +484,9 @@ def load_mesh(path: Path, target_extent: float, data: bytes | None = None) -> tr
     Meshes already between 3 and 20 cm keep their size (they are in metres); any other is
     scaled so that its longest side is ``target_extent`` (ShapeNet's unit boxes, millimetre CAD).
     """
+    if path.suffix.lower() not in MESH_SUFFIXES:
+        raise EstimatorError(f"not a mesh file by its name (expected "
+                             f"{', '.join(MESH_SUFFIXES)})")
     data = _read_mesh_file(path) if data is None else data
     if not data.strip():
         raise EstimatorError("empty file")
