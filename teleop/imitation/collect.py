@@ -72,7 +72,7 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
     try:
         metrics = run(str(recording), hand, str(tmp / "run"), video=False, source=source,
                       overwrite=True, checkpoint=checkpoint, progress=False)
-        with np.load(tmp / "run" / "trajectory.npz") as z:
+        with np.load(tmp / "run" / "trajectory.npz", allow_pickle=False) as z:
             targets = z["robot_target"].astype(np.float64)
             names = [str(n) for n in z["robot_joint_names"]]
             stamps = z["timestamps"].astype(np.float64)
@@ -114,7 +114,7 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
         if index_file.is_file():
             try:
                 made_by = json.loads(index_file.read_text()).get("command")
-            except (ValueError, AttributeError):
+            except (ValueError, AttributeError, RecursionError):
                 made_by = None
         return _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite,
                         progress, command, made_by, where)
