@@ -257,7 +257,7 @@ TOML_VALUES = st.recursive(
     | PLAUSIBLE_VALUES,
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner,
                                                                  max_size=3),
-    max_leaves=6)
+    max_leaves=6).map(copy.deepcopy)  # a fresh copy: mutations must not reach a sampled list
 
 
 def _places(node, prefix=()):
@@ -312,7 +312,8 @@ def _loads_or_one_line_error(path) -> None:
         assert text.startswith(f"{path}: ") and "\n" not in text and "\r" not in text, text
     else:
         assert isinstance(config, HandConfig)
-        assert config.mjcf.is_relative_to(path.parent.resolve()) or "gymnasium_robotics" in str(config.mjcf)
+        inside = config.mjcf.is_relative_to(path.parent.resolve())
+        assert inside or "gymnasium_robotics" in config.mjcf.parts, config.mjcf
 
 
 SETTINGS = settings(max_examples=120, deadline=None,
