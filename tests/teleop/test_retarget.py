@@ -1,5 +1,6 @@
 """Retargeting onto the TOML hands: identity on the human hand, expected joint signs on
-Adroit, pinches, held frames, collision avoidance, config errors and fuzzed configs."""
+Adroit, pinches, held frames, collision avoidance, config errors, fuzzed configs, and the SciPy
+baseline."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import os
 import shutil
 import tomllib
 
+import mujoco
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -18,7 +20,14 @@ from hypothesis import strategies as st
 from estimator.synth.prior import PosePrior, family_angles
 from teleop import TeleopError
 from teleop.hands import HandConfig, hand_names, hands_dir, load_hand, load_robot
-from teleop.retarget import HumanHand, Retargeter, pose_stream, reference_palm
+from teleop.retarget import (
+    HumanHand,
+    Retargeter,
+    least_squares_ik,
+    pose_stream,
+    qpos_bounds,
+    reference_palm,
+)
 
 
 @pytest.fixture(scope="module")
@@ -167,6 +176,9 @@ def test_a_minimal_toml_hand_builds(tmp_path):
     (('scale = 1.0', 'scale = 1.0\n[collision]\nmargin = "x"'), "collision.margin must be"),
     (('scale = 1.0', 'scale = 1.0\n[collision]\ntable = "no"'), "collision.table must be"),
     (('wrist = "w"', '"wri\\nst" = "w"'), "keypoints.wri\\nst: not a joint name"),
+    (('scale = 1.0', 'scale = 1.0\n[sim]\narm_kp_scale = 0'), "sim.arm_kp_scale must be"),
+    (('scale = 1.0', 'scale = 1.0\n[sim]\nfinger_kp = true'), "sim.finger_kp must be"),
+    (('scale = 1.0', 'scale = 1.0\n[sim]\narm_kp = 3'), "unknown sim keys ['arm_kp']"),
 ])
 def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
     (tmp_path / "h.xml").write_text(XML)
@@ -180,6 +192,28 @@ def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
 def test_unknown_hand_names_the_known_ones():
     with pytest.raises(TeleopError, match="known: adroit"):
         load_hand("shadow")
+
+
+def test_least_squares_baseline_reaches_the_human_hand_and_keeps_the_limits(human):
+    robot = load_robot("human")
+    r = Retargeter(robot)
+    data = mujoco.MjData(r.model)
+    lower, upper = qpos_bounds(r.model)
+    joints = _pose(robot, human, PosePrior().sample(np.random.default_rng(5), human.hand).angles)
+    assert r.stream_targets(joints, 1 / 30) is None  # first frame: the filter passes it as is
+    q, evaluations = least_squares_ik(r, r.model.qpos0, data, (lower, upper))
+    r.configuration.update(q)
+    got = r.robot_keypoints()
+    err = max(np.linalg.norm(got[j] - joints[j]) for j in got)
+    assert err < 0.001, f"{err * 1000:.2f} mm after {evaluations} evaluations"
+    assert np.all(q >= lower) and np.all(q <= upper)
+    _, again = least_squares_ik(r, q, data, (lower, upper))
+    assert again < evaluations  # warm-started at the answer, it has little left to do
+    # a target far out of reach: the solution stays inside the joint ranges
+    r.keypoints.target[:] += np.array([0.0, 0.0, 1.0])
+    q_far, _ = least_squares_ik(r, q, data, (lower, upper))
+    assert np.all(q_far >= lower) and np.all(q_far <= upper)
+    assert r.limit_violations(q_far) == 0
 
 
 def test_a_symlink_out_of_the_hand_folder_is_refused(tmp_path):
@@ -246,7 +280,7 @@ SHIPPED = {name: tomllib.loads((hands_dir() / f"{name}.toml").read_text()) for n
 PLAUSIBLE_KEYS = ["model", "file", "package", "root", "palm", "base", "pos", "euler", "sites",
                   "body", "keypoints", "wrist", "index_tip", "retarget", "scale", "tip_scale",
                   "iterations", "pinch", "collision", "fingers", "table", "margin", "sim",
-                  "finger_kp", "name"]
+                  "finger_kp", "arm_kp_scale", "name"]
 PLAUSIBLE_VALUES = st.sampled_from([
     "auto", "scale", "floating", "model", "palm", "gymnasium_robotics", "os.path", "", "h.xml",
     "../../etc/passwd", "/etc/passwd", "human/../human/human.xml", "quad16", 0, -1, 1e300, 10**30,
