@@ -120,6 +120,34 @@ class Pool:
         return len(self.points)
 
 
+def _check_shard(path: Path, z: dict[str, np.ndarray]) -> None:
+    """Refuse a shard whose arrays training and evaluation cannot use, naming file and key."""
+    from estimator.synth.generate import KINDS
+
+    for key in ("points", "joints", "kind", "intrinsics"):
+        if key not in z:
+            raise EstimatorError(f"{path}: missing key {key!r}")
+    if z["kind"].shape != () or str(z["kind"]) not in KINDS:
+        raise EstimatorError(f"{path}: kind: expected one of {', '.join(KINDS)}, got "
+                             f"{z['kind'].tolist()!r}")
+    points = z["points"]
+    if points.dtype != np.float32 or points.ndim != 3 or points.shape[2] != 3 or not len(points):
+        raise EstimatorError(f"{path}: points: expected float32 (M, P, 3) with M >= 1, got "
+                             f"{points.dtype} {points.shape}")
+    if not np.isfinite(points).all():
+        raise EstimatorError(f"{path}: points: non-finite values")
+    expected = {"joints": (len(points), 21, 3), "clean_points": points.shape}
+    for key, shape in expected.items():
+        if key in z and (z[key].dtype != np.float32 or z[key].shape != shape):
+            raise EstimatorError(f"{path}: {key}: expected float32 {shape}, got {z[key].dtype} "
+                                 f"{z[key].shape}")
+    intrinsics = z["intrinsics"]
+    if (intrinsics.dtype.kind != "f" or intrinsics.shape != (4,)
+            or not np.isfinite(intrinsics).all() or (intrinsics[:2] <= 0).any()):
+        raise EstimatorError(f"{path}: intrinsics: expected finite (4,) fx, fy, cx, cy with "
+                             f"fx, fy > 0, got {intrinsics.dtype} {intrinsics.tolist()!r:.80}")
+
+
 def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
     """Shards of the given folders, by kind ("clean", "interacting"). A folder may also be a
     real dataset as ``synthhands:ROOT``, ``hands2017:ROOT`` or ``egodexter:ROOT``
@@ -127,31 +155,30 @@ def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
     from estimator.datasets import resolve
     from estimator.synth.generate import list_shards
 
-    parts: dict[str, list[dict]] = {}
+    parts: dict[str, list[tuple[Path, dict]]] = {}
     for folder in folders:
         shards = list_shards(resolve(folder))
         if not shards:
             raise EstimatorError(f"--data {folder}: no shards in it")
         for path in shards:
             z = read_npz(path)
-            for key in ("points", "joints", "kind", "intrinsics"):
-                if key not in z:
-                    raise EstimatorError(f"{path}: missing key {key!r}")
-            parts.setdefault(str(z["kind"]), []).append(z)
+            _check_shard(path, z)
+            parts.setdefault(str(z["kind"]), []).append((path, z))
     pools = {}
-    for kind, zs in parts.items():
-        fx, fy = float(zs[0]["intrinsics"][0]), float(zs[0]["intrinsics"][1])
-        for z in zs:
+    for kind, shards in parts.items():
+        first_path, first = shards[0]
+        fx, fy = float(first["intrinsics"][0]), float(first["intrinsics"][1])
+        for path, z in shards:
             if not np.allclose(z["intrinsics"][:2], (fx, fy)):
-                raise EstimatorError(f"shard {int(z['shard'])} of a {kind} folder has focal "
-                                     f"lengths {z['intrinsics'][:2]}, others {(fx, fy)}: train "
-                                     "on one camera at a time")
-            if z["points"].shape[1:] != zs[0]["points"].shape[1:]:
-                raise EstimatorError(f"{kind} shards hold {z['points'].shape[1]} and "
-                                     f"{zs[0]['points'].shape[1]} points per sample: remake one")
+                raise EstimatorError(f"{path}: focal lengths {z['intrinsics'][:2]}, those of "
+                                     f"{first_path.name} {(fx, fy)}: train on one camera at a "
+                                     "time")
+            if z["points"].shape[1] != first["points"].shape[1]:
+                raise EstimatorError(f"{path}: {z['points'].shape[1]} points per sample, "
+                                     f"{first_path.name} {first['points'].shape[1]}: remake one")
             if kind == "interacting" and "clean_points" not in z:
-                raise EstimatorError(f"an interacting shard (shard {int(z['shard'])}) lacks "
-                                     "'clean_points'")
+                raise EstimatorError(f"{path}: an interacting shard lacks 'clean_points'")
+        zs = [z for _, z in shards]
         pools[kind] = Pool(
             torch.from_numpy(np.concatenate([z["points"] for z in zs])),
             torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
@@ -257,17 +284,60 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     for key in ("model_state", "model_config", "train_config"):
         if key not in payload:
             raise EstimatorError(f"{path}: checkpoint lacks {key!r}")
+    state = payload["model_state"]
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise EstimatorError(f"{path}: model_state must be a dict of tensors")
+    for key in ("model_config", "train_config"):
+        if not isinstance(payload[key], dict):
+            raise EstimatorError(f"{path}: {key} must be a dict, got "
+                                 f"{type(payload[key]).__name__}")
     return payload
 
 
-def build_model(payload: dict) -> AugmentedAutoencoder:
-    cfg = ModelConfig.from_dict(payload["model_config"])
-    model = AugmentedAutoencoder(cfg, reconstruct=bool(payload["train_config"]["reconstruct"]))
+def check_weights(source: str | os.PathLike, cfg: ModelConfig, reconstruct: bool,
+                  state: dict) -> None:
+    """Raise ``EstimatorError`` (naming ``source``) unless ``state`` holds exactly the tensors
+    of the network ``cfg`` makes, of their shapes and finite. The network is made on PyTorch's
+    meta device, so a config of absurd widths costs no memory."""
+    with torch.device("meta"):
+        expected = AugmentedAutoencoder(cfg, reconstruct=reconstruct).state_dict()
+    missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    if missing:
+        raise EstimatorError(f"{source}: model_state lacks {len(missing)} of the tensors "
+                             f"model_config makes ({missing[0]!r}, ...)")
+    if extra:
+        raise EstimatorError(f"{source}: model_state holds {len(extra)} tensors model_config "
+                             f"does not make ({extra[0]!r}, ...)")
+    for key, ref in expected.items():
+        value = state[key]
+        if value.shape != ref.shape:
+            raise EstimatorError(f"{source}: model_state: {key!r} has shape "
+                                 f"{tuple(value.shape)}, model_config needs {tuple(ref.shape)}")
+        if value.layout != torch.strided:
+            raise EstimatorError(f"{source}: model_state: {key!r} is a {value.layout} tensor, "
+                                 "expected a dense one")
+        if value.is_floating_point() != ref.is_floating_point() or value.is_complex():
+            raise EstimatorError(f"{source}: model_state: {key!r} has dtype {value.dtype}, "
+                                 f"expected {ref.dtype}")
+        if value.is_floating_point() and not torch.isfinite(value).all():
+            raise EstimatorError(f"{source}: model_state: {key!r} holds non-finite values")
+
+
+def build_model(payload: dict, source: str | os.PathLike = "checkpoint"
+                ) -> AugmentedAutoencoder:
+    """The network of a checkpoint ``load_checkpoint`` returned, weights loaded; errors name
+    ``source``."""
     try:
-        model.load_state_dict(payload["model_state"])
-    except RuntimeError as e:
-        raise EstimatorError(f"checkpoint weights do not fit its config: {str(e)[:200]}"
-                             ) from None
+        cfg = ModelConfig.from_dict(payload["model_config"])
+    except EstimatorError as e:
+        raise EstimatorError(f"{source}: {e}") from None
+    reconstruct = payload["train_config"].get("reconstruct")
+    if not isinstance(reconstruct, bool):
+        raise EstimatorError(f"{source}: train_config: 'reconstruct' must be true or false, got "
+                             f"{reconstruct!r}")
+    check_weights(source, cfg, reconstruct, payload["model_state"])
+    model = AugmentedAutoencoder(cfg, reconstruct=reconstruct)
+    model.load_state_dict(payload["model_state"])
     return model
 
 
@@ -391,6 +461,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
                 start["model_config"] != model_cfg.to_dict():
             raise EstimatorError(f"--init {cfg.init}: its architecture differs from preset "
                                  f"{cfg.preset!r} (reconstruct={cfg.reconstruct})")
+        check_weights(cfg.init, model_cfg, cfg.reconstruct, start["model_state"])
         model.load_state_dict(start["model_state"])
     ddp_model = model
     if world > 1:
