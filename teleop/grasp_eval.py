@@ -34,6 +34,8 @@ disturbance      gravity off; a force of ``k`` m g along +x, -x, +y, -y, +z, -z 
                  ``duration`` s from the set-up state (DexGraspBench / BODex: k = 10, 2 s):
                  success per direction when the object moved under 2 cm and turned under 15
                  degrees; the grasp passes when all six do
+diverged         test -> why its simulation diverged (MuJoCo's instability warnings, which mean
+                 it reset the data, or a state that is not finite); a diverged test fails
 ===============  ===============================================================================
 """
 
@@ -310,13 +312,26 @@ class _Setup:
         return out
 
 
-def _run_for(scene, seconds: float, force: np.ndarray | None = None) -> None:
+def _run_for(scene, seconds: float, force: np.ndarray | None = None) -> str | None:
+    """Simulate ``seconds`` (pushing the object with ``force``); why the simulation diverged
+    (MuJoCo's instability warnings: it reset the data; or a state that is not finite), or None.
+    An object that escapes a disturbance at speed has not diverged: it was let go."""
+    from teleop.sim import UNSTABLE
+
     m, d = scene.model, scene.data
+    for warning in UNSTABLE:
+        d.warning[warning].number = 0
     for _ in range(round(seconds / m.opt.timestep)):
         if force is not None:
             d.xfrc_applied[scene.object, :3] = force
         mujoco.mj_step(m, d)
     d.xfrc_applied[scene.object] = 0
+    for warning in UNSTABLE:
+        if d.warning[warning].number:
+            return f"MuJoCo {mujoco.mjtWarning(warning).name}"
+    if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+        return "a state that is not finite"
+    return None
 
 
 def _moved(start: np.ndarray, end: np.ndarray) -> tuple[float, float]:
@@ -358,7 +373,9 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     pose0 = np.asarray(grasp.object_pose, dtype=np.float64)
     setup.reset(pose0, gravity=False)
     penetration = setup.penetration()
-    _run_for(s, SETTLE)
+    diverged: dict[str, str] = {}  # test -> why its simulation diverged (the test fails)
+    if (why := _run_for(s, SETTLE)) is not None:
+        diverged["settle"] = why
     settled = s.data.qpos.copy(), s.data.qvel.copy(), s.object_pose()
     contacts = setup.robot_contacts()
     per_finger: dict[str, int] = {}
@@ -388,10 +405,12 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     steps = 20
     for i in range(1, steps + 1):
         s._set_ctrl(setup.target + (lift_q - setup.target) * i / steps)
-        _run_for(s, 1.0 / steps)
-    _run_for(s, 0.5)
+        if (why := _run_for(s, 1.0 / steps)) is not None:
+            diverged.setdefault("lift", why)
+    if (why := _run_for(s, 0.5)) is not None:
+        diverged.setdefault("lift", why)
     rise = float(s.object_pose()[2] - start_pose[2])
-    lift_ok = bool(rise >= 0.8 * LIFT and s.contacts().count > 0)
+    lift_ok = bool(rise >= 0.8 * LIFT and s.contacts().count > 0 and "lift" not in diverged)
 
     # disturbances
     outcomes = {}
@@ -399,9 +418,12 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     for name, direction in DIRECTIONS.items():
         restore(gravity=False)
         before = s.object_pose()
-        _run_for(s, duration, force * np.asarray(direction, dtype=np.float64))
+        why = _run_for(s, duration, force * np.asarray(direction, dtype=np.float64))
+        if why is not None:
+            diverged[name] = why
         shift, turn = _moved(before, s.object_pose())
-        ok = bool(np.isfinite(shift) and shift < MAX_SHIFT and turn < MAX_TURN_DEG)
+        ok = bool(why is None and np.isfinite(shift) and shift < MAX_SHIFT
+                  and turn < MAX_TURN_DEG)
         outcomes[name] = {"held": ok, "shift_m": round(shift, 4), "turn_deg": round(turn, 2)}
     s.model.opt.gravity[:] = (0, 0, -9.81)
     return {
@@ -412,6 +434,7 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
         "disturbance": {"k": k, "duration_s": duration, "force_n": round(force, 3),
                         "success": all(o["held"] for o in outcomes.values()),
                         "directions": outcomes},
+        "diverged": diverged,
     }
 
 
@@ -434,6 +457,7 @@ def summarise(results: list[dict]) -> dict:
         "penetration_m": {"mean": round(float(np.mean([r["penetration_m"] for r in results])), 5),
                           "max": round(float(np.max([r["penetration_m"] for r in results])), 5)},
         "per_object": per_object,
+        "diverged_grasps": sum(1 for r in results if r.get("diverged")),
     }
 
 

@@ -169,3 +169,23 @@ def test_a_dataset_env_spec_is_read_not_made(spec, expected):
         GRASP_ID, entry_point="subprocess:run", kwargs={"hand": "quad16", "reward": "sparse"})))
     assert dataset_env_kwargs(good, "teleop/x-v0") == {"hand": "quad16", "reward": "sparse"}
     assert dataset_env_kwargs(good, "teleop/x-v0", hand="my.toml")["hand"] == "my.toml"
+
+
+def test_a_diverging_simulation_is_reported_and_fails_its_test(monkeypatch):
+    import teleop.grasp_eval as ge
+
+    grasp = _grasp_at([0.3, 0.3, 0.06, 1, 0, 0, 0])
+    real = ge._run_for
+    calls = {"n": 0}
+
+    def explode_in_the_lift(scene, seconds, force=None):
+        calls["n"] += 1
+        if calls["n"] == 3:  # settle, then the lift's first segment: poison the state
+            scene.data.qvel[:] = np.nan
+        return real(scene, seconds, force)
+
+    monkeypatch.setattr(ge, "_run_for", explode_in_the_lift)
+    result = ge.evaluate(grasp, duration=0.2)
+    assert "lift" in result["diverged"] and not result["lift"]["success"]
+    assert ge.summarise([result])["diverged_grasps"] == 1
+    assert evaluate(grasp, duration=0.2)["diverged"] == {}  # the real thing does not diverge
