@@ -135,6 +135,8 @@ def grasp_from_run(folder: str | Path, frame: int | None = None,
     if "contacts" not in traj or traj["contacts"].ndim != 1:
         raise TeleopError(f"{trajectory}: contacts must be a 1-d array of the frames")
     contacts = traj["contacts"]
+    if len(contacts) == 0:
+        raise TeleopError(f"{trajectory}: the run has no frames")
     _check_grasp_arrays(trajectory, traj, len(contacts))
     if frame is None:
         frame = int(len(contacts) - 1 - np.argmax(contacts[::-1]))
@@ -426,6 +428,10 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
                   and turn < MAX_TURN_DEG)
         outcomes[name] = {"held": ok, "shift_m": round(shift, 4), "turn_deg": round(turn, 2)}
     s.model.opt.gravity[:] = (0, 0, -9.81)
+    if "settle" in diverged:  # every test started from a state MuJoCo reset: none counts
+        lift_ok, q1, contacts, per_finger = False, 0.0, [], {}
+        for o in outcomes.values():
+            o["held"] = False
     return {
         "source": grasp.source, "hand": grasp.hand, "object": grasp.object,
         "object_mass_kg": round(setup.mass, 4), "penetration_m": round(penetration, 5),
@@ -439,6 +445,9 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
 
 
 def summarise(results: list[dict]) -> dict:
+    if not results:
+        raise TeleopError("no grasps to evaluate")
+
     def rate(key):
         return round(float(np.mean([r[key]["success"] for r in results])), 3)
 

@@ -103,8 +103,8 @@ def _object_start(meta: dict, source: str = "recording") -> np.ndarray | None:
     ``TeleopError`` naming ``source``."""
     poses = meta.get("object_poses")
     entry = meta.get("object")
-    if poses is not None:
-        key, pose = "object_poses[0]", poses[0] if isinstance(poses, list) and poses else poses
+    if poses is not None and poses != []:
+        key, pose = "object_poses[0]", poses[0] if isinstance(poses, list) else poses
     elif isinstance(entry, dict) and entry.get("pose") is not None:
         key, pose = "object.pose", entry["pose"]
     else:

@@ -420,8 +420,15 @@ def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
               else READERS[name](root_path))
     try:
         convert(reader, tmp, progress=progress)
-        shutil.rmtree(target, ignore_errors=True)  # a half folder of an older layout
-        os.replace(tmp, target)
+        if target.exists() and not (target / MANIFEST).exists():
+            shutil.rmtree(target, ignore_errors=True)  # not a conversion: nothing reads it
+        try:
+            os.replace(tmp, target)
+        except OSError:
+            # another process (a torchrun rank) finished first: its folder is the same bytes
+            if not (target / MANIFEST).exists():
+                raise EstimatorError(f"--data {spec}: cannot write {target}") from None
+            shutil.rmtree(tmp, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

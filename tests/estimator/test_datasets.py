@@ -413,6 +413,25 @@ def test_data_spec_converts_once_and_trains_and_evaluates_unchanged(tmp_path, mo
     assert not [p for p in (tmp_path / "cache").iterdir() if p.name.endswith(".tmp")]
 
 
+def test_a_conversion_finished_first_by_another_process_is_used_not_deleted(tmp_path,
+                                                                            monkeypatch):
+    import estimator.datasets as ds
+
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
+    root, _, _ = synthhands_root(tmp_path)
+    real = ds.convert
+
+    def convert_while_another_rank_finishes(reader, out, **kw):
+        real(reader, out, **kw)
+        winner = Path(out).parent / Path(out).name.split(".")[1]  # .<target>.<pid>.tmp
+        real(reader, winner, **kw)  # the other rank's folder lands first
+
+    monkeypatch.setattr(ds, "convert", convert_while_another_rank_finishes)
+    folder = Path(ds.resolve(f"synthhands:{root}", progress=False))
+    assert (folder / "manifest.json").exists()
+    assert [p.name for p in (tmp_path / "cache").iterdir()] == [folder.name]  # no temporary
+
+
 def test_convert_cli_hands2017_is_reproducible(tmp_path, capsys):
     root, _, _ = hands2017_root(tmp_path)
     for name in ("a", "b"):

@@ -180,7 +180,7 @@ def test_a_diverging_simulation_is_reported_and_fails_its_test(monkeypatch):
 
     def explode_in_the_lift(scene, seconds, force=None):
         calls["n"] += 1
-        if calls["n"] == 3:  # settle, then the lift's first segment: poison the state
+        if calls["n"] == 3:  # after settle and the lift's first segment: poison the state
             scene.data.qvel[:] = np.nan
         return real(scene, seconds, force)
 
@@ -189,3 +189,26 @@ def test_a_diverging_simulation_is_reported_and_fails_its_test(monkeypatch):
     assert "lift" in result["diverged"] and not result["lift"]["success"]
     assert ge.summarise([result])["diverged_grasps"] == 1
     assert evaluate(grasp, duration=0.2)["diverged"] == {}  # the real thing does not diverge
+
+
+def test_a_diverged_settle_fails_every_test_it_started(monkeypatch):
+    import teleop.grasp_eval as ge
+
+    frame, origin = reference_palm(load_robot("adroit"))
+    grasp = _grasp_at(np.r_[origin + frame @ np.array([0.05, 0.0, 0.0]), 1, 0, 0, 0])
+    real = ge._run_for
+    calls = {"n": 0}
+
+    def explode_first(scene, seconds, force=None):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            scene.data.qpos[:] = np.nan
+        return real(scene, seconds, force)
+
+    monkeypatch.setattr(ge, "_run_for", explode_first)
+    result = ge.evaluate(grasp, duration=0.2)
+    assert "settle" in result["diverged"]
+    assert result["q1"] == 0.0 and result["contacts"] == 0 and not result["lift"]["success"]
+    assert not any(d["held"] for d in result["disturbance"]["directions"].values())
+    with pytest.raises(TeleopError, match="no grasps"):
+        ge.summarise([])
