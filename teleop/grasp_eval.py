@@ -318,22 +318,16 @@ def _run_for(scene, seconds: float, force: np.ndarray | None = None) -> str | No
     """Simulate ``seconds`` (pushing the object with ``force``); why the simulation diverged
     (MuJoCo's instability warnings: it reset the data; or a state that is not finite), or None.
     An object that escapes a disturbance at speed has not diverged: it was let go."""
-    from teleop.sim import UNSTABLE
+    from teleop.sim import clear_instability, instability
 
     m, d = scene.model, scene.data
-    for warning in UNSTABLE:
-        d.warning[warning].number = 0
+    clear_instability(d)
     for _ in range(round(seconds / m.opt.timestep)):
         if force is not None:
             d.xfrc_applied[scene.object, :3] = force
         mujoco.mj_step(m, d)
     d.xfrc_applied[scene.object] = 0
-    for warning in UNSTABLE:
-        if d.warning[warning].number:
-            return f"MuJoCo {mujoco.mjtWarning(warning).name}"
-    if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-        return "a state that is not finite"
-    return None
+    return instability(d)
 
 
 def _moved(start: np.ndarray, end: np.ndarray) -> tuple[float, float]:

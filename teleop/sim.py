@@ -34,6 +34,23 @@ UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
             mujoco.mjtWarning.mjWARN_BADQACC)
 
 
+def clear_instability(data: mujoco.MjData) -> None:
+    """Forget MuJoCo's instability warnings, so that ``instability`` sees only what follows."""
+    for warning in UNSTABLE:
+        data.warning[warning].number = 0
+
+
+def instability(data: mujoco.MjData) -> str | None:
+    """Why the simulation is unstable since ``clear_instability`` (MuJoCo warned and reset the
+    data, or the state is not finite), or None."""
+    for warning in UNSTABLE:
+        if data.warning[warning].number:
+            return f"MuJoCo {mujoco.mjtWarning(warning).name} (it reset the data)"
+    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+        return "a state that is not finite"
+    return None
+
+
 @dataclass
 class Contacts:
     count: int  # robot-object contacts
@@ -154,8 +171,7 @@ class RobotScene:
         reason is in ``divergence``)."""
         m, d = self.model, self.data
         self._set_ctrl(targets)
-        for warning in UNSTABLE:
-            d.warning[warning].number = 0
+        clear_instability(d)
         mujoco.mj_step(m, d, nstep=max(1, round(seconds / m.opt.timestep)))
         self.divergence = self._divergence()
         if self.divergence is not None:
@@ -174,11 +190,9 @@ class RobotScene:
     def _divergence(self) -> str | None:
         """Why the state just reached is not a good one, or None when it is."""
         d = self.data
-        for warning in UNSTABLE:
-            if d.warning[warning].number:
-                return f"MuJoCo {mujoco.mjtWarning(warning).name} (it reset the data)"
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            return "a state that is not finite"
+        reason = instability(d)
+        if reason is not None:
+            return reason
         speed = float(np.abs(d.qvel).max(initial=0.0))
         if speed > MAX_JOINT_SPEED:
             return f"a degree of freedom at {speed:.3g} rad/s or m/s"

@@ -527,16 +527,20 @@ def malformed_arrays(draw) -> dict:
     return arrays
 
 
-@settings(max_examples=60, deadline=None)
-@given(arrays=malformed_arrays())
-def test_random_malformed_files_give_recording_or_recording_error(tmp_path_factory, arrays):
-    path = write_raw(tmp_path_factory.getbasetemp() / "random.npz", arrays)
+def _loads_or_one_line_error(path) -> None:
+    """A recording loads and validates, or its error is one line naming the file."""
     try:
         rec = load_recording(path)
     except RecordingError as e:
         assert "\n" not in str(e) and str(path) in str(e)
     else:
         rec.validate()
+
+
+@settings(max_examples=60, deadline=None)
+@given(arrays=malformed_arrays())
+def test_random_malformed_files_give_recording_or_recording_error(tmp_path_factory, arrays):
+    _loads_or_one_line_error(write_raw(tmp_path_factory.getbasetemp() / "random.npz", arrays))
 
 
 @st.composite
@@ -566,9 +570,4 @@ def test_damaged_files_give_recording_or_recording_error(tmp_path_factory, saved
                                                          data):
     path = tmp_path_factory.getbasetemp() / "damaged.npz"
     path.write_bytes(data.draw(damaged_bytes(saved_recording)))
-    try:
-        rec = load_recording(path)
-    except RecordingError as e:
-        assert "\n" not in str(e) and str(path) in str(e)
-    else:
-        rec.validate()
+    _loads_or_one_line_error(path)
