@@ -165,6 +165,10 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
+    if not 0.0 <= min_confidence <= 1.0:  # NaN too: it would hold every frame
+        raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
+    if not 0.0 <= squeeze < 0.1:
+        raise TeleopError(f"--squeeze must be in [0, 0.1) m, not {squeeze}")
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
         raise TeleopError(f"{input_path}: camera_to_world is missing: the robot needs the hand "

@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from estimator.resources import asset_path
 from teleop import TeleopError
 from teleop.record_synthetic import load_object, record
 from teleop.recording import Recording, load_recording, save_recording
@@ -191,3 +192,17 @@ def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
     assert _object_start({"object": {"name": "mug_001"}}) is None
     np.testing.assert_array_equal(_object_start({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
                                   [0, 0, 1, 1, 0, 0, 0])
+
+
+@pytest.mark.parametrize(("flags", "message"), [
+    ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
+    ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
+    ({"squeeze": -0.01}, "--squeeze must be in [0, 0.1) m"),
+])
+def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, message):
+    import re
+
+    with pytest.raises(TeleopError, match=re.escape(message)):
+        run(str(asset_path("recordings", "demo.npz")), out=str(tmp_path / "out"), video=False,
+            **flags)
+    assert not (tmp_path / "out").exists()
