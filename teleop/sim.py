@@ -23,7 +23,14 @@ import mujoco
 import numpy as np
 
 from teleop import TeleopError
-from teleop.hands import PREFIX, RobotHand, build_scene_spec, load_hand, robot_from_spec
+from teleop.hands import (
+    PREFIX,
+    HandConfig,
+    RobotHand,
+    build_scene_spec,
+    load_hand,
+    robot_from_spec,
+)
 
 OBJECT_BODY = "object"
 OBJECT_COLLISION = 0b111  # collides with the table and with every robot's geoms
@@ -61,10 +68,14 @@ class Contacts:
 class RobotScene:
     """See the module docstring."""
 
-    def __init__(self, hand: str, obj=None, object_pose: np.ndarray | None = None,
-                 settle: float = 0.3):
-        config = load_hand(hand)
-        spec = build_scene_spec(config)
+    def __init__(self, hand: str | HandConfig, obj=None, object_pose: np.ndarray | None = None,
+                 settle: float = 0.3, spec: mujoco.MjSpec | None = None):
+        """``hand``: a name, a TOML path or a loaded ``HandConfig``; ``spec``: the hand's
+        ``build_scene_spec(config)``, to build on (it is changed; pass a copy): a caller that
+        builds many scenes of one hand parses and compiles the hand once."""
+        config = hand if isinstance(hand, HandConfig) else load_hand(hand)
+        if spec is None:
+            spec = build_scene_spec(config)
         if obj is not None:
             body = obj.add_to_spec(spec, OBJECT_BODY, free=True, group=0)
             for geom in body.geoms:

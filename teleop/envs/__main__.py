@@ -1,15 +1,16 @@
 """Command line of the teleop environments.
 
-    python -m teleop.envs bench [--hand adroit] [--steps 300] [--control-hz 30] [--json]
+    python -m teleop.envs bench [--hand adroit] [--steps 1500] [--control-hz 30] [--json]
 
-``bench`` steps ``teleop/GraspImitation-v0`` with random actions (resets included, as the
-150-step time limit falls) alone and as a ``SyncVectorEnv`` of two, and reports env steps per
-second of wall time: ``single.env_steps_per_s``; ``vector.vector_steps_per_s`` (steps of the
-whole vector), ``vector.env_steps_per_s`` (env steps, all envs) and
-``vector.env_steps_per_s_per_env``; ``single.sim_seconds_per_s``, simulated seconds per second
-of wall time (env steps/s over ``control_hz``), compares control rates. ``anchor`` is
-gymnasium-robotics' ``AdroitHandRelocate-v1`` (the same hand, a ball, 100 Hz control: 5 physics
-steps of 2 ms) stepped the same way in the same run, unless ``--no-anchor``;
+``bench`` steps ``teleop/GraspImitation-v0`` alone and as a ``SyncVectorEnv`` of two with uniform
+random actions (drawn before the clock starts), resets included as the 150-step time limit falls
+(each draws an object; one whose scene the env has not cached is compiled, about 6 ms). It
+reports env steps per second of wall time: ``single.env_steps_per_s``;
+``vector.vector_steps_per_s`` (steps of the whole vector), ``vector.env_steps_per_s`` (env
+steps, all envs) and ``vector.env_steps_per_s_per_env``; ``single.sim_seconds_per_s``, simulated
+seconds per second of wall time (env steps/s over ``control_hz``), compares control rates.
+``anchor`` is gymnasium-robotics' ``AdroitHandRelocate-v1`` (the same hand, a ball, 100 Hz
+control: 5 physics steps of 2 ms) stepped the same way in the same run, unless ``--no-anchor``;
 ``sim_speed_over_anchor`` is the ratio of the two ``sim_seconds_per_s``. ``--json`` prints one
 JSON object.
 """
@@ -31,11 +32,14 @@ from teleop.envs import GRASP_ID
 
 
 def _timed(env, steps: int, seed: int) -> float:
+    """Seconds for ``steps`` steps of uniform random actions, drawn before the clock starts
+    (gymnasium's ``Box.sample`` takes about 0.1 ms, as long as a tenth of a step)."""
     env.action_space.seed(seed)
+    actions = [env.action_space.sample() for _ in range(steps)]
     env.reset(seed=seed)
     start = time.perf_counter()
-    for _ in range(steps):
-        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+    for action in actions:
+        _, _, terminated, truncated, _ = env.step(action)
         if np.ndim(terminated) == 0 and (terminated or truncated):
             env.reset()
     return time.perf_counter() - start
@@ -60,7 +64,7 @@ def _anchor(steps: int, seed: int) -> dict | None:
             "sim_seconds_per_s": round(steps * dt / seconds, 2)}
 
 
-def bench(hand: str = "adroit", steps: int = 300, control_hz: float = 30,
+def bench(hand: str = "adroit", steps: int = 1500, control_hz: float = 30,
           num_envs: int = 2, seed: int = 0, anchor: bool = True) -> dict:
     """Random-action speed of one env and of a sync vector of ``num_envs`` (and the anchor)."""
     env = gymnasium.make(GRASP_ID, hand=hand, control_hz=control_hz)
@@ -91,7 +95,8 @@ def main(argv: list[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="env steps per second, alone and as a vector of two")
     b.add_argument("--hand", default="adroit")
-    b.add_argument("--steps", type=int, default=300, help="per measurement (default 300)")
+    b.add_argument("--steps", type=int, default=1500,
+                   help="per measurement (default 1500: ten episodes)")
     b.add_argument("--control-hz", type=float, default=30)
     b.add_argument("--num-envs", type=int, default=2)
     b.add_argument("--seed", type=int, default=0)

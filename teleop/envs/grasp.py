@@ -22,7 +22,7 @@ from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
 from estimator.synth.objects import SPLITS, ObjectLibrary
 from teleop import TeleopError
-from teleop.hands import PREFIX, load_hand
+from teleop.hands import PREFIX, build_scene_spec, load_hand
 from teleop.sim import RobotScene
 
 # Reward terms (dense): summed each step.
@@ -45,10 +45,19 @@ OBJECT_TILT = 0.03  # rad, about a random horizontal axis: an object balanced on
 ARM_SLIDE_OFFSET = 0.05  # m, uniform about the reference, for the arm / base slides
 ARM_HINGE_OFFSET = 0.15  # rad, for the arm / base / wrist hinges
 POSE_TRIES = 20  # hand poses drawn until one touches nothing
-SETTLE_SECONDS = 0.25  # s of physics after placing, holding the hand still, at least ...
+SETTLE_SECONDS = 0.1  # s of physics after placing, holding the hand still, at least ...
 SETTLE_MAX_SECONDS = 1.5  # ... and at most, until the object is at rest (toppled, if it does)
 REST_SPEED = (0.01, 0.1)  # m/s, rad/s: at rest below both
-SCENE_CACHE_SIZE = 8  # compiled scenes (one per object) kept per env
+# Compiled scenes (one per object) kept per env: with rendering (about 8 MB each, and a
+# renderer), and without (about 0.8 MB each: no textures or visual meshes).
+SCENE_CACHE_SIZE = 8
+LEAN_SCENE_CACHE_SIZE = 128
+
+# Physics: coarser than teleop.run's 2 ms (its scene, scenes/table.xml), for learning speed. Each
+# env step is the fewest equal physics steps of at most max_timestep (at 30 Hz: 6 of 5.56 ms).
+MAX_TIMESTEP = 0.006  # s
+INTEGRATOR = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # implicit in the servos' stiff damping
+TABLE_CONDIM = 3  # object-table contacts: sliding friction only (the objects' 4 adds torsion)
 
 RENDER_SIZE = (240, 320)  # height, width
 RENDER_CAMERA = "front"
@@ -69,6 +78,34 @@ def _library(objects: str) -> ObjectLibrary:
         raise TeleopError(f"objects={objects!r}: {e}") from None
 
 
+def _without_visuals(spec: mujoco.MjSpec) -> mujoco.MjSpec:
+    """``spec`` without what only rendering uses, for an env that does not render: the geoms
+    that collide with nothing (a hand's visual meshes), their meshes and the textures, where the
+    bodies' masses and inertias stay the same; else ``spec`` itself. For Adroit that is 23
+    meshes and 3 MB of textures: compiling an object's scene takes a third as long, and
+    a compiled scene 40 times less memory."""
+    stripped = spec.copy()
+    for geom in list(stripped.geoms):
+        if geom.contype == 0 and geom.conaffinity == 0:
+            stripped.delete(geom)
+    used = {g.meshname for g in stripped.geoms if g.type == mujoco.mjtGeom.mjGEOM_MESH}
+    for mesh in list(stripped.meshes):
+        if mesh.name not in used:
+            stripped.delete(mesh)
+    for material in stripped.materials:  # textures: images decoded at every compile
+        material.textures = [""] * len(material.textures)
+    for texture in list(stripped.textures):
+        stripped.delete(texture)
+    try:
+        full, lean = spec.copy().compile(), stripped.copy().compile()
+    except ValueError:
+        return spec
+    same = (full.nbody == lean.nbody and full.nv == lean.nv
+            and all(np.array_equal(getattr(full, f), getattr(lean, f))
+                    for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat")))
+    return stripped if same else spec
+
+
 @dataclass
 class _Scene:
     """A compiled scene for one object and the indices the env reads it by."""
@@ -83,6 +120,7 @@ class _Scene:
     robot_geom: np.ndarray  # (ngeom,) bool
     object_geom: np.ndarray  # (ngeom,) bool
     object_qpos: int
+    object_dof: int
     renderer: mujoco.Renderer | None = None
 
     def close(self) -> None:
@@ -107,8 +145,19 @@ class GraspImitationEnv(gymnasium.Env):
     reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 on success, else 0
     render_mode        ``None`` or ``"rgb_array"``: (240, 320, 3) uint8 from camera ``front``
     control_hz         env steps per simulated second (30): each holds the targets for
-                       ``round(1 / control_hz / 0.002)`` physics steps of 2 ms
+                       the fewest equal physics steps of at most ``max_timestep``
+    max_timestep       s (``MAX_TIMESTEP`` = 0.006): at 30 Hz, 6 physics steps of 5.56 ms
     ================== ============================================================================
+
+    Physics
+    -------
+    The env trades some of ``teleop.run``'s fidelity (2 ms steps, Euler) for speed: physics steps
+    of up to 6 ms, MuJoCo's ``implicitfast`` integrator (implicit in the position servos'
+    damping, stable at that step), no joint friction loss (Adroit's 0.001 N m, under 0.2 mrad
+    of its 5 N m/rad finger servos, costs a solver row per joint) and object-table contacts with
+    sliding friction only (``TABLE_CONDIM``; robot-object contacts keep the objects' torsional
+    friction). Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md lift
+    their object at this setting, as at 2 ms.
 
     Reset
     -----
@@ -122,7 +171,7 @@ class GraspImitationEnv(gymnasium.Env):
     fingers along +y) by up to ``ARM_SLIDE_OFFSET`` = 0.05 m / ``ARM_HINGE_OFFSET`` = 0.15 rad
     within the joint ranges, redrawn until the hand touches neither table nor object; the
     fingers are at the reference.
-    The scene then settles, the hand held, for ``SETTLE_SECONDS`` = 0.25 s and on until the
+    The scene then settles, the hand held, for ``SETTLE_SECONDS`` = 0.1 s and on until the
     object is at rest (under 1 cm/s and 0.1 rad/s; an object that topples has fallen) or 1.5 s
     have passed (round ones may still roll): its height then is its start. Randomness is
     ``self.np_random`` (``reset(seed=...)``).
@@ -185,9 +234,11 @@ class GraspImitationEnv(gymnasium.Env):
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
     def __init__(self, hand: str = "adroit", objects: str = "procedural", split: str = "train",
-                 reward: str = "dense", render_mode: str | None = None, control_hz: float = 30):
+                 reward: str = "dense", render_mode: str | None = None, control_hz: float = 30,
+                 max_timestep: float = MAX_TIMESTEP):
         self._kwargs = {"hand": hand, "objects": objects, "split": split, "reward": reward,
-                        "render_mode": render_mode, "control_hz": control_hz}
+                        "render_mode": render_mode, "control_hz": control_hz,
+                        "max_timestep": max_timestep}
         if reward not in REWARDS:
             raise TeleopError(f"reward={reward!r}: use one of {', '.join(REWARDS)}")
         if split not in SPLITS:
@@ -197,7 +248,17 @@ class GraspImitationEnv(gymnasium.Env):
         if (not isinstance(control_hz, int | float) or not math.isfinite(control_hz)
                 or not 1 <= control_hz <= 500):
             raise TeleopError(f"control_hz={control_hz!r}: use a number in [1, 500]")
+        if (not isinstance(max_timestep, int | float) or not math.isfinite(max_timestep)
+                or not 1e-4 <= max_timestep <= 0.01):
+            raise TeleopError(f"max_timestep={max_timestep!r}: use seconds in [0.0001, 0.01]")
         self._config = load_hand(hand)  # TeleopError for an unknown hand
+        self._spec = build_scene_spec(self._config)  # parsed once, copied per object
+        self._cache_size = SCENE_CACHE_SIZE
+        if render_mode is None:
+            self._spec = _without_visuals(self._spec)
+            self._cache_size = LEAN_SCENE_CACHE_SIZE
+        self._substeps = math.ceil(1.0 / (control_hz * max_timestep) - 1e-9)
+        self.timestep = 1.0 / (control_hz * self._substeps)
         self._library = _library(str(objects))
         self._names = self._library.names(split)
         if not self._names:
@@ -238,8 +299,15 @@ class GraspImitationEnv(gymnasium.Env):
             self._scenes.move_to_end(name)
             return self._scenes[name]
         obj = self._library.get(name)
-        scene = RobotScene(self.hand, obj, None, settle=0.0)
+        scene = RobotScene(self._config, obj, None, settle=0.0, spec=self._spec.copy())
         m = scene.model
+        m.opt.timestep, m.opt.integrator = self.timestep, INTEGRATOR
+        robot_dofs = np.isin(m.dof_bodyid, [b for b in range(m.nbody)
+                                            if m.body(b).name.startswith(PREFIX)])
+        m.dof_frictionloss[robot_dofs] = 0.0
+        table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+        m.geom_priority[table] = int(m.geom_priority.max()) + 1  # its condim and friction win
+        m.geom_condim[table] = TABLE_CONDIM
         vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
         palm = m.body(PREFIX + self._config.palm).id
         above = set()  # the palm and its ancestors
@@ -265,9 +333,10 @@ class GraspImitationEnv(gymnasium.Env):
             finger_of_geom=finger_of_body[m.geom_bodyid],
             robot_geom=robot_body[m.geom_bodyid],
             object_geom=m.geom_bodyid == scene.object,
-            object_qpos=int(m.jnt_qposadr[m.body_jntadr[scene.object]]))
+            object_qpos=int(m.jnt_qposadr[m.body_jntadr[scene.object]]),
+            object_dof=int(m.jnt_dofadr[m.body_jntadr[scene.object]]))
         self._scenes[name] = entry
-        while len(self._scenes) > SCENE_CACHE_SIZE:
+        while len(self._scenes) > self._cache_size:
             _, old = self._scenes.popitem(last=False)
             old.close()
         return entry
@@ -370,7 +439,10 @@ class GraspImitationEnv(gymnasium.Env):
         scene = e.scene
         self._targets = self.action_to_targets(action)
         ok = scene.step(self._targets, 1.0 / self.control_hz)
-        mujoco.mj_forward(scene.model, scene.data)  # observe the state reached, not the last
+        # observe the state reached (mj_step leaves positions and contacts of the one before):
+        # its kinematics and contacts are all the observation and reward read
+        mujoco.mj_kinematics(scene.model, scene.data)
+        mujoco.mj_collision(scene.model, scene.data)
         fingers = self._fingers_in_contact(e)
         d = scene.data
         obj = d.xpos[scene.object]
@@ -443,17 +515,19 @@ class GraspImitationEnv(gymnasium.Env):
     def _observation(self) -> np.ndarray:
         e = self._cur
         scene = e.scene
-        m, d = scene.model, scene.data
+        d = scene.data
         palm_p = d.site_xpos[scene.robot.palm_site]
         rot = d.site_xmat[scene.robot.palm_site].reshape(3, 3)
         palm_q = np.empty(4)
         mujoco.mju_mat2Quat(palm_q, d.site_xmat[scene.robot.palm_site])
         obj_p = d.xpos[scene.object]
-        vel = np.empty(6)  # angular, linear; world axes, at the body's origin
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_BODY, scene.object, vel, 0)
+        # the free joint's velocity: linear of the body's origin in world axes, angular in the
+        # body's own
+        v = d.qvel[e.object_dof:e.object_dof + 6]
+        angular = d.xmat[scene.object].reshape(3, 3) @ v[3:]
         return np.concatenate([
             d.qpos[e.act_qpos], d.qvel[e.act_dof], palm_p, palm_q, rot.T @ (obj_p - palm_p),
-            d.xquat[scene.object], rot.T @ vel[3:], rot.T @ vel[:3],
+            d.xquat[scene.object], rot.T @ v[:3], rot.T @ angular,
             np.linalg.norm(d.site_xpos[e.tip_sites] - obj_p, axis=1),
         ]).astype(np.float32)
 

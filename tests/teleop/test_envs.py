@@ -7,6 +7,7 @@ import pickle
 import warnings
 
 import gymnasium
+import mujoco
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -146,6 +147,8 @@ def test_success_after_half_a_second_held(monkeypatch):
     scene.model.opt.gravity[:] = 0  # the object floats where it is put
     a = scene.model.body_jntadr[scene.object]
     scene.data.qpos[scene.model.jnt_qposadr[a] + 2] += 0.12
+    dof = scene.model.jnt_dofadr[a]
+    scene.data.qvel[dof:dof + 6] = 0  # settled means under 1 cm/s, not still
     monkeypatch.setattr(e, "_fingers_in_contact", lambda _: 3)  # "held"
     hold = _hold_action(e)
     steps = [e.step(hold) for _ in range(15)]
@@ -196,6 +199,30 @@ def test_render_rgb_array():
     e.close()
 
 
+def test_a_rendering_env_simulates_the_same():
+    # without rendering the env drops the visual meshes and textures: the physics is the same
+    lean, full = GraspImitationEnv(), GraspImitationEnv(render_mode="rgb_array")
+    assert lean.scene.model.nmesh < full.scene.model.nmesh and lean.scene.model.ntex == 0
+    for x, y in zip(_rollout(lean, 4, 30), _rollout(full, 4, 30), strict=True):
+        np.testing.assert_array_equal(x, y)
+    lean.close()
+    full.close()
+
+
+def test_physics_steps_and_the_state_observed():
+    e = GraspImitationEnv()
+    assert e.timestep == pytest.approx(1 / 180) and e.scene.model.opt.timestep == e.timestep
+    assert GraspImitationEnv(control_hz=100).timestep == pytest.approx(0.005)
+    _rollout(e, 5, 25)
+    # after a step the env updates kinematics and contacts only: what it observes is the state
+    # a full mj_forward of that state gives
+    obs, fingers = e._observation(), e._fingers_in_contact(e._cur)
+    mujoco.mj_forward(e.scene.model, e.scene.data)
+    np.testing.assert_allclose(e._observation(), obs, rtol=0, atol=1e-6)
+    assert e._fingers_in_contact(e._cur) == fingers
+    e.close()
+
+
 @pytest.mark.parametrize("hand, tips", [("quad16", 4), ("human", 5)])
 def test_other_hands(hand, tips):
     e = gymnasium.make(GRASP_ID, hand=hand)
@@ -216,6 +243,7 @@ def test_other_hands(hand, tips):
     ({"split": "val"}, "split='val'"),
     ({"render_mode": "depth_array"}, "render_mode"),
     ({"control_hz": 0}, "control_hz"),
+    ({"max_timestep": 0.05}, "max_timestep"),
 ])
 def test_bad_options_raise_teleop_errors(kwargs, words):
     with pytest.raises(TeleopError, match=words):
