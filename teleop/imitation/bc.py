@@ -1,22 +1,32 @@
 """Behaviour cloning on a teleoperation dataset, evaluated in the grasp env.
 
     python -m teleop.imitation.bc --dataset teleop/grasp-adroit-truth-v0 --eval-episodes 50 \\
-        --json bc.json [--root DIR] [--epochs 100] [--results RESULTS.md]
+        --json bc.json [--root DIR] [--episodes successful|all] [--policy residual|absolute] \\
+        [--epochs N] [--results RESULTS.md]
 
-**Training**: every step of every episode of the Minari dataset (``--dataset``, under
-``--root`` or Minari's root) is a pair (observation, action). Observations are standardised
-(the data's mean and standard deviation, floored at ``STD_FLOOR``; standardised values clipped
-to +-``CLIP``); a torch MLP (``--layers`` hidden layers of ``--hidden`` ReLU units, tanh output)
-regresses the actions, mean-squared error, Adam (``--lr``), minibatches of ``--batch-size``, for
-``--epochs`` passes, seeded by ``--seed``, on one CPU thread.
+**Training**: every step of the Minari dataset's episodes (``--dataset``, under ``--root`` or
+Minari's root) is a pair (observation, action); ``--episodes successful`` (default) keeps those
+of the demonstrations that succeeded (and of their perturbed copies, ``collect --noise``),
+``all`` every episode. Observations are standardised (the data's mean and standard deviation,
+floored at ``STD_FLOOR``; standardised values clipped to +-``CLIP``); a torch MLP (``--layers``
+hidden layers of ``--hidden`` ReLU units) regresses, mean-squared error, Adam (``--lr``),
+minibatches of ``--batch-size``, for ``--epochs`` passes (default: about 30,000 samples' worth,
+at least 20), seeded by ``--seed``, on one CPU thread:
+
+- ``--policy residual`` (default): the action minus the current joint positions in action
+  units (the observation's first n values mapped onto [-1, 1] as actions are): the net learns
+  where to move from here, and an untrained net holds still; the action is that plus the sum,
+  clipped to [-1, 1];
+- ``--policy absolute``: the action itself, through a tanh.
 
 **Evaluation**: success (``info["success"]`` at any step, the 150-step episode run to its end)
 in fresh resets of the dataset's env (its ``env_spec``: hand, reward) on these sets:
 
 ======================== =========================================================================
-dataset_starts           the dataset's own episodes: their reset seeds and options (object and
-                         recorded start pose); policies ``replay`` (the episode's actions
-                         open-loop, then its last action held) and ``bc``
+dataset_starts           the dataset's own demonstrations (not their perturbed copies): their
+                         reset seeds and options (object and recorded start pose); policies
+                         ``replay`` (the episode's actions open-loop, then its last action
+                         held) and ``bc``
 seen_objects_new_poses   the dataset's objects in turn, each at a pose the env draws (its own
                          reset: upright, random yaw and arm offset) from seeds never in the data
 train_split_new_poses    the env's train split (objects drawn uniformly, most never in the data),
@@ -56,93 +66,161 @@ EVAL_SEED = {"seen_objects_new_poses": 1_000_000, "train_split_new_poses": 2_000
 SECTION = "## Grasp imitation (issue 8)"
 
 
+EPISODES = ("successful", "all")
+POLICIES = ("residual", "absolute")
+DEFAULT_SAMPLES = 300_000  # default epochs: about this many samples seen, at least MIN_EPOCHS
+MIN_EPOCHS = 20
+
+
 @dataclass
 class Data:
     obs: np.ndarray  # (N, d) float32
     act: np.ndarray  # (N, n) float32
-    episodes: list[dict]  # per episode: seed, options, actions (T, n)
+    episodes: list[dict]  # per episode: id, seed, options, actions (T, n), noise, demo_success
+    episode_of: np.ndarray  # (N,) the index into episodes of each pair
+
+    def select(self, which: str) -> Data:
+        """The pairs of ``which`` episodes (``EPISODES``)."""
+        if which not in EPISODES:
+            raise TeleopError(f"--episodes must be one of {', '.join(EPISODES)}, not {which!r}")
+        if which == "all":
+            return self
+        keep = np.array([bool(e["demo_success"]) for e in self.episodes])
+        if not keep.any():
+            raise TeleopError("no demonstration in the dataset succeeded: pass --episodes all "
+                              "to clone them anyway")
+        rows = keep[self.episode_of]
+        return Data(self.obs[rows], self.act[rows], self.episodes, self.episode_of[rows])
+
+    @property
+    def demonstrations(self) -> list[dict]:
+        """The episodes that are demonstrations, not perturbed copies."""
+        return [e for e in self.episodes if not e["noise"]]
 
 
 def read_dataset(dataset) -> Data:
-    """The (observation, action) pairs of a Minari dataset and its episodes' resets."""
-    obs, act, episodes = [], [], []
+    """The (observation, action) pairs of a Minari dataset and its episodes' resets; where
+    ``teleop.imitation.collect`` made it, which episodes are perturbed copies."""
+    obs, act, episodes, owner = [], [], [], []
     metadata = list(dataset.storage.get_episode_metadata(dataset.episode_indices))
-    for ep, meta in zip(dataset.iterate_episodes(), metadata, strict=True):
+    collected = (dataset.storage.metadata.get("teleop_collect") or {}).get("episodes") or []
+    if len(collected) != len(metadata):
+        collected = [{}] * len(metadata)  # not ours, or edited: every episode a demonstration
+    for ep, meta, info in zip(dataset.iterate_episodes(), metadata, collected, strict=True):
         o, a = np.asarray(ep.observations, np.float32), np.asarray(ep.actions, np.float32)
         if o.ndim != 2 or a.ndim != 2 or len(o) != len(a) + 1:
             raise TeleopError(f"{dataset.spec.dataset_id}: episode {ep.id} has observations "
                               f"{o.shape} and actions {a.shape}; expected (T+1, d) and (T, n)")
+        success = np.asarray((ep.infos or {}).get("success", [False]), dtype=bool).any()
         obs.append(o[:-1])
         act.append(a)
+        owner.append(np.full(len(a), len(episodes)))
         options = meta.get("options") or {}
         episodes.append({"id": int(ep.id), "seed": meta.get("seed"), "actions": a,
                          "options": {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                                     for k, v in options.items()}})
+                                     for k, v in options.items()},
+                         "noise": float(info.get("noise") or 0.0),
+                         "demo_success": bool(info.get("demo_success", success))})
     if not episodes:
         raise TeleopError(f"{dataset.spec.dataset_id}: the dataset has no episodes")
-    return Data(np.concatenate(obs), np.concatenate(act), episodes)
+    return Data(np.concatenate(obs), np.concatenate(act), episodes, np.concatenate(owner))
 
 
 class Policy:
     """observation -> action in [-1, 1] through the standardisation and the MLP.
 
-    One observation at a time runs in numpy on the net's weights: torch's per-call overhead
-    (and its threads on busy cores) would cost more than the env step."""
+    ``residual``: the net's output is added to the observed joint positions in action units
+    (``joint_low`` / ``joint_high``: the env's joint ranges). One observation at a time runs in
+    numpy on the net's weights: torch's per-call overhead (and its threads on busy cores) would
+    cost more than the env step."""
 
-    def __init__(self, net, mean: np.ndarray, std: np.ndarray):
+    def __init__(self, net, mean: np.ndarray, std: np.ndarray, residual: bool = False,
+                 joint_low: np.ndarray | None = None, joint_high: np.ndarray | None = None):
         import torch
 
         self.net, self.mean, self.std = net, mean.astype(np.float32), std.astype(np.float32)
+        self.residual = residual
         self._layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                         for m in net if isinstance(m, torch.nn.Linear)]
+        if residual:
+            self.joints = JointScale(joint_low, joint_high)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        h = np.clip((np.asarray(obs, np.float32) - self.mean) / self.std, -CLIP, CLIP)
+        obs = np.asarray(obs, np.float32)
+        h = np.clip((obs - self.mean) / self.std, -CLIP, CLIP)
         for i, (w, b) in enumerate(self._layers):
             h = h @ w + b
             if i < len(self._layers) - 1:
                 h = np.maximum(h, 0.0)
+        if self.residual:
+            return np.clip(h + self.joints(obs), -1.0, 1.0).astype(np.float32)
         return np.tanh(h).astype(np.float32)
 
 
-def make_net(d: int, n: int, hidden: int = 256, layers: int = 2):
+@dataclass
+class JointScale:
+    """The observation's joint positions (its first n values) in action units: each joint's
+    range onto [-1, 1], as the env maps actions onto targets."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        n = len(self.low)
+        return ((obs[..., :n] - self.low) / (self.high - self.low) * 2.0 - 1.0).astype(np.float32)
+
+
+def make_net(d: int, n: int, hidden: int = 256, layers: int = 2, tanh: bool = True):
     import torch
 
     mods, width = [], d
     for _ in range(layers):
         mods += [torch.nn.Linear(width, hidden), torch.nn.ReLU()]
         width = hidden
-    mods += [torch.nn.Linear(width, n), torch.nn.Tanh()]
+    mods.append(torch.nn.Linear(width, n))
+    if tanh:
+        mods.append(torch.nn.Tanh())
     return torch.nn.Sequential(*mods)
 
 
-def train(data: Data, epochs: int = 100, batch_size: int = 256, lr: float = 1e-3,
-          hidden: int = 256, layers: int = 2, seed: int = 0,
-          progress: bool = True) -> tuple[Policy, dict]:
-    """The BC policy and its training record (loss per epoch, seconds)."""
+def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
+          hidden: int = 256, layers: int = 2, seed: int = 0, progress: bool = True,
+          policy: str = "residual", joints: JointScale | None = None) -> tuple[Policy, dict]:
+    """The BC policy and its training record (loss per epoch, seconds). ``epochs`` None: enough
+    to see ``DEFAULT_SAMPLES`` samples, at least ``MIN_EPOCHS``; ``joints``: the env's joint
+    ranges, which a residual policy needs."""
     import torch
 
+    if epochs is None:
+        epochs = max(MIN_EPOCHS, -(-DEFAULT_SAMPLES // max(1, len(data.obs))))
     if epochs < 1 or batch_size < 1 or not lr > 0:
         raise TeleopError("--epochs and --batch-size must be at least 1, --lr positive")
+    if policy not in POLICIES:
+        raise TeleopError(f"--policy must be one of {', '.join(POLICIES)}, not {policy!r}")
+    if policy == "residual" and joints is None:
+        raise TeleopError("a residual policy needs the env's joint ranges")
     threads = torch.get_num_threads()
     # one thread: so small a net gains nothing from more, and on busy cores they wait (10x)
     torch.set_num_threads(1)
     try:
-        return _train(data, epochs, batch_size, lr, hidden, layers, seed, progress)
+        return _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
+                      joints)
     finally:
         torch.set_num_threads(threads)
 
 
-def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress):
+def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy, joints):
     import torch
 
     start = time.perf_counter()
     torch.manual_seed(seed)
+    residual = policy == "residual"
     mean = data.obs.mean(axis=0)
     std = np.maximum(data.obs.std(axis=0), STD_FLOOR)
     x = torch.from_numpy(np.clip((data.obs - mean) / std, -CLIP, CLIP).astype(np.float32))
-    y = torch.from_numpy(data.act.astype(np.float32))
-    net = make_net(x.shape[1], y.shape[1], hidden, layers)
+    target = data.act - joints(data.obs) if residual else data.act
+    y = torch.from_numpy(target.astype(np.float32))
+    net = make_net(x.shape[1], y.shape[1], hidden, layers, tanh=not residual)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     g = torch.Generator().manual_seed(seed)
     losses = []
@@ -158,12 +236,13 @@ def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress):
             total += float(loss.detach()) * len(idx)
         losses.append(total / len(x))
     net.eval()
-    record = {"epochs": epochs, "batch_size": batch_size, "lr": lr, "hidden": hidden,
-              "layers": layers, "seed": seed, "samples": len(x),
+    record = {"policy": policy, "epochs": epochs, "batch_size": batch_size, "lr": lr,
+              "hidden": hidden, "layers": layers, "seed": seed, "samples": len(x),
               "parameters": sum(p.numel() for p in net.parameters()),
-              "loss_first": round(losses[0], 5), "loss_last": round(losses[-1], 5),
+              "loss_first": round(losses[0], 6), "loss_last": round(losses[-1], 6),
               "seconds": round(time.perf_counter() - start, 1)}
-    return Policy(net, mean, std), record
+    low, high = (joints.low, joints.high) if residual else (None, None)
+    return Policy(net, mean, std, residual, low, high), record
 
 
 def rollout(env, act, seed: int, options: dict | None = None) -> dict:
@@ -193,7 +272,8 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
              progress: bool = True) -> dict:
     """Success rates per eval set and policy (see the module docstring); each a dict of
     ``success_rate`` in [0, 1], ``successes``, ``episodes``, ``mean_return``,
-    ``mean_max_lift_m``; plus ``seconds``."""
+    ``mean_max_lift_m``; plus ``seconds``. ``data``: what the policy was trained on (its
+    objects are the seen ones)."""
     import gymnasium
 
     import teleop.envs  # noqa: F401  (registers the env)
@@ -207,8 +287,10 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
             raise TeleopError(f"the dataset's reset seeds overlap the {name} eval seeds "
                               f"{base + seed}..: pass another --seed")
     kwargs = dict(env_spec.kwargs)
-    objects = [e["options"].get("object") for e in data.episodes]
-    bar = tqdm(total=len(data.episodes) * 2 + episodes * 6, desc="eval", disable=not progress,
+    demos = data.demonstrations
+    trained = {int(i) for i in np.unique(data.episode_of)}
+    objects = sorted({data.episodes[i]["options"].get("object") for i in trained} - {None})
+    bar = tqdm(total=len(demos) * 2 + episodes * 6, desc="eval", disable=not progress,
                dynamic_ncols=True)
 
     def bc(obs, _):
@@ -235,13 +317,13 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
         env = gymnasium.make(env_spec.id, **(kwargs | {"split": "train"}))
 
         def replay(index, _):
-            actions = data.episodes[index]["actions"]
+            actions = demos[index]["actions"]
             return lambda obs, step: actions[min(step, len(actions) - 1)]
 
         sets["dataset_starts"] = run_set(
             env, {"replay": replay, "bc": lambda i, s: bc},
-            [(e["seed"], e["options"] or None, i) for i, e in enumerate(data.episodes)])
-        known = [o for o in objects if o]
+            [(e["seed"], e["options"] or None, i) for i, e in enumerate(demos)])
+        known = objects
         base = EVAL_SEED["seen_objects_new_poses"] + seed
         sets["seen_objects_new_poses"] = run_set(
             env, {"bc": lambda i, s: bc, "random": random_policy},
@@ -266,8 +348,9 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
 
 
 def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
-           epochs: int = 100, batch_size: int = 256, lr: float = 1e-3, hidden: int = 256,
-           layers: int = 2, seed: int = 0, progress: bool = True) -> dict:
+           epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
+           hidden: int = 256, layers: int = 2, seed: int = 0, progress: bool = True,
+           episodes: str = "successful", policy: str = "residual") -> dict:
     """Load, train, evaluate; the result (what ``--json`` gets)."""
     start = time.perf_counter()
     with dataset_root(root):
@@ -275,10 +358,15 @@ def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
         where = datasets_path()
         data = read_dataset(dataset)
         meta = dict(dataset.storage.metadata)
-    dataset_env_kwargs(dataset, dataset_id)  # our env by id, a shipped hand: nothing else runs
+    kwargs = dataset_env_kwargs(dataset, dataset_id)  # our env, a shipped hand: nothing else
     env_spec = dataset.spec.env_spec
-    policy, training = train(data, epochs, batch_size, lr, hidden, layers, seed, progress)
-    evaluation = evaluate(policy, data, env_spec, eval_episodes, seed, progress)
+    chosen = data.select(episodes)
+    joints = _joint_scale(env_spec.id, kwargs)
+    bc, training = train(chosen, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
+                         joints)
+    training["episodes"] = episodes
+    training["trained_episodes"] = len(np.unique(chosen.episode_of))
+    evaluation = evaluate(bc, chosen, env_spec, eval_episodes, seed, progress)
     collect_info = meta.get("teleop_collect") or {}
     size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
     episodes_info = collect_info.get("episodes") or []
@@ -287,20 +375,36 @@ def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
         "hand": env_spec.kwargs.get("hand", "adroit"),
         "source": collect_info.get("source"),
         "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-        "data": {"episodes": len(data.episodes), "steps": len(data.obs),
+        "data": {"episodes": len(data.episodes), "demonstrations": len(data.demonstrations),
+                 "perturbed_episodes": len(data.episodes) - len(data.demonstrations),
+                 "noise": collect_info.get("noise", 0.0), "steps": len(data.obs),
                  "obs_dim": int(data.obs.shape[1]), "act_dim": int(data.act.shape[1]),
                  "dataset_bytes": size,
                  "recordings_bytes": sum(e.get("recording_bytes", 0) for e in episodes_info),
                  "recording_frames": sum(e.get("frames", 0) for e in episodes_info),
                  "objects": sorted({e["options"].get("object") for e in data.episodes
                                     if e["options"].get("object")}),
-                 "collect_replay_successes": sum(bool(e.get("success")) for e in episodes_info),
+                 "collect_replay_successes": sum(bool(e.get("success")) for e in episodes_info
+                                                 if not e.get("noise")),
                  "run_grasp_successes": sum(bool(e.get("run_grasp_success"))
-                                            for e in episodes_info)},
+                                            for e in episodes_info if not e.get("noise"))},
         "training": training, "evaluation": evaluation,
         "commands": {"recordings": collect_info.get("recordings_command"),
                      "collect": collect_info.get("command")},
         "seconds": round(time.perf_counter() - start, 1)}
+
+
+def _joint_scale(env_id: str, kwargs: dict) -> JointScale:
+    import gymnasium
+
+    import teleop.envs  # noqa: F401  (registers the env)
+
+    env = gymnasium.make(env_id, **kwargs)
+    try:
+        u = env.unwrapped
+        return JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    finally:
+        env.close()
 
 
 def results_section(result: dict) -> str:
@@ -315,28 +419,36 @@ def results_section(result: dict) -> str:
     commands = [c for c in (result["commands"].get("recordings"),
                             result["commands"].get("collect"),
                             result["commands"].get("bc")) if c]
+    demos = d.get("demonstrations", d["episodes"])
+    perturbed = (f" and {d['perturbed_episodes']} perturbed copies of them (actions executed "
+                 f"with Gaussian noise of {d['noise']} in action units, the demonstration's "
+                 "recorded: `collect --noise`)" if d.get("perturbed_episodes") else "")
+    head = ("the residual (the joint positions plus the net's output)"
+            if t.get("policy") == "residual" else "tanh out")
     lines = [
         SECTION, "",
         f"Date: {result['date']}. Hand: {result['hand']}. Dataset `{result['dataset']}` "
-        f"(Minari, joints source: {result.get('source')}): {d['episodes']} episodes, "
-        f"{d['steps']} steps, observation {d['obs_dim']}, action {d['act_dim']}; "
-        f"{d['dataset_bytes'] / 1e6:.2f} MB on disk, from {d['episodes']} recordings "
-        f"({d['recording_frames']} frames at 30 Hz, {d['recordings_bytes'] / 1e6:.1f} MB). "
+        f"(Minari, joints source: {result.get('source')}): {demos} demonstrations{perturbed}, "
+        f"{d['episodes']} episodes, {d['steps']} steps, observation {d['obs_dim']}, action "
+        f"{d['act_dim']}; {d['dataset_bytes'] / 1e6:.2f} MB on disk, from {demos} recordings "
+        f"({d['recording_frames'] if not perturbed else 'their'} frames at 30 Hz, "
+        f"{d['recordings_bytes'] / 1e6:.1f} MB). "
         f"Objects: {', '.join(d['objects'])}. Demonstrations that succeed: "
-        f"{d['collect_replay_successes']}/{d['episodes']} replayed in the env when collected, "
-        f"{d['run_grasp_successes']}/{d['episodes']} by `teleop.run`'s own `grasp_success` "
+        f"{d['collect_replay_successes']}/{demos} replayed in the env when collected, "
+        f"{d['run_grasp_successes']}/{demos} by `teleop.run`'s own `grasp_success` "
         "(lift >= 5 cm, touching at the end).", "",
-        f"BC: MLP {t['layers']} x {t['hidden']} ReLU, tanh out ({t['parameters']} parameters), "
-        f"{t['epochs']} epochs, batch {t['batch_size']}, Adam lr {t['lr']}, seed {t['seed']}; "
-        f"MSE {t['loss_first']} -> {t['loss_last']}; training {t['seconds']} s, evaluation "
-        f"{ev['seconds']} s, all {result['seconds']} s.", "",
+        f"BC: MLP {t['layers']} x {t['hidden']} ReLU, {head} ({t['parameters']} parameters), "
+        f"trained on the {t.get('episodes', 'all')} episodes ({t.get('trained_episodes')}, "
+        f"{t['samples']} pairs), {t['epochs']} epochs, batch {t['batch_size']}, Adam lr "
+        f"{t['lr']}, seed {t['seed']}; MSE {t['loss_first']} -> {t['loss_last']}; training "
+        f"{t['seconds']} s, evaluation {ev['seconds']} s, all {result['seconds']} s.", "",
         "| policy | eval set | success rate | episodes | mean return | mean max lift (m) |",
         "| --- | --- | --- | --- | --- | --- |", *rows, "",
-        "Eval sets: `dataset_starts` the dataset's own episodes (seeds, objects, recorded start "
-        "poses; `replay` = their actions open-loop); `seen_objects_new_poses` the dataset's "
-        "objects at poses the env draws; `train_split_new_poses` env split train; `test_split` "
-        "env split test. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, at any step of "
-        "the 150-step episode.", "",
+        "Eval sets: `dataset_starts` the dataset's demonstrations (seeds, objects, recorded "
+        "start poses; `replay` = their actions open-loop); `seen_objects_new_poses` the objects "
+        "BC was trained on, at poses the env draws; `train_split_new_poses` env split train; "
+        "`test_split` env split test. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, "
+        "at any step of the 150-step episode.", "",
         "Commands:", "", "```", *commands, "```", ""]
     return "\n".join(lines)
 
@@ -366,7 +478,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--json", default=None, help="write the result here")
     p.add_argument("--root", default=None,
                    help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    p.add_argument("--epochs", type=positive_int, default=100)
+    p.add_argument("--epochs", type=positive_int, default=None,
+                   help=f"default: enough to see {DEFAULT_SAMPLES:,} samples, at least "
+                        f"{MIN_EPOCHS}")
+    p.add_argument("--episodes", default="successful", choices=EPISODES,
+                   help="train on the successful demonstrations (and their perturbed copies; "
+                        "default) or on all episodes")
+    p.add_argument("--policy", default="residual", choices=POLICIES,
+                   help="residual (default: joint positions + the net) or absolute")
     p.add_argument("--batch-size", type=positive_int, default=256)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--hidden", type=positive_int, default=256)
@@ -377,7 +496,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
     result = run_bc(args.dataset, args.eval_episodes, args.root, args.epochs, args.batch_size,
-                    args.lr, args.hidden, args.layers, args.seed, not args.quiet)
+                    args.lr, args.hidden, args.layers, args.seed, not args.quiet,
+                    args.episodes, args.policy)
     result["commands"]["bc"] = shlex.join(["python", "-m", "teleop.imitation.bc",
                                            *(sys.argv[1:] if argv is None else argv)])
     if args.json:

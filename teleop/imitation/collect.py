@@ -1,7 +1,8 @@
 """Teleoperation recordings replayed in the grasp env and saved as a Minari dataset.
 
     python -m teleop.imitation.collect --recordings recs --out teleop/grasp-adroit-truth-v0 \\
-        --source truth [--hand adroit] [--root DIR] [--checkpoint aae.pt] [--overwrite]
+        --source truth [--noise 0.01 --repeats 5] [--hand adroit] [--root DIR] \\
+        [--checkpoint aae.pt] [--overwrite]
 
 Per recording (``*.npz`` of the folder, in name order), one episode:
 
@@ -18,7 +19,14 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
    after the last one the last action is held until the 150-step time limit truncates the
    episode (a longer recording is cut there). The episode is replayed once unrecorded first
    (the env is deterministic given the seed and options): one whose simulation diverges (the
-   env truncates it with ``info["diverged"]``) is skipped, not saved as data.
+   env truncates it with ``info["diverged"]``) is skipped, not saved as data;
+4. **perturb** (``--noise SIGMA``, DART-style; Laskey et al. 2017): ``--repeats`` more episodes
+   of the recording from the same reset, each executing the actions plus Gaussian noise of
+   standard deviation SIGMA (action units, every joint, every step, clipped to [-1, 1]; seeded
+   by the episode) while the dataset records the demonstration's own actions. The states drift
+   off the demonstration and the labels lead back to it: what behaviour cloning lacks when its
+   own small errors compound. Their metadata says ``noise`` and ``demo_episode`` (the clean
+   one's id); a perturbed episode that diverges is dropped, counted in ``perturbed_diverged``.
 
 A recording without a procedural object, one ``teleop.run`` refuses, or one whose replay
 diverges is skipped with a line on stderr (the summary counts the ``diverged`` ones). The
@@ -40,6 +48,7 @@ import time
 import warnings
 from pathlib import Path
 
+import gymnasium
 import numpy as np
 from tqdm import tqdm
 
@@ -92,6 +101,27 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
             "object_pose": np.asarray(pose, dtype=np.float64), "run": metrics}
 
 
+class ActionNoise(gymnasium.Wrapper):
+    """Adds Gaussian noise to the actions the env executes (``sigma`` in action units, clipped
+    to [-1, 1]); whoever records above it (``minari.DataCollector``) sees the clean ones. Its
+    ``spec`` is the env's: the noise is how the data was collected, not part of the task."""
+
+    def __init__(self, env, sigma: float = 0.0):
+        super().__init__(env)
+        self.sigma = sigma
+        self.rng = np.random.default_rng(0)
+
+    @property
+    def spec(self):
+        return self.env.spec
+
+    def step(self, action):
+        if self.sigma > 0:
+            noise = self.sigma * self.rng.standard_normal(np.shape(action))
+            action = np.clip(action + noise, -1.0, 1.0).astype(np.float32)
+        return self.env.step(action)
+
+
 def _replay(env, actions: np.ndarray, seed: int, options: dict) -> dict:
     """One episode of ``actions`` from ``env.reset(seed, options)``, the last action held until
     it ends: ``steps``, ``success``, ``terminated``, ``max_lift_m`` and ``diverged`` (why its
@@ -113,10 +143,14 @@ def _replay(env, actions: np.ndarray, seed: int, options: dict) -> dict:
 def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
             source: str = "estimate", root: str | Path | None = None,
             checkpoint: str | None = None, seed: int = 0, overwrite: bool = False,
-            progress: bool = True, command: str | None = None) -> dict:
+            progress: bool = True, command: str | None = None, noise: float = 0.0,
+            repeats: int = 5) -> dict:
     """Make the dataset; returns a summary (what ``main`` prints)."""
     if source not in SOURCES:
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
+    if not (np.isfinite(noise) and 0.0 <= noise <= 1.0) or repeats < 1:
+        raise TeleopError(f"--noise must be in [0, 1] (action units; got {noise}) and "
+                          f"--repeats at least 1 (got {repeats})")
     folder = Path(recordings)
     if not folder.is_dir():
         raise TeleopError(f"--recordings {folder}: no such folder")
@@ -139,19 +173,18 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
             except (ValueError, AttributeError, RecursionError):
                 made_by = None
         return _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite,
-                        progress, command, made_by, where)
+                        progress, command, made_by, where, noise, repeats if noise > 0 else 0)
 
 
 def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite, progress,
-             command, made_by, where) -> dict:
-    import gymnasium
-
+             command, made_by, where, noise, repeats) -> dict:
     from teleop.envs import GRASP_ID
 
     start = time.perf_counter()
     env = gymnasium.make(GRASP_ID, hand=hand)  # TeleopError for an unknown hand
-    collector = minari.DataCollector(env, record_infos=True)
-    episodes, skipped = [], []
+    noisy = ActionNoise(env)
+    collector = minari.DataCollector(noisy, record_infos=True)
+    episodes, skipped, perturbed_diverged = [], [], 0
     retarget_s = replay_s = 0.0
     try:
         names = list(env.unwrapped.joint_names)
@@ -170,7 +203,7 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                 raise TeleopError(f"{f.name}: the retargeted joints lack {missing[:3]}")
             targets = r["targets"][:, [r["joint_names"].index(n) for n in names]]
             actions = targets_to_actions(env, targets)
-            ep_seed = seed + len(episodes)
+            ep_seed = seed + sum(e["noise"] == 0 for e in episodes)
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
             trial = _replay(env, actions, ep_seed, options)  # not recorded
             if trial["diverged"]:
@@ -181,13 +214,32 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                 print(f"skipped {f.name}: {error}", file=sys.stderr)
                 continue
             result = _replay(collector, actions, ep_seed, options)
-            replay_s += time.perf_counter() - t1
+            demo = len(episodes)
             episodes.append({"file": f.name, "object": r["object"], "seed": ep_seed,
                              "frames": len(actions), "steps": result["steps"],
                              "success": result["success"], "terminated": result["terminated"],
                              "max_lift_m": round(result["max_lift_m"], 4),
                              "run_grasp_success": r["run"].get("grasp_success"),
-                             "recording_bytes": f.stat().st_size})
+                             "recording_bytes": f.stat().st_size, "noise": 0.0,
+                             "demo_episode": demo, "demo_success": result["success"]})
+            for k in range(repeats):
+                noisy.sigma, noisy.rng = noise, np.random.default_rng([seed, demo, k])
+                trial = _replay(noisy, actions, ep_seed, options)  # not recorded
+                if trial["diverged"]:
+                    perturbed_diverged += 1
+                    continue
+                noisy.rng = np.random.default_rng([seed, demo, k])  # the same noise, recorded
+                result = _replay(collector, actions, ep_seed, options)
+                episodes.append({"file": f.name, "object": r["object"], "seed": ep_seed,
+                                 "frames": len(actions), "steps": result["steps"],
+                                 "success": result["success"],
+                                 "terminated": result["terminated"],
+                                 "max_lift_m": round(result["max_lift_m"], 4),
+                                 "noise": noise, "noise_seed": [seed, demo, k],
+                                 "demo_episode": demo,
+                                 "demo_success": episodes[demo]["success"]})
+            noisy.sigma = 0.0
+            replay_s += time.perf_counter() - t1
         if not episodes:
             raise TeleopError(f"no recording could be replayed ({skipped[-1]['error']})")
         if dataset_exists(dataset_id) and overwrite:
@@ -203,20 +255,27 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
     finally:
         collector.close()
     info = {"source": source, "hand": hand, "checkpoint": checkpoint, "seed": seed,
-            "episodes": episodes, "skipped": skipped, "command": command,
+            "noise": noise, "repeats": repeats, "episodes": episodes, "skipped": skipped,
+            "perturbed_diverged": perturbed_diverged, "command": command,
             "recordings_command": made_by}
     dataset.storage.update_metadata({"teleop_collect": info})
     size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
+    clean = [e for e in episodes if e["noise"] == 0]
+    perturbed = [e for e in episodes if e["noise"] > 0]
     return {"dataset": dataset_id, "root": str(where), "episodes": len(episodes),
+            "demonstrations": len(clean), "perturbed": len(perturbed),
             "steps": int(dataset.total_steps), "skipped": len(skipped),
             "diverged": sum(bool(s.get("diverged")) for s in skipped),
-            "replay_success_rate": round(float(np.mean([e["success"] for e in episodes])), 3),
+            "perturbed_diverged": perturbed_diverged,
+            "replay_success_rate": round(float(np.mean([e["success"] for e in clean])), 3),
+            "perturbed_success_rate": (round(float(np.mean([e["success"] for e in perturbed])),
+                                             3) if perturbed else None),
             "bytes": size, "retarget_s": round(retarget_s, 1), "replay_s": round(replay_s, 1),
             "seconds": round(time.perf_counter() - start, 1)}
 
 
 def main(argv: list[str] | None = None) -> int:
-    from estimator.cli import ArgumentParser
+    from estimator.cli import ArgumentParser, positive_int
 
     p = ArgumentParser(prog="python -m teleop.imitation.collect",
                        description=__doc__.split("\n")[0])
@@ -229,14 +288,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     p.add_argument("--root", default=None,
                    help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    p.add_argument("--seed", type=int, default=0, help="episode i resets with seed + i")
+    p.add_argument("--seed", type=int, default=0, help="recording i resets with seed + i")
+    p.add_argument("--noise", type=float, default=0.0,
+                   help="DART-style: also record --repeats episodes per recording executing "
+                        "the actions plus Gaussian noise of this standard deviation (0: none)")
+    p.add_argument("--repeats", type=positive_int, default=5,
+                   help="perturbed episodes per recording with --noise (default 5)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     command = shlex.join(["python", "-m", "teleop.imitation.collect",
                           *(sys.argv[1:] if argv is None else argv)])
     summary = collect(args.recordings, args.out, args.hand, args.source, args.root,
-                      args.checkpoint, args.seed, args.overwrite, not args.quiet, command)
+                      args.checkpoint, args.seed, args.overwrite, not args.quiet, command,
+                      args.noise, args.repeats)
     print(json.dumps(summary))
     return 0
 

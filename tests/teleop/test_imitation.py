@@ -50,7 +50,7 @@ def bc_run(made, tmp_path_factory):
     results = out / "RESULTS.md"
     results.write_text("# Results\n\n## Another section\n\nkept\n")
     code = bc.main(["--dataset", DATASET, "--root", str(root), "--eval-episodes", "1",
-                    "--epochs", "2", "--json", str(out / "bc.json"),
+                    "--epochs", "2", "--episodes", "all", "--json", str(out / "bc.json"),
                     "--results", str(results), "--quiet"])
     assert code == 0
     return json.loads((out / "bc.json").read_text()), results
@@ -103,13 +103,72 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     with dataset_root(root):
         data = bc.read_dataset(load_dataset(DATASET))
     assert data.obs.shape == (300, 85) and data.act.shape == (300, 30)
-    policy, record_ = bc.train(data, epochs=2, progress=False)
+    policy, record_ = bc.train(data, epochs=2, progress=False, policy="absolute")
     assert record_["samples"] == 300 and np.isfinite(record_["loss_last"])
     obs = data.obs[:5]
     with torch.no_grad():
         expected = policy.net(torch.from_numpy(
             np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP)))
     np.testing.assert_allclose(np.stack([policy(o) for o in obs]), expected.numpy(), atol=1e-5)
+    # residual: the net's output plus the joint positions in action units
+    env = gymnasium.make(GRASP_ID)
+    u = env.unwrapped
+    joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    residual, _ = bc.train(data, epochs=2, progress=False, joints=joints)
+    with torch.no_grad():
+        out = residual.net(torch.from_numpy(
+            np.clip((obs - residual.mean) / residual.std, -bc.CLIP, bc.CLIP))).numpy()
+    expected = np.clip(out + joints(obs), -1, 1)
+    np.testing.assert_allclose(np.stack([residual(o) for o in obs]), expected, atol=1e-5)
+    # a net that outputs zero holds the hand where it is: the action of its joint positions
+    for layer in residual.net:
+        if isinstance(layer, torch.nn.Linear):
+            torch.nn.init.zeros_(layer.weight)
+            torch.nn.init.zeros_(layer.bias)
+    still = bc.Policy(residual.net, residual.mean, residual.std, True, joints.low, joints.high)
+    obs, _ = env.reset(seed=3)
+    np.testing.assert_allclose(u.action_to_targets(still(obs)), obs[:30], atol=1e-5)
+    env.close()
+    with pytest.raises(TeleopError, match="joint ranges"):
+        bc.train(data, epochs=1, progress=False)
+
+
+def test_only_successful_demonstrations_and_their_copies_are_selected():
+    act = np.zeros((6, 2), np.float32)
+    episodes = [{"noise": 0.0, "demo_success": True}, {"noise": 0.0, "demo_success": False},
+                {"noise": 0.01, "demo_success": True}]
+    data = bc.Data(np.arange(12, dtype=np.float32).reshape(6, 2), act, episodes,
+                   np.array([0, 0, 1, 1, 2, 2]))
+    chosen = data.select("successful")
+    assert chosen.episode_of.tolist() == [0, 0, 2, 2] and chosen.obs[:, 0].tolist() == [0, 2, 8, 10]
+    assert data.select("all") is data and len(data.demonstrations) == 2
+    for e in episodes:
+        e["demo_success"] = False
+    with pytest.raises(TeleopError, match="no demonstration in the dataset succeeded"):
+        data.select("successful")
+    with pytest.raises(TeleopError, match="--episodes"):
+        data.select("best")
+
+
+def test_perturbed_copies_record_the_demonstrations_actions(recordings, tmp_path):
+    summary = collect.collect(recordings[0], "teleop/test-dart-v0", source="truth",
+                              root=tmp_path, progress=False, noise=0.05, repeats=2)
+    assert summary["demonstrations"] == 2 and summary["perturbed"] == 4
+    with dataset_root(tmp_path):
+        ds = load_dataset("teleop/test-dart-v0")
+        data = bc.read_dataset(ds)
+        info = ds.storage.metadata["teleop_collect"]
+    assert [e["noise"] for e in data.episodes] == [0.0, 0.05, 0.05] * 2
+    assert [e["demo_episode"] for e in info["episodes"]] == [0, 0, 0, 3, 3, 3]
+    eps = list(ds.iterate_episodes())
+    for demo, copy_ in ((0, 1), (0, 2), (3, 4)):
+        np.testing.assert_array_equal(eps[demo].actions, eps[copy_].actions)  # the labels
+        assert not np.array_equal(eps[demo].observations, eps[copy_].observations)  # the states
+    np.testing.assert_array_equal(eps[0].observations[0], eps[1].observations[0])  # one reset
+    assert not np.array_equal(eps[1].observations, eps[2].observations)  # each its own noise
+    assert len(data.demonstrations) == 2
+    with pytest.raises(TeleopError, match="--noise"):
+        collect.collect(recordings[0], "teleop/test-dart-v1", root=tmp_path, noise=-1)
 
 
 def test_evaluate_gives_rates_in_0_1(bc_run, made):
