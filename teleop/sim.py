@@ -17,6 +17,7 @@ scene back into its last good state, returns False and says why in ``divergence`
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -53,7 +54,7 @@ def instability(data: mujoco.MjData) -> str | None:
     for warning in UNSTABLE:
         if data.warning[warning].number:
             return f"MuJoCo {mujoco.mjtWarning(warning).name} (it reset the data)"
-    if not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+    if not (np.isfinite(data.qpos).all() and np.isfinite(data.qvel).all()):
         return "a state that is not finite"
     return None
 
@@ -208,7 +209,7 @@ class RobotScene:
         if speed > MAX_JOINT_SPEED:
             return f"a degree of freedom at {speed:.3g} rad/s or m/s"
         if self._object_qpos is not None:
-            speed = float(np.linalg.norm(d.qvel[self._object_dof:self._object_dof + 3]))
+            speed = math.hypot(*d.qvel[self._object_dof:self._object_dof + 3])
             if speed > MAX_OBJECT_SPEED:
                 return f"the object flung at {speed:.3g} m/s"
         return None

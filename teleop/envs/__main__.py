@@ -4,7 +4,8 @@
 
 ``bench`` steps ``teleop/GraspImitation-v0`` alone and as a ``SyncVectorEnv`` of two with uniform
 random actions (drawn before the clock starts), resets included as the 150-step time limit falls
-(each draws an object; one whose scene the env has not cached is compiled, about 6 ms). It
+(each draws an object; one whose scene the env has not cached is compiled, about 6 ms; the
+objects' meshes are made before the clock starts, ``prepare_objects``, as a long run has them). It
 reports env steps per second of wall time: ``single.env_steps_per_s``;
 ``vector.vector_steps_per_s`` (steps of the whole vector), ``vector.env_steps_per_s`` (env
 steps, all envs) and ``vector.env_steps_per_s_per_env``; ``single.sim_seconds_per_s``, simulated
@@ -68,6 +69,7 @@ def bench(hand: str = "adroit", steps: int = 1500, control_hz: float = 30,
           num_envs: int = 2, seed: int = 0, anchor: bool = True) -> dict:
     """Random-action speed of one env and of a sync vector of ``num_envs`` (and the anchor)."""
     env = gymnasium.make(GRASP_ID, hand=hand, control_hz=control_hz)
+    prepared = env.unwrapped.prepare_objects()  # as in a long run: each object's meshes made
     single = _timed(env, steps, seed)
     env.close()
     vec = gymnasium.make_vec(GRASP_ID, num_envs=num_envs, vectorization_mode="sync",
@@ -76,6 +78,7 @@ def bench(hand: str = "adroit", steps: int = 1500, control_hz: float = 30,
     vec.close()
     result = {
         "env": GRASP_ID, "hand": hand, "control_hz": control_hz, "steps": steps,
+        "objects_prepared": prepared,
         "single": {"env_steps_per_s": round(steps / single, 1),
                    "sim_seconds_per_s": round(steps / single / control_hz, 2)},
         "vector": {"num_envs": num_envs, "vector_steps_per_s": round(steps / vector, 1),

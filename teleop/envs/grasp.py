@@ -49,9 +49,10 @@ SETTLE_SECONDS = 0.1  # s of physics after placing, holding the hand still, at l
 SETTLE_MAX_SECONDS = 1.5  # ... and at most, until the object is at rest (toppled, if it does)
 REST_SPEED = (0.01, 0.1)  # m/s, rad/s: at rest below both
 # Compiled scenes (one per object) kept per env: with rendering (about 8 MB each, and a
-# renderer), and without (about 0.8 MB each: no textures or visual meshes).
+# renderer), and without (about 0.8 MB each: no textures or visual meshes; every procedural
+# object fits, 230 MB for the 288 of the train split once each has been drawn).
 SCENE_CACHE_SIZE = 8
-LEAN_SCENE_CACHE_SIZE = 128
+LEAN_SCENE_CACHE_SIZE = 512
 
 # Physics: coarser than teleop.run's 2 ms (its scene, scenes/table.xml), for learning speed. Each
 # env step is the fewest equal physics steps of at most max_timestep (at 30 Hz: 6 of 5.56 ms).
@@ -156,8 +157,8 @@ class GraspImitationEnv(gymnasium.Env):
     damping, stable at that step), no joint friction loss (Adroit's 0.001 N m, under 0.2 mrad
     of its 5 N m/rad finger servos, costs a solver row per joint) and object-table contacts with
     sliding friction only (``TABLE_CONDIM``; robot-object contacts keep the objects' torsional
-    friction). Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md lift
-    their object at this setting, as at 2 ms.
+    friction). Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md
+    succeed at this setting, as they did at the 2 ms Euler physics it replaced.
 
     Reset
     -----
@@ -447,7 +448,7 @@ class GraspImitationEnv(gymnasium.Env):
         d = scene.data
         obj = d.xpos[scene.object]
         lift = float(obj[2]) - self._start_z
-        distance = float(np.linalg.norm(obj - d.site_xpos[scene.robot.palm_site]))
+        distance = math.dist(obj, d.site_xpos[scene.robot.palm_site])
         held = fingers >= MIN_HOLD_FINGERS and lift >= HOLD_HEIGHT
         self._held_steps = self._held_steps + 1 if held else 0
         success = self._held_steps >= self._success_steps
@@ -461,7 +462,7 @@ class GraspImitationEnv(gymnasium.Env):
                 reward += HOLD
         terminated = float(obj[2]) < FALL_HEIGHT
         return (self._observation(), float(reward), bool(terminated), not ok,
-                self._info(success, fingers, lift, not ok))
+                self._info(success, fingers, lift, not ok, distance))
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -482,6 +483,14 @@ class GraspImitationEnv(gymnasium.Env):
         """Joint position targets (rad / m, ``joint_names`` order) of an action in [-1, 1]."""
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         return self._low + (a + 1.0) * 0.5 * (self._high - self._low)
+
+    def prepare_objects(self) -> int:
+        """Make the meshes of every object of the split now, rather than at its first reset
+        (about 10 ms each, once per process: the library is shared by the process's envs);
+        returns how many."""
+        for name in self._names:
+            _ = self._library.get(name).meshes
+        return len(self._names)
 
     @property
     def object_name(self) -> str:
@@ -510,7 +519,7 @@ class GraspImitationEnv(gymnasium.Env):
         pairs = near & (on_obj[:, 0] ^ on_obj[:, 1])
         other = np.where(on_obj[:, 0], geoms[:, 1], geoms[:, 0])[pairs]
         fingers = e.finger_of_geom[other]
-        return len(np.unique(fingers[fingers >= 0]))
+        return len(set(fingers[fingers >= 0].tolist()))
 
     def _observation(self) -> np.ndarray:
         e = self._cur
@@ -528,16 +537,18 @@ class GraspImitationEnv(gymnasium.Env):
         return np.concatenate([
             d.qpos[e.act_qpos], d.qvel[e.act_dof], palm_p, palm_q, rot.T @ (obj_p - palm_p),
             d.xquat[scene.object], rot.T @ v[:3], rot.T @ angular,
-            np.linalg.norm(d.site_xpos[e.tip_sites] - obj_p, axis=1),
+            np.sqrt(np.square(d.site_xpos[e.tip_sites] - obj_p).sum(axis=1)),
         ]).astype(np.float32)
 
-    def _info(self, success: bool, fingers: int, lift: float, diverged: bool) -> dict:
+    def _info(self, success: bool, fingers: int, lift: float, diverged: bool,
+              distance: float | None = None) -> dict:
+        if distance is None:
+            scene = self._cur.scene
+            distance = math.dist(scene.data.xpos[scene.object],
+                                 scene.data.site_xpos[scene.robot.palm_site])
         return {"success": bool(success), "object": self._cur.name, "lift_m": float(lift),
                 "diverged": bool(diverged), "fingers_in_contact": int(fingers),
-                "held_steps": int(self._held_steps),
-                "distance_m": float(np.linalg.norm(
-                    self._cur.scene.data.xpos[self._cur.scene.object]
-                    - self._cur.scene.data.site_xpos[self._cur.scene.robot.palm_site]))}
+                "held_steps": int(self._held_steps), "distance_m": float(distance)}
 
     # --- pickling: rebuild the scene, restore the state ------------------------------------
 

@@ -380,8 +380,10 @@ def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
                  "noise": collect_info.get("noise", 0.0), "steps": len(data.obs),
                  "obs_dim": int(data.obs.shape[1]), "act_dim": int(data.act.shape[1]),
                  "dataset_bytes": size,
-                 "recordings_bytes": sum(e.get("recording_bytes", 0) for e in episodes_info),
-                 "recording_frames": sum(e.get("frames", 0) for e in episodes_info),
+                 "recordings_bytes": sum(e.get("recording_bytes", 0) for e in episodes_info
+                                         if not e.get("noise")),
+                 "recording_frames": sum(e.get("frames", 0) for e in episodes_info
+                                         if not e.get("noise")),
                  "objects": sorted({e["options"].get("object") for e in data.episodes
                                     if e["options"].get("object")}),
                  "collect_replay_successes": sum(bool(e.get("success")) for e in episodes_info
@@ -423,7 +425,7 @@ def results_section(result: dict) -> str:
     perturbed = (f" and {d['perturbed_episodes']} perturbed copies of them (actions executed "
                  f"with Gaussian noise of {d['noise']} in action units, the demonstration's "
                  "recorded: `collect --noise`)" if d.get("perturbed_episodes") else "")
-    head = ("the residual (the joint positions plus the net's output)"
+    head = ("its output added to the joint positions (residual)"
             if t.get("policy") == "residual" else "tanh out")
     lines = [
         SECTION, "",
@@ -431,15 +433,15 @@ def results_section(result: dict) -> str:
         f"(Minari, joints source: {result.get('source')}): {demos} demonstrations{perturbed}, "
         f"{d['episodes']} episodes, {d['steps']} steps, observation {d['obs_dim']}, action "
         f"{d['act_dim']}; {d['dataset_bytes'] / 1e6:.2f} MB on disk, from {demos} recordings "
-        f"({d['recording_frames'] if not perturbed else 'their'} frames at 30 Hz, "
+        f"({d['recording_frames']} frames at 30 Hz, "
         f"{d['recordings_bytes'] / 1e6:.1f} MB). "
         f"Objects: {', '.join(d['objects'])}. Demonstrations that succeed: "
         f"{d['collect_replay_successes']}/{demos} replayed in the env when collected, "
         f"{d['run_grasp_successes']}/{demos} by `teleop.run`'s own `grasp_success` "
         "(lift >= 5 cm, touching at the end).", "",
         f"BC: MLP {t['layers']} x {t['hidden']} ReLU, {head} ({t['parameters']} parameters), "
-        f"trained on the {t.get('episodes', 'all')} episodes ({t.get('trained_episodes')}, "
-        f"{t['samples']} pairs), {t['epochs']} epochs, batch {t['batch_size']}, Adam lr "
+        f"trained on the {t.get('episodes', 'all')} episodes ({t.get('trained_episodes')} "
+        f"episodes, {t['samples']} pairs), {t['epochs']} epochs, batch {t['batch_size']}, Adam lr "
         f"{t['lr']}, seed {t['seed']}; MSE {t['loss_first']} -> {t['loss_last']}; training "
         f"{t['seconds']} s, evaluation {ev['seconds']} s, all {result['seconds']} s.", "",
         "| policy | eval set | success rate | episodes | mean return | mean max lift (m) |",
