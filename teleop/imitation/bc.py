@@ -15,9 +15,14 @@ at least 20), seeded by ``--seed``, on one CPU thread:
 
 - ``--policy residual`` (default): the action minus the current joint positions in action
   units (the observation's first n values mapped onto [-1, 1] as actions are): the net learns
-  where to move from here, and an untrained net holds still; the action is that plus the sum,
-  clipped to [-1, 1];
+  where to move from here, and a net that outputs zero holds still; the policy's action is
+  the joint positions plus the net's output, clipped to [-1, 1];
 - ``--policy absolute``: the action itself, through a tanh.
+
+Each observation predicts the next ``--chunk`` actions (default 10; its episode's last one
+repeated past its end), and a step's action is the temporal ensemble of the predictions made
+for it (``Policy.act``, ``--decay``): a policy of single actions shakes the arm, and white noise
+of 0.01 on the arm's targets alone drops 16 of 18 successful demonstrations.
 
 **Evaluation**: success (``info["success"]`` at any step, the 150-step episode run to its end)
 in fresh resets of the dataset's env (its ``env_spec``: hand, reward) on these sets:
@@ -127,34 +132,56 @@ def read_dataset(dataset) -> Data:
 
 
 class Policy:
-    """observation -> action in [-1, 1] through the standardisation and the MLP.
+    """observation -> the next ``chunk`` actions in [-1, 1] through the standardisation and the
+    MLP, and ``act``: the action of a step, their temporal ensemble.
 
-    ``residual``: the net's output is added to the observed joint positions in action units
-    (``joint_low`` / ``joint_high``: the env's joint ranges). One observation at a time runs in
-    numpy on the net's weights: torch's per-call overhead (and its threads on busy cores) would
-    cost more than the env step."""
+    ``residual``: the net's outputs are added to the observed joint positions in action units
+    (``joint_low`` / ``joint_high``: the env's joint ranges). ``act(obs, step)`` averages every
+    action predicted for this step by the last ``chunk`` calls, the oldest with weight 1 and each
+    newer one ``exp(-decay)`` times the one before (ACT's temporal ensembling; Zhao et al. 2023):
+    the actions change smoothly, and one bad prediction is outvoted. One observation at a time
+    runs in numpy on the net's weights: torch's per-call overhead (and its threads on busy
+    cores) would cost more than the env step."""
 
     def __init__(self, net, mean: np.ndarray, std: np.ndarray, residual: bool = False,
-                 joint_low: np.ndarray | None = None, joint_high: np.ndarray | None = None):
+                 joint_low: np.ndarray | None = None, joint_high: np.ndarray | None = None,
+                 chunk: int = 1, decay: float = 0.01):
         import torch
 
         self.net, self.mean, self.std = net, mean.astype(np.float32), std.astype(np.float32)
-        self.residual = residual
+        self.residual, self.chunk_size, self.decay = residual, chunk, decay
         self._layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                         for m in net if isinstance(m, torch.nn.Linear)]
         if residual:
             self.joints = JointScale(joint_low, joint_high)
+        self._pending: dict[int, list[np.ndarray]] = {}
 
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
+    def chunk(self, obs: np.ndarray) -> np.ndarray:
+        """The next ``chunk`` actions from here, (chunk, n)."""
         obs = np.asarray(obs, np.float32)
         h = np.clip((obs - self.mean) / self.std, -CLIP, CLIP)
         for i, (w, b) in enumerate(self._layers):
             h = h @ w + b
             if i < len(self._layers) - 1:
                 h = np.maximum(h, 0.0)
+        h = h.reshape(self.chunk_size, -1)
         if self.residual:
             return np.clip(h + self.joints(obs), -1.0, 1.0).astype(np.float32)
         return np.tanh(h).astype(np.float32)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The first action of the chunk (no ensemble, no state)."""
+        return self.chunk(obs)[0]
+
+    def act(self, obs: np.ndarray, step: int) -> np.ndarray:
+        """The ensembled action of ``step`` of an episode (step 0 starts a new one)."""
+        if step == 0:
+            self._pending = {}
+        for k, a in enumerate(self.chunk(obs)):
+            self._pending.setdefault(step + k, []).append(a)
+        preds = np.stack(self._pending.pop(step))  # oldest first
+        w = np.exp(-self.decay * np.arange(len(preds)))
+        return np.clip((w / w.sum()) @ preds, -1.0, 1.0).astype(np.float32)
 
 
 @dataclass
@@ -185,10 +212,12 @@ def make_net(d: int, n: int, hidden: int = 256, layers: int = 2, tanh: bool = Tr
 
 def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
           hidden: int = 256, layers: int = 2, seed: int = 0, progress: bool = True,
-          policy: str = "residual", joints: JointScale | None = None) -> tuple[Policy, dict]:
+          policy: str = "residual", joints: JointScale | None = None, chunk: int = 1,
+          decay: float = 0.01) -> tuple[Policy, dict]:
     """The BC policy and its training record (loss per epoch, seconds). ``epochs`` None: enough
     to see ``DEFAULT_SAMPLES`` samples, at least ``MIN_EPOCHS``; ``joints``: the env's joint
-    ranges, which a residual policy needs."""
+    ranges, which a residual policy needs; ``chunk``: actions predicted per observation (the
+    episode's next ones, its last repeated past its end), ``decay`` their ensemble's."""
     import torch
 
     if epochs is None:
@@ -199,17 +228,32 @@ def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: floa
         raise TeleopError(f"--policy must be one of {', '.join(POLICIES)}, not {policy!r}")
     if policy == "residual" and joints is None:
         raise TeleopError("a residual policy needs the env's joint ranges")
+    if chunk < 1 or not (np.isfinite(decay) and decay >= 0):
+        raise TeleopError(f"--chunk must be at least 1 (got {chunk}) and --decay a number "
+                          f">= 0 (got {decay})")
     threads = torch.get_num_threads()
     # one thread: so small a net gains nothing from more, and on busy cores they wait (10x)
     torch.set_num_threads(1)
     try:
         return _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
-                      joints)
+                      joints, chunk, decay)
     finally:
         torch.set_num_threads(threads)
 
 
-def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy, joints):
+def chunk_targets(data: Data, chunk: int) -> np.ndarray:
+    """Per pair, the actions of its episode from its step on, ``chunk`` of them (the episode's
+    last repeated past its end): (N, chunk, n). An episode's pairs are consecutive, in order."""
+    out = np.empty((len(data.act), chunk, data.act.shape[1]), np.float32)
+    bounds = np.flatnonzero(np.diff(data.episode_of)) + 1
+    for rows in np.split(np.arange(len(data.act)), bounds):
+        t = np.minimum(np.arange(len(rows))[:, None] + np.arange(chunk)[None], len(rows) - 1)
+        out[rows] = data.act[rows][t]
+    return out
+
+
+def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy, joints, chunk,
+           decay):
     import torch
 
     start = time.perf_counter()
@@ -218,8 +262,10 @@ def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
     mean = data.obs.mean(axis=0)
     std = np.maximum(data.obs.std(axis=0), STD_FLOOR)
     x = torch.from_numpy(np.clip((data.obs - mean) / std, -CLIP, CLIP).astype(np.float32))
-    target = data.act - joints(data.obs) if residual else data.act
-    y = torch.from_numpy(target.astype(np.float32))
+    target = chunk_targets(data, chunk)
+    if residual:
+        target -= joints(data.obs)[:, None, :]
+    y = torch.from_numpy(target.reshape(len(target), -1))
     net = make_net(x.shape[1], y.shape[1], hidden, layers, tanh=not residual)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     g = torch.Generator().manual_seed(seed)
@@ -236,13 +282,14 @@ def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
             total += float(loss.detach()) * len(idx)
         losses.append(total / len(x))
     net.eval()
-    record = {"policy": policy, "epochs": epochs, "batch_size": batch_size, "lr": lr,
-              "hidden": hidden, "layers": layers, "seed": seed, "samples": len(x),
+    record = {"policy": policy, "chunk": chunk, "decay": decay, "epochs": epochs,
+              "batch_size": batch_size, "lr": lr, "hidden": hidden, "layers": layers,
+              "seed": seed, "samples": len(x),
               "parameters": sum(p.numel() for p in net.parameters()),
               "loss_first": round(losses[0], 6), "loss_last": round(losses[-1], 6),
               "seconds": round(time.perf_counter() - start, 1)}
     low, high = (joints.low, joints.high) if residual else (None, None)
-    return Policy(net, mean, std, residual, low, high), record
+    return Policy(net, mean, std, residual, low, high, chunk, decay), record
 
 
 def rollout(env, act, seed: int, options: dict | None = None) -> dict:
@@ -293,8 +340,8 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
     bar = tqdm(total=len(demos) * 2 + episodes * 6, desc="eval", disable=not progress,
                dynamic_ncols=True)
 
-    def bc(obs, _):
-        return policy(obs)
+    def bc(obs, step):
+        return policy.act(obs, step)
 
     def run_set(env, policies: dict, resets: list[tuple[int, dict | None, int]]) -> dict:
         out = {}
@@ -350,7 +397,8 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
 def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
            epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
            hidden: int = 256, layers: int = 2, seed: int = 0, progress: bool = True,
-           episodes: str = "successful", policy: str = "residual") -> dict:
+           episodes: str = "successful", policy: str = "residual", chunk: int = 10,
+           decay: float = 0.01) -> dict:
     """Load, train, evaluate; the result (what ``--json`` gets)."""
     start = time.perf_counter()
     with dataset_root(root):
@@ -363,7 +411,7 @@ def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
     chosen = data.select(episodes)
     joints = _joint_scale(env_spec.id, kwargs)
     bc, training = train(chosen, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
-                         joints)
+                         joints, chunk, decay)
     training["episodes"] = episodes
     training["trained_episodes"] = len(np.unique(chosen.episode_of))
     evaluation = evaluate(bc, chosen, env_spec, eval_episodes, seed, progress)
@@ -425,8 +473,11 @@ def results_section(result: dict) -> str:
     perturbed = (f" and {d['perturbed_episodes']} perturbed copies of them (actions executed "
                  f"with Gaussian noise of {d['noise']} in action units, the demonstration's "
                  "recorded: `collect --noise`)" if d.get("perturbed_episodes") else "")
-    head = ("its output added to the joint positions (residual)"
+    head = ("its outputs added to the joint positions (residual)"
             if t.get("policy") == "residual" else "tanh out")
+    if t.get("chunk", 1) > 1:
+        head += (f", the next {t['chunk']} actions per step, temporally ensembled "
+                 f"(decay {t['decay']})")
     lines = [
         SECTION, "",
         f"Date: {result['date']}. Hand: {result['hand']}. Dataset `{result['dataset']}` "
@@ -488,6 +539,10 @@ def main(argv: list[str] | None = None) -> int:
                         "default) or on all episodes")
     p.add_argument("--policy", default="residual", choices=POLICIES,
                    help="residual (default: joint positions + the net) or absolute")
+    p.add_argument("--chunk", type=positive_int, default=10,
+                   help="actions predicted per step, temporally ensembled (default 10; 1: none)")
+    p.add_argument("--decay", type=float, default=0.01,
+                   help="ensemble weight decay per newer prediction (default 0.01)")
     p.add_argument("--batch-size", type=positive_int, default=256)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--hidden", type=positive_int, default=256)
@@ -499,7 +554,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     result = run_bc(args.dataset, args.eval_episodes, args.root, args.epochs, args.batch_size,
                     args.lr, args.hidden, args.layers, args.seed, not args.quiet,
-                    args.episodes, args.policy)
+                    args.episodes, args.policy, args.chunk, args.decay)
     result["commands"]["bc"] = shlex.join(["python", "-m", "teleop.imitation.bc",
                                            *(sys.argv[1:] if argv is None else argv)])
     if args.json:

@@ -103,7 +103,7 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     with dataset_root(root):
         data = bc.read_dataset(load_dataset(DATASET))
     assert data.obs.shape == (300, 85) and data.act.shape == (300, 30)
-    policy, record_ = bc.train(data, epochs=2, progress=False, policy="absolute")
+    policy, record_ = bc.train(data, epochs=2, progress=False, policy="absolute", chunk=1)
     assert record_["samples"] == 300 and np.isfinite(record_["loss_last"])
     obs = data.obs[:5]
     with torch.no_grad():
@@ -114,7 +114,7 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     env = gymnasium.make(GRASP_ID)
     u = env.unwrapped
     joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
-    residual, _ = bc.train(data, epochs=2, progress=False, joints=joints)
+    residual, _ = bc.train(data, epochs=2, progress=False, joints=joints, chunk=1)
     with torch.no_grad():
         out = residual.net(torch.from_numpy(
             np.clip((obs - residual.mean) / residual.std, -bc.CLIP, bc.CLIP))).numpy()
@@ -131,6 +131,49 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     env.close()
     with pytest.raises(TeleopError, match="joint ranges"):
         bc.train(data, epochs=1, progress=False)
+
+
+def test_chunks_are_the_next_actions_and_the_ensemble_averages_them():
+    act = np.arange(10, dtype=np.float32).reshape(5, 2)  # episodes of 3 and 2 steps
+    data = bc.Data(np.zeros((5, 1), np.float32), act, [{}, {}], np.array([0, 0, 0, 1, 1]))
+    chunks = bc.chunk_targets(data, 3)
+    assert chunks[:, :, 0].tolist() == [[0, 2, 4], [2, 4, 4], [4, 4, 4], [6, 8, 8], [8, 8, 8]]
+    # the ensemble of a step: every prediction made for it, the oldest weighted most
+    import torch
+
+    policy = bc.Policy(torch.nn.Sequential(torch.nn.Linear(1, 6)), np.zeros(1), np.ones(1),
+                       chunk=3, decay=0.5)
+    calls = iter([np.full((3, 2), 0.1), np.full((3, 2), 0.4), np.full((3, 2), 0.7)])
+    policy.chunk = lambda obs: next(calls)
+    assert np.allclose(policy.act(None, 0), 0.1)
+    w = np.exp(-0.5 * np.arange(3))
+    assert np.allclose(policy.act(None, 1), (w[:2] @ [0.1, 0.4]) / w[:2].sum())
+    assert np.allclose(policy.act(None, 2), (w @ [0.1, 0.4, 0.7]) / w.sum())
+    calls = iter([np.full((3, 2), 0.9)])
+    assert np.allclose(policy.act(None, 0), 0.9)  # step 0 forgets the last episode
+
+
+def test_a_chunked_policy_predicts_its_first_action_as_torch_does(made):
+    import torch
+
+    root, _ = made
+    with dataset_root(root):
+        data = bc.read_dataset(load_dataset(DATASET))
+    env = gymnasium.make(GRASP_ID)
+    u = env.unwrapped
+    joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    env.close()
+    policy, record_ = bc.train(data, epochs=1, progress=False, joints=joints, chunk=4)
+    assert record_["chunk"] == 4 and policy.net[-1].out_features == 4 * 30
+    obs = data.obs[7]
+    with torch.no_grad():
+        out = policy.net(torch.from_numpy(
+            np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP))).numpy()
+    expected = np.clip(out.reshape(4, 30) + joints(obs), -1, 1)
+    np.testing.assert_allclose(policy.chunk(obs), expected, atol=1e-5)
+    np.testing.assert_allclose(policy(obs), expected[0], atol=1e-5)
+    with pytest.raises(TeleopError, match="--chunk"):
+        bc.train(data, epochs=1, progress=False, joints=joints, chunk=0)
 
 
 def test_only_successful_demonstrations_and_their_copies_are_selected():
