@@ -58,7 +58,7 @@ LEAN_SCENE_CACHE_SIZE = 512
 # env step is the fewest equal physics steps of at most max_timestep (at 30 Hz: 6 of 5.56 ms).
 MAX_TIMESTEP = 0.006  # s
 INTEGRATOR = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # implicit in the servos' stiff damping
-TABLE_CONDIM = 3  # object-table contacts: sliding friction only (the objects' 4 adds torsion)
+TABLE_CONDIM = 3  # contacts with the table: sliding friction only (the objects' 4 adds torsion)
 
 RENDER_SIZE = (240, 320)  # height, width
 RENDER_CAMERA = "front"
@@ -83,8 +83,8 @@ def _without_visuals(spec: mujoco.MjSpec) -> mujoco.MjSpec:
     """``spec`` without what only rendering uses, for an env that does not render: the geoms
     that collide with nothing (a hand's visual meshes), their meshes and the textures, where the
     bodies' masses and inertias stay the same; else ``spec`` itself. For Adroit that is 23
-    meshes and 3 MB of textures: compiling an object's scene takes a third as long, and
-    a compiled scene 40 times less memory."""
+    meshes and 3 MB of textures: compiling an object's scene takes a third as long, and a
+    compiled scene a tenth of the memory."""
     stripped = spec.copy()
     for geom in list(stripped.geoms):
         if geom.contype == 0 and geom.conaffinity == 0:
@@ -155,10 +155,12 @@ class GraspImitationEnv(gymnasium.Env):
     The env trades some of ``teleop.run``'s fidelity (2 ms steps, Euler) for speed: physics steps
     of up to 6 ms, MuJoCo's ``implicitfast`` integrator (implicit in the position servos'
     damping, stable at that step), no joint friction loss (Adroit's 0.001 N m, under 0.2 mrad
-    of its 5 N m/rad finger servos, costs a solver row per joint) and object-table contacts with
-    sliding friction only (``TABLE_CONDIM``; robot-object contacts keep the objects' torsional
-    friction). Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md
-    succeed at this setting, as they did at the 2 ms Euler physics it replaced.
+    of its 5 N m/rad finger servos, costs a solver row per joint) and contacts with the table
+    on the table's terms: sliding friction only (``TABLE_CONDIM``) and MuJoCo's default contact
+    softness (solref 0.02 s; the objects ask for 0.004 s, which MuJoCo raises to two physics
+    steps, 11 ms, anyway). Robot-object contacts keep the objects' torsional friction.
+    Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md succeed at this
+    setting, as they did at the 2 ms Euler physics it replaced.
 
     Reset
     -----
@@ -193,7 +195,7 @@ class GraspImitationEnv(gymnasium.Env):
     - palm orientation           4      quaternion wxyz, world
     - object position            3      m, object centre minus palm, in the palm frame
     - object orientation         4      quaternion wxyz, world
-    - object linear velocity     3      m/s, in the palm frame (axes)
+    - object linear velocity     3      m/s, of the object's frame origin, palm frame axes
     - object angular velocity    3      rad/s, in the palm frame (axes)
     - fingertip distances        k      m, each tip site to the object centre, in TIPS order
     ============================ ====== ==========================================================
@@ -307,6 +309,8 @@ class GraspImitationEnv(gymnasium.Env):
                                             if m.body(b).name.startswith(PREFIX)])
         m.dof_frictionloss[robot_dofs] = 0.0
         table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
+        if table < 0:
+            raise TeleopError("the scene has no geom 'table' (scenes/table.xml)")
         m.geom_priority[table] = int(m.geom_priority.max()) + 1  # its condim and friction win
         m.geom_condim[table] = TABLE_CONDIM
         vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
@@ -498,7 +502,9 @@ class GraspImitationEnv(gymnasium.Env):
 
     @property
     def scene(self) -> RobotScene:
-        """The current object's scene (``.model``, ``.data``)."""
+        """The current object's scene (``.model``, ``.data``). After a step ``data`` holds the
+        state reached with its kinematics and contacts; forces, ``efc_*`` and ``cvel`` are those
+        of the last physics step (``mujoco.mj_forward`` brings them up to date)."""
         return self._cur.scene
 
     def _robot_touches(self, e: _Scene) -> bool:

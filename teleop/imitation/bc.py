@@ -10,8 +10,8 @@ of the demonstrations that succeeded (and of their perturbed copies, ``collect -
 ``all`` every episode. Observations are standardised (the data's mean and standard deviation,
 floored at ``STD_FLOOR``; standardised values clipped to +-``CLIP``); a torch MLP (``--layers``
 hidden layers of ``--hidden`` ReLU units) regresses, mean-squared error, Adam (``--lr``),
-minibatches of ``--batch-size``, for ``--epochs`` passes (default: about 30,000 samples' worth,
-at least 20), seeded by ``--seed``, on one CPU thread:
+minibatches of ``--batch-size``, for ``--epochs`` passes (default: about 300,000 samples'
+worth, at least 20), seeded by ``--seed``, on one CPU thread:
 
 - ``--policy residual`` (default): the action minus the current joint positions in action
   units (the observation's first n values mapped onto [-1, 1] as actions are): the net learns
@@ -32,8 +32,9 @@ dataset_starts           the dataset's own demonstrations (not their perturbed c
                          reset seeds and options (object and recorded start pose); policies
                          ``replay`` (the episode's actions open-loop, then its last action
                          held) and ``bc``
-seen_objects_new_poses   the dataset's objects in turn, each at a pose the env draws (its own
-                         reset: upright, random yaw and arm offset) from seeds never in the data
+seen_objects_new_poses   the objects of the dataset's demonstrations in turn (whether or not
+                         BC trained on them), each at a pose the env draws (its own reset:
+                         upright, random yaw and arm offset) from seeds never in the data
 train_split_new_poses    the env's train split (objects drawn uniformly, most never in the data),
                          seeds never in the data
 test_split               the env's test split, objects no dataset of train recordings holds
@@ -48,6 +49,7 @@ data sizes, timings, the date and the hand.
 
 from __future__ import annotations
 
+import argparse
 import datetime
 import json
 import re
@@ -228,9 +230,10 @@ def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: floa
         raise TeleopError(f"--policy must be one of {', '.join(POLICIES)}, not {policy!r}")
     if policy == "residual" and joints is None:
         raise TeleopError("a residual policy needs the env's joint ranges")
-    if chunk < 1 or not (np.isfinite(decay) and decay >= 0):
-        raise TeleopError(f"--chunk must be at least 1 (got {chunk}) and --decay a number "
-                          f">= 0 (got {decay})")
+    if chunk < 1:
+        raise TeleopError(f"--chunk must be at least 1, not {chunk}")
+    if not (np.isfinite(decay) and decay >= 0):
+        raise TeleopError(f"--decay must be a number >= 0, not {decay}")
     threads = torch.get_num_threads()
     # one thread: so small a net gains nothing from more, and on busy cores they wait (10x)
     torch.set_num_threads(1)
@@ -319,8 +322,7 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
              progress: bool = True) -> dict:
     """Success rates per eval set and policy (see the module docstring); each a dict of
     ``success_rate`` in [0, 1], ``successes``, ``episodes``, ``mean_return``,
-    ``mean_max_lift_m``; plus ``seconds``. ``data``: what the policy was trained on (its
-    objects are the seen ones)."""
+    ``mean_max_lift_m``; plus ``seconds``."""
     import gymnasium
 
     import teleop.envs  # noqa: F401  (registers the env)
@@ -335,8 +337,7 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
                               f"{base + seed}..: pass another --seed")
     kwargs = dict(env_spec.kwargs)
     demos = data.demonstrations
-    trained = {int(i) for i in np.unique(data.episode_of)}
-    objects = sorted({data.episodes[i]["options"].get("object") for i in trained} - {None})
+    objects = [e["options"].get("object") for e in demos]
     bar = tqdm(total=len(demos) * 2 + episodes * 6, desc="eval", disable=not progress,
                dynamic_ncols=True)
 
@@ -370,7 +371,7 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
         sets["dataset_starts"] = run_set(
             env, {"replay": replay, "bc": lambda i, s: bc},
             [(e["seed"], e["options"] or None, i) for i, e in enumerate(demos)])
-        known = objects
+        known = [o for o in objects if o]
         base = EVAL_SEED["seen_objects_new_poses"] + seed
         sets["seen_objects_new_poses"] = run_set(
             env, {"bc": lambda i, s: bc, "random": random_policy},
@@ -498,8 +499,8 @@ def results_section(result: dict) -> str:
         "| policy | eval set | success rate | episodes | mean return | mean max lift (m) |",
         "| --- | --- | --- | --- | --- | --- |", *rows, "",
         "Eval sets: `dataset_starts` the dataset's demonstrations (seeds, objects, recorded "
-        "start poses; `replay` = their actions open-loop); `seen_objects_new_poses` the objects "
-        "BC was trained on, at poses the env draws; `train_split_new_poses` env split train; "
+        "start poses; `replay` = their actions open-loop); `seen_objects_new_poses` the "
+        "demonstrations' objects, at poses the env draws; `train_split_new_poses` env split train; "
         "`test_split` env split test. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, "
         "at any step of the 150-step episode.", "",
         "Commands:", "", "```", *commands, "```", ""]
@@ -524,6 +525,15 @@ def write_results(path: str | Path, result: dict) -> None:
 def main(argv: list[str] | None = None) -> int:
     from estimator.cli import ArgumentParser, positive_int
 
+    def non_negative_float(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            value = float("nan")
+        if not (np.isfinite(value) and value >= 0):
+            raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+        return value
+
     p = ArgumentParser(prog="python -m teleop.imitation.bc", description=__doc__.split("\n")[0])
     p.add_argument("--dataset", required=True, help="a Minari dataset id")
     p.add_argument("--eval-episodes", type=positive_int, default=50,
@@ -541,7 +551,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="residual (default: joint positions + the net) or absolute")
     p.add_argument("--chunk", type=positive_int, default=10,
                    help="actions predicted per step, temporally ensembled (default 10; 1: none)")
-    p.add_argument("--decay", type=float, default=0.01,
+    p.add_argument("--decay", type=non_negative_float, default=0.01,
                    help="ensemble weight decay per newer prediction (default 0.01)")
     p.add_argument("--batch-size", type=positive_int, default=256)
     p.add_argument("--lr", type=float, default=1e-3)

@@ -13,7 +13,8 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
 2. **resample**: those targets, linearly interpolated onto the env's control rate (30 Hz) over
    the recording's timestamps;
 3. **replay**: ``teleop/GraspImitation-v0`` (``--hand``, train split, dense reward) under
-   ``minari.DataCollector`` (infos recorded) is reset with seed ``--seed + i`` and
+   ``minari.DataCollector`` (infos recorded) is reset with seed ``--seed + i`` (i: the
+   recordings replayed before it) and
    ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>}``;
    each target becomes an action (the inverse of ``action_to_targets``, clipped to [-1, 1]);
    after the last one the last action is held until the 150-step time limit truncates the
@@ -148,9 +149,12 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
     """Make the dataset; returns a summary (what ``main`` prints)."""
     if source not in SOURCES:
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
-    if not (np.isfinite(noise) and 0.0 <= noise <= 1.0) or repeats < 1:
-        raise TeleopError(f"--noise must be in [0, 1] (action units; got {noise}) and "
-                          f"--repeats at least 1 (got {repeats})")
+    if not (np.isfinite(noise) and 0.0 <= noise <= 1.0):
+        raise TeleopError(f"--noise must be in [0, 1] (action units), not {noise}")
+    if repeats < 1:
+        raise TeleopError(f"--repeats must be at least 1, not {repeats}")
+    if seed < 0:
+        raise TeleopError(f"--seed must be >= 0 (reset seeds are), not {seed}")
     folder = Path(recordings)
     if not folder.is_dir():
         raise TeleopError(f"--recordings {folder}: no such folder")
@@ -251,7 +255,10 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                 author=AUTHOR, code_permalink=CODE_PERMALINK,
                 description=(f"{hand} hand grasping and lifting procedural objects in "
                              f"{GRASP_ID}: teleoperation recordings ({source} joints) "
-                             "retargeted and replayed open-loop, one episode per recording"))
+                             "retargeted and replayed open-loop, one episode per recording"
+                             + (f", each followed by {repeats} copies executed with Gaussian "
+                                f"action noise of {noise} and labelled with its actions"
+                                if repeats else "")))
     finally:
         collector.close()
     info = {"source": source, "hand": hand, "checkpoint": checkpoint, "seed": seed,
@@ -288,7 +295,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     p.add_argument("--root", default=None,
                    help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    p.add_argument("--seed", type=int, default=0, help="recording i resets with seed + i")
+    p.add_argument("--seed", type=int, default=0,
+                   help="the i-th recording replayed (0-based) resets with seed + i")
     p.add_argument("--noise", type=float, default=0.0,
                    help="DART-style: also record --repeats episodes per recording executing "
                         "the actions plus Gaussian noise of this standard deviation (0: none)")

@@ -270,6 +270,17 @@ def test_bad_inputs_give_one_line_errors(tmp_path, made, recordings, capsys):
     assert "no Minari dataset 'teleop/no-such-v0'" in err
     err = _one_line_error(bc.main, ["--dataset", "not an id", "--root", str(root)], capsys)
     assert "Minari ids look like" in err
+    # the default keeps the successful demonstrations: these two slow mug grasps are none
+    err = _one_line_error(bc.main, ["--dataset", DATASET, "--root", str(root)], capsys)
+    assert "no demonstration in the dataset succeeded" in err and "--episodes all" in err
+    for bad in ("-1", "nan", "x"):
+        with pytest.raises(SystemExit):
+            bc.main(["--dataset", DATASET, "--root", str(root), "--decay", bad])
+        assert "--decay: expected a number >= 0" in capsys.readouterr().err
+    err = _one_line_error(collect.main, ["--recordings", str(recordings[0]), "--out",
+                                         "teleop/x-v0", "--root", str(root), "--seed", "-1"],
+                          capsys)
+    assert "--seed must be >= 0" in err
     with pytest.raises(TeleopError, match="exists"):
         collect.collect(recordings[0], DATASET, root=root)  # checked before any replay
 
