@@ -57,7 +57,7 @@ import numpy as np
 from estimator.cli import one_line
 from estimator.resources import asset_path, scene_path
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, JOINT_NAMES
-from teleop import TeleopError
+from teleop import TeleopError, is_finite_number
 
 PREFIX = "robot/"
 PALM_SITE = "retarget_palm"
@@ -119,18 +119,8 @@ def _fail(where: Path, msg: str) -> TeleopError:
     return TeleopError(one_line(f"{where}: {msg}"))  # TOML keys may hold line breaks
 
 
-def _is_number(value) -> bool:
-    """A finite TOML integer or float (a boolean is not a number here)."""
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # an integer beyond float's range
-        return False
-
-
 def _vec(where: Path, key: str, value, n: int = 3) -> tuple[float, ...]:
-    if not isinstance(value, list) or len(value) != n or not all(map(_is_number, value)):
+    if not isinstance(value, list) or len(value) != n or not all(map(is_finite_number, value)):
         raise _fail(where, f"{key} must be a list of {n} finite numbers, got {value!r}")
     return tuple(float(v) for v in value)
 
@@ -301,13 +291,13 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         if any(JOINT_INDEX[j] not in keypoints for j in SCALE_CHAIN):
             raise _fail(where, f"retarget.scale = \"auto\" needs keypoints {list(SCALE_CHAIN)}")
         scale = None
-    elif not _is_number(scale) or not 0.1 <= scale <= 10:
+    elif not is_finite_number(scale) or not 0.1 <= scale <= 10:
         raise _fail(where, f"retarget.scale must be \"auto\" or a number in [0.1, 10], "
                            f"got {scale!r}")
     tip_scale = rt.pop("tip_scale", 1.0)
     if tip_scale == "scale":
         tip_scale = None
-    elif not _is_number(tip_scale) or not 0.1 <= tip_scale <= 10:
+    elif not is_finite_number(tip_scale) or not 0.1 <= tip_scale <= 10:
         raise _fail(where, f"retarget.tip_scale must be \"scale\" or a number in [0.1, 10], "
                            f"got {tip_scale!r}")
     known = set(RetargetSettings.__dataclass_fields__) - {"scale", "tip_scale"}
@@ -320,7 +310,7 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         raise _fail(where, f"retarget.iterations must be an integer from 1 to {MAX_ITERATIONS}, "
                            f"got {iterations!r}")
     for key, value in rt.items():
-        if not _is_number(value) or value < 0:
+        if not is_finite_number(value) or value < 0:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
     settings = RetargetSettings(scale=None if scale is None else float(scale),
                                 tip_scale=None if tip_scale is None else float(tip_scale),
@@ -340,14 +330,14 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     if not isinstance(table, bool):
         raise _fail(where, f"collision.table must be true or false, got {table!r}")
     margin = col.get("margin", 0.002)
-    if not _is_number(margin) or margin < 0:
+    if not is_finite_number(margin) or margin < 0:
         raise _fail(where, f"collision.margin must be a number >= 0, got {margin!r}")
     sim = _table(where, raw, "sim", required=False)
     _known_keys(where, sim, "sim", {"finger_kp", "arm_kp_scale"})
     finger_kp = sim.get("finger_kp")
     arm_kp_scale = sim.get("arm_kp_scale", 1.0)
     for key, value in (("finger_kp", finger_kp), ("arm_kp_scale", arm_kp_scale)):
-        if value is not None and (not _is_number(value) or value <= 0):
+        if value is not None and (not is_finite_number(value) or value <= 0):
             raise _fail(where, f"sim.{key} must be a number > 0, got {value!r}")
     return HandConfig(
         name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],

@@ -42,7 +42,6 @@ video); ``render_fps`` the video's rendering and encoding per frame.
 from __future__ import annotations
 
 import json
-import math
 import os
 import shutil
 import sys
@@ -58,7 +57,7 @@ from estimator.camera import Intrinsics
 from estimator.cli import one_line
 from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
-from teleop import TeleopError
+from teleop import TeleopError, is_finite_number
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 LIFT_SUCCESS = 0.05  # m
@@ -88,15 +87,6 @@ def _object_for(meta: dict, mesh: str | None = None):
     return library.get(name) if name in library.names() else None
 
 
-def _is_finite_number(value) -> bool:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:  # a JSON integer beyond float's range
-        return False
-
-
 def _object_start(meta: dict, source: str = "recording") -> np.ndarray | None:
     """The object's first recorded pose (x, y, z, qw, qx, qy, qz) from ``meta``: the first of
     ``object_poses``, else ``object.pose``; None when there is neither. A malformed one is a
@@ -109,7 +99,7 @@ def _object_start(meta: dict, source: str = "recording") -> np.ndarray | None:
         key, pose = "object.pose", entry["pose"]
     else:
         return None
-    if not (isinstance(pose, list) and len(pose) == 7 and all(map(_is_finite_number, pose))):
+    if not (isinstance(pose, list) and len(pose) == 7 and all(map(is_finite_number, pose))):
         raise TeleopError(one_line(f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
                                    f"qw, qx, qy, qz), got {str(pose)[:80]}"))
     return np.asarray(pose, dtype=np.float64)

@@ -21,7 +21,7 @@ from gymnasium import spaces
 from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
 from estimator.synth.objects import SPLITS, ObjectLibrary
-from teleop import TeleopError
+from teleop import TeleopError, is_finite_number
 from teleop.hands import PREFIX, build_scene_spec, load_hand
 from teleop.sim import RobotScene
 
@@ -248,11 +248,9 @@ class GraspImitationEnv(gymnasium.Env):
             raise TeleopError(f"split={split!r}: use one of {', '.join(SPLITS)}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise TeleopError(f"render_mode={render_mode!r}: use None or 'rgb_array'")
-        if (not isinstance(control_hz, int | float) or not math.isfinite(control_hz)
-                or not 1 <= control_hz <= 500):
+        if not is_finite_number(control_hz) or not 1 <= control_hz <= 500:
             raise TeleopError(f"control_hz={control_hz!r}: use a number in [1, 500]")
-        if (not isinstance(max_timestep, int | float) or not math.isfinite(max_timestep)
-                or not 1e-4 <= max_timestep <= 0.01):
+        if not is_finite_number(max_timestep) or not 1e-4 <= max_timestep <= 0.01:
             raise TeleopError(f"max_timestep={max_timestep!r}: use seconds in [0.0001, 0.01]")
         self._config = load_hand(hand)  # TeleopError for an unknown hand
         self._spec = build_scene_spec(self._config)  # parsed once, copied per object
