@@ -141,6 +141,13 @@ def _replay(env, actions: np.ndarray, seed: int, options: dict) -> dict:
             "max_lift_m": lift, "diverged": diverged}
 
 
+def _entry(about: dict, result: dict, **more) -> dict:
+    """A saved episode's metadata: the recording's (``about``), its replay's and ``more``."""
+    return {**about, "steps": result["steps"], "success": result["success"],
+            "terminated": result["terminated"], "max_lift_m": round(result["max_lift_m"], 4),
+            **more}
+
+
 def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
             source: str = "estimate", root: str | Path | None = None,
             checkpoint: str | None = None, seed: int = 0, overwrite: bool = False,
@@ -188,7 +195,7 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
     env = gymnasium.make(GRASP_ID, hand=hand)  # TeleopError for an unknown hand
     noisy = ActionNoise(env)
     collector = minari.DataCollector(noisy, record_infos=True)
-    episodes, skipped, perturbed_diverged = [], [], 0
+    episodes, skipped, perturbed_diverged, demos = [], [], 0, 0
     retarget_s = replay_s = 0.0
     try:
         names = list(env.unwrapped.joint_names)
@@ -207,7 +214,7 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                 raise TeleopError(f"{f.name}: the retargeted joints lack {missing[:3]}")
             targets = r["targets"][:, [r["joint_names"].index(n) for n in names]]
             actions = targets_to_actions(env, targets)
-            ep_seed = seed + sum(e["noise"] == 0 for e in episodes)
+            ep_seed = seed + demos
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
             trial = _replay(env, actions, ep_seed, options)  # not recorded
             if trial["diverged"]:
@@ -218,14 +225,12 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                 print(f"skipped {f.name}: {error}", file=sys.stderr)
                 continue
             result = _replay(collector, actions, ep_seed, options)
-            demo = len(episodes)
-            episodes.append({"file": f.name, "object": r["object"], "seed": ep_seed,
-                             "frames": len(actions), "steps": result["steps"],
-                             "success": result["success"], "terminated": result["terminated"],
-                             "max_lift_m": round(result["max_lift_m"], 4),
-                             "run_grasp_success": r["run"].get("grasp_success"),
-                             "recording_bytes": f.stat().st_size, "noise": 0.0,
-                             "demo_episode": demo, "demo_success": result["success"]})
+            demo, demos = len(episodes), demos + 1
+            about = {"file": f.name, "object": r["object"], "seed": ep_seed,
+                     "frames": len(actions), "demo_episode": demo}
+            episodes.append(_entry(about, result, noise=0.0, demo_success=result["success"],
+                                   run_grasp_success=r["run"].get("grasp_success"),
+                                   recording_bytes=f.stat().st_size))
             for k in range(repeats):
                 noisy.sigma, noisy.rng = noise, np.random.default_rng([seed, demo, k])
                 trial = _replay(noisy, actions, ep_seed, options)  # not recorded
@@ -233,15 +238,9 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                     perturbed_diverged += 1
                     continue
                 noisy.rng = np.random.default_rng([seed, demo, k])  # the same noise, recorded
-                result = _replay(collector, actions, ep_seed, options)
-                episodes.append({"file": f.name, "object": r["object"], "seed": ep_seed,
-                                 "frames": len(actions), "steps": result["steps"],
-                                 "success": result["success"],
-                                 "terminated": result["terminated"],
-                                 "max_lift_m": round(result["max_lift_m"], 4),
-                                 "noise": noise, "noise_seed": [seed, demo, k],
-                                 "demo_episode": demo,
-                                 "demo_success": episodes[demo]["success"]})
+                episodes.append(_entry(about, _replay(collector, actions, ep_seed, options),
+                                       noise=noise, noise_seed=[seed, demo, k],
+                                       demo_success=episodes[demo]["success"]))
             noisy.sigma = 0.0
             replay_s += time.perf_counter() - t1
         if not episodes:
