@@ -303,21 +303,15 @@ class GraspImitationEnv(gymnasium.Env):
         scene = RobotScene(self._config, obj, None, settle=0.0, spec=self._spec.copy())
         m = scene.model
         m.opt.timestep, m.opt.integrator = self.timestep, INTEGRATOR
-        robot_dofs = np.isin(m.dof_bodyid, [b for b in range(m.nbody)
-                                            if m.body(b).name.startswith(PREFIX)])
-        m.dof_frictionloss[robot_dofs] = 0.0
+        robot_body = np.array([m.body(b).name.startswith(PREFIX) for b in range(m.nbody)])
+        m.dof_frictionloss[robot_body[m.dof_bodyid]] = 0.0
         table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table")
         if table < 0:
             raise TeleopError("the scene has no geom 'table' (scenes/table.xml)")
         m.geom_priority[table] = int(m.geom_priority.max()) + 1  # its condim and friction win
         m.geom_condim[table] = TABLE_CONDIM
         vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
-        palm = m.body(PREFIX + self._config.palm).id
-        above = set()  # the palm and its ancestors
-        b = palm
-        while b > 0:
-            above.add(b)
-            b = int(m.body_parentid[b])
+        above = self._palm_and_ancestors(m)
         finger_of_body = np.full(m.nbody, -1)
         tip_sites = []
         for i, t in enumerate(t for t in TIPS if t in scene.robot.keypoint_sites):
@@ -327,7 +321,6 @@ class GraspImitationEnv(gymnasium.Env):
             while b > 0 and b not in above:
                 finger_of_body[b] = i
                 b = int(m.body_parentid[b])
-        robot_body = np.array([m.body(b).name.startswith(PREFIX) for b in range(m.nbody)])
         joints = [int(m.actuator_trnid[a, 0]) for a, _, _ in scene.actuated]
         entry = _Scene(
             name=name, scene=scene, vertices=vertices, act_qpos=scene.actuated_qpos,
@@ -344,14 +337,17 @@ class GraspImitationEnv(gymnasium.Env):
             old.close()
         return entry
 
-    def _arm_offsets(self, m: mujoco.MjModel):
-        """Actuated joints on the palm body or above it, and their reset offsets' bounds."""
-        palm = m.body(PREFIX + self._config.palm).id
-        above = set()
-        b = palm
+    def _palm_and_ancestors(self, m: mujoco.MjModel) -> set[int]:
+        """The palm body and the bodies above it (the arm or floating base), not the world."""
+        above, b = set(), m.body(PREFIX + self._config.palm).id
         while b > 0:
             above.add(b)
             b = int(m.body_parentid[b])
+        return above
+
+    def _arm_offsets(self, m: mujoco.MjModel):
+        """Actuated joints on the palm body or above it, and their reset offsets' bounds."""
+        above = self._palm_and_ancestors(m)
         arm, low, high = [], [], []
         for i, name in enumerate(self.joint_names):
             j = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, name)
