@@ -137,25 +137,23 @@ class Policy:
     """observation -> the next ``chunk`` actions in [-1, 1] through the standardisation and the
     MLP, and ``act``: the action of a step, their temporal ensemble.
 
-    ``residual``: the net's outputs are added to the observed joint positions in action units
-    (``joint_low`` / ``joint_high``: the env's joint ranges). ``act(obs, step)`` averages every
-    action predicted for this step by the last ``chunk`` calls, the oldest with weight 1 and each
-    newer one ``exp(-decay)`` times the one before (ACT's temporal ensembling; Zhao et al. 2023):
-    the actions change smoothly, and one bad prediction is outvoted. One observation at a time
+    With ``joints`` (the env's joint ranges) the policy is residual: the net's outputs are added
+    to the observed joint positions in action units; without, they are actions, through a tanh.
+    ``act(obs, step)`` averages every action predicted for this step by the last ``chunk`` calls,
+    the oldest with weight 1 and each newer one ``exp(-decay)`` times the one before (ACT's
+    temporal ensembling; Zhao et al. 2023): the actions change smoothly, and one bad prediction
+    is outvoted. One observation at a time
     runs in numpy on the net's weights: torch's per-call overhead (and its threads on busy
     cores) would cost more than the env step."""
 
-    def __init__(self, net, mean: np.ndarray, std: np.ndarray, residual: bool = False,
-                 joint_low: np.ndarray | None = None, joint_high: np.ndarray | None = None,
-                 chunk: int = 1, decay: float = 0.01):
+    def __init__(self, net, mean: np.ndarray, std: np.ndarray,
+                 joints: JointScale | None = None, chunk: int = 1, decay: float = 0.01):
         import torch
 
         self.net, self.mean, self.std = net, mean.astype(np.float32), std.astype(np.float32)
-        self.residual, self.chunk_size, self.decay = residual, chunk, decay
+        self.joints, self.chunk_size, self.decay = joints, chunk, decay
         self._layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
                         for m in net if isinstance(m, torch.nn.Linear)]
-        if residual:
-            self.joints = JointScale(joint_low, joint_high)
         self._pending: dict[int, list[np.ndarray]] = {}
 
     def chunk(self, obs: np.ndarray) -> np.ndarray:
@@ -167,7 +165,7 @@ class Policy:
             if i < len(self._layers) - 1:
                 h = np.maximum(h, 0.0)
         h = h.reshape(self.chunk_size, -1)
-        if self.residual:
+        if self.joints is not None:
             return np.clip(h + self.joints(obs), -1.0, 1.0).astype(np.float32)
         return np.tanh(h).astype(np.float32)
 
@@ -291,8 +289,7 @@ def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
               "parameters": sum(p.numel() for p in net.parameters()),
               "loss_first": round(losses[0], 6), "loss_last": round(losses[-1], 6),
               "seconds": round(time.perf_counter() - start, 1)}
-    low, high = (joints.low, joints.high) if residual else (None, None)
-    return Policy(net, mean, std, residual, low, high, chunk, decay), record
+    return Policy(net, mean, std, joints if residual else None, chunk, decay), record
 
 
 def rollout(env, act, seed: int, options: dict | None = None) -> dict:

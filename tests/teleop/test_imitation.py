@@ -125,7 +125,7 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
         if isinstance(layer, torch.nn.Linear):
             torch.nn.init.zeros_(layer.weight)
             torch.nn.init.zeros_(layer.bias)
-    still = bc.Policy(residual.net, residual.mean, residual.std, True, joints.low, joints.high)
+    still = bc.Policy(residual.net, residual.mean, residual.std, joints)
     obs, _ = env.reset(seed=3)
     np.testing.assert_allclose(u.action_to_targets(still(obs)), obs[:30], atol=1e-5)
     env.close()
