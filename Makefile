@@ -11,13 +11,14 @@ export MUJOCO_GL ?= osmesa
 
 setup: $(STAMP)
 
-$(STAMP): pyproject.toml Makefile
+$(STAMP): pyproject.toml constraints.txt Makefile
 	@bash .ci/system-deps
 	@$(PY) -m pip --version >/dev/null 2>&1 || $(PYTHON) -m venv --clear $(VENV)
 	@$(PY) -m pip install -qq --upgrade pip
 	@# The CPU build of torch lies on this disk; an unpinned torch would pull CUDA.
 	@$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -qq torch==2.13.0
-	@$(PY) -m pip install -qq -e '.[dev,imitation]'
+	@# constraints.txt: the versions the figures were measured with (MuJoCo 4.0.1 among them).
+	@$(PY) -m pip install -qq -c constraints.txt -e '.[dev,imitation]'
 	@touch $(STAMP)
 	@echo "setup: $(VENV) is ready"
 
