@@ -4,7 +4,7 @@
 
 Each benchmark command (``BENCHES``) runs in its own subprocess, one after the other, so that
 none competes with another for the cores; its JSON stdout is parsed and its figures are read
-from it (``Figure``): each beside its target from the issues, with whether it is met. Ratios
+from it (``Spec``): each beside its target, with whether it is met. Ratios
 where a comparison is the point come from the same run: the ``paper`` preset against ``cpu``,
 and mink against a plain SciPy least-squares IK on the same keypoints.
 
@@ -15,7 +15,8 @@ Written:
                model, platform, load average before and after, package versions, thread
                variables), ``date`` (UTC), ``commit``, ``command``, ``seconds``, ``benches``
                (per bench: its ``command``, ``ok``, ``seconds``, and its full JSON,
-               ``result``, or its one-line ``error``), ``figures`` and ``ratios`` (flat
+               ``result``, or its one-line ``error``; the bench's temporary folder written
+               ``$TMP``), ``figures`` and ``ratios`` (flat
                lists: ``name``, ``label``, ``value``, ``unit``, ``target``, ``comparison``
                ``>=``/``<=``, ``met``, ``source`` command, and ``error`` when it failed)
 ``--results``  (default ``RESULTS.md``; ``''``: none) its section between
@@ -27,7 +28,7 @@ A bench that fails (non-zero exit, a timeout, stdout that is not JSON, a figure'
 is reported as failed with its one-line error, the others still run, the report is still
 written, and the command exits 1. Unmet targets are reported, not failures: exit 0.
 
-The settings are the benches' own defaults where the issues' figures were measured with them
+The settings are the benches' own defaults where README's figures were measured with them
 (synth: 1000 clean and 1000 interacting samples, end to end; the 600-frame retargeting stream),
 shorter timing windows elsewhere. Most of the time goes to the ``paper`` preset's two training
 steps and the interacting samples: 5 minutes on the project's 2-core machine with a training
@@ -154,8 +155,11 @@ BENCHES = (
             Spec("single.sim_seconds_per_s", "simulated s per wall s, one env (30 Hz)", "x"),
             Spec("anchor.env_steps_per_s", "AdroitHandRelocate-v1 steps/s (100 Hz)", "steps/s"),
         ),
-        (Spec("sim_speed_over_anchor", "simulated time per wall time, ours / Adroit relocate",
-              "x"),),
+        (
+            Spec(
+                "sim_speed_over_anchor", "simulated time per wall time, ours / Adroit relocate", "x"
+            ),
+        ),
     ),
     Bench(
         "teleop_run",
@@ -261,6 +265,18 @@ def _shown(path: Path) -> str:
         return str(path)
 
 
+def _placeholder(value, tmp: str):
+    """``value`` (a bench's JSON or error) with the temporary folder ``tmp`` written as
+    ``$TMP`` in every string, so that the report names no path outside the project."""
+    if isinstance(value, str):
+        return value.replace(tmp, "$TMP")
+    if isinstance(value, dict):
+        return {k: _placeholder(v, tmp) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_placeholder(v, tmp) for v in value]
+    return value
+
+
 def _cpu_model() -> str:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -351,10 +367,10 @@ def run_all(
             result, error = None, None
             t0 = time.perf_counter()
             try:
-                result = run_bench(argv, timeout)
+                result = _placeholder(run_bench(argv, timeout), tmp)
                 entry.update(ok=True, result=result)
             except BenchFailed as e:
-                error = str(e)
+                error = _placeholder(str(e), tmp)
                 entry.update(ok=False, error=error)
             entry["seconds"] = round(time.perf_counter() - t0, 1)
         if progress:
@@ -427,7 +443,7 @@ def results_section(report: dict) -> str:
     return "\n".join(
         [
             START,
-            "## Benchmarks (issue 10)",
+            "## Benchmarks",
             "",
             " ".join(about),
             "",

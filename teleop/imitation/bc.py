@@ -41,7 +41,7 @@ test_split               the env's test split, objects no dataset of train recor
 ======================== =========================================================================
 
 The last three take ``--eval-episodes`` episodes each, policies ``bc`` and ``random`` (uniform
-actions, seeded). ``--json`` gets everything; the ``## Grasp imitation (issue 8)`` section of
+actions, seeded). ``--json`` gets everything; the ``## Grasp imitation`` section of
 ``--results`` (default ``RESULTS.md``; ``--results ''``: none) is written or replaced with the
 table, the commands (the recordings' and the dataset's, from its metadata, and this one), the
 data sizes, timings, the date and the hand.
@@ -70,7 +70,7 @@ STD_FLOOR = 1e-3
 CLIP = 10.0
 EVAL_SEED = {"seen_objects_new_poses": 1_000_000, "train_split_new_poses": 2_000_000,
              "test_split": 3_000_000}
-SECTION = "## Grasp imitation (issue 8)"
+SECTION = "## Grasp imitation"
 
 
 EPISODES = ("successful", "all")

@@ -18,7 +18,7 @@ def test_rows_are_the_papers():
 
 def test_results_section_is_replaced_and_others_kept(tmp_path):
     path = tmp_path / "RESULTS.md"
-    path.write_text("# Results\n\n## Grasp imitation (issue 8)\n\nkeep me\n")
+    path.write_text("# Results\n\n## Grasp imitation\n\nkeep me\n")
     res = {"A": {"clean": 30.0, "inter": 35.0}, "B": {"clean": 29.0, "inter": 33.0},
            "C": {"clean": 31.0, "inter": 34.0}, "D": {"clean": 33.0, "inter": 34.5}}
     write_results(path, "table1", res, "cmd one", "10 steps", {"d": 5})

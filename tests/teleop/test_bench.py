@@ -153,6 +153,22 @@ def test_a_failed_bench_is_reported_and_the_command_fails(tmp_path, fake_runs):
     assert "| env steps/s, vector of two (all envs) | failed (above) | — | — |" in text
 
 
+def test_the_report_names_the_temporary_folder_only_as_tmp(fake_runs, monkeypatch):
+    results, _ = fake_runs
+
+    def run_bench(argv, timeout):  # the run's JSON names its --out folder, as teleop.run's does
+        if argv[0] == "teleop.run":
+            out = argv[argv.index("--out") + 1]
+            return {"loop_fps": 60.0, "render_fps": 10.0, "out": out, "files": [f"{out}/x"]}
+        return results[argv[0]]
+
+    monkeypatch.setattr(tb, "run_bench", run_bench)
+    report = tb.run_all(quick=True, progress=False)
+    run = report["benches"]["teleop_run"]["result"]
+    assert run["out"] == "$TMP/out" and run["files"] == ["$TMP/out/x"]
+    assert "$TMP" in report["benches"]["teleop_run"]["command"]
+
+
 def test_real_subprocesses_in_quick_mode(tmp_path):
     broken = tb.Bench(
         "broken",
