@@ -11,8 +11,8 @@ centred on the input's centroid, its viewing ray on the camera axis).
 
 A permutation-equivariant layer (PEL) is ``x <- lambda * x - gamma * max_n(x)`` per channel,
 then a shared point-wise linear layer, batch norm and ReLU; a residual module is four PELs with one
-identity shortcut around them (facts from the authors' code, see DESIGN.md). Batch norm runs on the
-flattened (B * N, C) tensor, which on these CPUs is twice as fast as through a transpose.
+identity shortcut around them (facts from the authors' code, see docs/paper.md). Batch norm runs on
+the flattened (B * N, C) tensor, which on these CPUs is twice as fast as through a transpose.
 """
 
 from __future__ import annotations
@@ -74,10 +74,11 @@ class ModelConfig:
 
 
 PRESETS: dict[str, ModelConfig] = {
-    # The paper's widths (DESIGN.md), for a GPU.
+    # The paper's widths (docs/paper.md), for a GPU.
     "paper": ModelConfig(),
-    # Same structure, narrower: what these 2 CPU cores train in a session (about 10x fewer
-    # multiply-adds per point than "paper"; see `python -m estimator.bench`).
+    # Same structure, narrower: what 2 CPU cores train in a few hours (the shipped checkpoint:
+    # 43,099 steps of batch 32, about 4 steps a second; about 10x fewer multiply-adds per point
+    # than "paper"; see `python -m estimator.bench`).
     "cpu": ModelConfig(stages=((32, 1), (64, 1), (128, 1)), fusion=(128, 128),
                        head=(256, 128), latent=64, fold=(128, 128, 64),
                        pose=(256, 256, 128, 128), grid=16),

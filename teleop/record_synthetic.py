@@ -20,10 +20,10 @@ hold       they stay
 
 A fixed depth camera behind and above the hand (the egocentric views the estimator was trained
 on) records uint16 millimetres with the sensor noise of ``estimator.synth.render.DepthNoise``,
-table included. The file follows DESIGN.md's recording contract: ``joints`` are the true
-joints in the camera frame, ``camera_to_world`` the camera's pose, and ``meta`` holds the object
-(name, category, the per-frame world pose ``object_poses`` (T, 7) xyz + wxyz), the grasp family,
-the hand shape, the phases and the seed.
+table included. The file follows the recording format (``teleop.recording``; docs/formats.md):
+``joints`` are the true joints in the camera frame, ``camera_to_world`` the camera's pose, and
+``meta`` holds the object (name, category, the per-frame world pose ``object_poses`` (T, 7)
+xyz + wxyz), the grasp family, the hand shape, the phases and the seed.
 """
 
 from __future__ import annotations

@@ -160,7 +160,7 @@ class GraspImitationEnv(gymnasium.Env):
     softness (solref 0.02 s; the objects ask for 0.004 s, which MuJoCo raises to two physics
     steps, 11 ms, anyway). Robot-object contacts keep the objects' torsional friction.
     Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md succeed at this
-    setting, as they did at the 2 ms Euler physics it replaced.
+    setting.
 
     Reset
     -----
