@@ -52,6 +52,7 @@ from tqdm import tqdm
 
 from estimator.cli import one_line
 from estimator.errors import EstimatorError
+from estimator.geometry import perpendicular_basis
 from estimator.io import read_npz
 from teleop import TeleopError
 
@@ -212,13 +213,6 @@ def load_grasps(path: str | Path, hand: str | None = None) -> list[Grasp]:
 # Ferrari-Canny.
 
 
-def _tangents(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    helper = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
-    t1 = np.cross(n, helper)
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(n, t1)
-
-
 def contact_wrenches(points: np.ndarray, normals: np.ndarray, mu: np.ndarray, centre: np.ndarray,
                      radius: float, torsion: np.ndarray | None = None,
                      edges: int = CONE_EDGES, rotation: np.ndarray | None = None) -> np.ndarray:
@@ -235,7 +229,7 @@ def contact_wrenches(points: np.ndarray, normals: np.ndarray, mu: np.ndarray, ce
     angles = 2 * np.pi * np.arange(edges) / edges
     for i, (p, n) in enumerate(zip(points, normals, strict=True)):
         n = n / np.linalg.norm(n)
-        t1, t2 = _tangents(n)
+        t1, t2 = perpendicular_basis(n)
         for a in angles:
             f = n + mu[i] * (np.cos(a) * t1 + np.sin(a) * t2)
             tau = np.cross(p - centre, f) / radius

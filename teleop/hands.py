@@ -55,6 +55,7 @@ import mujoco
 import numpy as np
 
 from estimator.cli import one_line
+from estimator.geometry import quat_from_matrix
 from estimator.resources import asset_path, scene_path
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, JOINT_NAMES
 from teleop import TeleopError, is_finite_number
@@ -469,9 +470,8 @@ def build_scene_spec(config: HandConfig, scene: str = "table.xml") -> mujoco.MjS
     body_rot = data.xmat[palm].reshape(3, 3)
     local_pos = body_rot.T @ (p[0] - data.xpos[palm])
     local_rot = body_rot.T @ rot
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, local_rot.ravel())
-    spec.body(PREFIX + config.palm).add_site(name=PREFIX + PALM_SITE, pos=local_pos, quat=quat,
+    spec.body(PREFIX + config.palm).add_site(name=PREFIX + PALM_SITE, pos=local_pos,
+                                             quat=quat_from_matrix(local_rot),
                                              size=[0.006, 0, 0], group=4)
     return spec
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
+from estimator.geometry import quat_from_matrix
 from teleop import TeleopError
 from teleop.hands import palm_frame
 
@@ -76,12 +77,6 @@ def _rot(axis, angle: float) -> np.ndarray:
 def _angle(a: np.ndarray, b: np.ndarray) -> float:
     """The rotation angle between two rotation matrices."""
     return float(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
-
-
-def _quat(rot: np.ndarray) -> np.ndarray:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot).ravel())
-    return q
 
 
 def load_object(name: str | None, mesh: str | None):
@@ -163,11 +158,11 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 60) -> Plan:
         xy = rng.uniform(-0.03, 0.03, 2)
         obj_pos = np.array([xy[0], xy[1], 0.001 - verts[:, 2].min()])
         hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
-        hand.set_pose(grasp.angles, hand_pos, _quat(hand_rot))
+        hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
         start, end, radius = hand.capsules_world()
         if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
             continue  # fingers under the table
-        obj_quat = _quat(world_obj_rot)
+        obj_quat = quat_from_matrix(world_obj_rot)
         if not _rests(obj, obj_pos, obj_quat):
             continue
         return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
@@ -247,7 +242,7 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
     add_depth_camera(spec, CAMERA)
     spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF),
                             pos=(r_cw @ [0, 0, -TABLE_HALF[2]] + t_cw).tolist(),
-                            quat=_quat(r_cw).tolist(), contype=0, conaffinity=0)
+                            quat=quat_from_matrix(r_cw).tolist(), contype=0, conaffinity=0)
     obj.add_to_spec(spec, "object", mocap=True, collide=False, group=0)
     hand = HandModel(spec=spec)
     m, d = hand.model, hand.data
@@ -260,12 +255,12 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
     with DepthRenderer(m, CAMERA.width, CAMERA.height) as renderer:
         renderer.scene_option.geomgroup[:] = 1
         for i, (_, angles, pos, obj_pos) in enumerate(frames):
-            hand_rot_q = _quat(r_cw @ plan.hand_rot)
+            hand_rot_q = quat_from_matrix(r_cw @ plan.hand_rot)
             hand.set_pose(angles, r_cw @ pos + t_cw, hand_rot_q)
             obj_rot_world = np.empty(9)
             mujoco.mju_quat2Mat(obj_rot_world, plan.object_quat)
             d.mocap_pos[mocap] = r_cw @ obj_pos + t_cw
-            d.mocap_quat[mocap] = _quat(r_cw @ obj_rot_world.reshape(3, 3))
+            d.mocap_quat[mocap] = quat_from_matrix(r_cw @ obj_rot_world.reshape(3, 3))
             mujoco.mj_kinematics(m, d)
             joints[i] = hand.keypoints()
             metres = renderer.render(d, CAMERA)

@@ -436,7 +436,7 @@ class HumanHand:
     def joints(self, angles: np.ndarray, frame: np.ndarray, origin: np.ndarray) -> np.ndarray:
         """(21, 3) world joints for hand ``angles`` (22,) with the palm frame's axes ``frame``
         (3, 3) and its origin (the wrist keypoint) at ``origin``."""
-        from estimator.synth.hand import quat_from_matrix
+        from estimator.geometry import quat_from_matrix
 
         r_hand = frame @ self._frame0.T
         self.hand.set_pose(angles, origin - r_hand @ self._wrist0, quat_from_matrix(r_hand))

@@ -45,6 +45,7 @@ from tqdm import tqdm
 
 from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
+from estimator.geometry import quat_from_matrix
 from estimator.io import ensure_writable_dir, read_npz, write_json, write_npz
 from estimator.preprocess import CropConfig, hand_points, sample_indices
 from estimator.synth.hand import (
@@ -53,7 +54,6 @@ from estimator.synth.hand import (
     HandModel,
     HandShape,
     build_hand_spec,
-    quat_from_matrix,
 )
 from estimator.synth.prior import FAMILY_NAMES, PosePrior, PoseSample
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window

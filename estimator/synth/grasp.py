@@ -29,6 +29,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from estimator.geometry import quat_from_matrix
 from estimator.synth.hand import (
     HAND_JOINT_NAMES,
     JOINT_LIMITS,
@@ -155,10 +156,8 @@ class GraspSimulator:
         m.opt.gravity[:] = 0.0
         rotation = self._object_rotation(family, obj, rng)
         position = self._object_position(family, hand, closed, rotation, scene, shape)
-        quat = np.empty(4)
-        mujoco.mju_mat2Quat(quat, rotation.ravel())
         qa = scene.object_qpos
-        d.qpos[qa:qa + 3], d.qpos[qa + 3:qa + 7] = position, quat
+        d.qpos[qa:qa + 3], d.qpos[qa + 3:qa + 7] = position, quat_from_matrix(rotation)
         hand.set_pose(preshape)
         # Back off along the palm normal until the preshaped hand does not touch the object.
         for _ in range(16):

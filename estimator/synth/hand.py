@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 from estimator.errors import EstimatorError
+from estimator.geometry import quat_from_matrix
 from estimator.skeleton import FINGER_CHAINS, FINGERS, JOINT_NAMES, NUM_JOINTS, WRIST
 
 # --------------------------------------------------------------------------------------------
@@ -213,13 +214,6 @@ class HandGeometry:
 def _unit(v) -> np.ndarray:
     v = np.asarray(v, dtype=np.float64)
     return v / np.linalg.norm(v)
-
-
-def quat_from_matrix(m: np.ndarray) -> np.ndarray:
-    """Unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    quat = np.empty(4)
-    mujoco.mju_mat2Quat(quat, np.ascontiguousarray(m, dtype=np.float64).reshape(9))
-    return quat
 
 
 def _rotz(angle: float) -> np.ndarray:
@@ -531,6 +525,5 @@ __all__ = [
     "HandShape",
     "build_hand_spec",
     "hand_geometry",
-    "quat_from_matrix",
     "segment_distances",
 ]

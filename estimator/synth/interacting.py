@@ -32,6 +32,7 @@ import mujoco
 import numpy as np
 
 from estimator.errors import EstimatorError
+from estimator.geometry import quat_from_matrix
 from estimator.preprocess import CropConfig, hand_points, sample_indices
 from estimator.synth.generate import GenerateConfig, ShardMaker, fits_image
 from estimator.synth.grasp import GraspSimulator
@@ -40,7 +41,6 @@ from estimator.synth.hand import (
     HandModel,
     HandShape,
     build_hand_spec,
-    quat_from_matrix,
 )
 from estimator.synth.objects import OBJECT_GEOM_GROUP, ObjectLibrary
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window

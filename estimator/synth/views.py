@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from estimator.camera import Intrinsics
+from estimator.geometry import perpendicular_basis
 
 
 class ViewKind(IntEnum):
@@ -44,10 +45,7 @@ def _random_in_cone(rng: np.random.Generator, axis: np.ndarray, half_angle: floa
     cos_t = rng.uniform(np.cos(half_angle), 1.0)
     sin_t = np.sqrt(1.0 - cos_t * cos_t)
     phi = rng.uniform(0.0, 2 * np.pi)
-    helper = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = np.cross(axis, helper)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(axis, e1)
+    e1, e2 = perpendicular_basis(axis)
     return cos_t * axis + sin_t * (np.cos(phi) * e1 + np.sin(phi) * e2)
 
 
@@ -56,9 +54,7 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     v = np.cross(a, b)
     c = float(np.dot(a, b))
     if c < -1.0 + 1e-9:  # opposite: a half turn about any axis orthogonal to a
-        helper = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        axis = np.cross(a, helper)
-        axis /= np.linalg.norm(axis)
+        axis, _ = perpendicular_basis(a)
         return 2.0 * np.outer(axis, axis) - np.eye(3)
     vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
     return np.eye(3) + vx + vx @ vx / (1.0 + c)

@@ -19,6 +19,7 @@ import numpy as np
 from gymnasium import spaces
 
 from estimator.errors import EstimatorError
+from estimator.geometry import quat_from_matrix
 from estimator.skeleton import TIPS
 from estimator.synth.objects import SPLITS, ObjectLibrary
 from teleop import TeleopError, is_finite_number
@@ -527,8 +528,7 @@ class GraspImitationEnv(gymnasium.Env):
         d = scene.data
         palm_p = d.site_xpos[scene.robot.palm_site]
         rot = d.site_xmat[scene.robot.palm_site].reshape(3, 3)
-        palm_q = np.empty(4)
-        mujoco.mju_mat2Quat(palm_q, d.site_xmat[scene.robot.palm_site])
+        palm_q = quat_from_matrix(d.site_xmat[scene.robot.palm_site])
         obj_p = d.xpos[scene.object]
         # the free joint's velocity: linear of the body's origin in world axes, angular in the
         # body's own
