@@ -1,5 +1,8 @@
-"""Where the shipped files are: ``assets/`` and ``scenes/`` of a checkout, or their copies inside
-an installed wheel (``estimator/_data/``, see pyproject.toml)."""
+"""Where the project's files are: the shipped ``assets/`` and ``scenes/`` of a checkout, or their
+copies inside an installed wheel (``estimator/_data/``, see pyproject.toml), and the cache of
+files the project makes once and reuses (``~/.cache/aae-teleop``; each user of it takes one
+named subfolder: ``datasets`` for converted datasets, unless ``$AAE_DATA_CACHE`` names another
+folder, and ``objects`` for the convex parts of mesh files)."""
 
 from __future__ import annotations
 
@@ -31,4 +34,9 @@ def scene_path(*parts: str) -> Path:
     return _root("scenes").joinpath(*parts)
 
 
-__all__ = ["asset_path", "scene_path"]
+def cache_path(*parts: str) -> Path:
+    """A path under the project's cache folder, ``~/.cache/aae-teleop`` (it need not exist)."""
+    return Path.home().joinpath(".cache", "aae-teleop", *parts)
+
+
+__all__ = ["asset_path", "cache_path", "scene_path"]

@@ -76,6 +76,7 @@ import numpy as np
 from estimator.camera import Intrinsics
 from estimator.errors import EstimatorError
 from estimator.preprocess import CropConfig
+from estimator.resources import cache_path
 
 MM: Final = 1e-3  # metres per millimetre
 KINDS: Final = ("clean", "interacting")
@@ -391,7 +392,7 @@ CACHE_ENV: Final = "AAE_DATA_CACHE"
 
 
 def cache_root() -> Path:
-    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "aae-teleop" / "datasets")
+    return Path(os.environ.get(CACHE_ENV) or cache_path("datasets"))
 
 
 def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
