@@ -4,12 +4,15 @@
 - ``perpendicular_basis``: two unit vectors that make a right-handed orthonormal frame
   (t1, t2, n) with a unit vector n; the helper axis is world x unless n lies within about
   25 degrees of it (|n_x| >= 0.9), then world y, so that the cross product never degenerates.
+- ``sample_indices``: which points of a cloud to keep, for clouds of a fixed size.
 """
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+
+from estimator.errors import EstimatorError
 
 
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
@@ -29,4 +32,11 @@ def perpendicular_basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t1, np.cross(n, t1)
 
 
-__all__ = ["perpendicular_basis", "quat_from_matrix"]
+def sample_indices(count: int, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` indices into ``count`` points: without replacement when there are enough."""
+    if count <= 0:
+        raise EstimatorError("cannot sample from an empty point cloud")
+    return rng.choice(count, size=n, replace=count < n)
+
+
+__all__ = ["perpendicular_basis", "quat_from_matrix", "sample_indices"]

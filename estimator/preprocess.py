@@ -23,6 +23,7 @@ import torch
 
 from estimator.camera import Intrinsics
 from estimator.errors import EstimatorError
+from estimator.geometry import sample_indices
 
 TRAIN_POINTS = 625
 TEST_POINTS = 900
@@ -159,13 +160,6 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centroid.to(points.dtype), (roll @ to_axis).to(points.dtype)
 
 
-def sample_indices(count: int, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` indices into ``count`` points: without replacement when there are enough."""
-    if count <= 0:
-        raise EstimatorError("cannot sample from an empty point cloud")
-    return rng.choice(count, size=n, replace=count < n)
-
-
 def normalize(points: np.ndarray, n: int | None = None, rng: np.random.Generator | None = None,
               canonical: bool = True) -> NormalizedCloud:
     """Sample ``n`` points (all when None), centre, canonicalise and scale them."""
@@ -195,5 +189,4 @@ __all__ = [
     "find_hand_center",
     "hand_points",
     "normalize",
-    "sample_indices",
 ]

@@ -244,8 +244,9 @@ def convert(reader: Reader, out: str | os.PathLike, *, points: int = 1024,
     """
     from tqdm import tqdm
 
+    from estimator.geometry import sample_indices
     from estimator.io import ensure_writable_dir, write_json, write_npz
-    from estimator.preprocess import hand_points, sample_indices
+    from estimator.preprocess import hand_points
     from estimator.synth.generate import (
         MANIFEST,
         SHARD_FORMAT_VERSION,

@@ -45,9 +45,9 @@ from tqdm import tqdm
 
 from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
-from estimator.geometry import quat_from_matrix
+from estimator.geometry import quat_from_matrix, sample_indices
 from estimator.io import ensure_writable_dir, read_npz, write_json, write_npz
-from estimator.preprocess import CropConfig, hand_points, sample_indices
+from estimator.preprocess import CropConfig, hand_points
 from estimator.synth.hand import (
     HAND_JOINT_NAMES,
     PALM_CENTRE,

@@ -32,8 +32,8 @@ import mujoco
 import numpy as np
 
 from estimator.errors import EstimatorError
-from estimator.geometry import quat_from_matrix
-from estimator.preprocess import CropConfig, hand_points, sample_indices
+from estimator.geometry import quat_from_matrix, sample_indices
+from estimator.preprocess import CropConfig, hand_points
 from estimator.synth.generate import GenerateConfig, ShardMaker, fits_image
 from estimator.synth.grasp import GraspSimulator
 from estimator.synth.hand import (

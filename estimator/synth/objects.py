@@ -53,7 +53,7 @@ import numpy as np
 import trimesh
 
 from estimator.errors import EstimatorError
-from estimator.preprocess import sample_indices
+from estimator.geometry import sample_indices
 
 _log = logging.getLogger(__name__)
 

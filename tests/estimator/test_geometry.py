@@ -2,7 +2,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from estimator.geometry import perpendicular_basis, quat_from_matrix
+from estimator.errors import EstimatorError
+from estimator.geometry import perpendicular_basis, quat_from_matrix, sample_indices
 
 
 def _matrix(quat: np.ndarray) -> np.ndarray:
@@ -52,3 +53,13 @@ def test_perpendicular_basis_of_random_directions():
         t1, t2 = perpendicular_basis(n)
         np.testing.assert_allclose([t1 @ n, t2 @ n, t1 @ t2], 0, atol=1e-12)
         np.testing.assert_allclose(np.cross(t1, t2), n, atol=1e-12)
+
+
+def test_sample_indices_repeat_points_only_when_too_few():
+    rng = np.random.default_rng(0)
+    picked = sample_indices(10, 6, rng)
+    assert picked.shape == (6,) and len(set(picked.tolist())) == 6 and picked.max() < 10
+    picked = sample_indices(3, 8, rng)
+    assert picked.shape == (8,) and set(picked.tolist()) <= {0, 1, 2}
+    with pytest.raises(EstimatorError, match="empty point cloud"):
+        sample_indices(0, 4, rng)
