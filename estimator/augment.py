@@ -265,7 +265,7 @@ def _clean_batch(count: int, seed: int) -> tuple[np.ndarray, np.ndarray, object]
 
 
 def _augmenter(camera, split: str = "train") -> Augmenter:
-    from estimator.synth.objects import ObjectLibrary
+    from estimator.objects import ObjectLibrary
 
     bank, _ = ObjectLibrary.procedural().point_bank(split, 512)
     return Augmenter(bank, camera.fx, camera.fy)

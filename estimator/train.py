@@ -473,7 +473,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     pools = load_pools(cfg.data)
     bank = None
     if cfg.augment:
-        from estimator.synth.objects import procedural_point_bank
+        from estimator.objects import procedural_point_bank
 
         bank, _ = procedural_point_bank("train", 512, cfg.seed)
     maker = BatchMaker(pools, cfg, model_cfg.grid**2, bank)

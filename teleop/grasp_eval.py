@@ -262,10 +262,13 @@ def ferrari_canny(wrenches: np.ndarray) -> float:
 
 class _Setup:
     def __init__(self, grasp: Grasp):
-        from teleop.record_synthetic import load_object
+        from estimator.objects import load_object
         from teleop.sim import RobotScene
 
-        self.obj = load_object(grasp.object, None)
+        try:
+            self.obj = load_object(grasp.object, None)
+        except EstimatorError as e:
+            raise TeleopError(str(e)) from None
         self.scene = RobotScene(grasp.hand, self.obj, np.asarray(grasp.object_pose), settle=0.0)
         names = self.scene.joint_names
         missing = [n for n in grasp.joint_names if n not in names]

@@ -79,29 +79,6 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
 
 
-def load_object(name: str | None, mesh: str | None):
-    """A procedural object by name, or a mesh file made into one (``estimator.synth``)."""
-    from estimator.synth.objects import ObjectLibrary, SynthObject, mesh_parts
-
-    if mesh is not None:
-        path = Path(mesh)
-        if not path.is_file():
-            raise TeleopError(f"--object-mesh {path}: no such file")
-        cache = Path.home() / ".cache" / "aae-teleop"
-        cache.mkdir(parents=True, exist_ok=True)
-        try:
-            parts = mesh_parts(path, 0.12, cache)
-        except EstimatorError as e:
-            raise TeleopError(f"--object-mesh {path}: {e}") from None
-        return SynthObject(path.stem, "mesh", "user", tuple(parts))
-    library = ObjectLibrary.procedural()
-    if name not in library.names():
-        raise TeleopError(f"--object {name!r}: not in the procedural library (e.g. "
-                          f"{', '.join(library.names('train')[:4])} ...; test split: "
-                          f"{', '.join(library.names('test')[:3])} ...)")
-    return library.get(name)
-
-
 def _rests(obj, pos: np.ndarray, quat: np.ndarray) -> bool:
     """Whether ``obj`` set down at ``pos``, ``quat`` stays put on a table for 0.6 s."""
     spec = mujoco.MjSpec()
@@ -283,6 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     import json
 
     from estimator.cli import ArgumentParser
+    from estimator.objects import load_object
     from teleop.recording import save_recording
 
     p = ArgumentParser(prog="python -m teleop.record_synthetic",

@@ -73,16 +73,17 @@ PANEL = (320, 240)
 def _object_for(meta: dict, mesh: str | None = None):
     """The recording's object: ``mesh`` (a file the user named) if given, else the procedural
     object named in ``meta``, else None (the robot then grasps at nothing)."""
-    from teleop.record_synthetic import load_object
+    from estimator.objects import ObjectLibrary, load_object
 
     if mesh is not None:
-        return load_object(None, mesh)
+        try:
+            return load_object(None, mesh)
+        except EstimatorError as e:
+            raise TeleopError(str(e)) from None
     entry = meta.get("object")
     name = entry.get("name") if isinstance(entry, dict) else None
     if not name or entry.get("category") == "mesh":
         return None  # a mesh object needs --object-mesh: a recording never names files to read
-    from estimator.synth.objects import ObjectLibrary
-
     library = ObjectLibrary.procedural()
     return library.get(name) if name in library.names() else None
 

@@ -30,6 +30,7 @@ import mujoco
 import numpy as np
 
 from estimator.geometry import quat_from_matrix
+from estimator.objects import SynthObject
 from estimator.synth.hand import (
     HAND_JOINT_NAMES,
     JOINT_LIMITS,
@@ -39,7 +40,6 @@ from estimator.synth.hand import (
     HandShape,
     build_hand_spec,
 )
-from estimator.synth.objects import SynthObject
 from estimator.synth.prior import _FLEXION, FAMILY_NAMES, family_angles
 from estimator.synth.render import add_depth_camera
 

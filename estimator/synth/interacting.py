@@ -33,6 +33,7 @@ import numpy as np
 
 from estimator.errors import EstimatorError
 from estimator.geometry import quat_from_matrix, sample_indices
+from estimator.objects import OBJECT_GEOM_GROUP, open_library
 from estimator.preprocess import CropConfig, hand_points
 from estimator.synth.generate import GenerateConfig, ShardMaker, fits_image
 from estimator.synth.grasp import GraspSimulator
@@ -42,16 +43,10 @@ from estimator.synth.hand import (
     HandShape,
     build_hand_spec,
 )
-from estimator.synth.objects import OBJECT_GEOM_GROUP, ObjectLibrary
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window
 from estimator.synth.views import ViewSampler
 
 HIDDEN_GROUP: Final = 5  # objects not in the current sample
-
-
-def load_library(source: str) -> ObjectLibrary:
-    return ObjectLibrary.procedural() if source == "procedural" else ObjectLibrary.from_folder(
-        source)
 
 
 class InteractingSampler(ShardMaker):
@@ -64,7 +59,7 @@ class InteractingSampler(ShardMaker):
     def __init__(self, config: GenerateConfig):
         self.config = config
         self.camera = config.camera
-        self.library = load_library(config.objects)
+        self.library = open_library(config.objects)
         self.names = self.library.names(config.split)
         if not self.names:
             raise EstimatorError(f"the {self.library.source} library has no {config.split} "
@@ -182,4 +177,4 @@ class InteractingSampler(ShardMaker):
         self.renderer.close()
 
 
-__all__ = ["InteractingSampler", "load_library"]
+__all__ = ["InteractingSampler"]

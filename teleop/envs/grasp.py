@@ -20,8 +20,8 @@ from gymnasium import spaces
 
 from estimator.errors import EstimatorError
 from estimator.geometry import quat_from_matrix
+from estimator.objects import SPLITS, ObjectLibrary, open_library
 from estimator.skeleton import TIPS
-from estimator.synth.objects import SPLITS, ObjectLibrary
 from teleop import TeleopError, is_finite_number
 from teleop.hands import PREFIX, build_scene_spec, load_hand
 from teleop.sim import RobotScene
@@ -73,9 +73,7 @@ STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qfrc_applied",
 @lru_cache(maxsize=4)
 def _library(objects: str) -> ObjectLibrary:
     try:
-        if objects == "procedural":
-            return ObjectLibrary.procedural()
-        return ObjectLibrary.from_folder(objects)
+        return open_library(objects)
     except EstimatorError as e:
         raise TeleopError(f"objects={objects!r}: {e}") from None
 
@@ -142,7 +140,7 @@ class GraspImitationEnv(gymnasium.Env):
     ----------
     ================== ============================================================================
     hand               ``"adroit"`` (default), ``"quad16"``, ``"human"`` or a hand TOML's path
-    objects            ``"procedural"`` (``estimator.synth.objects``, default) or a folder of meshes
+    objects            ``"procedural"`` (``estimator.objects``, default) or a folder of meshes
     split              ``"train"`` (default), ``"test"`` or ``"all"``: objects episodes draw from
     reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 on success, else 0
     render_mode        ``None`` or ``"rgb_array"``: (240, 320, 3) uint8 from camera ``front``

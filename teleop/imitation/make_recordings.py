@@ -2,7 +2,7 @@
 
     python -m teleop.imitation.make_recordings --out recs --count 12 --split train --seed 0
 
-Objects are the split's (``ObjectLibrary.procedural().names(split)``, ``estimator.synth.objects``)
+Objects are the split's (``ObjectLibrary.procedural().names(split)``, ``estimator.objects``)
 in an order shuffled by ``--seed``, one per recording; attempt ``i`` records object ``i`` of that
 order (cycling) with recording seed ``seed + i`` (``teleop.record_synthetic.record``). An
 object/seed whose grasp cannot be planned (a TeleopError) is skipped and the next attempt made,
@@ -30,7 +30,7 @@ INDEX = "index.json"
 def make_recordings(out: str | Path, count: int, split: str = "train", seed: int = 0,
                     time_scale: float = 1.0, noise: bool = True, overwrite: bool = False,
                     progress: bool = True, command: str | None = None) -> dict:
-    from estimator.synth.objects import SPLITS, ObjectLibrary
+    from estimator.objects import SPLITS, ObjectLibrary
     from teleop.record_synthetic import record
     from teleop.recording import save_recording
 

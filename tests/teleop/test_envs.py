@@ -13,7 +13,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import teleop
-from estimator.synth.objects import ObjectLibrary
+from estimator.objects import ObjectLibrary
 from teleop import TeleopError
 from teleop.envs import GRASP_ID, register_envs
 from teleop.envs.grasp import HOLD, LIFT, GraspImitationEnv

@@ -13,11 +13,12 @@ import pytest
 
 from estimator.cli import run as run_cli
 from estimator.errors import EstimatorError
+from estimator.objects import load_object
 from teleop import TeleopError
 from teleop.envs import GRASP_ID
 from teleop.imitation import bc, collect, dataset_root, load_dataset, targets_to_actions
 from teleop.imitation.make_recordings import make_recordings
-from teleop.record_synthetic import load_object, record
+from teleop.record_synthetic import record
 from teleop.recording import save_recording
 
 DATASET = "teleop/test-grasp-v0"

@@ -9,9 +9,10 @@ import sys
 import numpy as np
 import pytest
 
+from estimator.objects import load_object
 from estimator.resources import asset_path
 from teleop import TeleopError
-from teleop.record_synthetic import load_object, record
+from teleop.record_synthetic import record
 from teleop.recording import Recording, load_recording, save_recording
 from teleop.run import cut_table, run
 
@@ -163,14 +164,15 @@ def test_a_mesh_object_comes_from_the_command_line_not_the_recording(tmp_path):
     {"object": "mug_001"},
 ])
 def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
-    from estimator.synth import objects
+    from estimator.objects import library, meshes
     from teleop.run import _object_for
 
     def no_file(*args, **kwargs):
         raise AssertionError("a file was read because a recording named it")
 
-    monkeypatch.setattr(objects, "mesh_parts", no_file)
-    monkeypatch.setattr(objects, "load_mesh", no_file)
+    for module in (library, meshes):
+        monkeypatch.setattr(module, "mesh_parts", no_file)
+    monkeypatch.setattr(meshes, "load_mesh", no_file)
     assert _object_for(meta) is None
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from estimator.synth.objects import ObjectLibrary
+from estimator.objects import ObjectLibrary
 from teleop.sim import MAX_JOINT_SPEED, RobotScene
 
 

@@ -2,10 +2,10 @@ import mujoco
 import numpy as np
 import pytest
 
+from estimator.objects import ObjectLibrary, procedural_object
 from estimator.synth.generate import GenerateConfig, generate, list_shards, make_sampler, sample_rng
 from estimator.synth.grasp import GraspConfig, GraspSimulator
 from estimator.synth.hand import HandModel, HandShape
-from estimator.synth.objects import ObjectLibrary, procedural_object
 
 from .test_generate import _surface_distance
 
