@@ -151,13 +151,17 @@ SYNTHHANDS = Intrinsics(fx=475.62, fy=475.62, cx=311.125, cy=245.965, width=640,
 
 
 def depth_mm_to_m(depth_mm: np.ndarray) -> np.ndarray:
-    """uint16 millimetres (0 = no reading) -> float32 metres (0 = no reading)."""
-    return np.asarray(depth_mm).astype(np.float32) * np.float32(1e-3)
+    """uint16 millimetres (0 = no reading) -> float32 metres (0 = no reading), each the float32
+    nearest to millimetres / 1000."""
+    return np.asarray(depth_mm).astype(np.float32) / np.float32(1000.0)
 
 
 def depth_m_to_mm(depth_m: np.ndarray) -> np.ndarray:
-    """float metres (0 or non-finite = no reading) -> uint16 millimetres, rounded."""
-    d = np.nan_to_num(np.asarray(depth_m, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    """float metres (0 or non-finite = no reading) -> uint16 millimetres, rounded to the nearest
+    (half to even) after scaling in the input's precision (float32 stays float32)."""
+    d = np.asarray(depth_m)
+    d = np.nan_to_num(d.astype(np.result_type(d.dtype, np.float32)), nan=0.0, posinf=0.0,
+                      neginf=0.0)
     mm = np.rint(d * 1000.0)
     return np.clip(mm, 0, np.iinfo(np.uint16).max).astype(np.uint16)
 

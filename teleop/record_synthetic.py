@@ -35,7 +35,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from estimator.camera import SYNTHHANDS, Intrinsics
+from estimator.camera import SYNTHHANDS, Intrinsics, depth_m_to_mm
 from estimator.errors import EstimatorError
 from estimator.geometry import quat_from_matrix
 from teleop import TeleopError
@@ -243,7 +243,7 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
             metres = renderer.render(d, CAMERA)
             if noise:
                 metres = sensor.apply(metres, rng)
-            depth[i] = np.clip(np.round(metres * 1000.0), 0, 65535).astype(np.uint16)
+            depth[i] = depth_m_to_mm(metres)
             poses.append(np.r_[obj_pos, plan.object_quat].round(6).tolist())
     meta = {
         "source": "teleop.record_synthetic", "seed": seed,

@@ -96,6 +96,18 @@ def test_depth_unit_conversions():
     assert back.dtype == np.uint16 and back.tolist() == [0, 1, 0, 500]
 
 
+def test_depth_unit_conversions_round_as_float32_arithmetic_does():
+    mm = np.arange(2**16, dtype=np.uint16)
+    metres = depth_mm_to_m(mm)
+    assert metres.dtype == np.float32
+    np.testing.assert_array_equal(metres, mm.astype(np.float32) / 1000.0)
+    np.testing.assert_array_equal(depth_m_to_mm(metres), mm)
+    # float32 metres are scaled in float32, as a float32 renderer's output is
+    noisy = np.random.default_rng(0).uniform(0, 70, 100_000).astype(np.float32)
+    expected = np.clip(np.round(noisy * 1000.0), 0, 65535).astype(np.uint16)
+    np.testing.assert_array_equal(depth_m_to_mm(noisy), expected)
+
+
 @pytest.mark.parametrize("args", [(0, 1, 1, 1, 640, 480), (1, 1, np.nan, 1, 640, 480),
                                   (1, 1, 1, 1, 0, 480)])
 def test_nonsense_intrinsics_are_refused(args):

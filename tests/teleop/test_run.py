@@ -9,6 +9,7 @@ import sys
 import numpy as np
 import pytest
 
+from estimator.camera import depth_mm_to_m
 from estimator.objects import load_object
 from estimator.resources import asset_path
 from teleop import TeleopError
@@ -42,7 +43,7 @@ def test_synthetic_recording_follows_the_contract(short_recording):
 def test_table_cut_removes_the_table_and_keeps_the_hand(short_recording):
     rec = load_recording(short_recording)
     k = rec.intrinsics_obj()
-    depth = rec.depth[0].astype(np.float32) / 1000.0
+    depth = depth_mm_to_m(rec.depth[0])
     cut = cut_table(depth, k, rec.camera_to_world)
     assert (cut > 0).sum() < 0.2 * (depth > 0).sum()  # the table filled most of the view
     uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
