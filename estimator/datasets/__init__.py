@@ -76,6 +76,7 @@ import numpy as np
 from estimator.camera import Intrinsics
 from estimator.errors import EstimatorError
 from estimator.preprocess import CropConfig
+from estimator.resources import cache_path
 
 MM: Final = 1e-3  # metres per millimetre
 KINDS: Final = ("clean", "interacting")
@@ -243,8 +244,9 @@ def convert(reader: Reader, out: str | os.PathLike, *, points: int = 1024,
     """
     from tqdm import tqdm
 
+    from estimator.geometry import sample_indices
     from estimator.io import ensure_writable_dir, write_json, write_npz
-    from estimator.preprocess import hand_points, sample_indices
+    from estimator.preprocess import hand_points
     from estimator.synth.generate import (
         MANIFEST,
         SHARD_FORMAT_VERSION,
@@ -391,7 +393,7 @@ CACHE_ENV: Final = "AAE_DATA_CACHE"
 
 
 def cache_root() -> Path:
-    return Path(os.environ.get(CACHE_ENV) or Path.home() / ".cache" / "aae-teleop" / "datasets")
+    return Path(os.environ.get(CACHE_ENV) or cache_path("datasets"))
 
 
 def resolve(spec: str | os.PathLike, progress: bool = True) -> str:

@@ -19,8 +19,9 @@ import numpy as np
 from gymnasium import spaces
 
 from estimator.errors import EstimatorError
+from estimator.geometry import quat_from_matrix
+from estimator.objects import SPLITS, ObjectLibrary, open_library
 from estimator.skeleton import TIPS
-from estimator.synth.objects import SPLITS, ObjectLibrary
 from teleop import TeleopError, is_finite_number
 from teleop.hands import PREFIX, build_scene_spec, load_hand
 from teleop.sim import RobotScene
@@ -72,9 +73,7 @@ STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qfrc_applied",
 @lru_cache(maxsize=4)
 def _library(objects: str) -> ObjectLibrary:
     try:
-        if objects == "procedural":
-            return ObjectLibrary.procedural()
-        return ObjectLibrary.from_folder(objects)
+        return open_library(objects)
     except EstimatorError as e:
         raise TeleopError(f"objects={objects!r}: {e}") from None
 
@@ -141,7 +140,7 @@ class GraspImitationEnv(gymnasium.Env):
     ----------
     ================== ============================================================================
     hand               ``"adroit"`` (default), ``"quad16"``, ``"human"`` or a hand TOML's path
-    objects            ``"procedural"`` (``estimator.synth.objects``, default) or a folder of meshes
+    objects            ``"procedural"`` (``estimator.objects``, default) or a folder of meshes
     split              ``"train"`` (default), ``"test"`` or ``"all"``: objects episodes draw from
     reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 on success, else 0
     render_mode        ``None`` or ``"rgb_array"``: (240, 320, 3) uint8 from camera ``front``
@@ -527,8 +526,7 @@ class GraspImitationEnv(gymnasium.Env):
         d = scene.data
         palm_p = d.site_xpos[scene.robot.palm_site]
         rot = d.site_xmat[scene.robot.palm_site].reshape(3, 3)
-        palm_q = np.empty(4)
-        mujoco.mju_mat2Quat(palm_q, d.site_xmat[scene.robot.palm_site])
+        palm_q = quat_from_matrix(d.site_xmat[scene.robot.palm_site])
         obj_p = d.xpos[scene.object]
         # the free joint's velocity: linear of the body's origin in world axes, angular in the
         # body's own

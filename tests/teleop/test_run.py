@@ -9,9 +9,11 @@ import sys
 import numpy as np
 import pytest
 
+from estimator.camera import depth_mm_to_m
+from estimator.objects import load_object
 from estimator.resources import asset_path
 from teleop import TeleopError
-from teleop.record_synthetic import load_object, record
+from teleop.record_synthetic import record
 from teleop.recording import Recording, load_recording, save_recording
 from teleop.run import cut_table, run
 
@@ -41,7 +43,7 @@ def test_synthetic_recording_follows_the_contract(short_recording):
 def test_table_cut_removes_the_table_and_keeps_the_hand(short_recording):
     rec = load_recording(short_recording)
     k = rec.intrinsics_obj()
-    depth = rec.depth[0].astype(np.float32) / 1000.0
+    depth = depth_mm_to_m(rec.depth[0])
     cut = cut_table(depth, k, rec.camera_to_world)
     assert (cut > 0).sum() < 0.2 * (depth > 0).sum()  # the table filled most of the view
     uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
@@ -163,14 +165,15 @@ def test_a_mesh_object_comes_from_the_command_line_not_the_recording(tmp_path):
     {"object": "mug_001"},
 ])
 def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
-    from estimator.synth import objects
+    from estimator.objects import library, meshes
     from teleop.run import _object_for
 
     def no_file(*args, **kwargs):
         raise AssertionError("a file was read because a recording named it")
 
-    monkeypatch.setattr(objects, "mesh_parts", no_file)
-    monkeypatch.setattr(objects, "load_mesh", no_file)
+    for module in (library, meshes):
+        monkeypatch.setattr(module, "mesh_parts", no_file)
+    monkeypatch.setattr(meshes, "load_mesh", no_file)
     assert _object_for(meta) is None
 
 
