@@ -271,7 +271,8 @@ def _read_npz(path: Path) -> dict[str, object]:
                 return {k: _read_member(z, k, source) for k in keys}
     except FileNotFoundError:
         raise RecordingError(f"{source}: no such file or folder") from None
-    except (OSError, EOFError, ValueError, zipfile.BadZipFile) as e:
+    except (OSError, EOFError, ValueError, NotImplementedError, zipfile.BadZipFile) as e:
+        # NotImplementedError: zipfile's answer to a compression method or zip version it lacks.
         raise RecordingError(f"{source}: not a readable .npz archive ({e})") from None
 
 

@@ -571,3 +571,14 @@ def test_damaged_files_give_recording_or_recording_error(tmp_path_factory, saved
     path = tmp_path_factory.getbasetemp() / "damaged.npz"
     path.write_bytes(data.draw(damaged_bytes(saved_recording)))
     _loads_or_one_line_error(path)
+
+
+def test_archive_of_a_newer_zip_version_is_one_line(tmp_path, saved_recording):
+    """zipfile raises NotImplementedError for a zip version it lacks: still a RecordingError."""
+    data = bytearray(saved_recording)
+    central = data.index(b"PK\x01\x02")  # the first central directory record
+    struct.pack_into("<H", data, central + 6, 64)  # version needed to extract: 6.4
+    path = tmp_path / "newer-zip.npz"
+    path.write_bytes(bytes(data))
+    with pytest.raises(RecordingError, match="newer-zip.npz: not a readable .npz archive"):
+        load_recording(path)
