@@ -50,7 +50,7 @@ import numpy as np
 from PIL import Image
 
 from estimator.camera import Intrinsics
-from estimator.cli import ArgumentParser, run
+from estimator.cli import ArgumentParser
 from estimator.errors import EstimatorError
 from estimator.io import write_npz
 from teleop import TeleopError
@@ -428,4 +428,6 @@ __all__ = ["FORMAT_VERSION", "Recording", "RecordingError", "load_recording", "s
 
 
 if __name__ == "__main__":
-    sys.exit(run(main, errors=(TeleopError,)))
+    from teleop.cli import run
+
+    sys.exit(run(main))

@@ -50,7 +50,6 @@ import mink
 import mujoco
 import numpy as np
 
-from estimator.errors import EstimatorError
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, NUM_JOINTS, TIPS
 from teleop import TeleopError
 from teleop.hands import (
@@ -690,6 +689,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run
+    from teleop.cli import run
 
-    sys.exit(run(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run(main))

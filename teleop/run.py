@@ -363,6 +363,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run as run_cli
+    from teleop.cli import run as run_cli
 
-    sys.exit(run_cli(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run_cli(main))

@@ -27,8 +27,7 @@ import gymnasium
 import numpy as np
 
 from estimator.cli import one_line
-from estimator.errors import EstimatorError
-from teleop import TeleopError
+from teleop.cli import ERRORS
 from teleop.envs import GRASP_ID
 
 
@@ -112,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed,
                        not args.no_anchor)
-    except (TeleopError, EstimatorError) as e:  # a bad --hand TOML, say: one line
+    except ERRORS as e:  # a bad --hand TOML, say: one line
         print(f"error: {one_line(str(e))}", file=sys.stderr)
         return 1
     if args.json:

@@ -62,7 +62,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from estimator.errors import EstimatorError
 from teleop import TeleopError
 from teleop.imitation import dataset_env_kwargs, dataset_root, datasets_path, load_dataset
 
@@ -576,6 +575,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run
+    from teleop.cli import run
 
-    sys.exit(run(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run(main))

@@ -53,8 +53,8 @@ import gymnasium
 import numpy as np
 from tqdm import tqdm
 
-from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.cli import ERRORS
 from teleop.imitation import (
     check_dataset_id,
     dataset_exists,
@@ -203,7 +203,7 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
             t0 = time.perf_counter()
             try:
                 r = retarget(f, hand, source, checkpoint, env.unwrapped.control_hz)
-            except (TeleopError, EstimatorError) as e:
+            except ERRORS as e:
                 skipped.append({"file": f.name, "error": str(e)})
                 print(f"skipped {f.name}: {e}", file=sys.stderr)
                 continue
@@ -314,6 +314,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run as run_cli
+    from teleop.cli import run as run_cli
 
-    sys.exit(run_cli(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run_cli(main))

@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.cli import ERRORS
 
 INDEX = "index.json"
 
@@ -64,7 +64,7 @@ def make_recordings(out: str | Path, count: int, split: str = "train", seed: int
             name, rec_seed = order[i % len(order)], seed + i
             try:
                 rec = record(library.get(name), rec_seed, noise=noise, time_scale=time_scale)
-            except (TeleopError, EstimatorError) as e:
+            except ERRORS as e:
                 skipped.append({"object": name, "seed": rec_seed, "error": str(e)})
                 bar.set_postfix(skipped=len(skipped))
                 continue
@@ -116,6 +116,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run
+    from teleop.cli import run
 
-    sys.exit(run(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run(main))

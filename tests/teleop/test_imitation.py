@@ -11,9 +11,8 @@ import minari
 import numpy as np
 import pytest
 
-from estimator.cli import run as run_cli
-from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.cli import run as run_cli
 from teleop.envs import GRASP_ID
 from teleop.imitation import bc, collect, dataset_root, load_dataset, targets_to_actions
 from teleop.imitation.make_recordings import make_recordings
@@ -250,7 +249,7 @@ def test_make_recordings(tmp_path):
 
 
 def _one_line_error(main, argv, capsys) -> str:
-    assert run_cli(main, argv, errors=(TeleopError, EstimatorError)) == 1
+    assert run_cli(main, argv) == 1
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1
     return err

@@ -447,10 +447,10 @@ def test_other_files_beside_the_pngs_are_ignored(tmp_path):
 
 
 def test_check_command(tmp_path, capsys):
-    from estimator.cli import run
+    from teleop.cli import run
 
     path = write_raw(tmp_path / "r.npz", valid_arrays())
-    assert run(main, ["check", str(path)], errors=(TeleopError,)) == 0
+    assert run(main, ["check", str(path)]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary == {"path": str(path), "frames": T, "height": H, "width": W, "fps": 30.0,
                        "keys": ["depth", "intrinsics", "timestamps", "joints", "camera_to_world",
@@ -458,7 +458,7 @@ def test_check_command(tmp_path, capsys):
     arrays = valid_arrays()
     arrays["timestamps"][2] = 0.0
     write_raw(path, arrays)
-    assert run(main, ["check", str(path)], errors=(TeleopError,)) == 1
+    assert run(main, ["check", str(path)]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "timestamps" in err and "frame 2" in err
 
