@@ -294,10 +294,10 @@ class _Setup:
         s, m, d = self.scene, self.scene.model, self.scene.data
         mujoco.mj_resetData(m, d)
         d.qpos[s.actuated_qpos] = self.qpos
-        a = s._object_qpos
+        a = s.object_qpos
         d.qpos[a:a + 7] = pose
         m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)
-        s._set_ctrl(self.target)
+        s.set_targets(self.target)
         mujoco.mj_forward(m, d)
 
     def penetration(self) -> float:
@@ -390,7 +390,7 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
         m, d = s.model, s.data
         d.qpos[:], d.qvel[:] = settled[0], settled[1]
         m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)
-        s._set_ctrl(setup.target)
+        s.set_targets(setup.target)
         d.xfrc_applied[:] = 0
         mujoco.mj_forward(m, d)
 
@@ -400,7 +400,7 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     start_pose = s.object_pose()
     steps = 20
     for i in range(1, steps + 1):
-        s._set_ctrl(setup.target + (lift_q - setup.target) * i / steps)
+        s.set_targets(setup.target + (lift_q - setup.target) * i / steps)
         if (why := _run_for(s, 1.0 / steps)) is not None:
             diverged.setdefault("lift", why)
     if (why := _run_for(s, 0.5)) is not None:

@@ -50,10 +50,10 @@ import numpy as np
 from PIL import Image
 
 from estimator.camera import Intrinsics
-from estimator.cli import ArgumentParser
+from estimator.cli import ArgumentParser, one_line
 from estimator.errors import EstimatorError
 from estimator.io import write_npz
-from teleop import TeleopError
+from teleop import TeleopError, is_finite_number
 
 FORMAT_VERSION = 1
 REQUIRED_KEYS = ("depth", "intrinsics", "timestamps")
@@ -151,6 +151,24 @@ def save_recording(rec: Recording, path: str | os.PathLike) -> None:
         raise RecordingError(str(e)) from None
     except OSError as e:
         raise RecordingError(f"cannot write {path}: {e.strerror or e}") from None
+
+
+def first_object_pose(meta: dict, source: str = "recording") -> np.ndarray | None:
+    """The object's first recorded pose (x, y, z, qw, qx, qy, qz) from ``meta``: the first of
+    ``object_poses``, else ``object.pose``; None when there is neither. A malformed one is a
+    ``TeleopError`` naming ``source``."""
+    poses = meta.get("object_poses")
+    entry = meta.get("object")
+    if poses is not None and poses != []:
+        key, pose = "object_poses[0]", poses[0] if isinstance(poses, list) else poses
+    elif isinstance(entry, dict) and entry.get("pose") is not None:
+        key, pose = "object.pose", entry["pose"]
+    else:
+        return None
+    if not (isinstance(pose, list) and len(pose) == 7 and all(map(is_finite_number, pose))):
+        raise TeleopError(one_line(f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
+                                   f"qw, qx, qy, qz), got {str(pose)[:80]}"))
+    return np.asarray(pose, dtype=np.float64)
 
 
 # --- validation ---------------------------------------------------------------------------
@@ -424,7 +442,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["FORMAT_VERSION", "Recording", "RecordingError", "load_recording", "save_recording"]
+__all__ = ["FORMAT_VERSION", "Recording", "RecordingError", "first_object_pose", "load_recording",
+           "save_recording"]
 
 
 if __name__ == "__main__":

@@ -54,10 +54,9 @@ import numpy as np
 from tqdm import tqdm
 
 from estimator.camera import Intrinsics
-from estimator.cli import one_line
 from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
-from teleop import TeleopError, is_finite_number
+from teleop import TeleopError
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 LIFT_SUCCESS = 0.05  # m
@@ -85,24 +84,6 @@ def _object_for(meta: dict, mesh: str | None = None):
 
     library = ObjectLibrary.procedural()
     return library.get(name) if name in library.names() else None
-
-
-def _object_start(meta: dict, source: str = "recording") -> np.ndarray | None:
-    """The object's first recorded pose (x, y, z, qw, qx, qy, qz) from ``meta``: the first of
-    ``object_poses``, else ``object.pose``; None when there is neither. A malformed one is a
-    ``TeleopError`` naming ``source``."""
-    poses = meta.get("object_poses")
-    entry = meta.get("object")
-    if poses is not None and poses != []:
-        key, pose = "object_poses[0]", poses[0] if isinstance(poses, list) else poses
-    elif isinstance(entry, dict) and entry.get("pose") is not None:
-        key, pose = "object.pose", entry["pose"]
-    else:
-        return None
-    if not (isinstance(pose, list) and len(pose) == 7 and all(map(is_finite_number, pose))):
-        raise TeleopError(one_line(f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
-                                   f"qw, qx, qy, qz), got {str(pose)[:80]}"))
-    return np.asarray(pose, dtype=np.float64)
 
 
 def cut_table(depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray,
@@ -151,7 +132,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
         squeeze: float = SQUEEZE, object_mesh: str | None = None) -> dict:
-    from teleop.recording import load_recording
+    from teleop.recording import first_object_pose, load_recording
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
@@ -165,7 +146,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
                           "in the table's frame")
     if source == "truth" and rec.joints is None:
         raise TeleopError(f"{input_path}: --source truth needs the recording's joints")
-    _object_start(rec.meta, input_path)  # a malformed object pose fails before any work
+    first_object_pose(rec.meta, input_path)  # a malformed object pose fails before any work
     out_dir = Path(out) if out else Path("runs") / Path(input_path).stem
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
@@ -186,6 +167,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
          object_mesh: str | None = None) -> dict:
     from estimator.io import write_npz
     from teleop.hands import load_robot
+    from teleop.recording import first_object_pose
     from teleop.render import (
         SceneCamera,
         VideoWriter,
@@ -207,7 +189,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
         # one frame at a time: one thread is as fast, and never waits on busy cores
         estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1)
     obj = _object_for(rec.meta, object_mesh)
-    scene = RobotScene(hand, obj, _object_start(rec.meta) if obj is not None else None)
+    scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence, squeeze=squeeze)
     index = scene.qpos_index(robot.model)

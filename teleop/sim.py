@@ -90,10 +90,10 @@ class RobotScene:
         m = self.model = self.robot.model
         self.data = mujoco.MjData(m)
         self.object = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
-        self._object_qpos = None
+        self.object_qpos: int | None = None  # qpos address of the object's free joint
         if self.object >= 0:
             joint = m.body_jntadr[self.object]
-            self._object_qpos = int(m.jnt_qposadr[joint])
+            self.object_qpos = int(m.jnt_qposadr[joint])
             self._object_dof = int(m.jnt_dofadr[joint])
         robot_bodies = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX)]
         self._robot_geoms = np.isin(m.geom_bodyid, robot_bodies)
@@ -162,10 +162,10 @@ class RobotScene:
     def reset(self, object_pose: np.ndarray | None = None, settle: float = 0.3) -> None:
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        if object_pose is not None and self._object_qpos is not None:
-            a = self._object_qpos
+        if object_pose is not None and self.object_qpos is not None:
+            a = self.object_qpos
             d.qpos[a:a + 7] = object_pose
-        self._set_ctrl(d.qpos[[q for _, q, _ in self.actuated]])
+        self.set_targets(d.qpos[[q for _, q, _ in self.actuated]])
         mujoco.mj_forward(m, d)
         if settle > 0:
             mujoco.mj_step(m, d, nstep=max(1, int(settle / m.opt.timestep)))
@@ -173,7 +173,9 @@ class RobotScene:
         self.divergence = None
         self.object_start = self.object_pose()
 
-    def _set_ctrl(self, targets: np.ndarray) -> None:
+    def set_targets(self, targets: np.ndarray) -> None:
+        """Send the servos the ``ctrl`` that holds the actuated joints at ``targets``
+        (``qpos_index`` order; module docstring), without stepping."""
         ctrl = -(self._bias[:, 0] + self._bias[:, 1] * np.asarray(targets)) / self._gain
         self.data.ctrl[self._act] = np.clip(ctrl, self._ctrl_lo, self._ctrl_hi)
 
@@ -182,7 +184,7 @@ class RobotScene:
         Returns False when the simulation diverged (and was reset to its last good state; the
         reason is in ``divergence``)."""
         m, d = self.model, self.data
-        self._set_ctrl(targets)
+        self.set_targets(targets)
         clear_instability(d)
         mujoco.mj_step(m, d, nstep=max(1, round(seconds / m.opt.timestep)))
         self.divergence = self._divergence()
@@ -208,7 +210,7 @@ class RobotScene:
         speed = float(np.abs(d.qvel).max(initial=0.0))
         if speed > MAX_JOINT_SPEED:
             return f"a degree of freedom at {speed:.3g} rad/s or m/s"
-        if self._object_qpos is not None:
+        if self.object_qpos is not None:
             speed = math.hypot(*d.qvel[self._object_dof:self._object_dof + 3])
             if speed > MAX_OBJECT_SPEED:
                 return f"the object flung at {speed:.3g} m/s"

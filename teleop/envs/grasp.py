@@ -482,6 +482,12 @@ class GraspImitationEnv(gymnasium.Env):
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         return self._low + (a + 1.0) * 0.5 * (self._high - self._low)
 
+    @property
+    def joint_range(self) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper limits (n,) of the actuated joints (``joint_names`` order): the
+        targets of actions -1 and +1."""
+        return self._low.copy(), self._high.copy()
+
     def prepare_objects(self) -> int:
         """Make the meshes of every object of the split now, rather than at its first reset
         (about 10 ms each, once per process: the library is shared by the process's envs);

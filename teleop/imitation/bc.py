@@ -448,8 +448,8 @@ def _joint_scale(env_id: str, kwargs: dict) -> JointScale:
 
     env = gymnasium.make(env_id, **kwargs)
     try:
-        u = env.unwrapped
-        return JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+        low, high = env.unwrapped.joint_range
+        return JointScale(low.astype(np.float32), high.astype(np.float32))
     finally:
         env.close()
 

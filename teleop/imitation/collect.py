@@ -74,12 +74,12 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
              control_hz: float = 30.0) -> dict:
     """The recording's robot targets at ``control_hz``: ``targets`` (T, n), ``joint_names``,
     ``object`` (name), ``object_pose`` (7,) its first recorded pose, ``run`` (the metrics)."""
-    from teleop.recording import load_recording
-    from teleop.run import _object_start, run
+    from teleop.recording import first_object_pose, load_recording
+    from teleop.run import run
 
     rec = load_recording(recording)
     obj = rec.meta.get("object") if isinstance(rec.meta.get("object"), dict) else {}
-    name, pose = obj.get("name"), _object_start(rec.meta, str(recording))
+    name, pose = obj.get("name"), first_object_pose(rec.meta, str(recording))
     if not name or pose is None:
         raise TeleopError(f"{recording}: the recording's meta names no object and start pose")
     tmp = Path(tempfile.mkdtemp(prefix="teleop-collect-"))

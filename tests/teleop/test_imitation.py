@@ -112,7 +112,8 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     # residual: the net's output plus the joint positions in action units
     env = gymnasium.make(GRASP_ID)
     u = env.unwrapped
-    joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    low, high = u.joint_range
+    joints = bc.JointScale(low.astype(np.float32), high.astype(np.float32))
     residual, _ = bc.train(data, epochs=2, progress=False, joints=joints, chunk=1)
     with torch.no_grad():
         out = residual.net(torch.from_numpy(
@@ -160,7 +161,8 @@ def test_a_chunked_policy_predicts_its_first_action_as_torch_does(made):
         data = bc.read_dataset(load_dataset(DATASET))
     env = gymnasium.make(GRASP_ID)
     u = env.unwrapped
-    joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    low, high = u.joint_range
+    joints = bc.JointScale(low.astype(np.float32), high.astype(np.float32))
     env.close()
     policy, record_ = bc.train(data, epochs=1, progress=False, joints=joints, chunk=4)
     assert record_["chunk"] == 4 and policy.net[-1].out_features == 4 * 30

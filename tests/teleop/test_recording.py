@@ -22,6 +22,7 @@ from teleop import TeleopError
 from teleop.recording import (
     Recording,
     RecordingError,
+    first_object_pose,
     load_recording,
     main,
     save_recording,
@@ -441,6 +442,27 @@ def test_other_files_beside_the_pngs_are_ignored(tmp_path):
     (folder / "notes.txt").write_text("taken on a Tuesday")
     (folder / "preview.jpg").write_bytes(b"\xff\xd8 not really")
     assert load_recording(folder).frames == T
+
+
+# --- meta ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("meta", "key"), [
+    ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
+    ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
+    ({"object_poses": 3}, "object_poses[0]"),
+    ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
+    ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
+    ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
+])
+def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
+    with pytest.raises(TeleopError) as e:
+        first_object_pose(meta, "rec.npz")
+    assert str(e.value).startswith(f"rec.npz: meta: {key} must be 7 finite numbers")
+    assert "\n" not in str(e.value)
+    assert first_object_pose({"object": {"name": "mug_001"}}) is None
+    np.testing.assert_array_equal(first_object_pose({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
+                                  [0, 0, 1, 1, 0, 0, 0])
 
 
 # --- command line -------------------------------------------------------------------------

@@ -174,26 +174,6 @@ def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
     assert _object_for(meta) is None
 
 
-@pytest.mark.parametrize(("meta", "key"), [
-    ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
-    ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
-    ({"object_poses": 3}, "object_poses[0]"),
-    ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
-    ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
-    ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
-])
-def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
-    from teleop.run import _object_start
-
-    with pytest.raises(TeleopError) as e:
-        _object_start(meta, "rec.npz")
-    assert str(e.value).startswith(f"rec.npz: meta: {key} must be 7 finite numbers")
-    assert "\n" not in str(e.value)
-    assert _object_start({"object": {"name": "mug_001"}}) is None
-    np.testing.assert_array_equal(_object_start({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
-                                  [0, 0, 1, 1, 0, 0, 0])
-
-
 @pytest.mark.parametrize(("flags", "message"), [
     ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
     ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
