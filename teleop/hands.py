@@ -237,6 +237,8 @@ def _known_keys(where: Path, table: dict, key: str, known: set[str]) -> None:
 
 
 def _parse(where: Path, raw: dict) -> HandConfig:
+    """A hand's TOML document, table by table (module docstring); ``where`` names the file in
+    every error."""
     unknown = sorted(set(raw) - _TOP_KEYS)
     if unknown:
         raise _fail(where, f"unknown keys {unknown}; expected {sorted(_TOP_KEYS)}")
@@ -244,6 +246,23 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         if not isinstance(raw.get(key, ""), str):
             raise _fail(where, f"{key} must be a string, got {raw[key]!r}")
     model = _table(where, raw, "model")
+    mjcf, floating = _parse_model(where, model)
+    sites = _parse_sites(where, _table(where, raw, "sites", required=False))
+    keypoints = _parse_keypoints(where, _table(where, raw, "keypoints"))
+    settings = _parse_retarget(where, _table(where, raw, "retarget", required=False), keypoints)
+    collision = _parse_collision(where, _table(where, raw, "collision", required=False))
+    sim = _parse_sim(where, _table(where, raw, "sim", required=False))
+    return HandConfig(
+        name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
+        mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
+        mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
+        palm=model["palm"], floating_base=floating, sites=sites, keypoints=keypoints,
+        retarget=settings, **collision, **sim)
+
+
+def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
+    """``[model]``: the MJCF (checked to name no file outside its folder or package) and
+    whether the base is floating; ``pos`` and ``euler`` are read by ``_parse``."""
     _known_keys(where, model, "model", _MODEL_KEYS)
     base = where.parent
     if "package" in model:
@@ -264,16 +283,24 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     base = model.get("base", "model")
     if base not in ("model", "floating"):
         raise _fail(where, f"model.base must be \"model\" or \"floating\", got {base!r}")
+    return mjcf, base == "floating"
 
+
+def _parse_sites(where: Path, table: dict) -> dict[str, tuple[str, tuple[float, float, float]]]:
+    """``[sites]``: site name -> (body, pos)."""
     sites = {}
-    for name, entry in _table(where, raw, "sites", required=False).items():
+    for name, entry in table.items():
         if (not isinstance(entry, dict) or not isinstance(entry.get("body"), str)
                 or set(entry) - {"body", "pos"}):
             raise _fail(where, f"sites.{name} must be {{body = \"...\", pos = [x, y, z]}}")
         sites[name] = (entry["body"], _vec(where, f"sites.{name}.pos", entry.get("pos", [0, 0, 0])))
+    return sites
 
+
+def _parse_keypoints(where: Path, table: dict) -> dict[int, str]:
+    """``[keypoints]``: human joint index -> robot site; the palm frame's three are required."""
     keypoints = {}
-    for joint, site in _table(where, raw, "keypoints").items():
+    for joint, site in table.items():
         if joint not in JOINT_INDEX:
             raise _fail(where, f"keypoints.{joint}: not a joint name; known: "
                                f"{', '.join(JOINT_NAMES)}")
@@ -284,8 +311,13 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     if missing:
         raise _fail(where, f"keypoints lacks {missing}: the palm frame needs wrist, index_mcp "
                            "and little_mcp")
+    return keypoints
 
-    rt = dict(_table(where, raw, "retarget", required=False))
+
+def _parse_retarget(where: Path, table: dict, keypoints: dict[int, str]) -> RetargetSettings:
+    """``[retarget]``: the scales (``"auto"`` needs the ``SCALE_CHAIN`` keypoints), the
+    iterations and the other weights and limits, all numbers >= 0."""
+    rt = dict(table)
     scale = rt.pop("scale", "auto")
     if scale == "auto":
         if any(JOINT_INDEX[j] not in keypoints for j in SCALE_CHAIN):
@@ -312,11 +344,14 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     for key, value in rt.items():
         if not is_finite_number(value) or value < 0:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
-    settings = RetargetSettings(scale=None if scale is None else float(scale),
-                                tip_scale=None if tip_scale is None else float(tip_scale),
-                                iterations=iterations, **{k: float(v) for k, v in rt.items()})
+    return RetargetSettings(scale=None if scale is None else float(scale),
+                            tip_scale=None if tip_scale is None else float(tip_scale),
+                            iterations=iterations, **{k: float(v) for k, v in rt.items()})
 
-    col = _table(where, raw, "collision", required=False)
+
+def _parse_collision(where: Path, col: dict) -> dict:
+    """``[collision]``: the ``HandConfig`` fields ``fingers``, ``table_collision`` and
+    ``collision_margin``."""
     _known_keys(where, col, "collision", _COLLISION_KEYS)
     fingers = {}
     fingers_table = col.get("fingers", {})
@@ -332,22 +367,19 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     margin = col.get("margin", 0.002)
     if not is_finite_number(margin) or margin < 0:
         raise _fail(where, f"collision.margin must be a number >= 0, got {margin!r}")
-    sim = _table(where, raw, "sim", required=False)
+    return {"fingers": fingers, "table_collision": table, "collision_margin": float(margin)}
+
+
+def _parse_sim(where: Path, sim: dict) -> dict:
+    """``[sim]``: the ``HandConfig`` fields ``finger_kp`` and ``arm_kp_scale``."""
     _known_keys(where, sim, "sim", {"finger_kp", "arm_kp_scale"})
     finger_kp = sim.get("finger_kp")
     arm_kp_scale = sim.get("arm_kp_scale", 1.0)
     for key, value in (("finger_kp", finger_kp), ("arm_kp_scale", arm_kp_scale)):
         if value is not None and (not is_finite_number(value) or value <= 0):
             raise _fail(where, f"sim.{key} must be a number > 0, got {value!r}")
-    return HandConfig(
-        name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
-        mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
-        mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
-        palm=model["palm"], floating_base=base == "floating", sites=sites, keypoints=keypoints,
-        retarget=settings,
-        fingers=fingers, table_collision=table, collision_margin=float(margin),
-        finger_kp=None if finger_kp is None else float(finger_kp),
-        arm_kp_scale=float(arm_kp_scale))
+    return {"finger_kp": None if finger_kp is None else float(finger_kp),
+            "arm_kp_scale": float(arm_kp_scale)}
 
 
 # ---------------------------------------------------------------------------------------------
