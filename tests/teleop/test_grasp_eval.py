@@ -18,7 +18,7 @@ from teleop.grasp_eval import (
     load_grasps,
 )
 from teleop.hands import load_robot
-from teleop.retarget import reference_palm
+from teleop.retarget.stream import reference_palm
 from teleop.sim import RobotScene
 
 OPPOSED = (np.array([[0.03, 0.0, 0.0], [-0.03, 0.0, 0.0]]),

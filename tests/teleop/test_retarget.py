@@ -10,14 +10,9 @@ import pytest
 
 from estimator.synth.prior import PosePrior, family_angles
 from teleop.hands import load_robot
-from teleop.retarget import (
-    HumanHand,
-    Retargeter,
-    least_squares_ik,
-    pose_stream,
-    qpos_bounds,
-    reference_palm,
-)
+from teleop.retarget import Retargeter
+from teleop.retarget.baseline import least_squares_ik, qpos_bounds
+from teleop.retarget.stream import HumanHand, pose_stream, reference_palm
 
 
 @pytest.fixture(scope="module")

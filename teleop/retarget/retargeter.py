@@ -1,0 +1,309 @@
+"""``Retargeter``: 21 human joints (world frame) -> robot qpos, by mink's differential IK on the
+tasks and limits of ``teleop.retarget``'s docstring."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+import mink
+import mujoco
+import numpy as np
+
+from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, NUM_JOINTS, TIPS
+from teleop import TeleopError
+from teleop.hands import (
+    FRAME_JOINTS,
+    PREFIX,
+    SCALE_CHAIN,
+    RobotHand,
+    load_robot,
+    palm_frame,
+    palm_frame_one,
+)
+from teleop.retarget.keypoint_task import KeypointTask
+from teleop.retarget.one_euro import OneEuroFilter
+
+SOLVER = "daqp"
+SOLVE_DT = 0.05  # s per iteration of ``Retargeter.solve``
+THUMB_TIP = FINGER_CHAINS["thumb"][-1]
+SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+COLLISION_BIT = 1 << 3  # a contype/conaffinity bit of the IK model only
+
+
+@dataclass
+class RetargetResult:
+    qpos: np.ndarray  # the robot model's qpos (nq,)
+    held: bool  # True: the input was rejected and the last pose kept
+    reason: str | None = None  # why it was held
+    iterations: int = 0
+
+
+class Retargeter:
+    """Human joints (21, 3) in the world frame -> robot qpos (module docstring)."""
+
+    def __init__(self, robot: RobotHand | str, min_confidence: float = 0.3,
+                 filter: OneEuroFilter | None = None, collisions: bool = True,
+                 squeeze: float = 0.0):
+        self.robot = robot if isinstance(robot, RobotHand) else load_robot(robot)
+        self.config = self.robot.config
+        self.settings = self.config.retarget
+        self.min_confidence = min_confidence
+        self.squeeze = squeeze
+        self.filter = filter if filter is not None else OneEuroFilter()
+        self.model = self._ik_model(collisions)
+        self.configuration = mink.Configuration(self.model)
+        s = self.settings
+        kp = self.robot.keypoint_sites
+        self._frame_ids = [JOINT_INDEX[j] for j in FRAME_JOINTS]
+        self._kp_joints = np.array(sorted(j for j in kp if j != 0))
+        self._kp_weights = np.array([s.fingertip if j in TIPS else s.intermediate
+                                     for j in self._kp_joints])
+        self._kp_is_tip = np.isin(self._kp_joints, TIPS)
+        self.keypoints = KeypointTask(self.model, [kp[j] for j in self._kp_joints])
+        self._pinch_fingers = np.array([t for t in TIPS[1:] if t in kp and THUMB_TIP in kp])
+        self.pinch = (KeypointTask(self.model, [kp[t] for t in self._pinch_fingers],
+                                   [kp[THUMB_TIP]] * len(self._pinch_fingers))
+                      if len(self._pinch_fingers) else None)
+        self.wrist = mink.FrameTask(PREFIX + "retarget_palm", "site",
+                                    position_cost=s.wrist_position,
+                                    orientation_cost=s.wrist_orientation)
+        self.posture = mink.PostureTask(self.model, cost=s.posture)
+        self.posture.set_target(self.model.qpos0)
+        robot_joints = [self.model.joint(j).name for j in range(self.model.njnt)
+                        if self.model.joint(j).name.startswith(PREFIX)
+                        and int(self.model.jnt_type[j]) in SCALAR_JOINTS]
+        self._limits_step = [mink.ConfigurationLimit(self.model),
+                             mink.VelocityLimit(self.model, {n: s.velocity_limit
+                                                             for n in robot_joints})]
+        if collisions and self._collision_pairs:
+            self._limits_step.append(mink.CollisionAvoidanceLimit(
+                self.model, self._collision_pairs,
+                minimum_distance_from_collisions=self.config.collision_margin,
+                collision_detection_distance=self.config.collision_margin + 0.03))
+        self._wxyz_xyz = np.zeros(7)
+        self.scale = s.scale
+        self._scale_samples: list[float] = []
+        self.reset()
+
+    # -- set-up ------------------------------------------------------------------------------
+    def _ik_model(self, collisions: bool) -> mujoco.MjModel:
+        """A copy of the robot's model whose finger and table geoms collide with each other
+        in a bit of their own, so that mink's collision limit sees every configured pair."""
+        model = copy.copy(self.robot.model)
+        fingers = []
+        for finger, bodies in self.config.fingers.items():
+            ids = []
+            for name in bodies:
+                body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PREFIX + name)
+                if body < 0:
+                    raise TeleopError(f"{self.config.source}: collision.fingers.{finger}: no "
+                                      f"body {name!r}")
+                ids += [g for g in range(model.ngeom) if model.geom_bodyid[g] == body
+                        and (model.geom_contype[g] or model.geom_conaffinity[g])]
+            fingers.append(ids)
+        # the thumb against every finger; each other finger against its neighbour
+        pairs = [(a, b) for i, a in enumerate(fingers) for k, b in enumerate(fingers)
+                 if a and b and (i == 0 < k or k == i + 1 > 1)]
+        if self.config.table_collision:
+            table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")
+            tips = [g for f in fingers for g in f]
+            if table >= 0 and tips:
+                pairs.append((tips, [table]))
+                model.geom_contype[table] |= COLLISION_BIT
+                model.geom_conaffinity[table] |= COLLISION_BIT
+        for g in (g for f in fingers for g in f):
+            model.geom_contype[g] |= COLLISION_BIT
+            model.geom_conaffinity[g] |= COLLISION_BIT
+        self._collision_pairs = pairs if collisions else []
+        return model
+
+    def reset(self, qpos: np.ndarray | None = None) -> None:
+        """Start a new stream from ``qpos`` (default: the model's reference pose)."""
+        q = self.model.qpos0 if qpos is None else np.asarray(qpos, dtype=np.float64)
+        self.configuration.update(q.copy())
+        self.filter.reset()
+        self.last = RetargetResult(self.configuration.q.copy(), held=True, reason="no input yet")
+
+    # -- targets -----------------------------------------------------------------------------
+    def _check(self, joints: np.ndarray, confidence: float | None) -> str | None:
+        if joints is None:
+            return "no hand"
+        if joints.shape != (NUM_JOINTS, 3):
+            raise TeleopError(f"joints must be ({NUM_JOINTS}, 3), got {joints.shape}")
+        if not np.all(np.isfinite(joints)):
+            return "non-finite joints"
+        if confidence is not None and not confidence >= self.min_confidence:
+            return f"confidence {confidence:.2f} < {self.min_confidence:.2f}"
+        return None
+
+    def human_scale(self, joints: np.ndarray) -> float:
+        """Robot over human length of the wrist -> index tip chain."""
+        chain = joints[[JOINT_INDEX[j] for j in SCALE_CHAIN]]
+        human = float(np.linalg.norm(np.diff(chain, axis=0), axis=1).sum())
+        return self.robot.reference_length / max(human, 1e-6)
+
+    def current_scale(self, joints: np.ndarray) -> float:
+        """The scale the keypoints' offsets get now: the configured one, else the median of
+        the first second's samples (``joints``' own before any)."""
+        return self._current_scale(joints, update=False)
+
+    def _current_scale(self, joints: np.ndarray, update: bool) -> float:
+        if self.scale is not None:
+            return self.scale
+        if update and len(self._scale_samples) < 30:  # settle on the first second of hand
+            self._scale_samples.append(self.human_scale(joints))
+        if not self._scale_samples:
+            return self.human_scale(joints)
+        return float(np.median(self._scale_samples))
+
+    def _set_targets(self, joints: np.ndarray, scale: float) -> None:
+        w, i, li = joints[self._frame_ids]
+        rot = palm_frame_one(w, i, li)
+        mujoco.mju_mat2Quat(self._wxyz_xyz[:4], rot.ravel())
+        self._wxyz_xyz[4:] = w
+        self.wrist.set_target(mink.SE3(self._wxyz_xyz.copy()))
+        local = (joints[self._kp_joints] - w) @ rot
+        factor = np.where(self._kp_is_tip, self._tip_scale(scale), scale)
+        target = w + (factor[:, None] * local) @ rot.T
+        if self.squeeze > 0:
+            tips = target[self._kp_is_tip]
+            towards = tips.mean(axis=0) - tips
+            dist = np.linalg.norm(towards, axis=1, keepdims=True)
+            target[self._kp_is_tip] = tips + towards * np.minimum(1.0, self.squeeze
+                                                                  / np.maximum(dist, 1e-9))
+        self.keypoints.set_targets(target, self._kp_weights)
+        if self.pinch is not None:
+            d = joints[self._pinch_fingers] - joints[THUMB_TIP]
+            dist = np.linalg.norm(d, axis=1)
+            s = self.settings
+            fade = np.clip((s.pinch_far - dist) / max(s.pinch_far - s.pinch_near, 1e-6), 0, 1)
+            self.pinch.set_targets(d, s.pinch * fade)
+
+    def _tip_scale(self, scale: float) -> float:
+        return scale if self.settings.tip_scale is None else self.settings.tip_scale
+
+    def _tasks(self) -> list:
+        tasks = [self.wrist, self.keypoints, self.posture]
+        if self.pinch is not None and np.any(self.pinch.cost > 0):
+            tasks.append(self.pinch)
+        return tasks
+
+    # -- solving -----------------------------------------------------------------------------
+    def stream_targets(self, joints_world: np.ndarray | None, dt: float,
+                       confidence: float | None = None) -> str | None:
+        """The first half of ``step``: check the frame, filter it and set the tasks' targets
+        from it. Returns why the frame must hold (nothing is then set), or None."""
+        joints = None if joints_world is None else np.asarray(joints_world, dtype=np.float64)
+        reason = self._check(joints, confidence)
+        if reason is None:
+            joints = self.filter(joints, dt)
+            self._set_targets(joints, self._current_scale(joints, update=True))
+        return reason
+
+    def step(self, joints_world: np.ndarray | None, dt: float,
+             confidence: float | None = None) -> RetargetResult:
+        """One frame of a stream: filter, then ``iterations`` warm-started IK iterations whose
+        motion respects the velocity limit over ``dt``. Bad frames hold the last pose."""
+        reason = self.stream_targets(joints_world, dt, confidence)
+        if reason is not None:
+            self.last = RetargetResult(self.last.qpos.copy(), held=True, reason=reason)
+            return self.last
+        n = self.settings.iterations
+        tasks = self._tasks()
+        for _ in range(n):
+            v = mink.solve_ik(self.configuration, tasks, dt / n, SOLVER,
+                              damping=self.settings.damping, limits=self._limits_step)
+            self.configuration.integrate_inplace(v, dt / n)
+        self.last = RetargetResult(self.configuration.q.copy(), held=False, iterations=n)
+        return self.last
+
+    def solve(self, joints_world: np.ndarray, max_iterations: int = 300,
+              tolerance: float = 1e-5, qpos: np.ndarray | None = None) -> RetargetResult:
+        """One frame to convergence (no filter), from ``qpos`` or the current configuration,
+        in steps of at most the velocity limit times ``SOLVE_DT`` so that the collision limit
+        sees every approach; ``tolerance`` is on the step norm."""
+        joints = np.asarray(joints_world, dtype=np.float64)
+        reason = self._check(joints, None)
+        if reason is not None:
+            raise TeleopError(f"cannot retarget: {reason}")
+        if qpos is not None:
+            self.configuration.update(np.asarray(qpos, dtype=np.float64).copy())
+        self._set_targets(joints, self._current_scale(joints, update=False))
+        tasks = self._tasks()
+        it = 0
+        for it in range(1, max_iterations + 1):  # noqa: B007 - reported
+            v = mink.solve_ik(self.configuration, tasks, SOLVE_DT, SOLVER,
+                              damping=self.settings.damping, limits=self._limits_step)
+            self.configuration.integrate_inplace(v, SOLVE_DT)
+            if np.linalg.norm(v) * SOLVE_DT < tolerance:
+                break
+        self.last = RetargetResult(self.configuration.q.copy(), held=False, iterations=it)
+        return self.last
+
+    # -- measures ----------------------------------------------------------------------------
+    def robot_keypoints(self, qpos: np.ndarray | None = None) -> dict[int, np.ndarray]:
+        """World positions of the robot's mapped keypoints at ``qpos`` (default: current)."""
+        if qpos is not None:
+            self.configuration.update(np.asarray(qpos, dtype=np.float64).copy())
+        p = self.configuration.data.site_xpos
+        return {j: p[s].copy() for j, s in self.robot.keypoint_sites.items()}
+
+    def fingertip_error(self, joints_world: np.ndarray) -> float:
+        """Mean distance (m) of robot fingertips from the human ones times ``tip_scale`` (before
+        any squeeze), both in their own palm frame, at the current configuration."""
+        joints = np.asarray(joints_world, dtype=np.float64)
+        scale = self._tip_scale(self.current_scale(joints))
+        w, i, li = joints[self._frame_ids]
+        human = (joints[list(TIPS)] - w) @ palm_frame(w, i, li) * scale
+        d = self.configuration.data
+        site = self.robot.palm_site
+        robot_tips = np.array([d.site_xpos[self.robot.keypoint_sites[t]] for t in TIPS
+                               if t in self.robot.keypoint_sites])
+        robot = (robot_tips - d.site_xpos[site]) @ d.site_xmat[site].reshape(3, 3)
+        mapped = [k for k, t in enumerate(TIPS) if t in self.robot.keypoint_sites]
+        return float(np.linalg.norm(robot - human[mapped], axis=1).mean())
+
+    def fingertip_target_error(self) -> float:
+        """Mean world distance (m) of the robot's fingertips, at the current configuration,
+        from the targets the keypoint task holds: how well a solver met what it was asked."""
+        tips = self._kp_is_tip
+        p = self.configuration.data.site_xpos[self.keypoints.a[tips]]
+        return float(np.linalg.norm(p - self.keypoints.target[tips], axis=1).mean())
+
+    def pinch_error(self, joints_world: np.ndarray, near: float | None = None) -> float | None:
+        """Mean |robot - human| thumb-finger distance (m) over pairs the human holds closer than
+        ``near`` (default ``pinch_near``); None when there are none."""
+        joints = np.asarray(joints_world, dtype=np.float64)
+        near = self.settings.pinch_near if near is None else near
+        kp = self.robot.keypoint_sites
+        p = self.configuration.data.site_xpos
+        errs = []
+        for t in self._pinch_fingers:
+            dh = np.linalg.norm(joints[t] - joints[THUMB_TIP])
+            if dh < near:
+                errs.append(abs(np.linalg.norm(p[kp[t]] - p[kp[THUMB_TIP]]) - dh))
+        return float(np.mean(errs)) if errs else None
+
+    def limit_violations(self, qpos: np.ndarray | None = None, tol: float = 1e-4) -> int:
+        """Robot joints outside their range by more than ``tol``."""
+        m = self.model
+        q = self.configuration.q if qpos is None else qpos
+        count = 0
+        for j in range(m.njnt):
+            if m.jnt_limited[j] and int(m.jnt_type[j]) in SCALAR_JOINTS:
+                v = q[m.jnt_qposadr[j]]
+                count += int(v < m.jnt_range[j, 0] - tol or v > m.jnt_range[j, 1] + tol)
+        return count
+
+    def collisions(self, depth: float = 0.001) -> int:
+        """Finger-finger and finger-table geom pairs interpenetrating deeper than ``depth``."""
+        m, d = self.model, self.configuration.data
+        fromto = np.zeros(6)
+        count = 0
+        for ga, gb in self._collision_pairs:
+            for a in ga:
+                for b in gb:
+                    if mujoco.mj_geomDistance(m, d, a, b, 0.05, fromto) < -depth:
+                        count += 1
+        return count
