@@ -11,12 +11,21 @@ import os
 import shutil
 import tomllib
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from teleop import TeleopError
-from teleop.hands import HandConfig, hand_names, hands_dir, load_hand, load_robot
+from teleop.hands import (
+    HandConfig,
+    hand_names,
+    hands_dir,
+    load_hand,
+    load_robot,
+    palm_frame,
+    palm_frame_one,
+)
 
 
 def test_every_shipped_hand_loads():
@@ -267,3 +276,16 @@ def test_the_shipped_human_hand_is_what_export_hand_writes(tmp_path, capsys):
     assert main(["export-hand", "--out", str(tmp_path / "human.xml")]) == 0
     assert json.loads(capsys.readouterr().out)["written"] == str(tmp_path / "human.xml")
     assert (tmp_path / "human.xml").read_bytes() == shipped.read_bytes()
+
+
+def test_the_one_frame_palm_frame_agrees_with_the_batched_one():
+    rng = np.random.default_rng(0)
+    w, i, li = rng.normal(size=(3, 500, 3))  # (500, 3) each
+    batched = palm_frame(w, i, li)  # (500, 3, 3)
+    np.testing.assert_allclose(batched @ batched.transpose(0, 2, 1), np.broadcast_to(
+        np.eye(3), batched.shape), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(batched), 1.0, rtol=0, atol=1e-12)
+    for k in range(len(w)):
+        np.testing.assert_allclose(palm_frame_one(w[k], i[k], li[k]), batched[k], rtol=0,
+                                   atol=1e-12)
+        np.testing.assert_allclose(palm_frame(w[k], i[k], li[k]), batched[k], rtol=0, atol=1e-12)

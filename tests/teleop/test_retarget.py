@@ -122,3 +122,30 @@ def test_least_squares_baseline_reaches_the_human_hand_and_keeps_the_limits(huma
     q_far, _ = least_squares_ik(r, q, data, (lower, upper))
     assert np.all(q_far >= lower) and np.all(q_far <= upper)
     assert r.limit_violations(q_far) == 0
+
+
+@pytest.mark.parametrize("hand", ["adroit", "human"])
+def test_keypoint_task_jacobian_matches_finite_differences(hand):
+    import mink
+
+    r = Retargeter(load_robot(hand))
+    model = r.model
+    rng = np.random.default_rng(0)
+    q = model.qpos0.copy()
+    mujoco.mj_integratePos(model, q, 0.3 * rng.normal(size=model.nv), 1.0)
+    configuration = mink.Configuration(model, q)
+    eps = 1e-6
+    tasks = [t for t in (r.keypoints, r.pinch) if t is not None]
+    assert len(tasks) == 2  # positions of sites, and differences of two sites
+    for task in tasks:
+        task.set_targets(0.1 * rng.normal(size=task.target.shape), np.ones(len(task.target)))
+        error = task.compute_error(configuration)  # (3k,)
+        jac = task.compute_jacobian(configuration)  # (3k, nv)
+        fd = np.empty_like(jac)
+        for k in range(model.nv):
+            dq = np.zeros(model.nv)
+            dq[k] = eps
+            qk = configuration.q.copy()
+            mujoco.mj_integratePos(model, qk, dq, 1.0)
+            fd[:, k] = (task.compute_error(mink.Configuration(model, qk)) - error) / eps
+        np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-5)
