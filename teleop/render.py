@@ -150,5 +150,53 @@ class VideoWriter:
             self._gen = None
 
 
-__all__ = ["SceneCamera", "VideoWriter", "add_skeleton", "cloud_panel", "draw_skeleton", "label",
-           "look_at_camera", "shade_depth"]
+PANEL = (320, 240)  # width, height of each panel of a run video
+
+
+class RunVideo:
+    """The video of a teleop run (module docstring): per frame, the depth input with the
+    estimated skeleton | the reconstructed clean hand over the input cloud (or the true joints)
+    | the robot, seen by the scene's camera; ``close`` finishes the file."""
+
+    def __init__(self, path: str | Path, fps: float, model: mujoco.MjModel,
+                 intrinsics: Intrinsics, hand: str):
+        self.intrinsics, self.hand = intrinsics, hand
+        self._writer = VideoWriter(path, fps, 3 * PANEL[0], PANEL[1])
+        self._camera = SceneCamera(model, *PANEL)
+
+    def add(self, depth_mm: np.ndarray, seen, time_s: float, held: bool, data: mujoco.MjData,
+            contacts: int) -> None:
+        """One frame: the recorded depth (H, W) uint16 mm, what perception made of it (a
+        ``teleop.perception.Percept``), whether the robot held its pose, the scene's state."""
+        intr, joints, pose = self.intrinsics, seen.joints_cam, seen.pose
+        left = shade_depth(depth_mm.astype(np.float32) / 1000.0)
+        if joints is not None:
+            left = draw_skeleton(left, joints, intr)
+        middle = np.zeros_like(left)
+        if pose is not None:
+            middle = cloud_panel(pose.points, intr, colour=(90, 90, 90))
+            middle = cloud_panel(pose.reconstruction, intr, middle, (90, 220, 255), 2)
+        elif joints is not None:
+            middle = draw_skeleton(middle, joints, intr)
+        right = self._camera.render(data)
+        panels = [label(_fit(left), f"depth + estimate  t={time_s:.2f}s"
+                        + ("  HELD" if held else "")),
+                  label(_fit(middle), "reconstructed clean hand" if pose is not None
+                        else "true joints"),
+                  label(right, f"{self.hand}  contacts {contacts}")]
+        self._writer.append(np.concatenate(panels, axis=1))
+
+    def close(self) -> None:
+        self._writer.close()
+        self._camera.close()
+
+
+def _fit(image: np.ndarray) -> np.ndarray:
+    """An image resized to the panel size."""
+    if image.shape[1::-1] == PANEL:
+        return image
+    return np.asarray(Image.fromarray(image).resize(PANEL))
+
+
+__all__ = ["PANEL", "RunVideo", "SceneCamera", "VideoWriter", "add_skeleton", "cloud_panel",
+           "draw_skeleton", "label", "look_at_camera", "shade_depth"]

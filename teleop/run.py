@@ -3,19 +3,22 @@
     python -m teleop.run --input assets/recordings/demo.npz --out runs/demo
     python -m teleop.run --input rec.npz --hand quad16 --source truth --overwrite
 
-Per frame (in the recording's own time, ``dt`` from its timestamps):
+Per frame (in the recording's own time, ``dt`` from its timestamps), one stage after another:
 
-1. **see**: the table plane (world z below ``TABLE_CUT``, known from ``camera_to_world``) is cut
-   from the depth, as a calibrated tabletop rig does;
-2. **estimate**: the Augmented Autoencoder (``estimator.infer``, the shipped checkpoint by
-   default) finds the hand, cropping around the last estimate's centroid when there is one;
-   ``--source truth`` uses the recording's true joints instead (the upper bound);
-3. **retarget**: the joints, moved to the world, go to ``teleop.retarget`` (a frame without a
-   hand, or under ``--min-confidence``, holds the last robot pose and counts in ``frames_held``);
+1. **see** (``teleop.perception``): the table plane (world z below ``TABLE_CUT``, known from
+   ``camera_to_world``) is cut from the depth, as a calibrated tabletop rig does;
+2. **estimate** (``teleop.perception``): the Augmented Autoencoder (``estimator.infer``, the
+   shipped checkpoint by default) finds the hand, cropping around the last estimate's centroid
+   when there is one, and the joints move to the world; ``--source truth`` uses the recording's
+   true joints instead (the upper bound);
+3. **retarget**: the world joints go to ``teleop.retarget`` (a frame without a hand, or under
+   ``--min-confidence``, holds the last robot pose and counts in ``frames_held``);
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
    first recorded pose) steps ``dt`` under position control. A step that diverges (NaN state,
    exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
-   is flagged ``diverged`` and counted in ``diverged_steps``.
+   is flagged ``diverged`` and counted in ``diverged_steps``;
+5. **record**: the frame goes into the trajectory and its metrics (``teleop.trajectory``) and,
+   with video, into the video's panels (``teleop.render.RunVideo``).
 
 The run folder (written whole under a temporary name and renamed into place, so that a failed
 run leaves nothing; an existing one is refused without ``--overwrite``):
@@ -34,9 +37,9 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``render_fps``, and the settings
 ==================  ==========================================================================
 
-``grasp_success``: the object rose at least ``LIFT_SUCCESS`` above where it rested and the robot
-still touches it at the end. ``loop_fps`` counts estimate + retarget + physics per frame (no
-video); ``render_fps`` the video's rendering and encoding per frame.
+``grasp_success``: the object rose at least ``LIFT_SUCCESS`` (``teleop.trajectory``) above where
+it rested and the robot still touches it at the end. ``loop_fps`` counts estimate + retarget +
+physics per frame (no video); ``render_fps`` the video's rendering and encoding per frame.
 """
 
 from __future__ import annotations
@@ -47,26 +50,19 @@ import shutil
 import sys
 import tempfile
 import time
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from estimator.camera import Intrinsics
-from estimator.errors import EstimatorError
-from estimator.skeleton import TIPS
 from teleop import TeleopError
 
-TABLE_CUT = 0.008  # m above the table top: depth below this is the table
-LIFT_SUCCESS = 0.05  # m
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
 MIN_CONFIDENCE = 0.1
 # Fingertip targets closed past the human's towards their centroid (m). 0: at 1.5 cm, the
 # earlier default, truth-driven runs lifted 1 of 10 recordings instead of 4 (RESULTS.md).
 SQUEEZE = 0.0
-PANEL = (320, 240)
 
 
 def _object_for(meta: dict, mesh: str | None = None):
@@ -84,27 +80,6 @@ def _object_for(meta: dict, mesh: str | None = None):
 
     library = ObjectLibrary.procedural()
     return library.get(name) if name in library.names() else None
-
-
-def cut_table(depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray,
-              height: float = TABLE_CUT) -> np.ndarray:
-    """Depth with every reading at world z < ``height`` removed (set to 0)."""
-    return np.where(depth_m * _height_rate(intrinsics, cam_to_world, depth_m.shape)
-                    + cam_to_world[2, 3] >= height, depth_m, 0.0).astype(np.float32)
-
-
-@lru_cache(maxsize=4)
-def _height_rate_cached(fx, fy, cx, cy, r20, r21, r22, h, w) -> np.ndarray:
-    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
-    return (r20 * (u - cx) / fx + r21 * (v - cy) / fy + r22).astype(np.float32)
-
-
-def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.ndarray:
-    """World height per metre of depth along each pixel's ray (H, W): world z = depth * this
-    + the camera's height."""
-    r = cam_to_world[2, :3]
-    return _height_rate_cached(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
-                               float(r[0]), float(r[1]), float(r[2]), *shape)
 
 
 def _atomic_folder(out: Path, overwrite: bool):
@@ -165,152 +140,49 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
          min_confidence: float, progress: bool, squeeze: float,
          object_mesh: str | None = None) -> dict:
-    from estimator.io import write_npz
+    """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
     from teleop.hands import load_robot
+    from teleop.perception import Perception
     from teleop.recording import first_object_pose
-    from teleop.render import (
-        SceneCamera,
-        VideoWriter,
-        cloud_panel,
-        draw_skeleton,
-        label,
-        shade_depth,
-    )
+    from teleop.render import RunVideo
     from teleop.retarget import Retargeter
     from teleop.sim import RobotScene
+    from teleop.trajectory import Trajectory
 
-    intr = rec.intrinsics_obj()
-    c2w = rec.camera_to_world
-    r_wc, t_wc = c2w[:3, :3], c2w[:3, 3]
-    estimator = None
-    if source == "estimate":
-        from estimator.infer import HandPoseEstimator
-
-        # one frame at a time: one thread is as fast, and never waits on busy cores
-        estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1)
+    intr, fps = rec.intrinsics_obj(), rec.fps or 30.0
+    perception = (Perception(intr, rec.camera_to_world) if source == "truth"
+                  else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint))
     obj = _object_for(rec.meta, object_mesh)
     scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence, squeeze=squeeze)
-    index = scene.qpos_index(robot.model)
-    robot_q = scene.actuated_qpos
-
-    T = rec.frames
-    dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / (rec.fps or 30.0)))
-    est = np.full((T, 21, 3), np.nan, np.float32)
-    conf = np.full(T, np.nan, np.float32)
-    held = np.zeros(T, bool)
-    qpos = np.zeros((T, len(robot_q)))
-    target = np.zeros((T, len(robot_q)))
-    obj_pose = np.full((T, 7), np.nan)
-    contacts = np.zeros(T, np.int32)
-    tip_err = []
-    diverged = np.zeros(T, bool)
-    loop_s, render_s = 0.0, 0.0
-    writer = camera = None
-    if video:
-        writer = VideoWriter(folder / "video.mp4", rec.fps or 30.0, 3 * PANEL[0], PANEL[1])
-        camera = SceneCamera(scene.model, *PANEL)
-    center = None
+    index = scene.qpos_index(robot.model)  # the retargeter's qpos -> the scene's joint order
+    log = Trajectory(rec.frames, scene)
+    film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
+    dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
     try:
-        for t in tqdm(range(T), desc="teleop", disable=not progress, dynamic_ncols=True):
+        for t in tqdm(range(rec.frames), desc="teleop", disable=not progress, dynamic_ncols=True):
             t0 = time.perf_counter()
-            pose = None
-            if source == "truth":
-                joints_cam, confidence = rec.joints[t].astype(np.float64), None
-            else:
-                depth = cut_table(rec.depth[t].astype(np.float32) / 1000.0, intr, c2w)
-                try:
-                    pose = estimator.predict(depth, intr, center)
-                except EstimatorError:
-                    pose = None
-                if pose is None and center is not None:  # lost it: look again from scratch
-                    try:
-                        pose = estimator.predict(depth, intr, None)
-                    except EstimatorError:
-                        pose = None
-                joints_cam = None if pose is None else pose.joints.astype(np.float64)
-                confidence = None if pose is None else pose.confidence
-            if joints_cam is not None:
-                est[t] = joints_cam
-                conf[t] = np.nan if confidence is None else confidence
-                center = joints_cam.mean(axis=0)
-            world = None if joints_cam is None else joints_cam @ r_wc.T + t_wc
-            result = retargeter.step(world, float(dts[t]), confidence)
-            held[t] = result.held
-            target[t] = result.qpos[index]
-            diverged[t] = not scene.step(result.qpos[index], float(dts[t]))
-            loop_s += time.perf_counter() - t0
-            if world is not None and not result.held:
-                tip_err.append(retargeter.fingertip_error(world))
-            qpos[t] = scene.data.qpos[robot_q]
-            obj_pose[t] = scene.object_pose()
-            contacts[t] = scene.contacts().count
-            if writer is not None:
+            seen = (perception.given(rec.joints[t]) if source == "truth"
+                    else perception.see(rec.depth[t]))
+            result = retargeter.step(seen.joints_world, float(dts[t]), seen.confidence)
+            target = result.qpos[index]
+            stable = scene.step(target, float(dts[t]))
+            log.loop_s += time.perf_counter() - t0
+            followed = seen.joints_world is not None and not result.held
+            log.add(t, seen, result.held, target, not stable,
+                    retargeter.fingertip_error(seen.joints_world) if followed else None)
+            if film is not None:
                 t1 = time.perf_counter()
-                left = shade_depth(rec.depth[t].astype(np.float32) / 1000.0)
-                if joints_cam is not None:
-                    left = draw_skeleton(left, joints_cam, intr)
-                middle = np.zeros_like(left)
-                if pose is not None:
-                    middle = cloud_panel(pose.points, intr, colour=(90, 90, 90))
-                    middle = cloud_panel(pose.reconstruction, intr, middle, (90, 220, 255), 2)
-                elif joints_cam is not None:
-                    middle = draw_skeleton(middle, joints_cam, intr)
-                right = camera.render(scene.data)
-                panels = [label(_fit(left), f"depth + estimate  t={rec.timestamps[t]:.2f}s"
-                                + ("  HELD" if held[t] else "")),
-                          label(_fit(middle), "reconstructed clean hand" if pose is not None
-                                else "true joints"),
-                          label(right, f"{hand}  contacts {contacts[t]}")]
-                writer.append(np.concatenate(panels, axis=1))
-                render_s += time.perf_counter() - t1
+                film.add(rec.depth[t], seen, rec.timestamps[t], result.held, scene.data,
+                         int(log.contacts[t]))
+                log.render_s += time.perf_counter() - t1
     finally:
-        if writer is not None:
-            writer.close()
-        if camera is not None:
-            camera.close()
-
-    write_npz(folder / "trajectory.npz", {
-        "timestamps": rec.timestamps, "joints": est, "confidence": conf, "held": held,
-        "robot_qpos": qpos, "robot_target": target,
-        "robot_joint_names": np.array(scene.joint_names),
-        "object_pose": obj_pose, "contacts": contacts, "diverged": diverged}, compress=True)
-    metrics: dict = {"hand": hand, "source": source, "frames": int(T),
-                     "frames_held": int(held.sum()), "diverged_steps": int(diverged.sum()),
-                     "min_confidence": min_confidence, "squeeze_m": squeeze,
-                     "loop_fps": round(T / loop_s, 1) if loop_s > 0 else None,
-                     "render_fps": round(T / render_s, 1) if render_s > 0 else None}
-    if rec.joints is not None:
-        per_frame = np.linalg.norm(est - rec.joints, axis=-1).mean(axis=1) * 1000.0
-        seen = np.isfinite(per_frame)
-        metrics["pose_error_mm"] = {
-            "mean": round(float(per_frame[seen].mean()), 2) if seen.any() else None,
-            "fingertips_mean": round(float(np.linalg.norm(
-                est[seen][:, list(TIPS)] - rec.joints[seen][:, list(TIPS)], axis=-1).mean()
-                * 1000.0), 2) if seen.any() else None,
-            "per_frame": [None if not s else round(float(e), 2)
-                          for e, s in zip(per_frame, seen, strict=True)]}
-    metrics["fingertip_retarget_error_mm"] = (round(1000 * float(np.mean(tip_err)), 2)
-                                              if tip_err else None)
-    if obj is not None:
-        rise = obj_pose[:, 2] - scene.object_start[2]
-        metrics["object"] = obj.name
-        metrics["object_lift_m"] = round(float(np.nanmax(rise)), 4)
-        metrics["grasp_success"] = bool(np.nanmax(rise) >= LIFT_SUCCESS
-                                        and rise[-1] >= LIFT_SUCCESS and contacts[-1] > 0)
-    else:
-        metrics["object"], metrics["grasp_success"] = None, None
-    return metrics
-
-
-def _fit(image: np.ndarray) -> np.ndarray:
-    """An image resized to the panel size."""
-    if image.shape[1::-1] == PANEL:
-        return image
-    from PIL import Image
-
-    return np.asarray(Image.fromarray(image).resize(PANEL))
+        if film is not None:
+            film.close()
+    log.save(folder / "trajectory.npz", rec.timestamps)
+    return log.metrics(hand, source, min_confidence, squeeze, rec.joints,
+                       obj.name if obj is not None else None)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,9 +11,10 @@ import pytest
 
 from estimator.resources import asset_path
 from teleop import TeleopError
+from teleop.perception import cut_table
 from teleop.record_synthetic import load_object, record
 from teleop.recording import Recording, load_recording, save_recording
-from teleop.run import cut_table, run
+from teleop.run import run
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,113 @@
+"""Perception: a depth frame and the camera's pose in, the hand's 21 joints in the world out.
+
+Per frame (``Perception.see``), as a calibrated tabletop rig does:
+
+1. the table plane (world z below ``TABLE_CUT``, known from ``camera_to_world``) is cut from the
+   depth;
+2. the Augmented Autoencoder (``estimator.infer``) finds the hand, cropping around the last
+   estimate's centroid when there is one, and looking again from scratch when it lost it there;
+3. the joints move from the camera frame to the world (``camera_to_world``).
+
+``Perception.given`` takes joints already known in the camera frame (a recording's truth): step
+3 only.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from estimator.camera import Intrinsics, transform_points
+from estimator.errors import EstimatorError
+
+if TYPE_CHECKING:
+    from estimator.infer import HandPose, HandPoseEstimator
+
+TABLE_CUT = 0.008  # m above the table top: depth below this is the table
+
+
+@dataclass(frozen=True)
+class Percept:
+    """What one frame shows of the hand."""
+
+    joints_cam: np.ndarray | None  # (21, 3) float64, camera frame; None: no hand found
+    joints_world: np.ndarray | None  # (21, 3) float64, world frame
+    confidence: float | None  # the estimator's, in [0, 1]; None for given joints
+    pose: HandPose | None = None  # the estimator's output (input cloud, clean hand), if any
+
+
+class Perception:
+    """Depth frames of one calibrated camera -> ``Percept`` (module docstring)."""
+
+    def __init__(self, intrinsics: Intrinsics, camera_to_world: np.ndarray,
+                 estimator: HandPoseEstimator | None = None):
+        """``estimator``: a ``HandPoseEstimator`` for ``see``; None when only ``given`` is
+        used."""
+        self.intrinsics = intrinsics
+        self.camera_to_world = camera_to_world  # (4, 4)
+        self.estimator = estimator
+        self._center: np.ndarray | None = None  # the last joints' centroid, camera frame
+
+    @classmethod
+    def from_checkpoint(cls, intrinsics: Intrinsics, camera_to_world: np.ndarray,
+                        checkpoint: str | None = None) -> Perception:
+        """Perception with the estimator of ``checkpoint`` (None: the shipped one)."""
+        from estimator.infer import HandPoseEstimator
+
+        # one frame at a time: one thread is as fast, and never waits on busy cores
+        return cls(intrinsics, camera_to_world,
+                   HandPoseEstimator.from_checkpoint(checkpoint, threads=1))
+
+    def see(self, depth_mm: np.ndarray) -> Percept:
+        """The hand in one recorded depth frame (H, W) uint16 millimetres."""
+        depth = cut_table(depth_mm.astype(np.float32) / 1000.0, self.intrinsics,
+                          self.camera_to_world)
+        pose = self._predict(depth, self._center)
+        if pose is None and self._center is not None:  # lost it: look again from scratch
+            pose = self._predict(depth, None)
+        if pose is None:
+            return Percept(None, None, None)
+        return self._percept(pose.joints.astype(np.float64), pose.confidence, pose)
+
+    def given(self, joints_cam: np.ndarray) -> Percept:
+        """Joints (21, 3) known in the camera frame, moved to the world."""
+        return self._percept(joints_cam.astype(np.float64), None, None)
+
+    def _predict(self, depth_m: np.ndarray, center: np.ndarray | None) -> HandPose | None:
+        try:
+            return self.estimator.predict(depth_m, self.intrinsics, center)
+        except EstimatorError:  # no hand in view (or in the crop around ``center``)
+            return None
+
+    def _percept(self, joints_cam: np.ndarray, confidence: float | None,
+                 pose: HandPose | None) -> Percept:
+        self._center = joints_cam.mean(axis=0)
+        return Percept(joints_cam, transform_points(self.camera_to_world, joints_cam),
+                       confidence, pose)
+
+
+def cut_table(depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray,
+              height: float = TABLE_CUT) -> np.ndarray:
+    """Depth with every reading at world z < ``height`` removed (set to 0)."""
+    return np.where(depth_m * _height_rate(intrinsics, cam_to_world, depth_m.shape)
+                    + cam_to_world[2, 3] >= height, depth_m, 0.0).astype(np.float32)
+
+
+@lru_cache(maxsize=4)
+def _height_rate_cached(fx, fy, cx, cy, r20, r21, r22, h, w) -> np.ndarray:
+    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    return (r20 * (u - cx) / fx + r21 * (v - cy) / fy + r22).astype(np.float32)
+
+
+def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.ndarray:
+    """World height per metre of depth along each pixel's ray (H, W): world z = depth * this
+    + the camera's height."""
+    r = cam_to_world[2, :3]
+    return _height_rate_cached(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
+                               float(r[0]), float(r[1]), float(r[2]), *shape)
+
+
+__all__ = ["TABLE_CUT", "Percept", "Perception", "cut_table"]

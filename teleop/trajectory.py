@@ -1,0 +1,113 @@
+"""The record of a teleop run, frame by frame: the arrays of ``trajectory.npz`` and the figures
+of ``metrics.json`` read from them (both described in ``teleop.run``).
+
+``grasp_success``: the object rose at least ``LIFT_SUCCESS`` above where it rested and the robot
+still touches it at the end.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from estimator.io import write_npz
+from estimator.skeleton import NUM_JOINTS, TIPS
+
+if TYPE_CHECKING:
+    from teleop.perception import Percept
+    from teleop.sim import RobotScene
+
+LIFT_SUCCESS = 0.05  # m
+
+
+class Trajectory:
+    """Per-frame arrays of a run over ``frames`` frames of ``scene``, filled by ``add``;
+    ``loop_s`` and ``render_s`` are the seconds the caller spent in the loop and the video."""
+
+    def __init__(self, frames: int, scene: RobotScene):
+        self.scene = scene
+        n = len(scene.actuated_qpos)
+        self.joints = np.full((frames, NUM_JOINTS, 3), np.nan, np.float32)  # camera frame
+        self.confidence = np.full(frames, np.nan, np.float32)
+        self.held = np.zeros(frames, bool)
+        self.robot_qpos = np.zeros((frames, n))  # as simulated
+        self.robot_target = np.zeros((frames, n))  # as commanded
+        self.object_pose = np.full((frames, 7), np.nan)
+        self.contacts = np.zeros(frames, np.int32)
+        self.diverged = np.zeros(frames, bool)
+        self.tip_errors: list[float] = []  # m, the frames the retargeter followed
+        self.loop_s = self.render_s = 0.0
+        self._robot_qpos = scene.actuated_qpos
+
+    def add(self, t: int, seen: Percept, held: bool, target: np.ndarray, diverged: bool,
+            tip_error: float | None) -> None:
+        """Frame ``t``: what perception saw, whether the retargeter held, the targets sent,
+        whether the step diverged, the retargeter's fingertip error (None when it held), and
+        the scene's state after the step."""
+        if seen.joints_cam is not None:
+            self.joints[t] = seen.joints_cam
+            self.confidence[t] = np.nan if seen.confidence is None else seen.confidence
+        self.held[t] = held
+        self.robot_target[t] = target
+        self.diverged[t] = diverged
+        if tip_error is not None:
+            self.tip_errors.append(tip_error)
+        scene = self.scene
+        self.robot_qpos[t] = scene.data.qpos[self._robot_qpos]
+        self.object_pose[t] = scene.object_pose()
+        self.contacts[t] = scene.contacts().count
+
+    def save(self, path: str | Path, timestamps: np.ndarray) -> None:
+        """``trajectory.npz``."""
+        write_npz(path, {
+            "timestamps": timestamps, "joints": self.joints, "confidence": self.confidence,
+            "held": self.held, "robot_qpos": self.robot_qpos, "robot_target": self.robot_target,
+            "robot_joint_names": np.array(self.scene.joint_names),
+            "object_pose": self.object_pose, "contacts": self.contacts,
+            "diverged": self.diverged}, compress=True)
+
+    def metrics(self, hand: str, source: str, min_confidence: float, squeeze: float,
+                truth: np.ndarray | None, object_name: str | None) -> dict:
+        """``metrics.json`` but ``input``: the settings, the counts and rates, the pose error
+        against ``truth`` (T, 21, 3) when there is one, and the grasp of ``object_name``."""
+        frames = len(self.held)
+        loop_s, render_s = self.loop_s, self.render_s
+        metrics: dict = {"hand": hand, "source": source, "frames": int(frames),
+                         "frames_held": int(self.held.sum()),
+                         "diverged_steps": int(self.diverged.sum()),
+                         "min_confidence": min_confidence, "squeeze_m": squeeze,
+                         "loop_fps": round(frames / loop_s, 1) if loop_s > 0 else None,
+                         "render_fps": round(frames / render_s, 1) if render_s > 0 else None}
+        if truth is not None:
+            metrics["pose_error_mm"] = self._pose_error_mm(truth)
+        metrics["fingertip_retarget_error_mm"] = (round(1000 * float(np.mean(self.tip_errors)), 2)
+                                                  if self.tip_errors else None)
+        if object_name is not None:
+            rise = self.object_pose[:, 2] - self.scene.object_start[2]
+            metrics["object"] = object_name
+            metrics["object_lift_m"] = round(float(np.nanmax(rise)), 4)
+            metrics["grasp_success"] = bool(np.nanmax(rise) >= LIFT_SUCCESS
+                                            and rise[-1] >= LIFT_SUCCESS
+                                            and self.contacts[-1] > 0)
+        else:
+            metrics["object"], metrics["grasp_success"] = None, None
+        return metrics
+
+    def _pose_error_mm(self, truth: np.ndarray) -> dict:
+        """Mean joint error (mm) over the frames with an estimate, of the fingertips, and per
+        frame (None where there was none)."""
+        est = self.joints
+        per_frame = np.linalg.norm(est - truth, axis=-1).mean(axis=1) * 1000.0
+        seen = np.isfinite(per_frame)
+        return {
+            "mean": round(float(per_frame[seen].mean()), 2) if seen.any() else None,
+            "fingertips_mean": round(float(np.linalg.norm(
+                est[seen][:, list(TIPS)] - truth[seen][:, list(TIPS)], axis=-1).mean()
+                * 1000.0), 2) if seen.any() else None,
+            "per_frame": [None if not s else round(float(e), 2)
+                          for e, s in zip(per_frame, seen, strict=True)]}
+
+
+__all__ = ["LIFT_SUCCESS", "Trajectory"]
