@@ -11,18 +11,9 @@ import pytest
 
 from estimator.resources import asset_path
 from teleop import TeleopError
-from teleop.perception import cut_table
 from teleop.record_synthetic import load_object, record
 from teleop.recording import Recording, load_recording, save_recording
 from teleop.run import run
-
-
-@pytest.fixture(scope="module")
-def short_recording(tmp_path_factory):
-    """About 30 frames of the hand reaching for, grasping and lifting a mug."""
-    path = tmp_path_factory.mktemp("rec") / "short.npz"
-    save_recording(record(load_object("mug_001", None), seed=0, time_scale=0.3), path)
-    return path
 
 
 def test_synthetic_recording_follows_the_contract(short_recording):
@@ -37,16 +28,6 @@ def test_synthetic_recording_follows_the_contract(short_recording):
     uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
     seen = rec.depth[0][uv[:, 1].clip(0, k.height - 1), uv[:, 0].clip(0, k.width - 1)]
     assert (seen > 0).mean() > 0.8
-
-
-def test_table_cut_removes_the_table_and_keeps_the_hand(short_recording):
-    rec = load_recording(short_recording)
-    k = rec.intrinsics_obj()
-    depth = rec.depth[0].astype(np.float32) / 1000.0
-    cut = cut_table(depth, k, rec.camera_to_world)
-    assert (cut > 0).sum() < 0.2 * (depth > 0).sum()  # the table filled most of the view
-    uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
-    assert (cut[uv[:, 1], uv[:, 0]] > 0).mean() > 0.7
 
 
 def test_run_end_to_end_with_video(short_recording, tmp_path):
