@@ -56,7 +56,7 @@ import numpy as np
 
 from estimator.cli import one_line
 from estimator.resources import asset_path, scene_path
-from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, JOINT_NAMES
+from estimator.skeleton import JOINT_INDEX, JOINT_NAMES
 from teleop import TeleopError, is_finite_number
 
 PREFIX = "robot/"
@@ -491,11 +491,6 @@ class RobotHand:
     keypoint_sites: dict[int, int]  # human joint index -> site id
     palm_site: int
     reference_length: float  # robot wrist -> index tip along the chain, at the reference pose
-    actuated_joints: np.ndarray  # joint id per actuator
-    hand_dofs: np.ndarray  # dof indices of the robot's joints
-
-    def site_id(self, name: str) -> int:
-        return mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_SITE, PREFIX + name)
 
 
 def build_scene_spec(config: HandConfig, scene: str = "table.xml") -> mujoco.MjSpec:
@@ -547,13 +542,8 @@ def robot_from_spec(config: HandConfig, spec: mujoco.MjSpec) -> RobotHand:
     chain = [data.site_xpos[sites[JOINT_INDEX[j]]] for j in SCALE_CHAIN
              if JOINT_INDEX[j] in sites]
     length = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain)))
-    robot_joints = np.array([j for j in range(model.njnt)
-                             if model.joint(j).name.startswith(PREFIX)], dtype=int)
-    dofs = np.array([model.jnt_dofadr[j] for j in robot_joints], dtype=int)
-    actuated = np.array([model.actuator_trnid[a, 0] for a in range(model.nu)
-                         if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT], dtype=int)
     return RobotHand(config, model, sites, _site(model, config, PALM_SITE, "palm frame"),
-                     length, actuated, dofs)
+                     length)
 
 
 @lru_cache(maxsize=8)
@@ -565,8 +555,3 @@ def _cached(name: str) -> RobotHand:
 def load_robot(name: str | Path) -> RobotHand:
     """The hand ``name`` (or a TOML path) compiled into the table scene."""
     return _cached(str(name))
-
-
-def finger_chains_mapped(config: HandConfig) -> dict[str, list[int]]:
-    """Per human finger, the mapped joint indices from the palm out (for drawing and tests)."""
-    return {f: [j for j in chain if j in config.keypoints] for f, chain in FINGER_CHAINS.items()}

@@ -242,13 +242,6 @@ class Retargeter:
         return self.last
 
     # -- measures ----------------------------------------------------------------------------
-    def robot_keypoints(self, qpos: np.ndarray | None = None) -> dict[int, np.ndarray]:
-        """World positions of the robot's mapped keypoints at ``qpos`` (default: current)."""
-        if qpos is not None:
-            self.configuration.update(np.asarray(qpos, dtype=np.float64).copy())
-        p = self.configuration.data.site_xpos
-        return {j: p[s].copy() for j, s in self.robot.keypoint_sites.items()}
-
     def fingertip_error(self, joints_world: np.ndarray) -> float:
         """Mean distance (m) of robot fingertips from the human ones times ``tip_scale`` (before
         any squeeze), both in their own palm frame, at the current configuration."""

@@ -25,6 +25,12 @@ def _pose(robot, human, angles):
     return human.joints(np.asarray(angles, dtype=np.float64), frame, origin).astype(np.float64)
 
 
+def _robot_keypoints(retargeter) -> dict[int, np.ndarray]:
+    """World positions of the robot's mapped keypoints at the retargeter's configuration."""
+    p = retargeter.configuration.data.site_xpos
+    return {j: p[s].copy() for j, s in retargeter.robot.keypoint_sites.items()}
+
+
 def _q(retargeter, name):
     m = retargeter.model
     return retargeter.configuration.q[m.jnt_qposadr[m.joint("robot/" + name).id]]
@@ -37,7 +43,7 @@ def test_human_hand_retargets_to_the_identity(human):
     for _ in range(3):
         joints = _pose(robot, human, PosePrior().sample(rng, human.hand).angles)
         r.solve(joints)
-        got = r.robot_keypoints()
+        got = _robot_keypoints(r)
         err = max(np.linalg.norm(got[j] - joints[j]) for j in got)
         assert err < 0.002, f"{err * 1000:.2f} mm"
 
@@ -53,7 +59,7 @@ def test_adroit_open_fist_and_pinch_have_the_expected_joint_signs(human):
     assert r.collisions() == 0
     pinch = _pose(robot, human, family_angles("pinch").tolist() + [0, 0])
     r.solve(pinch)
-    tips = r.robot_keypoints()
+    tips = _robot_keypoints(r)
     human_gap = np.linalg.norm(pinch[8] - pinch[4])
     robot_gap = np.linalg.norm(tips[8] - tips[4])
     assert human_gap < 0.03 and robot_gap < human_gap + 0.01, (human_gap, robot_gap)
@@ -111,7 +117,7 @@ def test_least_squares_baseline_reaches_the_human_hand_and_keeps_the_limits(huma
     assert r.stream_targets(joints, 1 / 30) is None  # first frame: the filter passes it as is
     q, evaluations = least_squares_ik(r, r.model.qpos0, data, (lower, upper))
     r.configuration.update(q)
-    got = r.robot_keypoints()
+    got = _robot_keypoints(r)
     err = max(np.linalg.norm(got[j] - joints[j]) for j in got)
     assert err < 0.001, f"{err * 1000:.2f} mm after {evaluations} evaluations"
     assert np.all(q >= lower) and np.all(q <= upper)
