@@ -60,9 +60,6 @@ from teleop import TeleopError
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
 MIN_CONFIDENCE = 0.1
-# Fingertip targets closed past the human's towards their centroid (m). 0: at 1.5 cm, the
-# earlier default, truth-driven runs lifted 1 of 10 recordings instead of 4 (RESULTS.md).
-SQUEEZE = 0.0
 
 
 def _object_for(meta: dict, mesh: str | None = None):
@@ -106,15 +103,13 @@ def _atomic_folder(out: Path, overwrite: bool):
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        squeeze: float = SQUEEZE, object_mesh: str | None = None) -> dict:
+        object_mesh: str | None = None) -> dict:
     from teleop.recording import first_object_pose, load_recording
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
     if not 0.0 <= min_confidence <= 1.0:  # NaN too: it would hold every frame
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
-    if not 0.0 <= squeeze < 0.1:
-        raise TeleopError(f"--squeeze must be in [0, 0.1) m, not {squeeze}")
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
         raise TeleopError(f"{input_path}: camera_to_world is missing: the robot needs the hand "
@@ -126,7 +121,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       squeeze, object_mesh)
+                       object_mesh)
         metrics["input"] = str(input_path)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
         commit()
@@ -138,8 +133,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
-         min_confidence: float, progress: bool, squeeze: float,
-         object_mesh: str | None = None) -> dict:
+         min_confidence: float, progress: bool, object_mesh: str | None = None) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
     from teleop.hands import load_robot
     from teleop.perception import Perception
@@ -155,7 +149,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     obj = _object_for(rec.meta, object_mesh)
     scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
-    retargeter = Retargeter(robot, min_confidence=min_confidence, squeeze=squeeze)
+    retargeter = Retargeter(robot, min_confidence=min_confidence)
     index = scene.qpos_index(robot.model)  # the retargeter's qpos -> the scene's joint order
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
@@ -181,7 +175,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
         if film is not None:
             film.close()
     log.save(folder / "trajectory.npz", rec.timestamps)
-    return log.metrics(hand, source, min_confidence, squeeze, rec.joints,
+    return log.metrics(hand, source, min_confidence, rec.joints,
                        obj.name if obj is not None else None)
 
 
@@ -198,15 +192,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="frames under this confidence hold the robot's pose")
-    p.add_argument("--squeeze", type=float, default=SQUEEZE,
-                   help="metres the fingertip targets close past the human's (grip force)")
     p.add_argument("--object-mesh", default=None,
                    help="the mesh of a recording made with record_synthetic --object-mesh")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
                   args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
-                  args.squeeze, args.object_mesh)
+                  args.object_mesh)
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

@@ -68,7 +68,7 @@ class Trajectory:
             "object_pose": self.object_pose, "contacts": self.contacts,
             "diverged": self.diverged}, compress=True)
 
-    def metrics(self, hand: str, source: str, min_confidence: float, squeeze: float,
+    def metrics(self, hand: str, source: str, min_confidence: float,
                 truth: np.ndarray | None, object_name: str | None) -> dict:
         """``metrics.json`` but ``input``: the settings, the counts and rates, the pose error
         against ``truth`` (T, 21, 3) when there is one, and the grasp of ``object_name``."""
@@ -77,7 +77,7 @@ class Trajectory:
         metrics: dict = {"hand": hand, "source": source, "frames": int(frames),
                          "frames_held": int(self.held.sum()),
                          "diverged_steps": int(self.diverged.sum()),
-                         "min_confidence": min_confidence, "squeeze_m": squeeze,
+                         "min_confidence": min_confidence,
                          "loop_fps": round(frames / loop_s, 1) if loop_s > 0 else None,
                          "render_fps": round(frames / render_s, 1) if render_s > 0 else None}
         if truth is not None:

@@ -13,8 +13,7 @@ wrist          ``FrameTask`` on the robot's palm-frame site (``teleop.hands``): 
 keypoints      every mapped keypoint except the wrist, at the human keypoint's offset in the
                human palm frame times the hand's ``scale`` (fingertips: ``tip_scale``, 1 by
                default, so that the robot touches where the human touched), placed in the
-               target palm frame, fingertips then moved ``squeeze`` towards their centroid
-               (position-controlled fingers only press on what they aim inside).
+               target palm frame.
                Fingertips weigh ``fingertip``, the other keypoints ``intermediate``.
 pinch          DexPilot-like: for each finger, the robot thumb-tip -> fingertip vector towards
                the human's *unscaled* one, weighted fully below ``pinch_near`` and fading to

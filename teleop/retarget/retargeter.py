@@ -43,13 +43,11 @@ class Retargeter:
     """Human joints (21, 3) in the world frame -> robot qpos (module docstring)."""
 
     def __init__(self, robot: RobotHand | str, min_confidence: float = 0.3,
-                 filter: OneEuroFilter | None = None, collisions: bool = True,
-                 squeeze: float = 0.0):
+                 filter: OneEuroFilter | None = None, collisions: bool = True):
         self.robot = robot if isinstance(robot, RobotHand) else load_robot(robot)
         self.config = self.robot.config
         self.settings = self.config.retarget
         self.min_confidence = min_confidence
-        self.squeeze = squeeze
         self.filter = filter if filter is not None else OneEuroFilter()
         self.model = self._ik_model(collisions)
         self.configuration = mink.Configuration(self.model)
@@ -166,12 +164,6 @@ class Retargeter:
         local = (joints[self._kp_joints] - w) @ rot
         factor = np.where(self._kp_is_tip, self._tip_scale(scale), scale)
         target = w + (factor[:, None] * local) @ rot.T
-        if self.squeeze > 0:
-            tips = target[self._kp_is_tip]
-            towards = tips.mean(axis=0) - tips
-            dist = np.linalg.norm(towards, axis=1, keepdims=True)
-            target[self._kp_is_tip] = tips + towards * np.minimum(1.0, self.squeeze
-                                                                  / np.maximum(dist, 1e-9))
         self.keypoints.set_targets(target, self._kp_weights)
         if self.pinch is not None:
             d = joints[self._pinch_fingers] - joints[THUMB_TIP]
@@ -243,8 +235,8 @@ class Retargeter:
 
     # -- measures ----------------------------------------------------------------------------
     def fingertip_error(self, joints_world: np.ndarray) -> float:
-        """Mean distance (m) of robot fingertips from the human ones times ``tip_scale`` (before
-        any squeeze), both in their own palm frame, at the current configuration."""
+        """Mean distance (m) of robot fingertips from the human ones times ``tip_scale``, both in
+        their own palm frame, at the current configuration."""
         joints = np.asarray(joints_world, dtype=np.float64)
         scale = self._tip_scale(self.current_scale(joints))
         w, i, li = joints[self._frame_ids]
