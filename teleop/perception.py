@@ -42,8 +42,12 @@ class Percept:
 class Perception:
     """Depth frames of one calibrated camera -> ``Percept`` (module docstring)."""
 
-    def __init__(self, intrinsics: Intrinsics, camera_to_world: np.ndarray,
-                 estimator: HandPoseEstimator | None = None):
+    def __init__(
+        self,
+        intrinsics: Intrinsics,
+        camera_to_world: np.ndarray,
+        estimator: HandPoseEstimator | None = None,
+    ):
         """``estimator``: a ``HandPoseEstimator`` for ``see``; None when only ``given`` is
         used."""
         self.intrinsics = intrinsics
@@ -52,19 +56,22 @@ class Perception:
         self._center: np.ndarray | None = None  # the last joints' centroid, camera frame
 
     @classmethod
-    def from_checkpoint(cls, intrinsics: Intrinsics, camera_to_world: np.ndarray,
-                        checkpoint: str | None = None) -> Perception:
+    def from_checkpoint(
+        cls, intrinsics: Intrinsics, camera_to_world: np.ndarray, checkpoint: str | None = None
+    ) -> Perception:
         """Perception with the estimator of ``checkpoint`` (None: the shipped one)."""
         from estimator.infer import HandPoseEstimator
 
         # one frame at a time: one thread is as fast, and never waits on busy cores
-        return cls(intrinsics, camera_to_world,
-                   HandPoseEstimator.from_checkpoint(checkpoint, threads=1))
+        return cls(
+            intrinsics, camera_to_world, HandPoseEstimator.from_checkpoint(checkpoint, threads=1)
+        )
 
     def see(self, depth_mm: np.ndarray) -> Percept:
         """The hand in one recorded depth frame (H, W) uint16 millimetres."""
-        depth = cut_table(depth_mm.astype(np.float32) / 1000.0, self.intrinsics,
-                          self.camera_to_world)
+        depth = cut_table(
+            depth_mm.astype(np.float32) / 1000.0, self.intrinsics, self.camera_to_world
+        )
         pose = self._predict(depth, self._center)
         if pose is None and self._center is not None:  # lost it: look again from scratch
             pose = self._predict(depth, None)
@@ -82,18 +89,25 @@ class Perception:
         except EstimatorError:  # no hand in view (or in the crop around ``center``)
             return None
 
-    def _percept(self, joints_cam: np.ndarray, confidence: float | None,
-                 pose: HandPose | None) -> Percept:
+    def _percept(
+        self, joints_cam: np.ndarray, confidence: float | None, pose: HandPose | None
+    ) -> Percept:
         self._center = joints_cam.mean(axis=0)
-        return Percept(joints_cam, transform_points(self.camera_to_world, joints_cam),
-                       confidence, pose)
+        return Percept(
+            joints_cam, transform_points(self.camera_to_world, joints_cam), confidence, pose
+        )
 
 
-def cut_table(depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray,
-              height: float = TABLE_CUT) -> np.ndarray:
+def cut_table(
+    depth_m: np.ndarray, intrinsics: Intrinsics, cam_to_world: np.ndarray, height: float = TABLE_CUT
+) -> np.ndarray:
     """Depth with every reading at world z < ``height`` removed (set to 0)."""
-    return np.where(depth_m * _height_rate(intrinsics, cam_to_world, depth_m.shape)
-                    + cam_to_world[2, 3] >= height, depth_m, 0.0).astype(np.float32)
+    return np.where(
+        depth_m * _height_rate(intrinsics, cam_to_world, depth_m.shape) + cam_to_world[2, 3]
+        >= height,
+        depth_m,
+        0.0,
+    ).astype(np.float32)
 
 
 @lru_cache(maxsize=4)
@@ -106,8 +120,16 @@ def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.
     """World height per metre of depth along each pixel's ray (H, W): world z = depth * this
     + the camera's height."""
     r = cam_to_world[2, :3]
-    return _height_rate_cached(intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy,
-                               float(r[0]), float(r[1]), float(r[2]), *shape)
+    return _height_rate_cached(
+        intrinsics.fx,
+        intrinsics.fy,
+        intrinsics.cx,
+        intrinsics.cy,
+        float(r[0]),
+        float(r[1]),
+        float(r[2]),
+        *shape,
+    )
 
 
 __all__ = ["TABLE_CUT", "Percept", "Perception", "cut_table"]

@@ -41,8 +41,15 @@ class Trajectory:
         self.loop_s = self.render_s = 0.0
         self._robot_qpos = scene.actuated_qpos
 
-    def add(self, t: int, seen: Percept, held: bool, target: np.ndarray, diverged: bool,
-            tip_error: float | None) -> None:
+    def add(
+        self,
+        t: int,
+        seen: Percept,
+        held: bool,
+        target: np.ndarray,
+        diverged: bool,
+        tip_error: float | None,
+    ) -> None:
         """Frame ``t``: what perception saw, whether the retargeter held, the targets sent,
         whether the step diverged, the retargeter's fingertip error (None when it held), and
         the scene's state after the step."""
@@ -61,36 +68,59 @@ class Trajectory:
 
     def save(self, path: str | Path, timestamps: np.ndarray) -> None:
         """``trajectory.npz``."""
-        write_npz(path, {
-            "timestamps": timestamps, "joints": self.joints, "confidence": self.confidence,
-            "held": self.held, "robot_qpos": self.robot_qpos, "robot_target": self.robot_target,
-            "robot_joint_names": np.array(self.scene.joint_names),
-            "object_pose": self.object_pose, "contacts": self.contacts,
-            "diverged": self.diverged}, compress=True)
+        write_npz(
+            path,
+            {
+                "timestamps": timestamps,
+                "joints": self.joints,
+                "confidence": self.confidence,
+                "held": self.held,
+                "robot_qpos": self.robot_qpos,
+                "robot_target": self.robot_target,
+                "robot_joint_names": np.array(self.scene.joint_names),
+                "object_pose": self.object_pose,
+                "contacts": self.contacts,
+                "diverged": self.diverged,
+            },
+            compress=True,
+        )
 
-    def metrics(self, hand: str, source: str, min_confidence: float,
-                truth: np.ndarray | None, object_name: str | None) -> dict:
+    def metrics(
+        self,
+        hand: str,
+        source: str,
+        min_confidence: float,
+        truth: np.ndarray | None,
+        object_name: str | None,
+    ) -> dict:
         """``metrics.json`` but ``input``: the settings, the counts and rates, the pose error
         against ``truth`` (T, 21, 3) when there is one, and the grasp of ``object_name``."""
         frames = len(self.held)
         loop_s, render_s = self.loop_s, self.render_s
-        metrics: dict = {"hand": hand, "source": source, "frames": int(frames),
-                         "frames_held": int(self.held.sum()),
-                         "diverged_steps": int(self.diverged.sum()),
-                         "min_confidence": min_confidence,
-                         "loop_fps": round(frames / loop_s, 1) if loop_s > 0 else None,
-                         "render_fps": round(frames / render_s, 1) if render_s > 0 else None}
+        metrics: dict = {
+            "hand": hand,
+            "source": source,
+            "frames": int(frames),
+            "frames_held": int(self.held.sum()),
+            "diverged_steps": int(self.diverged.sum()),
+            "min_confidence": min_confidence,
+            "loop_fps": round(frames / loop_s, 1) if loop_s > 0 else None,
+            "render_fps": round(frames / render_s, 1) if render_s > 0 else None,
+        }
         if truth is not None:
             metrics["pose_error_mm"] = self._pose_error_mm(truth)
-        metrics["fingertip_retarget_error_mm"] = (round(1000 * float(np.mean(self.tip_errors)), 2)
-                                                  if self.tip_errors else None)
+        metrics["fingertip_retarget_error_mm"] = (
+            round(1000 * float(np.mean(self.tip_errors)), 2) if self.tip_errors else None
+        )
         if object_name is not None:
             rise = self.object_pose[:, 2] - self.scene.object_start[2]
             metrics["object"] = object_name
             metrics["object_lift_m"] = round(float(np.nanmax(rise)), 4)
-            metrics["grasp_success"] = bool(np.nanmax(rise) >= LIFT_SUCCESS
-                                            and rise[-1] >= LIFT_SUCCESS
-                                            and self.contacts[-1] > 0)
+            metrics["grasp_success"] = bool(
+                np.nanmax(rise) >= LIFT_SUCCESS
+                and rise[-1] >= LIFT_SUCCESS
+                and self.contacts[-1] > 0
+            )
         else:
             metrics["object"], metrics["grasp_success"] = None, None
         return metrics
@@ -103,11 +133,21 @@ class Trajectory:
         seen = np.isfinite(per_frame)
         return {
             "mean": round(float(per_frame[seen].mean()), 2) if seen.any() else None,
-            "fingertips_mean": round(float(np.linalg.norm(
-                est[seen][:, list(TIPS)] - truth[seen][:, list(TIPS)], axis=-1).mean()
-                * 1000.0), 2) if seen.any() else None,
-            "per_frame": [None if not s else round(float(e), 2)
-                          for e, s in zip(per_frame, seen, strict=True)]}
+            "fingertips_mean": round(
+                float(
+                    np.linalg.norm(
+                        est[seen][:, list(TIPS)] - truth[seen][:, list(TIPS)], axis=-1
+                    ).mean()
+                    * 1000.0
+                ),
+                2,
+            )
+            if seen.any()
+            else None,
+            "per_frame": [
+                None if not s else round(float(e), 2) for e, s in zip(per_frame, seen, strict=True)
+            ],
+        }
 
 
 __all__ = ["LIFT_SUCCESS", "Trajectory"]

@@ -45,4 +45,3 @@ class KeypointTask(mink.Task):
         jac = self._jac[self._rows_a]
         jac[self._has_b] -= self._jac[self._rows_b]
         return jac.reshape(-1, m.nv)
-

@@ -26,10 +26,12 @@ def test_given_joints_move_to_the_world(short_recording):
     seen = perception.given(rec.joints[0])
     assert seen.confidence is None and seen.pose is None
     c2w = rec.camera_to_world
-    np.testing.assert_allclose(seen.joints_world, rec.joints[0] @ c2w[:3, :3].T + c2w[:3, 3],
-                               atol=1e-6)
-    np.testing.assert_allclose(seen.joints_world @ c2w[:3, :3] - c2w[:3, :3].T @ c2w[:3, 3],
-                               seen.joints_cam, atol=1e-12)
+    np.testing.assert_allclose(
+        seen.joints_world, rec.joints[0] @ c2w[:3, :3].T + c2w[:3, 3], atol=1e-6
+    )
+    np.testing.assert_allclose(
+        seen.joints_world @ c2w[:3, :3] - c2w[:3, :3].T @ c2w[:3, 3], seen.joints_cam, atol=1e-12
+    )
 
 
 class _Estimator:
