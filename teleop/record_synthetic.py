@@ -36,7 +36,6 @@ import mujoco
 import numpy as np
 
 from estimator.camera import SYNTHHANDS, Intrinsics, depth_m_to_mm
-from estimator.errors import EstimatorError
 from estimator.geometry import quat_from_matrix
 from teleop import TeleopError
 from teleop.hands import palm_frame
@@ -288,6 +287,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run
+    from teleop.cli import run
 
-    sys.exit(run(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run(main))

@@ -62,7 +62,6 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from estimator.errors import EstimatorError
 from teleop import TeleopError
 from teleop.imitation import dataset_env_kwargs, dataset_root, datasets_path, load_dataset
 
@@ -449,8 +448,8 @@ def _joint_scale(env_id: str, kwargs: dict) -> JointScale:
 
     env = gymnasium.make(env_id, **kwargs)
     try:
-        u = env.unwrapped
-        return JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+        low, high = env.unwrapped.joint_range
+        return JointScale(low.astype(np.float32), high.astype(np.float32))
     finally:
         env.close()
 
@@ -576,6 +575,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run
+    from teleop.cli import run
 
-    sys.exit(run(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run(main))

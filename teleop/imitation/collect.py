@@ -53,8 +53,8 @@ import gymnasium
 import numpy as np
 from tqdm import tqdm
 
-from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.cli import ERRORS
 from teleop.imitation import (
     check_dataset_id,
     dataset_exists,
@@ -74,12 +74,12 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
              control_hz: float = 30.0) -> dict:
     """The recording's robot targets at ``control_hz``: ``targets`` (T, n), ``joint_names``,
     ``object`` (name), ``object_pose`` (7,) its first recorded pose, ``run`` (the metrics)."""
-    from teleop.recording import load_recording
-    from teleop.run import _object_start, run
+    from teleop.recording import first_object_pose, load_recording
+    from teleop.run import run
 
     rec = load_recording(recording)
     obj = rec.meta.get("object") if isinstance(rec.meta.get("object"), dict) else {}
-    name, pose = obj.get("name"), _object_start(rec.meta, str(recording))
+    name, pose = obj.get("name"), first_object_pose(rec.meta, str(recording))
     if not name or pose is None:
         raise TeleopError(f"{recording}: the recording's meta names no object and start pose")
     tmp = Path(tempfile.mkdtemp(prefix="teleop-collect-"))
@@ -203,7 +203,7 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
             t0 = time.perf_counter()
             try:
                 r = retarget(f, hand, source, checkpoint, env.unwrapped.control_hz)
-            except (TeleopError, EstimatorError) as e:
+            except ERRORS as e:
                 skipped.append({"file": f.name, "error": str(e)})
                 print(f"skipped {f.name}: {e}", file=sys.stderr)
                 continue
@@ -314,6 +314,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    from estimator.cli import run as run_cli
+    from teleop.cli import run as run_cli
 
-    sys.exit(run_cli(main, errors=(TeleopError, EstimatorError)))
+    sys.exit(run_cli(main))

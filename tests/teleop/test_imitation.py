@@ -11,10 +11,9 @@ import minari
 import numpy as np
 import pytest
 
-from estimator.cli import run as run_cli
-from estimator.errors import EstimatorError
 from estimator.objects import load_object
 from teleop import TeleopError
+from teleop.cli import run as run_cli
 from teleop.envs import GRASP_ID
 from teleop.imitation import bc, collect, dataset_root, load_dataset, targets_to_actions
 from teleop.imitation.make_recordings import make_recordings
@@ -114,7 +113,8 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     # residual: the net's output plus the joint positions in action units
     env = gymnasium.make(GRASP_ID)
     u = env.unwrapped
-    joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    low, high = u.joint_range
+    joints = bc.JointScale(low.astype(np.float32), high.astype(np.float32))
     residual, _ = bc.train(data, epochs=2, progress=False, joints=joints, chunk=1)
     with torch.no_grad():
         out = residual.net(torch.from_numpy(
@@ -162,7 +162,8 @@ def test_a_chunked_policy_predicts_its_first_action_as_torch_does(made):
         data = bc.read_dataset(load_dataset(DATASET))
     env = gymnasium.make(GRASP_ID)
     u = env.unwrapped
-    joints = bc.JointScale(u._low.astype(np.float32), u._high.astype(np.float32))
+    low, high = u.joint_range
+    joints = bc.JointScale(low.astype(np.float32), high.astype(np.float32))
     env.close()
     policy, record_ = bc.train(data, epochs=1, progress=False, joints=joints, chunk=4)
     assert record_["chunk"] == 4 and policy.net[-1].out_features == 4 * 30
@@ -251,7 +252,7 @@ def test_make_recordings(tmp_path):
 
 
 def _one_line_error(main, argv, capsys) -> str:
-    assert run_cli(main, argv, errors=(TeleopError, EstimatorError)) == 1
+    assert run_cli(main, argv) == 1
     err = capsys.readouterr().err
     assert err.startswith("error: ") and err.count("\n") == 1
     return err

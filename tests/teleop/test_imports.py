@@ -24,11 +24,13 @@ env.step(env.action_space.sample())
 after_env = sorted(sys.modules)
 
 import teleop.grasp_eval
+import teleop.recording
 import teleop.run
 from teleop.sim import RobotScene
 
-assert teleop.run._object_for({"object": {"name": "mug_001", "category": "mug"}}).name == "mug_001"
-assert teleop.run._object_for({}, sys.argv[1]).category == "mesh"
+named = {"object": {"name": "mug_001", "category": "mug"}}
+assert teleop.recording.recorded_object(named).name == "mug_001"
+assert teleop.recording.recorded_object({}, sys.argv[1]).category == "mesh"
 scene = RobotScene("adroit")
 q = scene.data.qpos[scene.actuated_qpos].copy()
 grasp = teleop.grasp_eval.Grasp("adroit", "box_001", np.array([0.3, 0.3, 0.06, 1, 0, 0, 0.0]),

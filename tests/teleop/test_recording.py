@@ -22,6 +22,7 @@ from teleop import TeleopError
 from teleop.recording import (
     Recording,
     RecordingError,
+    first_object_pose,
     load_recording,
     main,
     save_recording,
@@ -443,14 +444,35 @@ def test_other_files_beside_the_pngs_are_ignored(tmp_path):
     assert load_recording(folder).frames == T
 
 
+# --- meta ---------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("meta", "key"), [
+    ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
+    ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
+    ({"object_poses": 3}, "object_poses[0]"),
+    ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
+    ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
+    ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
+])
+def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
+    with pytest.raises(TeleopError) as e:
+        first_object_pose(meta, "rec.npz")
+    assert str(e.value).startswith(f"rec.npz: meta: {key} must be 7 finite numbers")
+    assert "\n" not in str(e.value)
+    assert first_object_pose({"object": {"name": "mug_001"}}) is None
+    np.testing.assert_array_equal(first_object_pose({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
+                                  [0, 0, 1, 1, 0, 0, 0])
+
+
 # --- command line -------------------------------------------------------------------------
 
 
 def test_check_command(tmp_path, capsys):
-    from estimator.cli import run
+    from teleop.cli import run
 
     path = write_raw(tmp_path / "r.npz", valid_arrays())
-    assert run(main, ["check", str(path)], errors=(TeleopError,)) == 0
+    assert run(main, ["check", str(path)]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary == {"path": str(path), "frames": T, "height": H, "width": W, "fps": 30.0,
                        "keys": ["depth", "intrinsics", "timestamps", "joints", "camera_to_world",
@@ -458,7 +480,7 @@ def test_check_command(tmp_path, capsys):
     arrays = valid_arrays()
     arrays["timestamps"][2] = 0.0
     write_raw(path, arrays)
-    assert run(main, ["check", str(path)], errors=(TeleopError,)) == 1
+    assert run(main, ["check", str(path)]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "timestamps" in err and "frame 2" in err
 
@@ -580,5 +602,5 @@ def test_archive_of_a_newer_zip_version_is_one_line(tmp_path, saved_recording):
     struct.pack_into("<H", data, central + 6, 64)  # version needed to extract: 6.4
     path = tmp_path / "newer-zip.npz"
     path.write_bytes(bytes(data))
-    with pytest.raises(RecordingError, match="newer-zip.npz: not a readable .npz archive"):
+    with pytest.raises(RecordingError, match=r"newer-zip\.npz: not a readable \.npz archive"):
         load_recording(path)

@@ -9,21 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from estimator.camera import depth_mm_to_m
 from estimator.objects import load_object
 from estimator.resources import asset_path
 from teleop import TeleopError
 from teleop.record_synthetic import record
 from teleop.recording import Recording, load_recording, save_recording
-from teleop.run import cut_table, run
-
-
-@pytest.fixture(scope="module")
-def short_recording(tmp_path_factory):
-    """About 30 frames of the hand reaching for, grasping and lifting a mug."""
-    path = tmp_path_factory.mktemp("rec") / "short.npz"
-    save_recording(record(load_object("mug_001", None), seed=0, time_scale=0.3), path)
-    return path
+from teleop.run import run
 
 
 def test_synthetic_recording_follows_the_contract(short_recording):
@@ -38,16 +29,6 @@ def test_synthetic_recording_follows_the_contract(short_recording):
     uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
     seen = rec.depth[0][uv[:, 1].clip(0, k.height - 1), uv[:, 0].clip(0, k.width - 1)]
     assert (seen > 0).mean() > 0.8
-
-
-def test_table_cut_removes_the_table_and_keeps_the_hand(short_recording):
-    rec = load_recording(short_recording)
-    k = rec.intrinsics_obj()
-    depth = depth_mm_to_m(rec.depth[0])
-    cut = cut_table(depth, k, rec.camera_to_world)
-    assert (cut > 0).sum() < 0.2 * (depth > 0).sum()  # the table filled most of the view
-    uv = np.round(k.project(rec.joints[0].astype(np.float64))).astype(int)
-    assert (cut[uv[:, 1], uv[:, 0]] > 0).mean() > 0.7
 
 
 def test_run_end_to_end_with_video(short_recording, tmp_path):
@@ -166,7 +147,7 @@ def test_a_mesh_object_comes_from_the_command_line_not_the_recording(tmp_path):
 ])
 def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
     from estimator.objects import library, meshes
-    from teleop.run import _object_for
+    from teleop.recording import recorded_object
 
     def no_file(*args, **kwargs):
         raise AssertionError("a file was read because a recording named it")
@@ -174,33 +155,12 @@ def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
     for module in (library, meshes):
         monkeypatch.setattr(module, "mesh_parts", no_file)
     monkeypatch.setattr(meshes, "load_mesh", no_file)
-    assert _object_for(meta) is None
-
-
-@pytest.mark.parametrize(("meta", "key"), [
-    ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
-    ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
-    ({"object_poses": 3}, "object_poses[0]"),
-    ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
-    ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
-    ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
-])
-def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
-    from teleop.run import _object_start
-
-    with pytest.raises(TeleopError) as e:
-        _object_start(meta, "rec.npz")
-    assert str(e.value).startswith(f"rec.npz: meta: {key} must be 7 finite numbers")
-    assert "\n" not in str(e.value)
-    assert _object_start({"object": {"name": "mug_001"}}) is None
-    np.testing.assert_array_equal(_object_start({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
-                                  [0, 0, 1, 1, 0, 0, 0])
+    assert recorded_object(meta) is None
 
 
 @pytest.mark.parametrize(("flags", "message"), [
     ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
     ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
-    ({"squeeze": -0.01}, "--squeeze must be in [0, 0.1) m"),
 ])
 def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, message):
     import re
