@@ -66,8 +66,9 @@ def run_experiment(experiment: str, data: list[str], tests: list[str], out: str 
     """Mean joint error (mm) by row, then test set. With ``plots``, the rows' correct-frame
     curves and per-joint errors (``estimator.evaluate.plot``) are drawn there, all rows on one
     figure each."""
+    from estimator.checkpoint import CHECKPOINT_NAME
     from estimator.evaluate import evaluate, plot
-    from estimator.train import CHECKPOINT_NAME, TrainConfig, train
+    from estimator.train import TrainConfig, train
 
     out = Path(out)
     is_paper = preset == "paper"

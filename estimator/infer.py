@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from estimator.camera import Intrinsics
+from estimator.checkpoint import build_model, load_checkpoint
 from estimator.errors import EstimatorError
 from estimator.preprocess import CropConfig, hand_points, normalize
 from estimator.resources import asset_path
@@ -51,8 +52,6 @@ class HandPoseEstimator:
     def from_checkpoint(cls, path: str | os.PathLike | None = None, threads: int | None = None
                         ) -> HandPoseEstimator:
         """Load a checkpoint (None: the shipped one) with ``torch.load(weights_only=True)``."""
-        from estimator.train import build_model, load_checkpoint
-
         path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
         payload = load_checkpoint(path)
         model = build_model(payload, path).eval()

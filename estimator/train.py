@@ -24,7 +24,6 @@ line and leaves the last good checkpoint in place. Only rank 0 logs and saves.
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import os
@@ -38,14 +37,18 @@ import torch
 from tqdm import tqdm
 
 from estimator.augment import AugmentConfig, Augmenter
+from estimator.checkpoint import (
+    CHECKPOINT_FORMAT,
+    CHECKPOINT_NAME,
+    check_weights,
+    load_checkpoint,
+    save_checkpoint,
+)
 from estimator.errors import EstimatorError
 from estimator.io import read_npz
 from estimator.losses import KL_WEIGHT, total_loss
-from estimator.model import AugmentedAutoencoder, ModelConfig, preset
+from estimator.model import AugmentedAutoencoder, preset
 from estimator.preprocess import UNITS_PER_METRE, canonical_frames
-
-CHECKPOINT_FORMAT = 1
-CHECKPOINT_NAME = "checkpoint.pt"
 
 
 @dataclass(frozen=True)
@@ -252,93 +255,6 @@ class BatchMaker:
                            else torch.zeros(n_inter))
         x, j, c = normalize_batch(torch.cat(inputs), torch.cat(joints), torch.cat(cleans))
         return x, j, c, torch.cat(weights)
-
-
-# ---------------------------------------------------------------------------------------------
-# Checkpoints.
-
-
-def save_checkpoint(path: Path, payload: dict) -> None:
-    """Atomically write a checkpoint (tensors and plain values only)."""
-    from estimator.io import atomic_write
-
-    buf = io.BytesIO()
-    torch.save(payload, buf)
-    atomic_write(path, lambda f: f.write(buf.getvalue()))
-
-
-def load_checkpoint(path: str | os.PathLike) -> dict:
-    """Load a checkpoint without unpickling code (``weights_only=True``); errors name the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise EstimatorError(f"{path}: no such checkpoint")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for bad files
-        raise EstimatorError(f"{path}: not a loadable checkpoint ({type(e).__name__}: "
-                             f"{str(e).splitlines()[0][:200]})") from None
-    if not isinstance(payload, dict) or payload.get("format_version") != CHECKPOINT_FORMAT:
-        version = payload.get("format_version") if isinstance(payload, dict) else None
-        raise EstimatorError(f"{path}: checkpoint format {version!r}, this code reads "
-                             f"{CHECKPOINT_FORMAT}")
-    for key in ("model_state", "model_config", "train_config"):
-        if key not in payload:
-            raise EstimatorError(f"{path}: checkpoint lacks {key!r}")
-    state = payload["model_state"]
-    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise EstimatorError(f"{path}: model_state must be a dict of tensors")
-    for key in ("model_config", "train_config"):
-        if not isinstance(payload[key], dict):
-            raise EstimatorError(f"{path}: {key} must be a dict, got "
-                                 f"{type(payload[key]).__name__}")
-    return payload
-
-
-def check_weights(source: str | os.PathLike, cfg: ModelConfig, reconstruct: bool,
-                  state: dict) -> None:
-    """Raise ``EstimatorError`` (naming ``source``) unless ``state`` holds exactly the tensors
-    of the network ``cfg`` makes, of their shapes and finite. The network is made on PyTorch's
-    meta device, so a config of absurd widths costs no memory."""
-    with torch.device("meta"):
-        expected = AugmentedAutoencoder(cfg, reconstruct=reconstruct).state_dict()
-    missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
-    if missing:
-        raise EstimatorError(f"{source}: model_state lacks {len(missing)} of the tensors "
-                             f"model_config makes ({missing[0]!r}, ...)")
-    if extra:
-        raise EstimatorError(f"{source}: model_state holds {len(extra)} tensors model_config "
-                             f"does not make ({extra[0]!r}, ...)")
-    for key, ref in expected.items():
-        value = state[key]
-        if value.shape != ref.shape:
-            raise EstimatorError(f"{source}: model_state: {key!r} has shape "
-                                 f"{tuple(value.shape)}, model_config needs {tuple(ref.shape)}")
-        if value.layout != torch.strided:
-            raise EstimatorError(f"{source}: model_state: {key!r} is a {value.layout} tensor, "
-                                 "expected a dense one")
-        if value.is_floating_point() != ref.is_floating_point() or value.is_complex():
-            raise EstimatorError(f"{source}: model_state: {key!r} has dtype {value.dtype}, "
-                                 f"expected {ref.dtype}")
-        if value.is_floating_point() and not torch.isfinite(value).all():
-            raise EstimatorError(f"{source}: model_state: {key!r} holds non-finite values")
-
-
-def build_model(payload: dict, source: str | os.PathLike = "checkpoint"
-                ) -> AugmentedAutoencoder:
-    """The network of a checkpoint ``load_checkpoint`` returned, weights loaded; errors name
-    ``source``."""
-    try:
-        cfg = ModelConfig.from_dict(payload["model_config"])
-    except EstimatorError as e:
-        raise EstimatorError(f"{source}: {e}") from None
-    reconstruct = payload["train_config"].get("reconstruct")
-    if not isinstance(reconstruct, bool):
-        raise EstimatorError(f"{source}: train_config: 'reconstruct' must be true or false, got "
-                             f"{reconstruct!r}")
-    check_weights(source, cfg, reconstruct, payload["model_state"])
-    model = AugmentedAutoencoder(cfg, reconstruct=reconstruct)
-    model.load_state_dict(payload["model_state"])
-    return model
 
 
 # ---------------------------------------------------------------------------------------------
@@ -565,18 +481,6 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
 
         dist.barrier()
     return payload["metrics"]
-
-
-def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike,
-                      training_data: dict | None = None) -> None:
-    """A shippable copy: weights, configs and metrics, without optimiser or random state."""
-    payload = load_checkpoint(src)
-    keep = {k: payload[k] for k in ("format_version", "model_state", "model_config", "preset",
-                                   "train_config", "step", "train_seconds", "metrics")}
-    keep["model_state"] = {k: v.clone() for k, v in keep["model_state"].items()}
-    keep["training_data"] = training_data or {}
-    keep["history"] = payload.get("history", "[]")
-    save_checkpoint(Path(dst), keep)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -21,10 +21,10 @@ import numpy as np
 import pytest
 import torch
 
+from estimator.checkpoint import load_checkpoint
 from estimator.io import read_npz
 from estimator.resources import asset_path
 from estimator.synth.generate import GenerateConfig, generate, list_shards
-from estimator.train import load_checkpoint
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="SIGKILL and /proc: Linux")
 
