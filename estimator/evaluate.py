@@ -90,7 +90,7 @@ def _load(folder: str, limit: int | None) -> list[tuple]:
     in it; named by the folder, or ``synthhands`` etc. for a real dataset (``NAME:ROOT``), with
     ``-clean`` / ``-interacting`` added when it holds both kinds."""
     from estimator.datasets import READERS
-    from estimator.train import load_pools
+    from estimator.pools import load_pools
 
     prefix = folder.partition(":")[0]
     name = prefix if ":" in folder and prefix in READERS else Path(folder).name

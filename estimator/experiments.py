@@ -93,7 +93,7 @@ def run_experiment(experiment: str, data: list[str], tests: list[str], out: str 
 
 
 def _sizes(folders: list[str]) -> dict[str, int]:
-    from estimator.train import load_pools
+    from estimator.pools import load_pools
 
     return {f: sum(len(p) for p in load_pools([f]).values()) for f in folders}
 

@@ -45,9 +45,9 @@ from estimator.checkpoint import (
     save_checkpoint,
 )
 from estimator.errors import EstimatorError
-from estimator.io import read_npz
 from estimator.losses import KL_WEIGHT, total_loss
 from estimator.model import AugmentedAutoencoder, preset
+from estimator.pools import Pool, load_pools
 from estimator.preprocess import UNITS_PER_METRE, canonical_frames
 
 
@@ -104,93 +104,6 @@ class TrainConfig:
 
 # ---------------------------------------------------------------------------------------------
 # Data.
-
-
-@dataclass
-class Pool:
-    """Samples of one kind held in memory."""
-
-    points: torch.Tensor  # (n, P, 3) camera frame metres
-    joints: torch.Tensor  # (n, 21, 3)
-    clean: torch.Tensor | None  # (n, P, 3) for interacting samples
-    fx: float
-    fy: float
-    # (n,) 1 where ``clean`` is a real reconstruction target, 0 where it is a converted real
-    # dataset's placeholder (``estimator.datasets``: ``clean_points_placeholder``)
-    clean_weight: torch.Tensor | None = None
-
-    def __len__(self) -> int:
-        return len(self.points)
-
-
-def _check_shard(path: Path, z: dict[str, np.ndarray]) -> None:
-    """Refuse a shard whose arrays training and evaluation cannot use, naming file and key."""
-    from estimator.synth.generate import KINDS
-
-    for key in ("points", "joints", "kind", "intrinsics"):
-        if key not in z:
-            raise EstimatorError(f"{path}: missing key {key!r}")
-    if z["kind"].shape != () or str(z["kind"]) not in KINDS:
-        raise EstimatorError(f"{path}: kind: expected one of {', '.join(KINDS)}, got "
-                             f"{z['kind'].tolist()!r}")
-    points = z["points"]
-    if points.dtype != np.float32 or points.ndim != 3 or points.shape[2] != 3 or not len(points):
-        raise EstimatorError(f"{path}: points: expected float32 (M, P, 3) with M >= 1, got "
-                             f"{points.dtype} {points.shape}")
-    if not np.isfinite(points).all():
-        raise EstimatorError(f"{path}: points: non-finite values")
-    expected = {"joints": (len(points), 21, 3), "clean_points": points.shape}
-    for key, shape in expected.items():
-        if key in z and (z[key].dtype != np.float32 or z[key].shape != shape):
-            raise EstimatorError(f"{path}: {key}: expected float32 {shape}, got {z[key].dtype} "
-                                 f"{z[key].shape}")
-    intrinsics = z["intrinsics"]
-    if (intrinsics.dtype.kind != "f" or intrinsics.shape != (4,)
-            or not np.isfinite(intrinsics).all() or (intrinsics[:2] <= 0).any()):
-        raise EstimatorError(f"{path}: intrinsics: expected finite (4,) fx, fy, cx, cy with "
-                             f"fx, fy > 0, got {intrinsics.dtype} {intrinsics.tolist()!r:.80}")
-
-
-def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
-    """Shards of the given folders, by kind ("clean", "interacting"). A folder may also be a
-    real dataset as ``synthhands:ROOT``, ``hands2017:ROOT`` or ``egodexter:ROOT``
-    (``estimator.datasets.resolve``: converted once, then cached)."""
-    from estimator.datasets import resolve
-    from estimator.synth.generate import list_shards
-
-    parts: dict[str, list[tuple[Path, dict]]] = {}
-    for folder in folders:
-        shards = list_shards(resolve(folder))
-        if not shards:
-            raise EstimatorError(f"--data {folder}: no shards in it")
-        for path in shards:
-            z = read_npz(path)
-            _check_shard(path, z)
-            parts.setdefault(str(z["kind"]), []).append((path, z))
-    pools = {}
-    for kind, shards in parts.items():
-        first_path, first = shards[0]
-        fx, fy = float(first["intrinsics"][0]), float(first["intrinsics"][1])
-        for path, z in shards:
-            if not np.allclose(z["intrinsics"][:2], (fx, fy)):
-                raise EstimatorError(f"{path}: focal lengths {z['intrinsics'][:2]}, those of "
-                                     f"{first_path.name} {(fx, fy)}: train on one camera at a "
-                                     "time")
-            if z["points"].shape[1] != first["points"].shape[1]:
-                raise EstimatorError(f"{path}: {z['points'].shape[1]} points per sample, "
-                                     f"{first_path.name} {first['points'].shape[1]}: remake one")
-            if kind == "interacting" and "clean_points" not in z:
-                raise EstimatorError(f"{path}: an interacting shard lacks 'clean_points'")
-        zs = [z for _, z in shards]
-        pools[kind] = Pool(
-            torch.from_numpy(np.concatenate([z["points"] for z in zs])),
-            torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
-            torch.from_numpy(np.concatenate([z["clean_points"] for z in zs]))
-            if kind == "interacting" else None, fx, fy,
-            torch.cat([torch.full((len(z["points"]),),
-                                  0.0 if bool(z.get("clean_points_placeholder", False)) else 1.0)
-                       for z in zs]) if kind == "interacting" else None)
-    return pools
 
 
 def normalize_batch(points: torch.Tensor, *others: torch.Tensor | None):

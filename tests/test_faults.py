@@ -24,7 +24,8 @@ import torch
 from estimator.checkpoint import load_checkpoint
 from estimator.io import read_npz
 from estimator.resources import asset_path
-from estimator.synth.generate import GenerateConfig, generate, list_shards
+from estimator.shards import list_shards
+from estimator.synth.generate import GenerateConfig, generate
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="SIGKILL and /proc: Linux")
 

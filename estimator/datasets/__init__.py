@@ -28,22 +28,12 @@ cx = (W - 1) / 2: with SynthHands' cx it shears x by k = (W - 1 - 2 cx) / fx = 0
 so lengths of bones with a depth extent change by up to 3.5 % of that extent. Map predictions
 back with the same function before scoring against unmirrored labels.
 
-Converted shards (``convert``) follow ``estimator.synth.generate``'s contract
-(``{kind}-{k:05d}.npz``, format_version 1) with the keys training and evaluation read:
+Converted shards (``convert``) follow the shard format of ``estimator.shards`` (its docstring
+has the table of keys): the keys every shard holds, and those of real data (``joint_valid``,
+``frame_names``, ``source``, ``mirrored``, ``clean_points_placeholder``); ``joints`` has NaN
+rows for joints the dataset does not annotate.
 
-| key                     | shape, dtype        | meaning                                    |
-|-------------------------|---------------------|--------------------------------------------|
-| points                  | (M, P, 3) float32   | hand points, camera frame, metres          |
-| joints                  | (M, 21, 3) float32  | true joints, NaN rows where not annotated  |
-| joint_valid             | (M, 21) bool        | annotated joints                           |
-| num_points              | (M,) int32          | points in the crop before sampling P       |
-| crop_center             | (M, 3) float32      | centre of the crop box, camera frame       |
-| frame_names             | (M,) str            | source frame, relative to the root         |
-| clean_points            | (M, P, 3) float32   | interacting only: a COPY of ``points``     |
-| intrinsics, image_size  | (4,) f64, (2,) i32  | fx, fy, cx, cy; width, height              |
-| format_version, shard, seed (int64); kind, source (str); mirrored, clean_points_placeholder |
-
-Real data has no clean cloud of an interacting hand, but ``estimator.train.load_pools``
+Real data has no clean cloud of an interacting hand, but ``estimator.pools.load_pools``
 refuses interacting shards without ``clean_points``; so interacting shards carry the input
 cloud as a placeholder and ``clean_points_placeholder = True``, which ``load_pools`` reads:
 those samples get zero reconstruction weight in training (pose and KL only), as
@@ -245,12 +235,7 @@ def convert(reader: Reader, out: str | os.PathLike, *, points: int = 1024,
 
     from estimator.io import ensure_writable_dir, write_json, write_npz
     from estimator.preprocess import hand_points, sample_indices
-    from estimator.synth.generate import (
-        MANIFEST,
-        SHARD_FORMAT_VERSION,
-        list_shards,
-        shard_name,
-    )
+    from estimator.shards import MANIFEST, SHARD_FORMAT_VERSION, list_shards, shard_name
 
     for name, value in (("points", points), ("shard_size", shard_size)):
         if not isinstance(value, int) or value <= 0:
@@ -408,7 +393,7 @@ def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
     root_path = Path(root).expanduser().resolve()
     if not root_path.is_dir():
         raise EstimatorError(f"--data {spec}: {root_path} is not a folder")
-    from estimator.synth.generate import MANIFEST
+    from estimator.shards import MANIFEST
 
     digest = hashlib.sha1(f"{name}\0{root_path}".encode()).hexdigest()[:12]
     target = cache_root() / f"{name}-{digest}"

@@ -9,24 +9,9 @@ Reproducibility: sample ``i`` of shard ``k`` draws everything from its own gener
 gives the same files whatever the number of workers, and an interrupted run resumes by making
 only the shards that are missing. Shards are written atomically (``estimator.io``).
 
-Shard contract (``{kind}-{k:05d}.npz``, format_version 1), M samples of P points:
-
-| key            | shape, dtype        | meaning                                            |
-|----------------|---------------------|----------------------------------------------------|
-| points         | (M, P, 3) float32   | hand points, camera frame (OpenCV), metres         |
-| joints         | (M, 21, 3) float32  | true joints, camera frame, project joint order     |
-| num_points     | (M,) int32          | distinct points seen before sampling P of them     |
-| crop_center    | (M, 3) float32      | centre of the crop box, camera frame               |
-| shape          | (M, 12) float32     | ``HandShape`` factors, order of ``shape_names``    |
-| angles         | (M, 22) float32     | joint angles, radians, order of ``angle_names``    |
-| wrist_pose     | (M, 7) float32      | palm position and quaternion (w, x, y, z), camera  |
-| family         | (M,) int8           | pose family (index into ``family_names``)          |
-| blend_family   | (M,) int8           | second family of a blend, -1 for none              |
-| blend          | (M,) float32        | weight of the second family                        |
-| view           | (M,) int8           | 0 egocentric, 1 third person                       |
-| intrinsics     | (4,) float64        | fx, fy, cx, cy of the full camera                  |
-| image_size     | (2,) int32          | width, height of the full camera                   |
-| format_version, shard, seed (int64 scalars); kind, family_names, shape_names, angle_names   |
+Shards follow ``estimator.shards``' format (its docstring has the table of keys): the keys
+every shard holds, and the synthetic ones, which ``Sampler.sample`` and ``ShardMaker.make_shard``
+write.
 """
 
 from __future__ import annotations
@@ -34,7 +19,6 @@ from __future__ import annotations
 import json
 import multiprocessing as mp
 import os
-import re
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -47,6 +31,7 @@ from estimator.camera import SYNTHHANDS, Intrinsics
 from estimator.errors import EstimatorError
 from estimator.io import ensure_writable_dir, read_npz, write_json, write_npz
 from estimator.preprocess import CropConfig, hand_points, sample_indices
+from estimator.shards import KINDS, MANIFEST, SHARD_FORMAT_VERSION, shard_name
 from estimator.synth.hand import (
     HAND_JOINT_NAMES,
     PALM_CENTRE,
@@ -58,11 +43,6 @@ from estimator.synth.hand import (
 from estimator.synth.prior import FAMILY_NAMES, PosePrior, PoseSample
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window
 from estimator.synth.views import View, ViewKind, ViewSampler
-
-SHARD_FORMAT_VERSION: Final = 1
-KINDS: Final = ("clean", "interacting")
-MANIFEST: Final = "manifest.json"
-_SHARD_RE: Final = re.compile(r"^(?P<kind>[a-z]+)-(?P<shard>\d{5})\.npz$")
 
 
 @dataclass(frozen=True)
@@ -285,10 +265,6 @@ class Sampler(ShardMaker):
         self.renderer.close()
 
 
-def shard_name(kind: str, shard: int) -> str:
-    return f"{kind}-{shard:05d}.npz"
-
-
 # ---------------------------------------------------------------------------------------------
 # Worker processes.
 
@@ -415,14 +391,5 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
     return GenerateResult(out, len(pending), kept, made, seconds)
 
 
-def list_shards(folder: str | os.PathLike) -> list[Path]:
-    """The shard files of a dataset folder, in order."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        raise EstimatorError(f"{folder}: not a dataset folder")
-    return sorted(p for p in folder.iterdir() if _SHARD_RE.match(p.name))
-
-
-__all__ = ["KINDS", "SHARD_FORMAT_VERSION", "GenerateConfig", "GenerateResult", "PlacedHand",
-           "Sampler", "ShardMaker", "generate", "list_shards", "make_sampler", "sample_rng",
-           "shard_name"]
+__all__ = ["GenerateConfig", "GenerateResult", "PlacedHand", "Sampler", "ShardMaker", "generate",
+           "make_sampler", "sample_rng"]

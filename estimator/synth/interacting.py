@@ -11,17 +11,8 @@ Rendering uses one model per process holding the hand and every object of the sp
 mocap bodies; the object of a sample is shown (its geom group switched on) and posed, so one GL
 context serves all objects. Physics uses one small model per object (hand + that object).
 
-Extra shard keys (see ``estimator.synth.generate`` for the rest):
-
-| key           | shape, dtype        | meaning                                             |
-|---------------|---------------------|-----------------------------------------------------|
-| clean_points  | (M, P, 3) float32   | the hand alone from the same view, camera frame     |
-| is_object     | (M, P) bool         | input point seen on the object                      |
-| object_id     | (M,) int16          | index into ``object_names``                         |
-| object_pose   | (M, 7) float32      | object position and quaternion, camera frame        |
-| penetration   | (M,) float32        | deepest hand-object interpenetration, metres        |
-| contacts      | (M,) int16          | hand bodies touching the object                     |
-| object_names, object_categories (K,) str; object_source str                          |
+The shard keys it adds (``clean_points``, ``is_object``, the object's id, pose, penetration
+and contacts) are in ``estimator.shards``' table.
 """
 
 from __future__ import annotations

@@ -353,7 +353,7 @@ def test_egodexter_bad_input_is_one_clear_line(tmp_path):
 
 def test_convert_synthhands_shards_load_for_training(tmp_path):
     from estimator.io import read_npz
-    from estimator.train import load_pools
+    from estimator.pools import load_pools
 
     root, joints, _ = synthhands_root(tmp_path)
     out = tmp_path / "out"
@@ -389,7 +389,7 @@ def test_convert_synthhands_shards_load_for_training(tmp_path):
 def test_data_spec_converts_once_and_trains_and_evaluates_unchanged(tmp_path, monkeypatch):
     from estimator.datasets import resolve
     from estimator.evaluate import evaluate
-    from estimator.train import load_pools
+    from estimator.pools import load_pools
 
     monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
     root, joints, _ = synthhands_root(tmp_path)
@@ -449,7 +449,7 @@ def test_convert_cli_hands2017_is_reproducible(tmp_path, capsys):
 
 def test_convert_cli_egodexter_counts_unannotated_and_loads(tmp_path, capsys):
     from estimator.io import read_npz
-    from estimator.train import load_pools
+    from estimator.pools import load_pools
 
     root, _ = egodexter_root(tmp_path)
     out = tmp_path / "ego"

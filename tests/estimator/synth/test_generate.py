@@ -7,8 +7,9 @@ import pytest
 
 from estimator.errors import EstimatorError
 from estimator.io import read_npz
+from estimator.shards import list_shards
 from estimator.synth import generate as gen
-from estimator.synth.generate import GenerateConfig, Sampler, generate, list_shards, sample_rng
+from estimator.synth.generate import GenerateConfig, Sampler, generate, sample_rng
 from estimator.synth.hand import HandModel, HandShape
 
 

@@ -2,7 +2,8 @@ import mujoco
 import numpy as np
 import pytest
 
-from estimator.synth.generate import GenerateConfig, generate, list_shards, make_sampler, sample_rng
+from estimator.shards import list_shards
+from estimator.synth.generate import GenerateConfig, generate, make_sampler, sample_rng
 from estimator.synth.grasp import GraspConfig, GraspSimulator
 from estimator.synth.hand import HandModel, HandShape
 from estimator.synth.objects import ObjectLibrary, procedural_object
