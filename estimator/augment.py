@@ -255,7 +255,7 @@ __all__ = ["AugmentConfig", "Augmented", "Augmenter", "random_rotations", "sampl
 
 
 def _clean_batch(count: int, seed: int) -> tuple[np.ndarray, np.ndarray, object]:
-    from estimator.synth.generate import GenerateConfig, Sampler, sample_rng
+    from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 
     config = GenerateConfig(count=count, seed=seed)
     with Sampler(config) as sampler:

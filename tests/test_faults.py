@@ -25,7 +25,8 @@ from estimator.checkpoint import load_checkpoint
 from estimator.io import read_npz
 from estimator.resources import asset_path
 from estimator.shards import list_shards
-from estimator.synth.generate import GenerateConfig, generate
+from estimator.synth.generate import generate
+from estimator.synth.sampler import GenerateConfig
 
 pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="SIGKILL and /proc: Linux")
 

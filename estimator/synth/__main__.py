@@ -102,7 +102,8 @@ def _export_hand(args) -> int:
 
 
 def _generate(args) -> int:
-    from estimator.synth.generate import GenerateConfig, generate
+    from estimator.synth.generate import generate
+    from estimator.synth.sampler import GenerateConfig
 
     config = GenerateConfig(kind=args.kind, count=args.count, seed=args.seed,
                             shard_size=args.shard_size, points=args.points,
@@ -115,7 +116,8 @@ def _generate(args) -> int:
 
 
 def _bench(args) -> int:
-    from estimator.synth.generate import GenerateConfig, Sampler, generate, sample_rng
+    from estimator.synth.generate import generate
+    from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 
     config = GenerateConfig(count=args.count, seed=args.seed)
     with Sampler(config) as sampler:

@@ -24,7 +24,6 @@ import numpy as np
 
 from estimator.errors import EstimatorError
 from estimator.preprocess import CropConfig, hand_points, sample_indices
-from estimator.synth.generate import GenerateConfig, ShardMaker, fits_image
 from estimator.synth.grasp import GraspSimulator
 from estimator.synth.hand import (
     PALM_CENTRE,
@@ -35,6 +34,7 @@ from estimator.synth.hand import (
 )
 from estimator.synth.objects import OBJECT_GEOM_GROUP, ObjectLibrary
 from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera, hand_window
+from estimator.synth.sampler import GenerateConfig, ShardMaker, fits_image
 from estimator.synth.views import ViewSampler
 
 HIDDEN_GROUP: Final = 5  # objects not in the current sample

@@ -16,9 +16,9 @@ from PIL import Image, ImageDraw
 
 from estimator.errors import EstimatorError
 from estimator.skeleton import BONES, finger_of
-from estimator.synth.generate import GenerateConfig, Sampler, sample_rng
 from estimator.synth.prior import FAMILY_NAMES
 from estimator.synth.render import DepthRenderer
+from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 from estimator.synth.views import ViewKind
 
 FINGER_COLOURS = {

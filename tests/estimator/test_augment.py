@@ -6,8 +6,8 @@ import torch
 
 from estimator.augment import AugmentConfig, Augmenter, random_rotations, sample_rows
 from estimator.errors import EstimatorError
-from estimator.synth.generate import GenerateConfig, Sampler, sample_rng
 from estimator.synth.objects import ObjectLibrary
+from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 
 FX = FY = 475.62
 

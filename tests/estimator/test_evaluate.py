@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from estimator.evaluate import score
-from estimator.synth.generate import GenerateConfig, generate
+from estimator.synth.generate import generate
+from estimator.synth.sampler import GenerateConfig
 
 
 def test_metrics_on_known_errors():

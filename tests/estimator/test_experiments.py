@@ -31,7 +31,8 @@ def test_results_section_is_replaced_and_others_kept(tmp_path):
 
 def test_an_experiment_trains_each_row_and_draws_them_on_one_plot(tmp_path):
     from estimator.experiments import main
-    from estimator.synth.generate import GenerateConfig, generate
+    from estimator.synth.generate import generate
+    from estimator.synth.sampler import GenerateConfig
 
     generate(GenerateConfig(count=8, shard_size=8, seed=3), tmp_path / "clean", progress=False)
     generate(GenerateConfig(kind="interacting", count=2, shard_size=2, seed=4),

@@ -12,7 +12,8 @@ from estimator.camera import SYNTHHANDS
 from estimator.checkpoint import export_checkpoint, load_checkpoint
 from estimator.errors import EstimatorError
 from estimator.infer import HandPoseEstimator
-from estimator.synth.generate import GenerateConfig, generate
+from estimator.synth.generate import generate
+from estimator.synth.sampler import GenerateConfig
 from estimator.train import TrainConfig, train
 
 

@@ -9,8 +9,9 @@ from estimator.errors import EstimatorError
 from estimator.io import read_npz
 from estimator.shards import list_shards
 from estimator.synth import generate as gen
-from estimator.synth.generate import GenerateConfig, Sampler, generate, sample_rng
+from estimator.synth.generate import generate
 from estimator.synth.hand import HandModel, HandShape
+from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 
 
 def _surface_distance(points: np.ndarray, hand: HandModel) -> np.ndarray:

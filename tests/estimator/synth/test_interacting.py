@@ -3,10 +3,11 @@ import numpy as np
 import pytest
 
 from estimator.shards import list_shards
-from estimator.synth.generate import GenerateConfig, generate, make_sampler, sample_rng
+from estimator.synth.generate import generate, make_sampler
 from estimator.synth.grasp import GraspConfig, GraspSimulator
 from estimator.synth.hand import HandModel, HandShape
 from estimator.synth.objects import ObjectLibrary, procedural_object
+from estimator.synth.sampler import GenerateConfig, sample_rng
 
 from .test_generate import _surface_distance
 
