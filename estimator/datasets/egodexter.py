@@ -33,15 +33,15 @@ from typing import Final
 import numpy as np
 
 from estimator.camera import SYNTHHANDS, Intrinsics
-from estimator.datasets import (
+from estimator.datasets.frames import (
     MM,
     Frame,
     Reader,
-    _sorted_numbered,
     mirror_frame,
     parse_numbers,
     read_depth_png,
     read_text,
+    sorted_numbered,
 )
 from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
@@ -113,7 +113,7 @@ class EgoDexter(Reader):
             if not (folder / "depth").is_dir():
                 raise EstimatorError(f"{folder / 'depth'}: no such EgoDexter depth folder "
                                      f"(sequences: {', '.join(ALL_SEQUENCES)})")
-            depth = _sorted_numbered(folder / "depth", _DEPTH_RE)
+            depth = sorted_numbered(folder / "depth", _DEPTH_RE)
             labels = self._read_annotation(folder / ANNOTATION_3D, len(depth))
             for path, joints in zip(depth, labels, strict=True):
                 if joints is not None or unannotated == "nan":

@@ -28,7 +28,7 @@ from typing import Final
 import numpy as np
 
 from estimator.camera import Intrinsics
-from estimator.datasets import MM, Frame, Reader, parse_numbers, read_depth_png
+from estimator.datasets.frames import MM, Frame, Reader, parse_numbers, read_depth_png
 from estimator.errors import EstimatorError
 
 HANDS2017: Final = Intrinsics(fx=475.065948, fy=475.065857, cx=315.944855, cy=245.287079,

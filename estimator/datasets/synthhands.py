@@ -28,7 +28,7 @@ from typing import Final
 import numpy as np
 
 from estimator.camera import SYNTHHANDS, Intrinsics
-from estimator.datasets import MM, Frame, Reader, parse_numbers, read_depth_png, read_text
+from estimator.datasets.frames import MM, Frame, Reader, parse_numbers, read_depth_png, read_text
 from estimator.errors import EstimatorError
 
 SYNTHHANDS_SUBSETS: Final = ("male_noobject", "male_object", "female_noobject",
