@@ -15,11 +15,11 @@ batched in torch.
 
 The learning rate tapers log-linearly (exponentially in the step) from ``lr_start`` to
 ``lr_end`` over the run, with Adam, as the paper's "tapered down from 0.01 to 0.00001".
-A checkpoint (``checkpoint.pt``, written atomically: a run killed even while saving keeps the
-last complete one) is saved every ``checkpoint_minutes`` (0: every step) and at the end;
-``--resume`` restores model, optimiser, step and random state, so the resumed run continues
-exactly as the uninterrupted one would. A non-finite loss stops training with one
-line and leaves the last good checkpoint in place. Only rank 0 logs and saves.
+A checkpoint (``checkpoint.pt``, ``estimator.checkpoint``'s format, written atomically: a run
+killed even while saving keeps the last complete one) is saved every ``checkpoint_minutes``
+(0: every step) and at the end; ``--resume`` restores model, optimiser, step and random state,
+so the resumed run continues exactly as the uninterrupted one would. A non-finite loss stops
+training with one line and leaves the last good checkpoint in place. Only rank 0 logs and saves.
 """
 
 from __future__ import annotations
@@ -45,8 +45,9 @@ from estimator.checkpoint import (
     save_checkpoint,
 )
 from estimator.errors import EstimatorError
-from estimator.losses import KL_WEIGHT, total_loss
-from estimator.model import AugmentedAutoencoder, preset
+from estimator.io import ensure_writable_dir, remove_temporaries
+from estimator.losses import KL_WEIGHT, Losses, total_loss
+from estimator.model import AugmentedAutoencoder, ModelConfig, preset
 from estimator.pools import Pool, load_pools
 from estimator.preprocess import UNITS_PER_METRE, canonical_frames
 
@@ -235,70 +236,122 @@ def _distributed(device: str = "cpu") -> tuple[int, int, str]:
     return dist.get_rank(), dist.get_world_size(), device
 
 
-def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
-          progress: bool = True, stop_after_steps: int | None = None,
-          stop_after_minutes: float | None = None) -> dict:
-    """Train (or resume) into folder ``out``; returns the final metrics.
+@dataclass
+class _Run:
+    """One process's share of a run: what its checkpoint saves and ``--resume`` restores."""
 
-    ``stop_after_steps`` / ``stop_after_minutes`` end this process early with a checkpoint, so
-    that a long run can be split over sessions and finished with ``resume=True``.
-    """
-    rank, world, device = _distributed(device)
-    out = Path(out)
+    cfg: TrainConfig
+    model_cfg: ModelConfig
+    model: AugmentedAutoencoder
+    optimizer: torch.optim.Optimizer
+    g: torch.Generator  # batches, augmentation and EMD subsets (CPU)
+    g_model: torch.Generator  # the latent's noise (on the process's device)
+    rank: int
+    world: int
+    path: Path  # the run's checkpoint
+    step: int = 0
+    elapsed: float = 0.0  # training seconds of the run so far, resumed processes included
+    history: list[dict] = field(default_factory=list)
+
+    @classmethod
+    def start(cls, cfg: TrainConfig, path: Path, rank: int, world: int, device: str) -> _Run:
+        """A fresh run: the network initialised from ``cfg.seed``, Adam, the generators."""
+        model_cfg = preset(cfg.preset)
+        torch.manual_seed(cfg.seed)
+        model = AugmentedAutoencoder(model_cfg, reconstruct=cfg.reconstruct).to(device)
+        optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr_start)
+        g = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
+        g_model = torch.Generator(device=device).manual_seed(cfg.seed * 1000 + 500 + rank)
+        return cls(cfg, model_cfg, model, optimizer, g, g_model, rank, world, path)
+
+    def resume(self) -> None:
+        """Restore the state of the run's checkpoint; the run continues with its own settings
+        (which must have ``cfg``'s architecture)."""
+        payload = load_checkpoint(self.path)
+        saved = TrainConfig(**{**payload["train_config"],
+                               "data": tuple(payload["train_config"]["data"]),
+                               "val": tuple(payload["train_config"]["val"])})
+        if saved.architecture() != self.cfg.architecture():
+            raise EstimatorError(f"{self.path} was trained with {saved.architecture()}, "
+                                 f"not {self.cfg.architecture()}")
+        self.cfg = saved
+        self.model.load_state_dict(payload["model_state"])
+        self.optimizer.load_state_dict(payload["optimizer_state"])
+        self.step = int(payload["step"])
+        self.elapsed = float(payload.get("train_seconds", 0.0))
+        self.history = json.loads(payload.get("history", "[]"))
+        if len(payload["generator_states"]) != self.world:
+            raise EstimatorError(f"{self.path} was trained by "
+                                 f"{len(payload['generator_states'])} processes; resume it "
+                                 f"with as many, not {self.world}")
+        self.g.set_state(payload["generator_states"][self.rank])
+        self.g_model.set_state(payload["model_generator_states"][self.rank])
+
+    def warm_start(self, source: str) -> None:
+        """Load the weights (only) of checkpoint ``source``, of the same architecture."""
+        cfg = self.cfg
+        start = load_checkpoint(source)
+        if start["train_config"].get("reconstruct", True) != cfg.reconstruct or \
+                start["model_config"] != self.model_cfg.to_dict():
+            raise EstimatorError(f"--init {source}: its architecture differs from preset "
+                                 f"{cfg.preset!r} (reconstruct={cfg.reconstruct})")
+        check_weights(source, self.model_cfg, cfg.reconstruct, start["model_state"])
+        self.model.load_state_dict(start["model_state"])
+
+    def payload(self) -> dict:
+        """The checkpoint (``estimator.checkpoint``) of the run as it stands; under DDP every
+        process must call it (it gathers their generators' states)."""
+        gens = [self.g.get_state()]
+        mgens = [self.g_model.get_state()]
+        if self.world > 1:
+            import torch.distributed as dist
+
+            gathered: list = [None] * self.world
+            dist.all_gather_object(gathered, (self.g.get_state(), self.g_model.get_state()))
+            gens = [a for a, _ in gathered]
+            mgens = [b for _, b in gathered]
+        return {
+            "format_version": CHECKPOINT_FORMAT,
+            "model_state": {k: v.detach().cpu() for k, v in self.model.state_dict().items()},
+            "model_config": self.model_cfg.to_dict(),
+            "preset": self.cfg.preset,
+            "train_config": self.cfg.to_dict(),
+            "optimizer_state": self.optimizer.state_dict(),
+            "step": self.step,
+            "train_seconds": self.elapsed,
+            "generator_states": gens,
+            "model_generator_states": mgens,
+            "history": json.dumps(self.history),
+            "metrics": {},
+        }
+
+
+def _prepare_out(out: Path, rank: int, resume: bool) -> Path:
+    """The checkpoint path in run folder ``out``; rank 0 makes the folder, sweeps the
+    temporaries of a killed save and refuses to overwrite a run unless resuming."""
     ckpt_path = out / CHECKPOINT_NAME
     if rank == 0:
-        from estimator.io import ensure_writable_dir, remove_temporaries
-
         ensure_writable_dir(out)
         remove_temporaries(ckpt_path)  # of a save that was killed
         if ckpt_path.exists() and not resume:
             raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or use "
                                  "another --out")
-    if cfg.batch % world or cfg.batch // world < 2:
-        raise EstimatorError(f"batch {cfg.batch} must split into at least 2 samples for each "
-                             f"of {world} processes (batch norm needs 2)")
-    model_cfg = preset(cfg.preset)
-    torch.manual_seed(cfg.seed)
-    model = AugmentedAutoencoder(model_cfg, reconstruct=cfg.reconstruct).to(device)
-    optimizer = torch.optim.Adam(model.parameters(), lr=cfg.lr_start)
-    g = torch.Generator().manual_seed(cfg.seed * 1000 + rank)
-    g_model = torch.Generator(device=device).manual_seed(cfg.seed * 1000 + 500 + rank)
-    step, elapsed = 0, 0.0
-    history: list[dict] = []
-    if resume:
-        payload = load_checkpoint(ckpt_path)
-        saved = TrainConfig(**{**payload["train_config"],
-                               "data": tuple(payload["train_config"]["data"]),
-                               "val": tuple(payload["train_config"]["val"])})
-        if saved.architecture() != cfg.architecture():
-            raise EstimatorError(f"{ckpt_path} was trained with {saved.architecture()}, "
-                                 f"not {cfg.architecture()}")
-        cfg = saved  # the run continues with its own settings
-        model.load_state_dict(payload["model_state"])
-        optimizer.load_state_dict(payload["optimizer_state"])
-        step = int(payload["step"])
-        elapsed = float(payload.get("train_seconds", 0.0))
-        history = json.loads(payload.get("history", "[]"))
-        if len(payload["generator_states"]) != world:
-            raise EstimatorError(f"{ckpt_path} was trained by {len(payload['generator_states'])}"
-                                 f" processes; resume it with as many, not {world}")
-        g.set_state(payload["generator_states"][rank])
-        g_model.set_state(payload["model_generator_states"][rank])
-    elif cfg.init is not None:
-        start = load_checkpoint(cfg.init)
-        if start["train_config"].get("reconstruct", True) != cfg.reconstruct or \
-                start["model_config"] != model_cfg.to_dict():
-            raise EstimatorError(f"--init {cfg.init}: its architecture differs from preset "
-                                 f"{cfg.preset!r} (reconstruct={cfg.reconstruct})")
-        check_weights(cfg.init, model_cfg, cfg.reconstruct, start["model_state"])
-        model.load_state_dict(start["model_state"])
-    ddp_model = model
-    if world > 1:
-        from torch.nn.parallel import DistributedDataParallel
+    return ckpt_path
 
-        ddp_model = DistributedDataParallel(
-            model, device_ids=[device] if str(device).startswith("cuda") else None)
 
+def _parallel(model: AugmentedAutoencoder, world: int, device: str) -> torch.nn.Module:
+    """``model`` wrapped for DDP when there are several processes, else itself."""
+    if world == 1:
+        return model
+    from torch.nn.parallel import DistributedDataParallel
+
+    return DistributedDataParallel(
+        model, device_ids=[device] if str(device).startswith("cuda") else None)
+
+
+def _data(cfg: TrainConfig, model_cfg: ModelConfig) -> tuple[BatchMaker, dict[str, Pool]]:
+    """The batch maker over ``cfg.data`` (with the procedural objects' point bank when
+    augmenting) and the held-out pools of ``cfg.val``."""
     pools = load_pools(cfg.data)
     bank = None
     if cfg.augment:
@@ -307,87 +360,114 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
         bank, _ = procedural_point_bank("train", 512, cfg.seed)
     maker = BatchMaker(pools, cfg, model_cfg.grid**2, bank)
     val_pools = load_pools(cfg.val) if cfg.val else {}
+    return maker, val_pools
 
-    def state_payload() -> dict:
-        gens = [g.get_state()]
-        mgens = [g_model.get_state()]
-        if world > 1:
-            import torch.distributed as dist
 
-            gathered: list = [None] * world
-            dist.all_gather_object(gathered, (g.get_state(), g_model.get_state()))
-            gens = [a for a, _ in gathered]
-            mgens = [b for _, b in gathered]
-        return {
-            "format_version": CHECKPOINT_FORMAT,
-            "model_state": {k: v.detach().cpu() for k, v in model.state_dict().items()},
-            "model_config": model_cfg.to_dict(),
-            "preset": cfg.preset,
-            "train_config": cfg.to_dict(),
-            "optimizer_state": optimizer.state_dict(),
-            "step": step,
-            "train_seconds": elapsed,
-            "generator_states": gens,
-            "model_generator_states": mgens,
-            "history": json.dumps(history),
-            "metrics": {},
-        }
+def _step(run: _Run, net: torch.nn.Module, maker: BatchMaker, batch: int, device: str
+          ) -> tuple[float, Losses]:
+    """One optimiser step on a batch of ``batch`` samples: (learning rate, losses). A
+    non-finite loss on any process raises before the weights change."""
+    cfg = run.cfg
+    run.model.train()
+    lr = _learning_rate(cfg, run.step)
+    for group in run.optimizer.param_groups:
+        group["lr"] = lr
+    x, j, c, w = maker(batch, run.g)
+    outputs = net(x.to(device), generator=run.g_model)
+    losses = total_loss(outputs, j.to(device), c.to(device), w, cfg.emd_subset, cfg.kl_weight,
+                        run.g)
+    if _any_rank(run.world, not bool(torch.isfinite(losses.total)), device):
+        raise EstimatorError(
+            f"non-finite loss at step {run.step} (pose {losses.pose.item():.4g}, chamfer "
+            f"{losses.chamfer.item():.4g}, emd {losses.emd.item():.4g}); the last good "
+            f"checkpoint is kept in {run.path}")
+    run.optimizer.zero_grad(set_to_none=True)
+    losses.total.backward()
+    run.optimizer.step()
+    run.step += 1
+    return lr, losses
 
-    bar = tqdm(total=cfg.steps, initial=step, disable=not progress or rank != 0,
-               dynamic_ncols=True, desc=f"train {cfg.preset}")
-    last_save = time.monotonic()
-    per_rank = cfg.batch // world
-    started = time.monotonic() - elapsed
-    session_start, first_step = time.monotonic(), step
-    while step < cfg.steps:
-        model.train()
-        lr = _learning_rate(cfg, step)
-        for group in optimizer.param_groups:
-            group["lr"] = lr
-        x, j, c, w = maker(per_rank, g)
-        outputs = ddp_model(x.to(device), generator=g_model)
-        losses = total_loss(outputs, j.to(device), c.to(device), w, cfg.emd_subset,
-                            cfg.kl_weight, g)
-        if _any_rank(world, not bool(torch.isfinite(losses.total)), device):
-            bar.close()
-            raise EstimatorError(
-                f"non-finite loss at step {step} (pose {losses.pose.item():.4g}, chamfer "
-                f"{losses.chamfer.item():.4g}, emd {losses.emd.item():.4g}); the last good "
-                f"checkpoint is kept in {ckpt_path}")
-        optimizer.zero_grad(set_to_none=True)
-        losses.total.backward()
-        optimizer.step()
-        step += 1
-        elapsed = time.monotonic() - started
-        # pose loss is 0.5 sum of squares in dm^2 over 63 coordinates: as mm RMS per joint
-        rms_mm = math.sqrt(2 * losses.pose.item() / 21) * 100.0
-        if step % 25 == 0 or step == cfg.steps:
-            history.append({"step": step, "seconds": round(elapsed, 1), "lr": lr,
+
+def _log(run: _Run, bar: tqdm, lr: float, losses: Losses) -> None:
+    """The step's losses into the history (every 25 steps and the last) and the progress bar."""
+    # pose loss is 0.5 sum of squares in dm^2 over 63 coordinates: as mm RMS per joint
+    rms_mm = math.sqrt(2 * losses.pose.item() / 21) * 100.0
+    if run.step % 25 == 0 or run.step == run.cfg.steps:
+        run.history.append({"step": run.step, "seconds": round(run.elapsed, 1), "lr": lr,
                             "total": losses.total.item(), "pose": losses.pose.item(),
                             "chamfer": losses.chamfer.item(), "emd": losses.emd.item(),
                             "kl": losses.kl.item()})
-        bar.set_postfix(pose=f"{losses.pose.item():.3f}", cd=f"{losses.chamfer.item():.3f}",
-                        emd=f"{losses.emd.item():.3f}", kl=f"{losses.kl.item():.1f}",
-                        rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
-        bar.update(1)
-        # Clocks differ between processes: they save and stop when any of them says so.
-        due = _any_rank(world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60,
-                        device)
-        stopping = _any_rank(world, (
-            (stop_after_steps is not None and step - first_step >= stop_after_steps)
-            or (stop_after_minutes is not None
-                and time.monotonic() - session_start > stop_after_minutes * 60)), device)
-        if due or stopping or step == cfg.steps:
-            payload = state_payload()
-            if rank == 0:
-                if step == cfg.steps and val_pools:
-                    payload["metrics"] = {kind: evaluate_pool(model, pool, cfg.test_points)
-                                          for kind, pool in val_pools.items()}
-                save_checkpoint(ckpt_path, payload)
-            last_save = time.monotonic()
-        if stopping:
-            break
-    bar.close()
+    bar.set_postfix(pose=f"{losses.pose.item():.3f}", cd=f"{losses.chamfer.item():.3f}",
+                    emd=f"{losses.emd.item():.3f}", kl=f"{losses.kl.item():.1f}",
+                    rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
+    bar.update(1)
+
+
+def _save(run: _Run, val_pools: dict[str, Pool]) -> None:
+    """Checkpoint the run (rank 0 writes), scored on ``val_pools`` after its last step."""
+    payload = run.payload()
+    if run.rank == 0:
+        if run.step == run.cfg.steps and val_pools:
+            payload["metrics"] = {kind: evaluate_pool(run.model, pool, run.cfg.test_points)
+                                  for kind, pool in val_pools.items()}
+        save_checkpoint(run.path, payload)
+
+
+def _loop(run: _Run, net: torch.nn.Module, maker: BatchMaker, val_pools: dict[str, Pool],
+          device: str, progress: bool, stop_after_steps: int | None,
+          stop_after_minutes: float | None) -> None:
+    """Step until the run's last step, or until this process is told to stop, saving every
+    ``checkpoint_minutes``, at a stop and at the end."""
+    cfg = run.cfg
+    bar = tqdm(total=cfg.steps, initial=run.step, disable=not progress or run.rank != 0,
+               dynamic_ncols=True, desc=f"train {cfg.preset}")
+    last_save = time.monotonic()
+    per_rank = cfg.batch // run.world
+    started = time.monotonic() - run.elapsed
+    process_start, first_step = time.monotonic(), run.step
+    try:
+        while run.step < cfg.steps:
+            lr, losses = _step(run, net, maker, per_rank, device)
+            run.elapsed = time.monotonic() - started
+            _log(run, bar, lr, losses)
+            # Clocks differ between processes: they save and stop when any of them says so.
+            due = _any_rank(run.world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60,
+                            device)
+            stopping = _any_rank(run.world, (
+                (stop_after_steps is not None and run.step - first_step >= stop_after_steps)
+                or (stop_after_minutes is not None
+                    and time.monotonic() - process_start > stop_after_minutes * 60)), device)
+            if due or stopping or run.step == cfg.steps:
+                _save(run, val_pools)
+                last_save = time.monotonic()
+            if stopping:
+                break
+    finally:
+        bar.close()
+
+
+def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
+          progress: bool = True, stop_after_steps: int | None = None,
+          stop_after_minutes: float | None = None) -> dict:
+    """Train (or resume) into folder ``out``; returns the final metrics.
+
+    ``stop_after_steps`` / ``stop_after_minutes`` end this process early with a checkpoint, so
+    that a run longer than the CPU hours at hand (the shipped ``cpu`` checkpoint is about three
+    hours of two cores) is finished later with ``resume=True``.
+    """
+    rank, world, device = _distributed(device)
+    ckpt_path = _prepare_out(Path(out), rank, resume)
+    if cfg.batch % world or cfg.batch // world < 2:
+        raise EstimatorError(f"batch {cfg.batch} must split into at least 2 samples for each "
+                             f"of {world} processes (batch norm needs 2)")
+    run = _Run.start(cfg, ckpt_path, rank, world, device)
+    if resume:
+        run.resume()
+    elif cfg.init is not None:
+        run.warm_start(cfg.init)
+    net = _parallel(run.model, world, device)
+    maker, val_pools = _data(run.cfg, run.model_cfg)
+    _loop(run, net, maker, val_pools, device, progress, stop_after_steps, stop_after_minutes)
     payload = load_checkpoint(ckpt_path) if rank == 0 else {"metrics": {}}
     if world > 1:
         import torch.distributed as dist
