@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from estimator.errors import EstimatorError
+from estimator.model import TEST_POINTS, TRAIN_POINTS
 
 
 @dataclass(frozen=True)
@@ -285,7 +286,7 @@ def write_preview(out: str, seed: int = 0, count: int = 6, size: int = 240) -> s
     g = torch.Generator().manual_seed(seed)
     config = AugmentConfig(object_probability=1.0)
     aug.config = config
-    result = aug(torch.from_numpy(points), torch.from_numpy(joints), 900, g)
+    result = aug(torch.from_numpy(points), torch.from_numpy(joints), TEST_POINTS["paper"], g)
     rows = []
     for i in range(count):
         clean, occl = result.clean[i].numpy(), result.points[i].numpy()
@@ -323,7 +324,8 @@ def main(argv: list[str] | None = None) -> int:
     bench = sub.add_parser("bench", help="augmented samples per second")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--batch", type=positive_int, default=256)
-    bench.add_argument("--points", type=positive_int, default=625, help="N per cloud")
+    bench.add_argument("--points", type=positive_int, default=TRAIN_POINTS["paper"],
+                       help="N per cloud")
     bench.add_argument("--seconds", type=float, default=3.0)
     bench.add_argument("--seed", type=int, default=0)
     prev = sub.add_parser("preview", help="clean vs augmented clouds side by side")

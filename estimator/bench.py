@@ -21,9 +21,14 @@ import torch
 
 from estimator.cli import ArgumentParser, positive_int, run
 from estimator.losses import emd_subset_error, total_loss
-from estimator.model import AugmentedAutoencoder, count_parameters, preset
+from estimator.model import (
+    TEST_POINTS,
+    TRAIN_POINTS,
+    AugmentedAutoencoder,
+    count_parameters,
+    preset,
+)
 
-TRAIN_POINTS = {"cpu": 256, "paper": 625}
 EMD_SUBSET = {"cpu": 64, "paper": None}
 
 
@@ -79,7 +84,8 @@ def _emd_error() -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m estimator.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--points", type=positive_int, default=900, help="inference N")
+    parser.add_argument("--points", type=positive_int, default=TEST_POINTS["paper"],
+                        help="inference N")
     parser.add_argument("--repeats", type=positive_int, default=100)
     parser.add_argument("--seconds", type=float, default=5.0, help="per training measurement")
     parser.add_argument("--batch", type=positive_int, default=32)

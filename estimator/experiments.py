@@ -66,19 +66,22 @@ def run_experiment(experiment: str, data: list[str], tests: list[str], out: str 
     """Mean joint error (mm) by row, then test set. With ``plots``, the rows' correct-frame
     curves and per-joint errors (``estimator.evaluate.plot``) are drawn there, all rows on one
     figure each."""
+    from estimator import model
     from estimator.checkpoint import CHECKPOINT_NAME
     from estimator.evaluate import evaluate, plot
     from estimator.train import TrainConfig, train
 
+    table = rows(experiment)
+    model.preset(preset)  # validates the name
     out = Path(out)
     is_paper = preset == "paper"
     base = TrainConfig(preset=preset, steps=budget_steps, batch=batch, seed=seed,
-                       train_points=625 if is_paper else 256,
-                       test_points=900 if is_paper else 384,
+                       train_points=model.TRAIN_POINTS[preset],
+                       test_points=model.TEST_POINTS[preset],
                        lr_start=1e-2 if is_paper else 3e-3,
                        emd_subset=None if is_paper else 64, data=tuple(data), val=())
     results, scores, raw = {}, {}, {}
-    for label, overrides in rows(experiment).items():
+    for label, overrides in table.items():
         folder = out / experiment / re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
         cfg = replace(base, **overrides)
         resume = (folder / CHECKPOINT_NAME).exists()

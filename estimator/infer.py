@@ -25,6 +25,7 @@ import torch
 from estimator.camera import Intrinsics
 from estimator.checkpoint import build_model, load_checkpoint
 from estimator.errors import EstimatorError
+from estimator.model import TEST_POINTS
 from estimator.preprocess import CropConfig, hand_points, normalize
 from estimator.resources import asset_path
 
@@ -55,7 +56,7 @@ class HandPoseEstimator:
         path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
         payload = load_checkpoint(path)
         model = build_model(payload, path).eval()
-        points = payload["train_config"].get("test_points", 900)
+        points = payload["train_config"].get("test_points", TEST_POINTS["paper"])
         if isinstance(points, bool) or not isinstance(points, int) or points < 1:
             raise EstimatorError(f"{path}: train_config: 'test_points' must be a positive "
                                  f"integer, got {points!r}")

@@ -11,7 +11,7 @@ centred on the input's centroid, its viewing ray on the camera axis).
 
 A permutation-equivariant layer (PEL) is ``x <- lambda * x - gamma * max_n(x)`` per channel,
 then a shared point-wise linear layer, batch norm and ReLU; a residual module is four PELs with one
-identity shortcut around them (facts from the authors' code, see DESIGN.md). Batch norm runs on the
+identity shortcut around them (facts from the authors' code). Batch norm runs on the
 flattened (B * N, C) tensor, which on these CPUs is twice as fast as through a transpose.
 """
 
@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import asdict, dataclass
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import torch
 from torch import nn
@@ -74,14 +74,21 @@ class ModelConfig:
 
 
 PRESETS: dict[str, ModelConfig] = {
-    # The paper's widths (DESIGN.md), for a GPU.
+    # The paper's widths, for a GPU.
     "paper": ModelConfig(),
-    # Same structure, narrower: what these 2 CPU cores train in a session (about 10x fewer
-    # multiply-adds per point than "paper"; see `python -m estimator.bench`).
+    # Same structure, narrower, for a CPU: about 10x fewer multiply-adds per point than
+    # "paper": two cores train it at about 4 steps of batch 32 a second
+    # (`python -m estimator.bench`), so the shipped checkpoint's 43,099 steps are about three
+    # hours of two CPU cores.
     "cpu": ModelConfig(stages=((32, 1), (64, 1), (128, 1)), fusion=(128, 128),
                        head=(256, 128), latent=64, fold=(128, 128, 64),
                        pose=(256, 256, 128, 128), grid=16),
 }
+
+# N, the points of the input cloud each preset is trained and scored with: "paper" has the
+# paper's 625 in training and 900 at test time. The network itself takes any N.
+TRAIN_POINTS: Final = {"paper": 625, "cpu": 256}
+TEST_POINTS: Final = {"paper": 900, "cpu": 384}
 
 
 def preset(name: str) -> ModelConfig:
@@ -236,6 +243,8 @@ def count_parameters(model: nn.Module) -> int:
 __all__ = [
     "PEL",
     "PRESETS",
+    "TEST_POINTS",
+    "TRAIN_POINTS",
     "AugmentedAutoencoder",
     "Encoder",
     "FoldingDecoder",

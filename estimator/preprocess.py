@@ -24,8 +24,6 @@ import torch
 from estimator.camera import Intrinsics
 from estimator.errors import EstimatorError
 
-TRAIN_POINTS = 625
-TEST_POINTS = 900
 UNITS_PER_METRE = 10.0  # decimetres inside the network
 
 
@@ -184,8 +182,6 @@ def normalize(points: np.ndarray, n: int | None = None, rng: np.random.Generator
 
 
 __all__ = [
-    "TEST_POINTS",
-    "TRAIN_POINTS",
     "UNITS_PER_METRE",
     "CropConfig",
     "HandPoints",

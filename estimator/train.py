@@ -47,9 +47,10 @@ from estimator.checkpoint import (
 from estimator.errors import EstimatorError
 from estimator.io import ensure_writable_dir, remove_temporaries
 from estimator.losses import KL_WEIGHT, Losses, total_loss
-from estimator.model import AugmentedAutoencoder, ModelConfig, preset
+from estimator.model import TEST_POINTS, TRAIN_POINTS, AugmentedAutoencoder, ModelConfig, preset
 from estimator.pools import Pool, load_pools
 from estimator.preprocess import UNITS_PER_METRE, canonical_frames
+from estimator.skeleton import TIPS
 
 
 @dataclass(frozen=True)
@@ -76,8 +77,8 @@ class TrainConfig:
     preset: str = "cpu"
     steps: int = 10_000
     batch: int = 32
-    train_points: int = 256
-    test_points: int = 384
+    train_points: int = TRAIN_POINTS["cpu"]
+    test_points: int = TEST_POINTS["cpu"]
     interacting_ratio: float = 0.25
     augment: bool = True
     reconstruct: bool = True
@@ -195,7 +196,7 @@ def evaluate_pool(model: AugmentedAutoencoder, pool: Pool, points: int, batch: i
         errors.append((pred - j).norm(dim=-1))
     err = torch.cat(errors) * 1000.0  # (n, 21) mm
     return {"mean_joint_error_mm": err.mean().item(),
-            "fingertip_error_mm": err[:, [4, 8, 12, 16, 20]].mean().item(), "frames": n}
+            "fingertip_error_mm": err[:, list(TIPS)].mean().item(), "frames": n}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -490,7 +491,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=positive_int, default=d.steps)
     p.add_argument("--batch", type=positive_int, default=d.batch)
     p.add_argument("--points", type=positive_int, default=None,
-                   help="input points in training (default 256 for cpu, 625 for paper)")
+                   help=f"input points in training (default {TRAIN_POINTS['cpu']} for cpu, "
+                        f"{TRAIN_POINTS['paper']} for paper)")
     p.add_argument("--interacting-ratio", type=float, default=d.interacting_ratio,
                    help="share of interacting samples per batch (Table I B = 0.25)")
     p.add_argument("--no-augment", action="store_true", help="Baseline 1: no objects")
@@ -513,11 +515,12 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if not 0.0 <= args.interacting_ratio <= 1.0:
         raise EstimatorError("--interacting-ratio must lie in [0, 1]")
+    preset(args.preset)  # validates the name
     is_paper = args.preset == "paper"
     cfg = TrainConfig(
         preset=args.preset, steps=args.steps, batch=args.batch,
-        train_points=args.points or (625 if is_paper else d.train_points),
-        test_points=900 if is_paper else d.test_points,
+        train_points=args.points or TRAIN_POINTS[args.preset],
+        test_points=TEST_POINTS[args.preset],
         interacting_ratio=args.interacting_ratio, augment=not args.no_augment,
         reconstruct=not args.no_reconstruction,
         interacting_reconstruction=not args.no_interacting_reconstruction,
@@ -525,7 +528,6 @@ def main(argv: list[str] | None = None) -> int:
         emd_subset=None if is_paper else d.emd_subset, seed=args.seed,
         checkpoint_minutes=args.checkpoint_minutes, init=args.init, data=tuple(args.data),
         val=tuple(args.val))
-    preset(cfg.preset)  # validates the name
     metrics = train(cfg, args.out, resume=args.resume, device=args.device,
                     progress=not args.quiet, stop_after_minutes=args.stop_after_minutes)
     if int(os.environ.get("RANK", 0)) == 0:
