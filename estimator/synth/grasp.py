@@ -39,7 +39,7 @@ from estimator.synth.hand import (
     build_hand_spec,
 )
 from estimator.synth.objects import SynthObject
-from estimator.synth.prior import _FLEXION, FAMILY_NAMES, family_angles
+from estimator.synth.prior import FAMILY_NAMES, FLEXION_JOINTS, family_angles
 from estimator.synth.render import add_depth_camera
 
 # Thumb CMC abduction, CMC flexion, MCP, IP of the preshape: abducted and extended.
@@ -143,9 +143,9 @@ class GraspSimulator:
         base[:NUM_FINGER_JOINTS] += rng.normal(0, np.deg2rad(4), NUM_FINGER_JOINTS)
         base[NUM_FINGER_JOINTS:] = rng.normal(0, np.deg2rad([10, 5]))
         preshape, closed, target = base.copy(), base.copy(), base.copy()
-        preshape[_FLEXION] *= cfg.preshape_flexion
+        preshape[FLEXION_JOINTS] *= cfg.preshape_flexion
         preshape[:4] = THUMB_OPEN  # the thumb waits out of the way, then closes over
-        target[_FLEXION] *= cfg.closed_flexion
+        target[FLEXION_JOINTS] *= cfg.closed_flexion
         if family in THUMB_CLOSE:  # wrap grasps: the thumb closes over the object
             target[:4] = THUMB_CLOSE[family]
         lo, hi = JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1]

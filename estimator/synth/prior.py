@@ -59,7 +59,9 @@ DEFAULT_WEIGHTS: Final[dict[str, float]] = {
 # Indices into the 20 finger angles.
 _THUMB: Final = slice(0, 4)
 _FINGER_BASE: Final = (4, 8, 12, 16)  # abd, mcp, pip, dip follow
-_FLEXION: Final = np.array([1, 2, 3] + [b + k for b in _FINGER_BASE for k in (1, 2)])
+# The flexion angles among them (the thumb's CMC flexion, MCP and IP; each finger's MCP and PIP;
+# not the abductions or DIPs): what a grasp's aperture scales.
+FLEXION_JOINTS: Final = np.array([1, 2, 3] + [b + k for b in _FINGER_BASE for k in (1, 2)])
 
 
 def family_angles(name: str, dip_ratio: float = 2.0 / 3.0) -> np.ndarray:
@@ -150,7 +152,7 @@ class PosePrior:
         name = FAMILY_NAMES[family]
         angles = family_angles(name, dip_ratio)
         if name in GRASP_FAMILIES:
-            angles[_FLEXION] *= rng.uniform(*self.aperture_range)
+            angles[FLEXION_JOINTS] *= rng.uniform(*self.aperture_range)
         return angles
 
     def sample(self, rng: np.random.Generator, hand: HandModel) -> PoseSample:
@@ -169,5 +171,5 @@ class PosePrior:
         )
 
 
-__all__ = ["DEFAULT_WEIGHTS", "FAMILIES", "FAMILY_NAMES", "GRASP_FAMILIES", "PosePrior",
-           "PoseSample", "family_angles"]
+__all__ = ["DEFAULT_WEIGHTS", "FAMILIES", "FAMILY_NAMES", "FLEXION_JOINTS", "GRASP_FAMILIES",
+           "PosePrior", "PoseSample", "family_angles"]
