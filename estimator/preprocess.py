@@ -119,11 +119,6 @@ class NormalizedCloud(NamedTuple):
         xyz = np.asarray(xyz, dtype=np.float64)
         return (xyz / UNITS_PER_METRE @ self.rotation + self.centroid).astype(np.float32)
 
-    def from_camera(self, xyz: np.ndarray) -> np.ndarray:
-        """Camera-frame metres (..., 3) -> network frame, float32."""
-        xyz = np.asarray(xyz, dtype=np.float64)
-        return (UNITS_PER_METRE * (xyz - self.centroid) @ self.rotation.T).astype(np.float32)
-
 
 def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Centroids (B, 3) and network_from_camera rotations (B, 3, 3) of clouds (B, N, 3).

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 from typing import Final
 
-import numpy as np
-
 NUM_JOINTS: Final = 21
 FINGERS: Final = ("thumb", "index", "middle", "ring", "little")
 
@@ -44,17 +42,8 @@ BONES: Final[tuple[tuple[int, int], ...]] = tuple(
 )
 
 TIPS: Final[tuple[int, ...]] = tuple(chain[-1] for chain in FINGER_CHAINS.values())
-MCPS: Final[tuple[int, ...]] = (2, 5, 9, 13, 17)  # thumb MCP, then the finger MCPs
 
 JOINT_INDEX: Final[dict[str, int]] = {name: i for i, name in enumerate(JOINT_NAMES)}
-
-
-def bone_lengths(joints: np.ndarray) -> np.ndarray:
-    """Length of each of the 20 bones of ``joints`` (..., 21, 3) -> (..., 20)."""
-    joints = np.asarray(joints)
-    parents = np.array([p for p, _ in BONES])
-    children = np.array([c for _, c in BONES])
-    return np.linalg.norm(joints[..., children, :] - joints[..., parents, :], axis=-1)
 
 
 def finger_of(joint: int) -> str | None:
@@ -71,11 +60,9 @@ __all__ = [
     "FINGER_CHAINS",
     "JOINT_INDEX",
     "JOINT_NAMES",
-    "MCPS",
     "NUM_JOINTS",
     "PARENTS",
     "TIPS",
     "WRIST",
-    "bone_lengths",
     "finger_of",
 ]

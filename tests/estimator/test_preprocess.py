@@ -70,7 +70,8 @@ def test_normalize_round_trips_and_canonicalises():
     # decimetres: a 3 cm spread becomes 0.3
     assert 0.2 < cloud.points.std() < 0.4
     back = cloud.to_camera(cloud.points)
-    np.testing.assert_allclose(cloud.from_camera(back), cloud.points, atol=1e-5)
+    network = UNITS_PER_METRE * (back - cloud.centroid) @ cloud.rotation.T  # the docstring's map
+    np.testing.assert_allclose(network, cloud.points, atol=1e-5)
     # the centroid's viewing ray becomes the camera axis
     r = cloud.rotation
     ray = cloud.centroid / np.linalg.norm(cloud.centroid)

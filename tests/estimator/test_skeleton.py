@@ -1,7 +1,5 @@
 import itertools
 
-import numpy as np
-
 from estimator import skeleton as sk
 
 
@@ -25,12 +23,3 @@ def test_parents_chains_and_bones_form_one_tree():
     assert len(sk.BONES) == 20
     assert all(p < c for p, c in sk.BONES)  # parents come first: a topological order
     assert sk.finger_of(0) is None
-
-
-def test_bone_lengths_broadcast():
-    joints = np.zeros((2, 21, 3), dtype=np.float32)
-    joints[:, 1:, 0] = np.arange(1, 21)  # joint j at x = j
-    lengths = sk.bone_lengths(joints)
-    assert lengths.shape == (2, 20)
-    # thumb CMC from the wrist: 1; index MCP (5) from the wrist: 5; others 1
-    assert lengths[0, 0] == 1 and lengths[0, 4] == 5 and lengths[0, 5] == 1
