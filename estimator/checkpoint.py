@@ -54,8 +54,16 @@ from estimator.model import AugmentedAutoencoder, ModelConfig
 CHECKPOINT_FORMAT = 1
 CHECKPOINT_NAME = "checkpoint.pt"
 # What ``export_checkpoint`` keeps of a training checkpoint (it adds ``training_data``).
-EXPORTED_KEYS = ("format_version", "model_state", "model_config", "preset", "train_config",
-                 "step", "train_seconds", "metrics")
+EXPORTED_KEYS = (
+    "format_version",
+    "model_state",
+    "model_config",
+    "preset",
+    "train_config",
+    "step",
+    "train_seconds",
+    "metrics",
+)
 
 
 def save_checkpoint(path: Path, payload: dict) -> None:
@@ -73,12 +81,15 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many types for bad files
-        raise EstimatorError(f"{path}: not a loadable checkpoint ({type(e).__name__}: "
-                             f"{str(e).splitlines()[0][:200]})") from None
+        raise EstimatorError(
+            f"{path}: not a loadable checkpoint ({type(e).__name__}: "
+            f"{str(e).splitlines()[0][:200]})"
+        ) from None
     if not isinstance(payload, dict) or payload.get("format_version") != CHECKPOINT_FORMAT:
         version = payload.get("format_version") if isinstance(payload, dict) else None
-        raise EstimatorError(f"{path}: checkpoint format {version!r}, this code reads "
-                             f"{CHECKPOINT_FORMAT}")
+        raise EstimatorError(
+            f"{path}: checkpoint format {version!r}, this code reads {CHECKPOINT_FORMAT}"
+        )
     for key in ("model_state", "model_config", "train_config"):
         if key not in payload:
             raise EstimatorError(f"{path}: checkpoint lacks {key!r}")
@@ -87,13 +98,13 @@ def load_checkpoint(path: str | os.PathLike) -> dict:
         raise EstimatorError(f"{path}: model_state must be a dict of tensors")
     for key in ("model_config", "train_config"):
         if not isinstance(payload[key], dict):
-            raise EstimatorError(f"{path}: {key} must be a dict, got "
-                                 f"{type(payload[key]).__name__}")
+            raise EstimatorError(f"{path}: {key} must be a dict, got {type(payload[key]).__name__}")
     return payload
 
 
-def check_weights(source: str | os.PathLike, cfg: ModelConfig, reconstruct: bool,
-                  state: dict) -> None:
+def check_weights(
+    source: str | os.PathLike, cfg: ModelConfig, reconstruct: bool, state: dict
+) -> None:
     """Raise ``EstimatorError`` (naming ``source``) unless ``state`` holds exactly the tensors
     of the network ``cfg`` makes, of their shapes and finite. The network is made on PyTorch's
     meta device, so a config of absurd widths costs no memory."""
@@ -101,28 +112,35 @@ def check_weights(source: str | os.PathLike, cfg: ModelConfig, reconstruct: bool
         expected = AugmentedAutoencoder(cfg, reconstruct=reconstruct).state_dict()
     missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
     if missing:
-        raise EstimatorError(f"{source}: model_state lacks {len(missing)} of the tensors "
-                             f"model_config makes ({missing[0]!r}, ...)")
+        raise EstimatorError(
+            f"{source}: model_state lacks {len(missing)} of the tensors "
+            f"model_config makes ({missing[0]!r}, ...)"
+        )
     if extra:
-        raise EstimatorError(f"{source}: model_state holds {len(extra)} tensors model_config "
-                             f"does not make ({extra[0]!r}, ...)")
+        raise EstimatorError(
+            f"{source}: model_state holds {len(extra)} tensors model_config "
+            f"does not make ({extra[0]!r}, ...)"
+        )
     for key, ref in expected.items():
         value = state[key]
         if value.shape != ref.shape:
-            raise EstimatorError(f"{source}: model_state: {key!r} has shape "
-                                 f"{tuple(value.shape)}, model_config needs {tuple(ref.shape)}")
+            raise EstimatorError(
+                f"{source}: model_state: {key!r} has shape "
+                f"{tuple(value.shape)}, model_config needs {tuple(ref.shape)}"
+            )
         if value.layout != torch.strided:
-            raise EstimatorError(f"{source}: model_state: {key!r} is a {value.layout} tensor, "
-                                 "expected a dense one")
+            raise EstimatorError(
+                f"{source}: model_state: {key!r} is a {value.layout} tensor, expected a dense one"
+            )
         if value.is_floating_point() != ref.is_floating_point() or value.is_complex():
-            raise EstimatorError(f"{source}: model_state: {key!r} has dtype {value.dtype}, "
-                                 f"expected {ref.dtype}")
+            raise EstimatorError(
+                f"{source}: model_state: {key!r} has dtype {value.dtype}, expected {ref.dtype}"
+            )
         if value.is_floating_point() and not torch.isfinite(value).all():
             raise EstimatorError(f"{source}: model_state: {key!r} holds non-finite values")
 
 
-def build_model(payload: dict, source: str | os.PathLike = "checkpoint"
-                ) -> AugmentedAutoencoder:
+def build_model(payload: dict, source: str | os.PathLike = "checkpoint") -> AugmentedAutoencoder:
     """The network of a checkpoint ``load_checkpoint`` returned, weights loaded; errors name
     ``source``."""
     try:
@@ -131,16 +149,18 @@ def build_model(payload: dict, source: str | os.PathLike = "checkpoint"
         raise EstimatorError(f"{source}: {e}") from None
     reconstruct = payload["train_config"].get("reconstruct")
     if not isinstance(reconstruct, bool):
-        raise EstimatorError(f"{source}: train_config: 'reconstruct' must be true or false, got "
-                             f"{reconstruct!r}")
+        raise EstimatorError(
+            f"{source}: train_config: 'reconstruct' must be true or false, got {reconstruct!r}"
+        )
     check_weights(source, cfg, reconstruct, payload["model_state"])
     model = AugmentedAutoencoder(cfg, reconstruct=reconstruct)
     model.load_state_dict(payload["model_state"])
     return model
 
 
-def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike,
-                      training_data: dict | None = None) -> None:
+def export_checkpoint(
+    src: str | os.PathLike, dst: str | os.PathLike, training_data: dict | None = None
+) -> None:
     """A shippable copy: weights, configs and metrics, without optimiser or random state."""
     payload = load_checkpoint(src)
     keep = {k: payload[k] for k in EXPORTED_KEYS}
@@ -150,5 +170,13 @@ def export_checkpoint(src: str | os.PathLike, dst: str | os.PathLike,
     save_checkpoint(Path(dst), keep)
 
 
-__all__ = ["CHECKPOINT_FORMAT", "CHECKPOINT_NAME", "EXPORTED_KEYS", "build_model",
-           "check_weights", "export_checkpoint", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+    "CHECKPOINT_FORMAT",
+    "CHECKPOINT_NAME",
+    "EXPORTED_KEYS",
+    "build_model",
+    "check_weights",
+    "export_checkpoint",
+    "load_checkpoint",
+    "save_checkpoint",
+]

@@ -59,12 +59,16 @@ def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
         fx, fy = float(first["intrinsics"][0]), float(first["intrinsics"][1])
         for path, z in shards:
             if not np.allclose(z["intrinsics"][:2], (fx, fy)):
-                raise EstimatorError(f"{path}: focal lengths {z['intrinsics'][:2]}, those of "
-                                     f"{first_path.name} {(fx, fy)}: train on one camera at a "
-                                     "time")
+                raise EstimatorError(
+                    f"{path}: focal lengths {z['intrinsics'][:2]}, those of "
+                    f"{first_path.name} {(fx, fy)}: train on one camera at a "
+                    "time"
+                )
             if z["points"].shape[1] != first["points"].shape[1]:
-                raise EstimatorError(f"{path}: {z['points'].shape[1]} points per sample, "
-                                     f"{first_path.name} {first['points'].shape[1]}: remake one")
+                raise EstimatorError(
+                    f"{path}: {z['points'].shape[1]} points per sample, "
+                    f"{first_path.name} {first['points'].shape[1]}: remake one"
+                )
             if kind == "interacting" and "clean_points" not in z:
                 raise EstimatorError(f"{path}: an interacting shard lacks 'clean_points'")
         zs = [z for _, z in shards]
@@ -72,10 +76,22 @@ def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
             torch.from_numpy(np.concatenate([z["points"] for z in zs])),
             torch.from_numpy(np.concatenate([z["joints"] for z in zs])),
             torch.from_numpy(np.concatenate([z["clean_points"] for z in zs]))
-            if kind == "interacting" else None, fx, fy,
-            torch.cat([torch.full((len(z["points"]),),
-                                  0.0 if bool(z.get("clean_points_placeholder", False)) else 1.0)
-                       for z in zs]) if kind == "interacting" else None)
+            if kind == "interacting"
+            else None,
+            fx,
+            fy,
+            torch.cat(
+                [
+                    torch.full(
+                        (len(z["points"]),),
+                        0.0 if bool(z.get("clean_points_placeholder", False)) else 1.0,
+                    )
+                    for z in zs
+                ]
+            )
+            if kind == "interacting"
+            else None,
+        )
     return pools
 
 

@@ -96,25 +96,42 @@ def check_shard(path: Path, z: dict[str, np.ndarray]) -> None:
         if key not in z:
             raise EstimatorError(f"{path}: missing key {key!r}")
     if z["kind"].shape != () or str(z["kind"]) not in KINDS:
-        raise EstimatorError(f"{path}: kind: expected one of {', '.join(KINDS)}, got "
-                             f"{z['kind'].tolist()!r}")
+        raise EstimatorError(
+            f"{path}: kind: expected one of {', '.join(KINDS)}, got {z['kind'].tolist()!r}"
+        )
     points = z["points"]
     if points.dtype != np.float32 or points.ndim != 3 or points.shape[2] != 3 or not len(points):
-        raise EstimatorError(f"{path}: points: expected float32 (M, P, 3) with M >= 1, got "
-                             f"{points.dtype} {points.shape}")
+        raise EstimatorError(
+            f"{path}: points: expected float32 (M, P, 3) with M >= 1, got "
+            f"{points.dtype} {points.shape}"
+        )
     if not np.isfinite(points).all():
         raise EstimatorError(f"{path}: points: non-finite values")
     expected = {"joints": (len(points), 21, 3), "clean_points": points.shape}
     for key, shape in expected.items():
         if key in z and (z[key].dtype != np.float32 or z[key].shape != shape):
-            raise EstimatorError(f"{path}: {key}: expected float32 {shape}, got {z[key].dtype} "
-                                 f"{z[key].shape}")
+            raise EstimatorError(
+                f"{path}: {key}: expected float32 {shape}, got {z[key].dtype} {z[key].shape}"
+            )
     intrinsics = z["intrinsics"]
-    if (intrinsics.dtype.kind != "f" or intrinsics.shape != (4,)
-            or not np.isfinite(intrinsics).all() or (intrinsics[:2] <= 0).any()):
-        raise EstimatorError(f"{path}: intrinsics: expected finite (4,) fx, fy, cx, cy with "
-                             f"fx, fy > 0, got {intrinsics.dtype} {intrinsics.tolist()!r:.80}")
+    if (
+        intrinsics.dtype.kind != "f"
+        or intrinsics.shape != (4,)
+        or not np.isfinite(intrinsics).all()
+        or (intrinsics[:2] <= 0).any()
+    ):
+        raise EstimatorError(
+            f"{path}: intrinsics: expected finite (4,) fx, fy, cx, cy with "
+            f"fx, fy > 0, got {intrinsics.dtype} {intrinsics.tolist()!r:.80}"
+        )
 
 
-__all__ = ["KINDS", "MANIFEST", "SHARD_FORMAT_VERSION", "SHARD_RE", "check_shard",
-           "list_shards", "shard_name"]
+__all__ = [
+    "KINDS",
+    "MANIFEST",
+    "SHARD_FORMAT_VERSION",
+    "SHARD_RE",
+    "check_shard",
+    "list_shards",
+    "shard_name",
+]

@@ -57,8 +57,9 @@ class _ShardSeries:
     """The converted samples of each kind, written as a shard whenever ``shard_size`` of them
     are pending (``flush``). ``camera`` is the first frame's; every frame must share it."""
 
-    def __init__(self, out: Path, reader: Reader, seed: int, shard_size: int,
-                 clean_placeholder: bool):
+    def __init__(
+        self, out: Path, reader: Reader, seed: int, shard_size: int, clean_placeholder: bool
+    ):
         self.out, self.seed, self.shard_size = out, seed, shard_size
         self.clean_placeholder = clean_placeholder
         self.source = reader.dataset
@@ -112,8 +113,10 @@ def _check_frame(frame: Frame, series: _ShardSeries) -> None:
     if series.camera is None:
         series.camera = frame.intrinsics
     elif frame.intrinsics != series.camera:
-        raise EstimatorError(f"{frame.name}: intrinsics {frame.intrinsics} differ from "
-                             f"the first frame's {series.camera}")
+        raise EstimatorError(
+            f"{frame.name}: intrinsics {frame.intrinsics} differ from "
+            f"the first frame's {series.camera}"
+        )
 
 
 def _sample(frame: Frame, seen: HandPoints, points: int, rng: np.random.Generator) -> dict:
@@ -129,14 +132,27 @@ def _sample(frame: Frame, seen: HandPoints, points: int, rng: np.random.Generato
     }
 
 
-def _convert_frames(reader: Reader, total: int, series: _ShardSeries, *, points: int,
-                    seed: int, center: str, crop: CropConfig, progress: bool
-                    ) -> tuple[int, dict[str, int]]:
+def _convert_frames(
+    reader: Reader,
+    total: int,
+    series: _ShardSeries,
+    *,
+    points: int,
+    seed: int,
+    center: str,
+    crop: CropConfig,
+    progress: bool,
+) -> tuple[int, dict[str, int]]:
     """Convert the first ``total`` frames into ``series`` and write what is pending; returns
     the frames read and the skipped ones by reason."""
     skipped = {"no_annotation": 0, "no_hand": 0}
-    bar = tqdm(total=total, desc=f"convert {reader.dataset}", unit="frame", disable=not progress,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=total,
+        desc=f"convert {reader.dataset}",
+        unit="frame",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
     frames = 0
     try:
         for index, frame in enumerate(reader.frames()):
@@ -149,8 +165,9 @@ def _convert_frames(reader: Reader, total: int, series: _ShardSeries, *, points:
                 skipped["no_annotation"] += 1
                 continue
             try:
-                seen = hand_points(frame.depth_m, frame.intrinsics,
-                                   center=frame_center(frame, center), config=crop)
+                seen = hand_points(
+                    frame.depth_m, frame.intrinsics, center=frame_center(frame, center), config=crop
+                )
             except EstimatorError:
                 skipped["no_hand"] += 1
                 continue
@@ -162,8 +179,9 @@ def _convert_frames(reader: Reader, total: int, series: _ShardSeries, *, points:
     return frames, skipped
 
 
-def _manifest(reader: Reader, options: dict, series: _ShardSeries, frames: int,
-              skipped: dict[str, int]) -> dict:
+def _manifest(
+    reader: Reader, options: dict, series: _ShardSeries, frames: int, skipped: dict[str, int]
+) -> dict:
     """What ``manifest.json`` of a converted dataset says: source, options and counts."""
     camera = series.camera
     return {
@@ -171,9 +189,16 @@ def _manifest(reader: Reader, options: dict, series: _ShardSeries, frames: int,
         "complete": True,
         "source": {"dataset": reader.dataset, "root": str(reader.root), **reader.options()},
         "convert": options,
-        "intrinsics": None if camera is None else {
-            "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy,
-            "width": camera.width, "height": camera.height},
+        "intrinsics": None
+        if camera is None
+        else {
+            "fx": camera.fx,
+            "fy": camera.fy,
+            "cx": camera.cx,
+            "cy": camera.cy,
+            "width": camera.width,
+            "height": camera.height,
+        },
         "frames_read": frames,
         "samples": series.samples(),
         "skipped": skipped,
@@ -181,10 +206,19 @@ def _manifest(reader: Reader, options: dict, series: _ShardSeries, frames: int,
     }
 
 
-def convert(reader: Reader, out: str | os.PathLike, *, points: int = 1024,
-            limit: int | None = None, seed: int = 0, shard_size: int = 250,
-            center: str = "auto", clean_placeholder: bool = True,
-            crop: CropConfig | None = None, progress: bool = True) -> ConvertResult:
+def convert(
+    reader: Reader,
+    out: str | os.PathLike,
+    *,
+    points: int = 1024,
+    limit: int | None = None,
+    seed: int = 0,
+    shard_size: int = 250,
+    center: str = "auto",
+    clean_placeholder: bool = True,
+    crop: CropConfig | None = None,
+    progress: bool = True,
+) -> ConvertResult:
     """Write the first ``limit`` frames of ``reader`` (all when None) to ``out`` as shards.
 
     Each frame is cut out by ``estimator.preprocess.hand_points`` around ``frame_center``
@@ -205,10 +239,18 @@ def convert(reader: Reader, out: str | os.PathLike, *, points: int = 1024,
         raise EstimatorError(f"{out}: already holds a dataset; convert into an empty folder")
     total = len(reader) if limit is None else min(limit, len(reader))
     series = _ShardSeries(out, reader, seed, shard_size, clean_placeholder)
-    frames, skipped = _convert_frames(reader, total, series, points=points, seed=seed,
-                                      center=center, crop=crop, progress=progress)
-    options = {"points": points, "limit": limit, "seed": seed, "shard_size": shard_size,
-               "center": center, "clean_placeholder": clean_placeholder, "crop": asdict(crop)}
+    frames, skipped = _convert_frames(
+        reader, total, series, points=points, seed=seed, center=center, crop=crop, progress=progress
+    )
+    options = {
+        "points": points,
+        "limit": limit,
+        "seed": seed,
+        "shard_size": shard_size,
+        "center": center,
+        "clean_placeholder": clean_placeholder,
+        "crop": asdict(crop),
+    }
     write_json(out / MANIFEST, _manifest(reader, options, series, frames, skipped))
     return ConvertResult(out, frames, series.samples(), skipped, series.shards)
 

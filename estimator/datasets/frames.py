@@ -67,8 +67,9 @@ class Reader:
         return {}
 
 
-def read_depth_png(path: str | os.PathLike, scale: float = MM,
-                   shape: tuple[int, int] | None = None) -> np.ndarray:
+def read_depth_png(
+    path: str | os.PathLike, scale: float = MM, shape: tuple[int, int] | None = None
+) -> np.ndarray:
     """A single-channel 16-bit PNG -> (H, W) float32 metres (stored value * ``scale``).
 
     Raises:
@@ -87,8 +88,10 @@ def read_depth_png(path: str | os.PathLike, scale: float = MM,
         raise EstimatorError(f"{path}: not a PNG file")
     bits, colour = head[24], head[25]
     if bits != 16 or colour != 0:
-        raise EstimatorError(f"{path}: depth must be a single-channel 16-bit PNG, this one is "
-                             f"{bits}-bit {_COLOUR_TYPES.get(colour, f'type {colour}')}")
+        raise EstimatorError(
+            f"{path}: depth must be a single-channel 16-bit PNG, this one is "
+            f"{bits}-bit {_COLOUR_TYPES.get(colour, f'type {colour}')}"
+        )
     from PIL import Image
 
     try:
@@ -99,8 +102,9 @@ def read_depth_png(path: str | os.PathLike, scale: float = MM,
     if arr.ndim != 2:
         raise EstimatorError(f"{path}: depth must be a single-channel image, got {arr.shape}")
     if shape is not None and arr.shape != tuple(shape):
-        raise EstimatorError(f"{path}: depth image is {arr.shape[1]}x{arr.shape[0]}, expected "
-                             f"{shape[1]}x{shape[0]}")
+        raise EstimatorError(
+            f"{path}: depth image is {arr.shape[1]}x{arr.shape[0]}, expected {shape[1]}x{shape[0]}"
+        )
     return arr.astype(np.float32) * np.float32(scale)
 
 
@@ -143,8 +147,10 @@ def mirror_joints(joints: np.ndarray, intrinsics: Intrinsics) -> np.ndarray:
 def mirror_frame(frame: Frame) -> Frame:
     """The frame seen in a mirror: image columns reversed (u' = W - 1 - u), same intrinsics,
     joints by ``mirror_joints``; a left hand becomes a right hand."""
-    return frame._replace(depth_m=np.ascontiguousarray(frame.depth_m[:, ::-1]),
-                          joints=mirror_joints(frame.joints, frame.intrinsics))
+    return frame._replace(
+        depth_m=np.ascontiguousarray(frame.depth_m[:, ::-1]),
+        joints=mirror_joints(frame.joints, frame.intrinsics),
+    )
 
 
 def sorted_numbered(folder: Path, pattern: re.Pattern) -> list[Path]:
@@ -153,5 +159,14 @@ def sorted_numbered(folder: Path, pattern: re.Pattern) -> list[Path]:
     return [p for _, p in sorted(found)]
 
 
-__all__ = ["MM", "Frame", "Reader", "mirror_frame", "mirror_joints", "parse_numbers",
-           "read_depth_png", "read_text", "sorted_numbered"]
+__all__ = [
+    "MM",
+    "Frame",
+    "Reader",
+    "mirror_frame",
+    "mirror_joints",
+    "parse_numbers",
+    "read_depth_png",
+    "read_text",
+    "sorted_numbered",
+]

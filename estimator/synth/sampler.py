@@ -61,8 +61,12 @@ class GenerateConfig:
     window: int = 160
     egocentric_probability: float = 0.5
     intrinsics: tuple[float, float, float, float, int, int] = (
-        SYNTHHANDS.fx, SYNTHHANDS.fy, SYNTHHANDS.cx, SYNTHHANDS.cy,
-        SYNTHHANDS.width, SYNTHHANDS.height,
+        SYNTHHANDS.fx,
+        SYNTHHANDS.fy,
+        SYNTHHANDS.cx,
+        SYNTHHANDS.cy,
+        SYNTHHANDS.width,
+        SYNTHHANDS.height,
     )
     prior: PosePrior = field(default_factory=PosePrior)
     objects: str = "procedural"
@@ -98,8 +102,9 @@ class GenerateConfig:
     def to_json(self) -> dict:
         d = asdict(self)
         d["intrinsics"] = list(self.intrinsics)
-        d["prior"] = {k: (list(map(list, v)) if k == "weights" else v)
-                      for k, v in asdict(self.prior).items()}
+        d["prior"] = {
+            k: (list(map(list, v)) if k == "weights" else v) for k, v in asdict(self.prior).items()
+        }
         return d
 
 
@@ -115,8 +120,12 @@ def fits_image(camera: Intrinsics, joints: np.ndarray, min_depth: float = 0.1) -
     """Whether every joint (camera frame) projects inside the image, at least ``min_depth``
     metres in front of the camera."""
     uv = camera.project(joints)
-    return bool(joints[:, 2].min() >= min_depth and uv.min() >= 0
-                and uv[:, 0].max() <= camera.width - 1 and uv[:, 1].max() <= camera.height - 1)
+    return bool(
+        joints[:, 2].min() >= min_depth
+        and uv.min() >= 0
+        and uv[:, 0].max() <= camera.width - 1
+        and uv[:, 1].max() <= camera.height - 1
+    )
 
 
 def sample_rng(seed: int, shard: int, index: int) -> np.random.Generator:
@@ -142,8 +151,9 @@ class ShardMaker:
 
     def make_shard(self, shard: int) -> dict[str, np.ndarray]:
         cfg = self.config
-        samples = [self.sample(sample_rng(cfg.seed, shard, i))
-                   for i in range(cfg.shard_count(shard))]
+        samples = [
+            self.sample(sample_rng(cfg.seed, shard, i)) for i in range(cfg.shard_count(shard))
+        ]
         arrays = {key: np.stack([s[key] for s in samples]) for key in samples[0]}
         arrays.update(
             format_version=np.int64(SHARD_FORMAT_VERSION),
@@ -186,8 +196,9 @@ class Sampler(ShardMaker):
         self.noise = DepthNoise() if config.noise else None
         self.crop = CropConfig()
 
-    def place_hand(self, rng: np.random.Generator, kind: ViewKind | None = None
-                   ) -> PlacedHand | None:
+    def place_hand(
+        self, rng: np.random.Generator, kind: ViewKind | None = None
+    ) -> PlacedHand | None:
         """Draw a shape, a pose and a view and pose the hand model; None when the hand does
         not fit in the image (draw again)."""
         shape = HandShape.sample(rng)
@@ -210,8 +221,9 @@ class Sampler(ShardMaker):
             if placed is None:
                 continue
             center = placed.joints.mean(axis=0).astype(np.float64)
-            window = hand_window(self.camera, center, self.crop.half_extent, placed.joints,
-                                 cfg.window)
+            window = hand_window(
+                self.camera, center, self.crop.half_extent, placed.joints, cfg.window
+            )
             if window is None:
                 continue
             depth = self.renderer.render(self.hand.data, window.intrinsics)
@@ -237,8 +249,10 @@ class Sampler(ShardMaker):
                 "blend": np.float32(placed.pose.blend),
                 "view": np.int8(placed.view.kind),
             }
-        raise EstimatorError(f"no valid sample in {self.MAX_ATTEMPTS} attempts; check the "
-                             "camera intrinsics (is the image large enough for a hand?)")
+        raise EstimatorError(
+            f"no valid sample in {self.MAX_ATTEMPTS} attempts; check the "
+            "camera intrinsics (is the image large enough for a hand?)"
+        )
 
     def close(self) -> None:
         self.renderer.close()

@@ -35,6 +35,7 @@ def shipped_payload():
 def _edit(key, change):
     def edit(payload):
         payload[key] = change(payload[key])
+
     return edit
 
 
@@ -44,6 +45,7 @@ def _first_weight(change):
         first = next(iter(state))
         state[first] = change(state[first])
         payload["model_state"] = state
+
     return edit
 
 
@@ -51,27 +53,45 @@ BAD_PAYLOADS = {
     "not a dict": (lambda p: p.clear(), "checkpoint format None"),
     "format 2": (_edit("format_version", lambda v: 2), "checkpoint format 2"),
     "no model_config": (lambda p: p.pop("model_config"), "lacks 'model_config'"),
-    "model_state a list": (_edit("model_state", lambda v: list(v.values())),
-                           "model_state must be a dict of tensors"),
+    "model_state a list": (
+        _edit("model_state", lambda v: list(v.values())),
+        "model_state must be a dict of tensors",
+    ),
     "a weight that is no tensor": (_first_weight(lambda v: 3.0), "dict of tensors"),
-    "a missing weight": (_edit("model_state", lambda v: dict(list(v.items())[1:])),
-                         "model_state lacks 1 of the tensors"),
-    "an extra weight": (_edit("model_state", lambda v: {**v, "extra": torch.zeros(2)}),
-                        "1 tensors model_config does not make ('extra'"),
-    "a weight of the wrong shape": (_first_weight(lambda v: torch.zeros(7, 7)),
-                                    "has shape (7, 7), model_config needs"),
+    "a missing weight": (
+        _edit("model_state", lambda v: dict(list(v.items())[1:])),
+        "model_state lacks 1 of the tensors",
+    ),
+    "an extra weight": (
+        _edit("model_state", lambda v: {**v, "extra": torch.zeros(2)}),
+        "1 tensors model_config does not make ('extra'",
+    ),
+    "a weight of the wrong shape": (
+        _first_weight(lambda v: torch.zeros(7, 7)),
+        "has shape (7, 7), model_config needs",
+    ),
     "a NaN weight": (_first_weight(lambda v: torch.full_like(v, float("nan"))), "non-finite"),
     "a sparse weight": (_first_weight(lambda v: v.to_sparse()), "sparse"),
-    "model_config a string": (_edit("model_config", lambda v: "cpu"),
-                              "model_config must be a dict"),
-    "a negative width": (_edit("model_config", lambda v: {**v, "latent": -1}),
-                         "malformed model config"),
-    "absurd widths": (_edit("model_config", lambda v: {**v, "fold": [10**9] * 3}),
-                      "model_config needs (1000000000,"),
-    "train_config without reconstruct": (_edit("train_config", lambda v: {}),
-                                         "'reconstruct' must be true or false"),
-    "test_points text": (_edit("train_config", lambda v: {**v, "test_points": "many"}),
-                         "'test_points' must be a positive integer"),
+    "model_config a string": (
+        _edit("model_config", lambda v: "cpu"),
+        "model_config must be a dict",
+    ),
+    "a negative width": (
+        _edit("model_config", lambda v: {**v, "latent": -1}),
+        "malformed model config",
+    ),
+    "absurd widths": (
+        _edit("model_config", lambda v: {**v, "fold": [10**9] * 3}),
+        "model_config needs (1000000000,",
+    ),
+    "train_config without reconstruct": (
+        _edit("train_config", lambda v: {}),
+        "'reconstruct' must be true or false",
+    ),
+    "test_points text": (
+        _edit("train_config", lambda v: {**v, "test_points": "many"}),
+        "'test_points' must be a positive integer",
+    ),
 }
 
 
@@ -90,13 +110,15 @@ def test_malformed_checkpoints_are_one_line_naming_the_file(tmp_path, shipped_pa
 
 def test_damaged_checkpoint_files_are_one_line(tmp_path):
     shipped = asset_path(SHIPPED_CHECKPOINT).read_bytes()
-    (tmp_path / "truncated.pt").write_bytes(shipped[:len(shipped) // 2])
+    (tmp_path / "truncated.pt").write_bytes(shipped[: len(shipped) // 2])
     with zipfile.ZipFile(tmp_path / "other.pt", "w") as z:  # a zip, but not torch's layout
         z.writestr("notes.txt", "hello")
     (tmp_path / "folder.pt").mkdir()
-    for name, expected in (("truncated.pt", "not a loadable checkpoint"),
-                           ("other.pt", "not a loadable checkpoint"),
-                           ("folder.pt", "no such checkpoint")):
+    for name, expected in (
+        ("truncated.pt", "not a loadable checkpoint"),
+        ("other.pt", "not a loadable checkpoint"),
+        ("folder.pt", "no such checkpoint"),
+    ):
         with pytest.raises(EstimatorError) as e:
             HandPoseEstimator.from_checkpoint(tmp_path / name)
         text = str(e.value)
@@ -121,8 +143,7 @@ def test_a_crafted_pickle_checkpoint_is_refused(tmp_path):
     path = tmp_path / "evil.pt"
     with open(path, "wb") as f:
         pickle.dump({"format_version": 1, "model_state": _Exploit(marker)}, f, protocol=2)
-    torch.save({"format_version": 1, "model_state": {"x": _Exploit(marker)}},
-               tmp_path / "evil2.pt")
+    torch.save({"format_version": 1, "model_state": {"x": _Exploit(marker)}}, tmp_path / "evil2.pt")
     for p in (path, tmp_path / "evil2.pt"):
         with pytest.raises(EstimatorError, match="not a loadable checkpoint"):
             load_checkpoint(p)
@@ -131,15 +152,15 @@ def test_a_crafted_pickle_checkpoint_is_refused(tmp_path):
     assert not marker.exists()
 
 
-
 def test_loading_the_shipped_checkpoint_imports_no_training_code():
-    code = ("import sys\n"
-            "from estimator.infer import HandPoseEstimator\n"
-            "HandPoseEstimator.from_checkpoint()\n"
-            "loaded = [m for m in ('estimator.train', 'estimator.augment', 'estimator.losses')\n"
-            "          if m in sys.modules]\n"
-            "print(loaded)\n"
-            "sys.exit(1 if loaded else 0)\n")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120)
+    code = (
+        "import sys\n"
+        "from estimator.infer import HandPoseEstimator\n"
+        "HandPoseEstimator.from_checkpoint()\n"
+        "loaded = [m for m in ('estimator.train', 'estimator.augment', 'estimator.losses')\n"
+        "          if m in sys.modules]\n"
+        "print(loaded)\n"
+        "sys.exit(1 if loaded else 0)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]

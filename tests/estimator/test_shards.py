@@ -11,20 +11,33 @@ from estimator.shards import list_shards, shard_name
 
 
 def test_list_shards_lists_shard_files_in_order_and_nothing_else(tmp_path):
-    for name in (shard_name("interacting", 0), shard_name("clean", 12), shard_name("clean", 3),
-                 "manifest.json", "clean-3.npz", ".clean-00004.npz.x.tmp", "notes.npz"):
+    for name in (
+        shard_name("interacting", 0),
+        shard_name("clean", 12),
+        shard_name("clean", 3),
+        "manifest.json",
+        "clean-3.npz",
+        ".clean-00004.npz.x.tmp",
+        "notes.npz",
+    ):
         (tmp_path / name).write_bytes(b"")
     assert [p.name for p in list_shards(tmp_path)] == [
-        "clean-00003.npz", "clean-00012.npz", "interacting-00000.npz"]
+        "clean-00003.npz",
+        "clean-00012.npz",
+        "interacting-00000.npz",
+    ]
     with pytest.raises(EstimatorError, match="not a dataset folder"):
         list_shards(tmp_path / "missing")
 
 
 def _shard(**changes) -> dict:
     rng = np.random.default_rng(0)
-    arrays = {"points": (rng.normal(size=(4, 32, 3)) * 0.03 + [0, 0, 0.5]).astype(np.float32),
-              "joints": (rng.normal(size=(4, 21, 3)) * 0.03 + [0, 0, 0.5]).astype(np.float32),
-              "kind": np.array("clean"), "intrinsics": SYNTHHANDS.as_array()}
+    arrays = {
+        "points": (rng.normal(size=(4, 32, 3)) * 0.03 + [0, 0, 0.5]).astype(np.float32),
+        "joints": (rng.normal(size=(4, 21, 3)) * 0.03 + [0, 0, 0.5]).astype(np.float32),
+        "kind": np.array("clean"),
+        "intrinsics": SYNTHHANDS.as_array(),
+    }
     arrays.update(changes)
     return arrays
 
@@ -34,8 +47,10 @@ BAD_SHARDS = {
     "float64 points": ({"points": _shard()["points"].astype(np.float64)}, "points: expected"),
     "flat points": ({"points": _shard()["points"][..., 0]}, "points: expected float32 (M, P, 3)"),
     "NaN points": ({"points": np.full((4, 32, 3), np.nan, np.float32)}, "non-finite"),
-    "joints of other frames": ({"joints": _shard()["joints"][:2]},
-                               "joints: expected float32 (4, 21, 3)"),
+    "joints of other frames": (
+        {"joints": _shard()["joints"][:2]},
+        "joints: expected float32 (4, 21, 3)",
+    ),
     "unknown kind": ({"kind": np.array("bogus")}, "kind: expected one of clean, interacting"),
     "text intrinsics": ({"intrinsics": np.array(["a", "b"])}, "intrinsics: expected"),
     "other focal length": ({"intrinsics": SYNTHHANDS.as_array() * 2}, "focal lengths"),
