@@ -145,7 +145,7 @@ class Intrinsics:
         model.cam_intrinsic[camera_id] = params["intrinsic"]
 
 
-# SynthHands' depth camera (DESIGN.md): the default synthetic camera, so that models and
+# SynthHands' depth camera: the default synthetic camera, so that models and
 # numbers carry over to the real dataset.
 SYNTHHANDS = Intrinsics(fx=475.62, fy=475.62, cx=311.125, cy=245.965, width=640, height=480)
 
