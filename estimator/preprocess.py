@@ -25,8 +25,6 @@ from estimator.camera import Intrinsics
 from estimator.errors import EstimatorError
 from estimator.geometry import sample_indices
 
-TRAIN_POINTS = 625
-TEST_POINTS = 900
 UNITS_PER_METRE = 10.0  # decimetres inside the network
 
 
@@ -122,11 +120,6 @@ class NormalizedCloud(NamedTuple):
         xyz = np.asarray(xyz, dtype=np.float64)
         return (xyz / UNITS_PER_METRE @ self.rotation + self.centroid).astype(np.float32)
 
-    def from_camera(self, xyz: np.ndarray) -> np.ndarray:
-        """Camera-frame metres (..., 3) -> network frame, float32."""
-        xyz = np.asarray(xyz, dtype=np.float64)
-        return (UNITS_PER_METRE * (xyz - self.centroid) @ self.rotation.T).astype(np.float32)
-
 
 def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """Centroids (B, 3) and network_from_camera rotations (B, 3, 3) of clouds (B, N, 3).
@@ -178,8 +171,6 @@ def normalize(points: np.ndarray, n: int | None = None, rng: np.random.Generator
 
 
 __all__ = [
-    "TEST_POINTS",
-    "TRAIN_POINTS",
     "UNITS_PER_METRE",
     "CropConfig",
     "HandPoints",

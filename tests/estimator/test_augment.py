@@ -7,7 +7,7 @@ import torch
 from estimator.augment import AugmentConfig, Augmenter, random_rotations, sample_rows
 from estimator.errors import EstimatorError
 from estimator.objects import ObjectLibrary
-from estimator.synth.generate import GenerateConfig, Sampler, sample_rng
+from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 
 FX = FY = 475.62
 
