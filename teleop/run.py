@@ -32,7 +32,10 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``object_pose`` (T,7), ``contacts`` (T,), ``diverged`` (T,) the frame's
                     step diverged (its state is the last good one), ``timestamps`` (T,)
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),
-                    ``fingertip_retarget_error_mm``, ``grasp_success``, ``object_lift_m``,
+                    ``fingertip_retarget_error_mm`` (the IK's fingertips from the human's),
+                    ``tracking_error_mm`` (mean, p95 over frames of how far the simulated
+                    robot is from the IK's pose: ``palm``, world; ``fingertips_in_palm``),
+                    ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
                     ``render_fps``, and the settings
 ==================  ==========================================================================
@@ -124,7 +127,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     from teleop.render import RunVideo
     from teleop.retarget import Retargeter
     from teleop.sim import RobotScene
-    from teleop.trajectory import Trajectory
+    from teleop.trajectory import Trajectory, tracking_gaps
 
     intr, fps = rec.intrinsics_obj(), rec.fps or 30.0
     perception = (Perception(intr, rec.camera_to_world) if source == "truth"
@@ -148,7 +151,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
             log.loop_s += time.perf_counter() - t0
             followed = seen.joints_world is not None and not result.held
             log.add(t, seen, result.held, target, not stable,
-                    retargeter.fingertip_error(seen.joints_world) if followed else None)
+                    retargeter.fingertip_error(seen.joints_world) if followed else None,
+                    tracking_gaps(scene, retargeter))
             if film is not None:
                 t1 = time.perf_counter()
                 film.add(rec.depth[t], seen, rec.timestamps[t], result.held, scene.data,

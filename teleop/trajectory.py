@@ -17,9 +17,26 @@ from estimator.skeleton import NUM_JOINTS, TIPS
 
 if TYPE_CHECKING:
     from teleop.perception import Percept
+    from teleop.retarget import Retargeter
     from teleop.sim import RobotScene
 
 LIFT_SUCCESS = 0.05  # m
+
+
+def tracking_gaps(scene: RobotScene, retargeter: Retargeter) -> tuple[float, float]:
+    """How far the simulated robot is from the pose the IK gave it (m): its palm (world
+    frame: what the arm's servos lag) and the mean of its fingertips in its own palm frame (what
+    the finger servos, the hand's couplings and contacts, an object in the way, left)."""
+    sim, ik = scene.robot.keypoint_sites, retargeter.robot.keypoint_sites
+    tips = [t for t in TIPS if t in sim and t in ik]
+    gaps = []
+    for data, sites, palm in ((scene.data, sim, scene.robot.palm_site),
+                              (retargeter.configuration.data, ik, retargeter.robot.palm_site)):
+        origin, frame = data.site_xpos[palm], data.site_xmat[palm].reshape(3, 3)
+        gaps.append((origin, (data.site_xpos[[sites[t] for t in tips]] - origin) @ frame))
+    (palm_sim, tips_sim), (palm_ik, tips_ik) = gaps
+    return (float(np.linalg.norm(palm_sim - palm_ik)),
+            float(np.linalg.norm(tips_sim - tips_ik, axis=1).mean()))
 
 
 class Trajectory:
@@ -38,6 +55,7 @@ class Trajectory:
         self.contacts = np.zeros(frames, np.int32)
         self.diverged = np.zeros(frames, bool)
         self.tip_errors: list[float] = []  # m, the frames the retargeter followed
+        self.gaps = np.full((frames, 2), np.nan)  # m, ``tracking_gaps`` after each step
         self.loop_s = self.render_s = 0.0
         self._robot_qpos = scene.actuated_qpos
 
@@ -49,10 +67,11 @@ class Trajectory:
         target: np.ndarray,
         diverged: bool,
         tip_error: float | None,
+        gaps: tuple[float, float],
     ) -> None:
         """Frame ``t``: what perception saw, whether the retargeter held, the targets sent,
-        whether the step diverged, the retargeter's fingertip error (None when it held), and
-        the scene's state after the step."""
+        whether the step diverged, the retargeter's fingertip error (None when it held), the
+        ``tracking_gaps`` and the scene's state after the step."""
         if seen.joints_cam is not None:
             self.joints[t] = seen.joints_cam
             self.confidence[t] = np.nan if seen.confidence is None else seen.confidence
@@ -61,6 +80,7 @@ class Trajectory:
         self.diverged[t] = diverged
         if tip_error is not None:
             self.tip_errors.append(tip_error)
+        self.gaps[t] = gaps
         scene = self.scene
         self.robot_qpos[t] = scene.data.qpos[self._robot_qpos]
         self.object_pose[t] = scene.object_pose()
@@ -112,6 +132,10 @@ class Trajectory:
         metrics["fingertip_retarget_error_mm"] = (
             round(1000 * float(np.mean(self.tip_errors)), 2) if self.tip_errors else None
         )
+        metrics["tracking_error_mm"] = {
+            part: {"mean": round(float(g.mean()), 2), "p95": round(float(np.percentile(g, 95)), 2)}
+            for part, g in zip(("palm", "fingertips_in_palm"), 1000 * self.gaps.T, strict=True)
+        } if frames else None
         if object_name is not None:
             rise = self.object_pose[:, 2] - self.scene.object_start[2]
             metrics["object"] = object_name
@@ -150,4 +174,4 @@ class Trajectory:
         }
 
 
-__all__ = ["LIFT_SUCCESS", "Trajectory"]
+__all__ = ["LIFT_SUCCESS", "Trajectory", "tracking_gaps"]

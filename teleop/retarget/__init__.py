@@ -19,9 +19,12 @@ pinch          DexPilot-like: for each finger, the robot thumb-tip -> fingertip 
                the human's *unscaled* one, weighted fully below ``pinch_near`` and fading to
                zero at ``pinch_far``; small pinches survive scaling.
 posture        a small pull towards the model's reference pose (regularisation).
-limits         joint limits; in streaming also a velocity limit (``velocity_limit``); and
-               mink's collision-avoidance limit between the collision geoms of different
-               fingers and between the fingers and the table.
+limits         joint limits; the joint couplings of the hand's MJCF (limited fixed tendons,
+               e.g. Adroit's distal joint following the middle one: ``coupling``), so that
+               the simulated hand, which enforces them, can reach the IK's pose; in
+               streaming also a velocity limit (``velocity_limit``); and mink's
+               collision-avoidance limit between the collision geoms of different fingers
+               and between the fingers and the table.
 ============== ==============================================================================
 
 Input filtering: the one-euro filter (Casiez et al., CHI 2012) per coordinate, with cutoff
@@ -29,8 +32,8 @@ Input filtering: the one-euro filter (Casiez et al., CHI 2012) per coordinate, w
 lag. A frame whose joints are not finite or whose confidence is under ``min_confidence`` holds
 the last pose and is flagged ``held``; it never reaches the filter or the solver.
 
-The runtime is ``Retargeter`` (``retargeter``) with its ``KeypointTask`` (``keypoint_task``) and
-``OneEuroFilter`` (``one_euro``); the natural pose stream (``stream``), the SciPy baseline
+The runtime is ``Retargeter`` (``retargeter``) with its ``KeypointTask`` (``keypoint_task``),
+``TendonLimit`` (``coupling``) and ``OneEuroFilter`` (``one_euro``); the natural pose stream (``stream``), the SciPy baseline
 (``baseline``), the benchmark (``bench``) and the pictures (``preview``) are for measuring it,
 behind ``python -m teleop.retarget``.
 """

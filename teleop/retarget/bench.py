@@ -23,6 +23,16 @@ from teleop.retarget.retargeter import Retargeter
 from teleop.retarget.stream import pose_stream
 
 
+def _coupling_figures(errors_deg: list[np.ndarray], tol_deg: float = 0.5) -> dict:
+    """What the measured frames did to the hand's joint couplings (``Retargeter.
+    coupling_errors_deg`` per frame): how many couplings there are, the frames where one broke
+    by more than ``tol_deg``, and the largest break."""
+    e = np.array(errors_deg)  # (frames, couplings)
+    broken = int((e > tol_deg).any(axis=1).sum()) if e.size else 0
+    return {"couplings": int(e.shape[1]) if e.ndim == 2 else 0, "coupling_broken_frames": broken,
+            "coupling_error_deg_max": round(float(e.max()), 2) if e.size else 0.0}
+
+
 def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
     """``least_squares_ik`` over ``stream``, warm-started frame to frame, with the targets of a
     fresh ``Retargeter`` (the same filter and mapping as the mink run) and its measures."""
@@ -32,6 +42,7 @@ def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
     r.stream_targets(stream[0], 1 / 30)
     q, _ = least_squares_ik(r, r.model.qpos0, data, bounds)
     times, tips, tip_targets, evaluations, limits, cols = [], [], [], [], 0, 0
+    couplings = []
     for k, joints in enumerate(stream[1:]):
         t0 = time.perf_counter()
         r.stream_targets(joints, 1 / 30)
@@ -44,6 +55,7 @@ def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
             tip_targets.append(r.fingertip_target_error())
             limits += r.limit_violations()
             cols += r.collisions()
+            couplings.append(r.coupling_errors_deg())
     ms = 1000.0 * np.array(times)
     return {
         "solver": "scipy.optimize.least_squares (trf), analytic Jacobian, warm-started",
@@ -54,6 +66,7 @@ def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
         "evaluations_per_frame": round(float(np.mean(evaluations)), 1),
         "measured_frames": len(tips),
         "joint_limit_violations": limits, "self_collisions": cols,
+        **_coupling_figures(couplings),
     }
 
 
@@ -66,6 +79,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
     stream = pose_stream(robot, frames, seed=seed)
     r = Retargeter(robot)
     times, tips, tip_targets, pinches, limits, cols = [], [], [], [], 0, 0
+    couplings = []
     r.step(stream[0], 1 / 30)
     for k, joints in enumerate(stream[1:]):
         t0 = time.perf_counter()
@@ -79,6 +93,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
             tip_targets.append(r.fingertip_target_error())
             limits += r.limit_violations()
             cols += r.collisions()
+            couplings.append(r.coupling_errors_deg())
     converged = []
     for joints in stream[::20]:
         r.solve(joints)
@@ -94,6 +109,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         "pinch_error_mm": round(1000 * float(np.mean(pinches)), 2) if pinches else None,
         "pinch_frames": len(pinches), "measured_frames": len(tips),
         "joint_limit_violations": limits, "self_collisions": cols,
+        **_coupling_figures(couplings),
         "scale": round(r.current_scale(stream[0]), 4),
     }
     if baseline == "scipy":

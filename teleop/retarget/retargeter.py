@@ -21,6 +21,7 @@ from teleop.hands import (
     palm_frame,
     palm_frame_one,
 )
+from teleop.retarget.coupling import TendonLimit, coupling_violation
 from teleop.retarget.keypoint_task import KeypointTask
 from teleop.retarget.one_euro import OneEuroFilter
 
@@ -74,6 +75,9 @@ class Retargeter:
         self._limits_step = [mink.ConfigurationLimit(self.model),
                              mink.VelocityLimit(self.model, {n: s.velocity_limit
                                                              for n in robot_joints})]
+        self.tendons = TendonLimit(self.model)  # the MJCF's joint couplings (``coupling``)
+        if self.tendons.couplings:
+            self._limits_step.append(self.tendons)
         if collisions and self._collision_pairs:
             self._limits_step.append(mink.CollisionAvoidanceLimit(
                 self.model, self._collision_pairs,
@@ -280,6 +284,19 @@ class Retargeter:
                 v = q[m.jnt_qposadr[j]]
                 count += int(v < m.jnt_range[j, 0] - tol or v > m.jnt_range[j, 1] + tol)
         return count
+
+    def coupling_errors_deg(self, qpos: np.ndarray | None = None) -> np.ndarray:
+        """(n,) per coupling of ``self.tendons``: how far (degrees) its tendon's last joint
+        (Adroit: the middle phalanx's J1) sits from where the tendon's range lets it be; 0
+        where the coupling holds."""
+        q = self.configuration.q if qpos is None else qpos
+        coupled = self.tendons.couplings
+        per_joint = np.array([abs(c.coef[-1]) for c in coupled])
+        return np.degrees(coupling_violation(coupled, q) / per_joint) if coupled else per_joint
+
+    def coupling_violations(self, qpos: np.ndarray | None = None, tol_deg: float = 0.5) -> int:
+        """Couplings broken by more than ``tol_deg`` (``coupling_errors_deg``)."""
+        return int((self.coupling_errors_deg(qpos) > tol_deg).sum())
 
     def collisions(self, depth: float = 0.001) -> int:
         """Finger-finger and finger-table geom pairs interpenetrating deeper than ``depth``."""

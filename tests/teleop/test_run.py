@@ -57,6 +57,8 @@ def test_truth_drives_the_robot_to_lift_the_mug(tmp_path):
                   progress=False)
     assert metrics["pose_error_mm"]["mean"] == 0.0
     assert metrics["object_lift_m"] > 0.05 and metrics["grasp_success"]
+    # the finger servos reach the IK's pose, couplings kept (1.6 mm measured; 5 without them)
+    assert metrics["tracking_error_mm"]["fingertips_in_palm"]["mean"] < 4.0
 
 
 def test_a_diverged_frame_is_reset_flagged_and_counted(short_recording, tmp_path, monkeypatch):
