@@ -33,9 +33,9 @@ lag. A frame whose joints are not finite or whose confidence is under ``min_conf
 the last pose and is flagged ``held``; it never reaches the filter or the solver.
 
 The runtime is ``Retargeter`` (``retargeter``) with its ``KeypointTask`` (``keypoint_task``),
-``TendonLimit`` (``coupling``) and ``OneEuroFilter`` (``one_euro``); the natural pose stream (``stream``), the SciPy baseline
-(``baseline``), the benchmark (``bench``) and the pictures (``preview``) are for measuring it,
-behind ``python -m teleop.retarget``.
+``TendonLimit`` (``coupling``) and ``OneEuroFilter`` (``one_euro``); the natural pose stream
+(``stream``), the SciPy baseline (``baseline``), the benchmark (``bench``) and the pictures
+(``preview``) are for measuring it, behind ``python -m teleop.retarget``.
 """
 
 from teleop.retarget.keypoint_task import KeypointTask

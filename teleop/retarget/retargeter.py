@@ -78,9 +78,9 @@ class Retargeter:
         self.tendons = TendonLimit(self.model)  # the MJCF's joint couplings (``coupling``)
         if self.tendons.couplings:
             self._limits_step.append(self.tendons)
-        if collisions and self._collision_pairs:
+        if collisions and self.collision_pairs:
             self._limits_step.append(mink.CollisionAvoidanceLimit(
-                self.model, self._collision_pairs,
+                self.model, self.collision_pairs,
                 minimum_distance_from_collisions=self.config.collision_margin,
                 collision_detection_distance=self.config.collision_margin + 0.03))
         self._wxyz_xyz = np.zeros(7)
@@ -104,9 +104,8 @@ class Retargeter:
                 ids += [g for g in range(model.ngeom) if model.geom_bodyid[g] == body
                         and (model.geom_contype[g] or model.geom_conaffinity[g])]
             fingers.append(ids)
-        # the thumb against every finger; each other finger against its neighbour
-        pairs = [(a, b) for i, a in enumerate(fingers) for k, b in enumerate(fingers)
-                 if a and b and (i == 0 < k or k == i + 1 > 1)]
+        # every finger against every other, whatever the order of the TOML table
+        pairs = [(a, b) for i, a in enumerate(fingers) for b in fingers[i + 1:] if a and b]
         if self.config.table_collision:
             table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")
             tips = [g for f in fingers for g in f]
@@ -117,7 +116,8 @@ class Retargeter:
         for g in (g for f in fingers for g in f):
             model.geom_contype[g] |= COLLISION_BIT
             model.geom_conaffinity[g] |= COLLISION_BIT
-        self._collision_pairs = pairs if collisions else []
+        # (geoms, geoms) pairs mink keeps apart; empty without collisions
+        self.collision_pairs = pairs if collisions else []
         return model
 
     def reset(self, qpos: np.ndarray | None = None) -> None:
@@ -303,7 +303,7 @@ class Retargeter:
         m, d = self.model, self.configuration.data
         fromto = np.zeros(6)
         count = 0
-        for ga, gb in self._collision_pairs:
+        for ga, gb in self.collision_pairs:
             for a in ga:
                 for b in gb:
                     if mujoco.mj_geomDistance(m, d, a, b, 0.05, fromto) < -depth:

@@ -72,7 +72,7 @@ def test_collision_limit_keeps_a_fist_apart(human):
     guarded, free = Retargeter(robot), Retargeter(robot, collisions=False)
     guarded.solve(fist)
     free.solve(fist)
-    free._collision_pairs = guarded._collision_pairs  # count the same pairs on both
+    free.collision_pairs = guarded.collision_pairs  # count the same pairs on both
     assert guarded.collisions() == 0
     assert free.collisions() > 0  # without the limit the same fist does interpenetrate
 
@@ -155,3 +155,21 @@ def test_keypoint_task_jacobian_matches_finite_differences(hand):
             mujoco.mj_integratePos(model, qk, dq, 1.0)
             fd[:, k] = (task.compute_error(mink.Configuration(model, qk)) - error) / eps
         np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("hand", ["adroit", "quad16"])
+def test_every_pair_of_configured_fingers_is_kept_apart_whatever_the_table_order(hand):
+    import dataclasses
+
+    robot = load_robot(hand)
+    fingers = robot.config.fingers
+    reordered = dataclasses.replace(robot.config, fingers=dict(reversed(fingers.items())))
+
+    def pairs(config):
+        r = Retargeter(dataclasses.replace(robot, config=config))
+        return {frozenset((frozenset(a), frozenset(b))) for a, b in r.collision_pairs}
+
+    found = pairs(robot.config)
+    n = len(fingers)
+    assert len(found) == n * (n - 1) // 2 + robot.config.table_collision  # + fingers vs table
+    assert pairs(reordered) == found
