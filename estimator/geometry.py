@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 
 from estimator.errors import EstimatorError
@@ -18,6 +17,8 @@ from estimator.errors import EstimatorError
 def quat_from_matrix(m: np.ndarray) -> np.ndarray:
     """Unit quaternion (w, x, y, z) of a rotation matrix (3, 3) (Shepperd's method, MuJoCo's
     ``mju_mat2Quat``)."""
+    import mujoco  # here: inference and preprocessing, which use this module, need no MuJoCo
+
     quat = np.empty(4)
     mujoco.mju_mat2Quat(quat, np.ascontiguousarray(m, dtype=np.float64).reshape(9))
     return quat
