@@ -170,6 +170,34 @@ def export_checkpoint(
     save_checkpoint(Path(dst), keep)
 
 
+def main(argv: list[str] | None = None) -> int:
+    """``python -m estimator.checkpoint export SRC DST [--training-data FILE.json]``."""
+    import json
+
+    from estimator.cli import ArgumentParser
+
+    p = ArgumentParser(prog="python -m estimator.checkpoint",
+                       description="Export a training checkpoint as a shippable one.")
+    sub = p.add_subparsers(dest="command", required=True)
+    e = sub.add_parser("export", help="weights, configs, metrics and history; no optimiser state")
+    e.add_argument("src", help="a training run's checkpoint.pt")
+    e.add_argument("dst", help="the exported file (e.g. assets/checkpoints/aae-cpu.pt)")
+    e.add_argument("--training-data", default=None,
+                   help="a JSON file: how the training data was made (stored as training_data)")
+    args = p.parse_args(argv)
+    training_data = None
+    if args.training_data is not None:
+        try:
+            training_data = json.loads(Path(args.training_data).read_text())
+        except (OSError, ValueError) as err:
+            raise EstimatorError(f"--training-data {args.training_data}: {err}") from None
+        if not isinstance(training_data, dict):
+            raise EstimatorError(f"--training-data {args.training_data}: not a JSON object")
+    export_checkpoint(args.src, args.dst, training_data)
+    print(args.dst)
+    return 0
+
+
 __all__ = [
     "CHECKPOINT_FORMAT",
     "CHECKPOINT_NAME",
@@ -180,3 +208,11 @@ __all__ = [
     "load_checkpoint",
     "save_checkpoint",
 ]
+
+
+if __name__ == "__main__":
+    import sys
+
+    from estimator.cli import run
+
+    sys.exit(run(main))

@@ -164,3 +164,24 @@ def test_loading_the_shipped_checkpoint_imports_no_training_code():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
+
+
+def test_export_command_keeps_the_weights_and_stores_the_training_data(tmp_path, capsys):
+    from estimator.checkpoint import main
+    from estimator.cli import run
+
+    src = asset_path(SHIPPED_CHECKPOINT)
+    info = tmp_path / "data.json"
+    info.write_text('{"clean": "20000 samples, seed 0"}')
+    dst = tmp_path / "out.pt"
+    assert run(main, ["export", str(src), str(dst), "--training-data", str(info)]) == 0
+    exported, shipped = load_checkpoint(dst), load_checkpoint(src)
+    assert exported["training_data"] == {"clean": "20000 samples, seed 0"}
+    assert exported["model_state"].keys() == shipped["model_state"].keys()
+    assert all(torch.equal(exported["model_state"][k], v)
+               for k, v in shipped["model_state"].items())
+    info.write_text("[1, 2]")
+    assert run(main, ["export", str(src), str(tmp_path / "bad.pt"),
+                      "--training-data", str(info)]) == 1
+    assert "not a JSON object" in capsys.readouterr().err
+    assert not (tmp_path / "bad.pt").exists()
