@@ -8,6 +8,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "osmesa")
 
-from estimator.errors import EstimatorError  # noqa: E402
+from estimator.errors import EstimatorError
 
 __all__ = ["EstimatorError"]

@@ -22,6 +22,7 @@ import numpy as np
 
 from estimator.camera import Intrinsics, depth_mm_to_m, transform_points
 from estimator.errors import EstimatorError
+from teleop import TeleopError
 
 if TYPE_CHECKING:
     from estimator.infer import HandPose, HandPoseEstimator
@@ -69,6 +70,8 @@ class Perception:
 
     def see(self, depth_mm: np.ndarray) -> Percept:
         """The hand in one recorded depth frame (H, W) uint16 millimetres."""
+        if self.estimator is None:
+            raise TeleopError("Perception.see needs an estimator (Perception.from_checkpoint)")
         depth = cut_table(
             depth_mm_to_m(depth_mm), self.intrinsics, self.camera_to_world
         )

@@ -152,25 +152,15 @@ class Trajectory:
     def _pose_error_mm(self, truth: np.ndarray) -> dict:
         """Mean joint error (mm) over the frames with an estimate, of the fingertips, and per
         frame (None where there was none)."""
-        est = self.joints
-        per_frame = np.linalg.norm(est - truth, axis=-1).mean(axis=1) * 1000.0
+        error = np.linalg.norm(self.joints - truth, axis=-1) * 1000.0  # (T, 21) mm
+        per_frame = error.mean(axis=1)
         seen = np.isfinite(per_frame)
         return {
             "mean": round(float(per_frame[seen].mean()), 2) if seen.any() else None,
-            "fingertips_mean": round(
-                float(
-                    np.linalg.norm(
-                        est[seen][:, list(TIPS)] - truth[seen][:, list(TIPS)], axis=-1
-                    ).mean()
-                    * 1000.0
-                ),
-                2,
-            )
-            if seen.any()
-            else None,
-            "per_frame": [
-                None if not s else round(float(e), 2) for e, s in zip(per_frame, seen, strict=True)
-            ],
+            "fingertips_mean": (round(float(error[seen][:, list(TIPS)].mean()), 2)
+                                if seen.any() else None),
+            "per_frame": [round(float(e), 2) if s else None
+                          for e, s in zip(per_frame, seen, strict=True)],
         }
 
 

@@ -41,7 +41,6 @@ def make_sampler(config: GenerateConfig) -> ShardMaker:
     return Sampler(config)
 
 
-
 # ---------------------------------------------------------------------------------------------
 # Worker processes.
 

@@ -26,8 +26,6 @@ import time
 import gymnasium
 import numpy as np
 
-from estimator.cli import one_line
-from teleop.cli import ERRORS
 from teleop.envs import GRASP_ID
 
 
@@ -108,12 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if args.steps < 1 or args.num_envs < 1:
         parser.error("--steps and --num-envs must be >= 1")
-    try:
-        result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed,
-                       not args.no_anchor)
-    except ERRORS as e:  # a bad --hand TOML, say: one line
-        print(f"error: {one_line(str(e))}", file=sys.stderr)
-        return 1
+    result = bench(args.hand, args.steps, args.control_hz, args.num_envs, args.seed,
+                   not args.no_anchor)
     if args.json:
         print(json.dumps(result))
     else:
@@ -126,4 +120,6 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from teleop.cli import run
+
+    sys.exit(run(main))

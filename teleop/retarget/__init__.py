@@ -38,17 +38,9 @@ The runtime is ``Retargeter`` (``retargeter``) with its ``KeypointTask`` (``keyp
 (``preview``) are for measuring it, behind ``python -m teleop.retarget``.
 """
 
+from teleop.retarget.coupling import TendonLimit
 from teleop.retarget.keypoint_task import KeypointTask
 from teleop.retarget.one_euro import OneEuroFilter
-from teleop.retarget.retargeter import (
-    COLLISION_BIT,
-    SCALAR_JOINTS,
-    SOLVE_DT,
-    SOLVER,
-    THUMB_TIP,
-    Retargeter,
-    RetargetResult,
-)
+from teleop.retarget.retargeter import Retargeter, RetargetResult
 
-__all__ = ["COLLISION_BIT", "SCALAR_JOINTS", "SOLVER", "SOLVE_DT", "THUMB_TIP", "KeypointTask",
-           "OneEuroFilter", "RetargetResult", "Retargeter"]
+__all__ = ["KeypointTask", "OneEuroFilter", "RetargetResult", "Retargeter", "TendonLimit"]

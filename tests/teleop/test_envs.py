@@ -137,7 +137,8 @@ def test_sparse_and_dense_rewards():
 
 
 def _hold_action(u) -> np.ndarray:
-    return ((u._targets - u._low) / (u._high - u._low) * 2 - 1).astype(np.float32)
+    low, high = u.joint_range
+    return ((u._targets - low) / (high - low) * 2 - 1).astype(np.float32)
 
 
 def test_success_after_half_a_second_held(monkeypatch):
