@@ -262,4 +262,7 @@ def test_bench_prints_one_json_object(capsys):
     assert out["single"]["env_steps_per_s"] > 0 and out["vector"]["num_envs"] == 2
     assert out["vector"]["env_steps_per_s"] == pytest.approx(
         2 * out["vector"]["vector_steps_per_s"], rel=0.01)
-    assert main(["bench", "--steps", "2", "--hand", "nope"]) == 1
+    from teleop.cli import run
+
+    assert run(main, ["bench", "--steps", "2", "--hand", "nope"]) == 1
+    assert capsys.readouterr().err.startswith("error: unknown hand 'nope'")
