@@ -10,6 +10,11 @@ frame. ``confidence`` in [0, 1] says how well the reconstructed hand explains wh
 saw: exp(-d / d0) with d the mean distance from the input points to the nearest reconstructed
 point (d0 = ``CONFIDENCE_SCALE``); points the hand cannot explain (an object, clutter, a bad crop)
 lower it, as does an unusual latent (it moves the reconstruction off the input).
+
+A caller that tracks the hand can cut what is not the hand out of the crop before the network
+sees it: ``find_hand`` gives the crop, ``separate`` (``estimator.separation``, with its named
+settings ``SEPARATIONS``) keeps the surfaces connected to the last estimate's palm, and
+``predict_points`` runs the network on what is left.
 """
 
 from __future__ import annotations
@@ -26,8 +31,9 @@ from estimator.camera import Intrinsics
 from estimator.checkpoint import build_model, load_checkpoint
 from estimator.errors import EstimatorError
 from estimator.model import TEST_POINTS
-from estimator.preprocess import CropConfig, hand_points, normalize
+from estimator.preprocess import CropConfig, HandPoints, hand_points, normalize
 from estimator.resources import asset_path
+from estimator.separation import SEPARATIONS, Separation, separate
 
 SHIPPED_CHECKPOINT = "checkpoints/aae-cpu.pt"
 CONFIDENCE_SCALE = 0.01  # metres
@@ -88,15 +94,22 @@ class HandPoseEstimator:
             poses.append(HandPose(n.to_camera(joints[i]), rec_cam, confidence, pts_cam))
         return poses
 
+    def find_hand(self, depth_m: np.ndarray, intrinsics: Intrinsics,
+                  center: np.ndarray | None = None) -> HandPoints:
+        """The hand's crop of one depth frame (H, W) metres (0 = no reading): the box around
+        ``center``, else around the nearest blob (``estimator.preprocess.hand_points``).
+
+        Raises ``EstimatorError`` when no hand is in view.
+        """
+        return hand_points(np.asarray(depth_m, dtype=np.float32), intrinsics, center, self.crop)
+
     def predict(self, depth_m: np.ndarray, intrinsics: Intrinsics,
                 center: np.ndarray | None = None) -> HandPose:
         """One depth frame (H, W) metres (0 = no reading) -> the hand's pose.
 
         Raises ``EstimatorError`` when no hand is in view.
         """
-        found = hand_points(np.asarray(depth_m, dtype=np.float32), intrinsics, center,
-                            self.crop)
-        return self.predict_points([found.points])[0]
+        return self.predict_points([self.find_hand(depth_m, intrinsics, center).points])[0]
 
     def predict_batch(self, depths: np.ndarray, intrinsics: Intrinsics,
                       centers: np.ndarray | None = None) -> list[HandPose | None]:
@@ -116,4 +129,12 @@ class HandPoseEstimator:
         return out
 
 
-__all__ = ["CONFIDENCE_SCALE", "SHIPPED_CHECKPOINT", "HandPose", "HandPoseEstimator"]
+__all__ = [
+    "CONFIDENCE_SCALE",
+    "SEPARATIONS",
+    "SHIPPED_CHECKPOINT",
+    "HandPose",
+    "HandPoseEstimator",
+    "Separation",
+    "separate",
+]

@@ -43,6 +43,9 @@ BONES: Final[tuple[tuple[int, int], ...]] = tuple(
 
 TIPS: Final[tuple[int, ...]] = tuple(chain[-1] for chain in FINGER_CHAINS.values())
 
+# The palm's joints: the wrist and the four finger MCPs (the thumb's CMC moves with the thumb).
+PALM: Final[tuple[int, ...]] = (WRIST,) + tuple(FINGER_CHAINS[f][0] for f in FINGERS[1:])
+
 JOINT_INDEX: Final[dict[str, int]] = {name: i for i, name in enumerate(JOINT_NAMES)}
 
 
@@ -61,6 +64,7 @@ __all__ = [
     "JOINT_INDEX",
     "JOINT_NAMES",
     "NUM_JOINTS",
+    "PALM",
     "PARENTS",
     "TIPS",
     "WRIST",
