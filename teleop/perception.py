@@ -6,6 +6,10 @@ Per frame (``Perception.see``), as a calibrated tabletop rig does:
    depth;
 2. the Augmented Autoencoder (``estimator.infer``) finds the hand, cropping around the last
    estimate's centroid when there is one, and looking again from scratch when it lost it there;
+   with a ``separation`` (``estimator.separation``; off by default), a crop around the last
+   estimate keeps only the surfaces depth-connected to that estimate's palm
+   (``estimator.skeleton.PALM``) before the network sees it, so that an object standing apart
+   from the hand does not reach it;
 3. the joints move from the camera frame to the world (``camera_to_world``).
 
 ``Perception.given`` takes joints already known in the camera frame (a recording's truth): step
@@ -14,6 +18,7 @@ Per frame (``Perception.see``), as a calibrated tabletop rig does:
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import TYPE_CHECKING
@@ -22,9 +27,11 @@ import numpy as np
 
 from estimator.camera import Intrinsics, depth_mm_to_m, transform_points
 from estimator.errors import EstimatorError
+from estimator.skeleton import PALM
+from teleop import TeleopError
 
 if TYPE_CHECKING:
-    from estimator.infer import HandPose, HandPoseEstimator
+    from estimator.infer import HandPose, HandPoseEstimator, Separation
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 
@@ -47,31 +54,41 @@ class Perception:
         intrinsics: Intrinsics,
         camera_to_world: np.ndarray,
         estimator: HandPoseEstimator | None = None,
+        separation: Separation | None = None,
     ):
         """``estimator``: a ``HandPoseEstimator`` for ``see``; None when only ``given`` is
-        used."""
+        used. ``separation``: the hand-object separation's settings, None for none."""
         self.intrinsics = intrinsics
         self.camera_to_world = camera_to_world  # (4, 4)
         self.estimator = estimator
+        self.separation = separation
+        self.separation_s: list[float] = []  # seconds of each separation step run
         self._center: np.ndarray | None = None  # the last joints' centroid, camera frame
+        self._palm: np.ndarray | None = None  # (5, 3) the last joints' PALM, camera frame
 
     @classmethod
     def from_checkpoint(
-        cls, intrinsics: Intrinsics, camera_to_world: np.ndarray, checkpoint: str | None = None
+        cls,
+        intrinsics: Intrinsics,
+        camera_to_world: np.ndarray,
+        checkpoint: str | None = None,
+        separation: str = "none",
     ) -> Perception:
-        """Perception with the estimator of ``checkpoint`` (None: the shipped one)."""
+        """Perception with the estimator of ``checkpoint`` (None: the shipped one) and the
+        separation named ``separation`` (a key of ``estimator.infer.SEPARATIONS``)."""
         from estimator.infer import HandPoseEstimator
 
         # one frame at a time: one thread is as fast, and never waits on busy cores
         return cls(
-            intrinsics, camera_to_world, HandPoseEstimator.from_checkpoint(checkpoint, threads=1)
+            intrinsics,
+            camera_to_world,
+            HandPoseEstimator.from_checkpoint(checkpoint, threads=1),
+            separation_named(separation),
         )
 
     def see(self, depth_mm: np.ndarray) -> Percept:
         """The hand in one recorded depth frame (H, W) uint16 millimetres."""
-        depth = cut_table(
-            depth_mm_to_m(depth_mm), self.intrinsics, self.camera_to_world
-        )
+        depth = cut_table(depth_mm_to_m(depth_mm), self.intrinsics, self.camera_to_world)
         pose = self._predict(depth, self._center)
         if pose is None and self._center is not None:  # lost it: look again from scratch
             pose = self._predict(depth, None)
@@ -85,17 +102,38 @@ class Perception:
 
     def _predict(self, depth_m: np.ndarray, center: np.ndarray | None) -> HandPose | None:
         try:
-            return self.estimator.predict(depth_m, self.intrinsics, center)
+            if self.separation is None or center is None:
+                return self.estimator.predict(depth_m, self.intrinsics, center)
+            return self._predict_separated(depth_m, center)
         except EstimatorError:  # no hand in view (or in the crop around ``center``)
             return None
+
+    def _predict_separated(self, depth_m: np.ndarray, center: np.ndarray) -> HandPose:
+        from estimator.infer import separate
+
+        found = self.estimator.find_hand(depth_m, self.intrinsics, center)
+        t0 = time.perf_counter()
+        found = separate(found, self._palm, self.intrinsics, self.separation)
+        self.separation_s.append(time.perf_counter() - t0)
+        return self.estimator.predict_points([found.points])[0]
 
     def _percept(
         self, joints_cam: np.ndarray, confidence: float | None, pose: HandPose | None
     ) -> Percept:
         self._center = joints_cam.mean(axis=0)
+        self._palm = joints_cam[list(PALM)]
         return Percept(
             joints_cam, transform_points(self.camera_to_world, joints_cam), confidence, pose
         )
+
+
+def separation_named(name: str) -> Separation | None:
+    """The settings of the separation called ``name`` (``estimator.infer.SEPARATIONS``)."""
+    from estimator.infer import SEPARATIONS
+
+    if name not in SEPARATIONS:
+        raise TeleopError(f"--separation must be one of {', '.join(SEPARATIONS)}, not {name!r}")
+    return SEPARATIONS[name]
 
 
 def cut_table(
@@ -132,4 +170,4 @@ def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.
     )
 
 
-__all__ = ["TABLE_CUT", "Percept", "Perception", "cut_table"]
+__all__ = ["TABLE_CUT", "Percept", "Perception", "cut_table", "separation_named"]

@@ -10,7 +10,8 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
 2. **estimate** (``teleop.perception``): the Augmented Autoencoder (``estimator.infer``, the
    shipped checkpoint by default) finds the hand, cropping around the last estimate's centroid
    when there is one, and the joints move to the world; ``--source truth`` uses the recording's
-   true joints instead (the upper bound);
+   true joints instead (the upper bound); ``--separation grow`` (off by default) keeps only the
+   crop's surfaces connected to the last estimate's palm (``estimator.separation``);
 3. **retarget**: the world joints go to ``teleop.retarget`` (a frame without a hand, or under
    ``--min-confidence``, holds the last robot pose and counts in ``frames_held``);
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
@@ -34,7 +35,7 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),
                     ``fingertip_retarget_error_mm``, ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
-                    ``render_fps``, and the settings
+                    ``render_fps``, and the settings (``separation`` when one is on)
 ==================  ==========================================================================
 
 ``grasp_success``: the object rose at least ``LIFT_SUCCESS`` (``teleop.trajectory``) above where
@@ -86,13 +87,15 @@ def _atomic_folder(out: Path, overwrite: bool):
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        object_mesh: str | None = None) -> dict:
+        object_mesh: str | None = None, separation: str = "none") -> dict:
+    from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
     if not 0.0 <= min_confidence <= 1.0:  # NaN too: it would hold every frame
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
+    separation_named(separation)  # an unknown name fails before any work
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
         raise TeleopError(f"{input_path}: camera_to_world is missing: the robot needs the hand "
@@ -104,8 +107,10 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       object_mesh)
+                       object_mesh, separation)
         metrics["input"] = str(input_path)
+        if separation != "none":
+            metrics["separation"] = separation
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
         commit()
     except BaseException:
@@ -116,7 +121,8 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
-         min_confidence: float, progress: bool, object_mesh: str | None = None) -> dict:
+         min_confidence: float, progress: bool, object_mesh: str | None = None,
+         separation: str = "none") -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
     from teleop.hands import load_robot
     from teleop.perception import Perception
@@ -128,7 +134,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
 
     intr, fps = rec.intrinsics_obj(), rec.fps or 30.0
     perception = (Perception(intr, rec.camera_to_world) if source == "truth"
-                  else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint))
+                  else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint,
+                                                  separation))
     obj = recorded_object(rec.meta, object_mesh)
     scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
@@ -177,11 +184,14 @@ def main(argv: list[str] | None = None) -> int:
                    help="frames under this confidence hold the robot's pose")
     p.add_argument("--object-mesh", default=None,
                    help="the mesh of a recording made with record_synthetic --object-mesh")
+    p.add_argument("--separation", default="none",
+                   help="hand-object separation before the network: none (default), grow, "
+                        "grow-tight or grow-loose (estimator.separation)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
                   args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
-                  args.object_mesh)
+                  args.object_mesh, args.separation)
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

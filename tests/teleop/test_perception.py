@@ -4,6 +4,7 @@ the crop around the last estimate has no hand."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from estimator.camera import depth_mm_to_m
 from estimator.errors import EstimatorError
@@ -66,3 +67,61 @@ def test_no_hand_is_a_percept_of_nothing(short_recording):
     perception = Perception(rec.intrinsics_obj(), rec.camera_to_world, _Estimator(None))
     seen = perception.see(rec.depth[0])
     assert seen.joints_cam is None and seen.joints_world is None and seen.confidence is None
+
+
+def _on_object(rec, t, points_cam):
+    """Which camera-frame points lie within 6 mm of the recording's object at frame ``t``."""
+    import mujoco
+
+    from estimator.camera import transform_points
+    from estimator.objects import load_object
+
+    pose = np.array(rec.meta["object_poses"][t])
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, pose[3:])
+    local = (transform_points(rec.camera_to_world, points_cam.astype(np.float64)) - pose[:3]) @ (
+        rot.reshape(3, 3)
+    )
+    inside = np.zeros(len(local), bool)
+    for planes in load_object(rec.meta["object"]["name"], None).planes:
+        inside |= (local @ planes[:, :3].T + planes[:, 3]).max(axis=1) < 0.006
+    return inside
+
+
+def test_separation_cuts_the_object_apart_from_the_hand_and_keeps_the_hand(short_recording):
+    from estimator.infer import SEPARATIONS, HandPoseEstimator, separate
+    from estimator.skeleton import PALM
+
+    rec = load_recording(short_recording)
+    k, estimator = rec.intrinsics_obj(), HandPoseEstimator.from_checkpoint(threads=1)
+    approach = [t for t, p in enumerate(rec.meta["phases"]) if p == "approach"]
+    for t in approach[1:]:
+        depth = cut_table(depth_mm_to_m(rec.depth[t]), k, rec.camera_to_world)
+        found = estimator.find_hand(depth, k, rec.joints[t - 1].mean(axis=0))
+        kept = separate(found, rec.joints[t - 1][list(PALM)], k, SEPARATIONS["grow"])
+        crop_object, kept_object = _on_object(rec, t, found.points), _on_object(rec, t, kept.points)
+        assert kept_object.sum() <= 0.05 * crop_object.sum()
+        assert (~kept_object).sum() >= 0.9 * (~crop_object).sum()
+    assert crop_object.sum() > 50  # the crop held the object at the end of the approach
+
+
+def test_a_separation_runs_on_every_tracked_frame(short_recording):
+    from estimator.infer import SEPARATIONS, HandPoseEstimator
+
+    rec = load_recording(short_recording)
+    estimator = HandPoseEstimator.from_checkpoint(threads=1)
+    plain = Perception(rec.intrinsics_obj(), rec.camera_to_world, estimator)
+    grown = Perception(rec.intrinsics_obj(), rec.camera_to_world, estimator, SEPARATIONS["grow"])
+    seen = [(plain.see(rec.depth[t]), grown.see(rec.depth[t])) for t in range(4)]
+    np.testing.assert_array_equal(seen[0][0].joints_cam, seen[0][1].joints_cam)  # nothing yet
+    assert len(grown.separation_s) == 3 and plain.separation_s == []
+    assert all(np.isfinite(b.joints_world).all() for _, b in seen)
+
+
+def test_an_unknown_separation_is_refused():
+    from teleop import TeleopError
+    from teleop.perception import separation_named
+
+    assert separation_named("none") is None
+    with pytest.raises(TeleopError, match="--separation must be one of none, grow"):
+        separation_named("sideways")
