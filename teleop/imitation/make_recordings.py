@@ -27,6 +27,16 @@ from teleop.cli import ERRORS
 INDEX = "index.json"
 
 
+def attempts(split: str, seed: int, count: int) -> list[tuple[str, int]]:
+    """The (object name, recording seed) of each attempt that ``make_recordings`` makes for
+    ``count`` recordings of ``split`` with ``seed``, in order (module docstring)."""
+    from estimator.objects import ObjectLibrary
+
+    names = ObjectLibrary.procedural().names(split)
+    order = [names[i] for i in np.random.default_rng(seed).permutation(len(names))]
+    return [(order[i % len(order)], seed + i) for i in range(3 * count + 10)]
+
+
 def make_recordings(out: str | Path, count: int, split: str = "train", seed: int = 0,
                     time_scale: float = 1.0, noise: bool = True, overwrite: bool = False,
                     progress: bool = True, command: str | None = None) -> dict:
@@ -51,17 +61,14 @@ def make_recordings(out: str | Path, count: int, split: str = "train", seed: int
     for f in old:
         f.unlink()
     library = ObjectLibrary.procedural()
-    names = library.names(split)
-    order = [names[i] for i in np.random.default_rng(seed).permutation(len(names))]
+    planned = attempts(split, seed, count)
     written, skipped = [], []
     start = time.perf_counter()
-    attempts = 3 * count + 10
     bar = tqdm(total=count, desc="recordings", disable=not progress, dynamic_ncols=True)
     try:
-        for i in range(attempts):
+        for name, rec_seed in planned:
             if len(written) == count:
                 break
-            name, rec_seed = order[i % len(order)], seed + i
             try:
                 rec = record(library.get(name), rec_seed, noise=noise, time_scale=time_scale)
             except ERRORS as e:
@@ -77,7 +84,7 @@ def make_recordings(out: str | Path, count: int, split: str = "train", seed: int
     finally:
         bar.close()
     if not written:
-        raise TeleopError(f"no recording could be made in {attempts} attempts "
+        raise TeleopError(f"no recording could be made in {len(planned)} attempts "
                           f"({skipped[-1]['error'] if skipped else 'no objects'})")
     index = {"split": split, "seed": seed, "time_scale": time_scale, "noise": noise,
              "count": count, "recordings": written, "skipped": skipped,
@@ -85,7 +92,7 @@ def make_recordings(out: str | Path, count: int, split: str = "train", seed: int
              "bytes": sum(w["bytes"] for w in written), "command": command}
     (out / INDEX).write_text(json.dumps(index, indent=1) + "\n")
     if len(written) < count:
-        print(f"warning: only {len(written)} of {count} recordings in {attempts} attempts",
+        print(f"warning: only {len(written)} of {count} recordings in {len(planned)} attempts",
               file=sys.stderr)
     return index
 
