@@ -2,7 +2,8 @@
 copies inside an installed wheel (``estimator/_data/``, see pyproject.toml), and the cache of
 files the project makes once and reuses (``~/.cache/aae-teleop``; each user of it takes one
 named subfolder: ``datasets`` for converted datasets, unless ``$AAE_DATA_CACHE`` names another
-folder, and ``objects`` for the convex parts of mesh files)."""
+folder, ``objects`` for the convex parts of mesh files, and ``recordings`` for sets of recordings
+made once and scored many times)."""
 
 from __future__ import annotations
 
