@@ -11,7 +11,9 @@ nothing known of the object:
    ``max(jump_min, jump_px * z / fx)`` (``z`` the nearer one's depth: ``jump_px`` pixel widths
    at that depth, so a surface sloping away from the camera stays whole at any distance); the
    farther pixel of such a pair is the hidden side of an occluding edge and is set aside;
-3. the rest is labelled into 4-connected components (``scipy.ndimage.label``);
+3. the rest is labelled into 4-connected components (``scipy.ndimage.label``), and each pixel
+   set aside joins the component of a 4-neighbour on its own side of the jump, if it has one
+   (so the hand's own occluding edges, a finger in front of the palm, lose no pixels);
 4. the components holding a crop point within ``seed_radius`` of a seed are kept, with their
    points and pixels.
 
@@ -30,6 +32,7 @@ from scipy import ndimage
 
 from estimator.camera import Intrinsics
 from estimator.preprocess import HandPoints
+from estimator.skeleton import PALM
 
 
 @dataclass(frozen=True)
@@ -39,25 +42,31 @@ class Separation:
     Attributes:
         jump_px: a depth jump between neighbouring pixels larger than this many pixel widths at
             their depth separates two surfaces.
-        jump_min: and never less than this, metres (the sensor's noise between neighbours).
+        jump_min: and never less than this, metres.
+        seed_joints: which of a tracker's 21 joints are the seeds (``Perception`` takes them from
+            its last estimate).
         seed_radius: crop points this near a seed (metres) mark their surface as the hand's.
         min_kept: keep the whole crop when the separated hand would be under this fraction of it.
         min_points: or under this many points.
     """
 
-    jump_px: float = 4.0
-    jump_min: float = 0.005
+    jump_px: float = 16.0
+    jump_min: float = 0.016
+    seed_joints: tuple[int, ...] = PALM
     seed_radius: float = 0.03
     min_kept: float = 0.2
     min_points: int = 50
 
 
 # The named settings a command line offers (``--separation NAME``); "none" separates nothing.
+# ``grow`` is the best of a sweep of the jump on 48 teleoperation recordings (RESULTS.md,
+# "Recording evaluation"): about 30 mm at 0.45 m. Tighter, the estimates once the hand holds the
+# object (lift, hold) are worse; looser, an object just under the fingers stays (descend, close).
 SEPARATIONS: Final[dict[str, Separation | None]] = {
     "none": None,
     "grow": Separation(),
-    "grow-tight": Separation(jump_px=2.0, jump_min=0.004),
-    "grow-loose": Separation(jump_px=8.0, jump_min=0.008),
+    "grow-tight": Separation(jump_px=4.0, jump_min=0.005),
+    "grow-loose": Separation(jump_px=32.0, jump_min=0.032),
 }
 
 
@@ -74,6 +83,24 @@ def occluding_edges(z: np.ndarray, fx: float, jump_px: float, jump_min: float) -
         far_a |= both & (a - b > limit)  # views: ``far`` is written in place
         far_b |= both & (b - a > limit)
     return far
+
+
+def attach_edges(
+    labels: np.ndarray, z: np.ndarray, fx: float, jump_px: float, jump_min: float
+) -> np.ndarray:
+    """``labels`` (H, W) with each valid pixel of label 0 given the label of a 4-neighbour on its
+    own surface (depth within ``max(jump_min, jump_px * z_near / fx)`` of its own), if any."""
+    out = labels.copy()
+    open_ = (z > 0) & (labels == 0)
+    h, w = z.shape
+    zp, lp = np.pad(z, 1), np.pad(labels, 1)
+    for dr, dc in ((0, 1), (2, 1), (1, 0), (1, 2)):  # up, down, left, right
+        zn, ln = zp[dr : dr + h, dc : dc + w], lp[dr : dr + h, dc : dc + w]
+        limit = np.maximum(jump_min, jump_px * np.minimum(z, zn) / fx)
+        take = open_ & (ln > 0) & (np.abs(z - zn) <= limit)
+        out[take] = ln[take]
+        open_ &= ~take
+    return out
 
 
 def connected_to(
@@ -93,7 +120,8 @@ def connected_to(
     z[rows, cols] = points[:, 2]
     surface = (z > 0) & ~occluding_edges(z, intrinsics.fx, config.jump_px, config.jump_min)
     labels, _ = ndimage.label(surface)  # 4-connected
-    label = labels[rows, cols]  # (M,), 0 on an occluding edge
+    labels = attach_edges(labels, z, intrinsics.fx, config.jump_px, config.jump_min)
+    label = labels[rows, cols]  # (M,), 0 on an occluding edge with no surface of its own
     near = near_seeds(points, seeds, config.seed_radius)
     hand = np.unique(label[near][label[near] > 0])
     return np.isin(label, hand)
@@ -126,4 +154,12 @@ def separate(
     return HandPoints(found.points[keep], found.center, found.pixels[keep])
 
 
-__all__ = ["SEPARATIONS", "Separation", "connected_to", "near_seeds", "occluding_edges", "separate"]
+__all__ = [
+    "SEPARATIONS",
+    "Separation",
+    "attach_edges",
+    "connected_to",
+    "near_seeds",
+    "occluding_edges",
+    "separate",
+]

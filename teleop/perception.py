@@ -7,9 +7,9 @@ Per frame (``Perception.see``), as a calibrated tabletop rig does:
 2. the Augmented Autoencoder (``estimator.infer``) finds the hand, cropping around the last
    estimate's centroid when there is one, and looking again from scratch when it lost it there;
    with a ``separation`` (``estimator.separation``; off by default), a crop around the last
-   estimate keeps only the surfaces depth-connected to that estimate's palm
-   (``estimator.skeleton.PALM``) before the network sees it, so that an object standing apart
-   from the hand does not reach it;
+   estimate keeps only the surfaces depth-connected to that estimate's seed joints (its palm,
+   ``estimator.skeleton.PALM``, unless the settings say otherwise) before the network sees it,
+   so that an object standing apart from the hand does not reach it;
 3. the joints move from the camera frame to the world (``camera_to_world``).
 
 ``Perception.given`` takes joints already known in the camera frame (a recording's truth): step
@@ -27,7 +27,6 @@ import numpy as np
 
 from estimator.camera import Intrinsics, depth_mm_to_m, transform_points
 from estimator.errors import EstimatorError
-from estimator.skeleton import PALM
 from teleop import TeleopError
 
 if TYPE_CHECKING:
@@ -64,7 +63,7 @@ class Perception:
         self.separation = separation
         self.separation_s: list[float] = []  # seconds of each separation step run
         self._center: np.ndarray | None = None  # the last joints' centroid, camera frame
-        self._palm: np.ndarray | None = None  # (5, 3) the last joints' PALM, camera frame
+        self._joints: np.ndarray | None = None  # (21, 3) the last joints, camera frame
 
     @classmethod
     def from_checkpoint(
@@ -113,7 +112,8 @@ class Perception:
 
         found = self.estimator.find_hand(depth_m, self.intrinsics, center)
         t0 = time.perf_counter()
-        found = separate(found, self._palm, self.intrinsics, self.separation)
+        seeds = self._joints[list(self.separation.seed_joints)]
+        found = separate(found, seeds, self.intrinsics, self.separation)
         self.separation_s.append(time.perf_counter() - t0)
         return self.estimator.predict_points([found.points])[0]
 
@@ -121,7 +121,7 @@ class Perception:
         self, joints_cam: np.ndarray, confidence: float | None, pose: HandPose | None
     ) -> Percept:
         self._center = joints_cam.mean(axis=0)
-        self._palm = joints_cam[list(PALM)]
+        self._joints = joints_cam
         return Percept(
             joints_cam, transform_points(self.camera_to_world, joints_cam), confidence, pose
         )

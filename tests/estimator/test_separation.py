@@ -10,6 +10,7 @@ from estimator.preprocess import hand_points
 from estimator.separation import (
     SEPARATIONS,
     Separation,
+    attach_edges,
     near_seeds,
     occluding_edges,
     separate,
@@ -35,6 +36,18 @@ def test_the_far_side_of_a_depth_jump_is_the_occluding_edge():
     z = np.array([[0.45, 0.45, 0.52, 0.52]], np.float32)
     np.testing.assert_array_equal(occluding_edges(z, K.fx, 4.0, 0.005), [[0, 0, 1, 0]])
     assert not occluding_edges(np.where(z > 0.5, 0, z), K.fx, 4.0, 0.005).any()  # no reading
+
+
+def test_the_pixels_behind_an_edge_rejoin_their_own_surface():
+    from scipy import ndimage
+
+    z = np.array([[0.45, 0.45, 0.40, 0.40, 0.45, 0.45, 0.0, 0.6]], np.float32)  # a finger
+    edges = occluding_edges(z, K.fx, 4.0, 0.005)
+    np.testing.assert_array_equal(edges, [[0, 1, 0, 0, 1, 0, 0, 0]])  # the palm beside it
+    labels, _ = ndimage.label((z > 0) & ~edges)
+    np.testing.assert_array_equal(labels, [[1, 0, 2, 2, 0, 3, 0, 4]])
+    attached = attach_edges(labels, z, K.fx, 4.0, 0.005)
+    np.testing.assert_array_equal(attached, [[1, 1, 2, 2, 3, 3, 0, 4]])
 
 
 def test_an_object_beside_the_hand_is_cut_off_and_the_hand_kept():
