@@ -38,13 +38,8 @@ close, lift, hold); ``splits`` the same per object split (meta ``object.split``)
 step's, when one runs; and the settings. Standard output gets the per-phase table and, as its
 last line, a one-line JSON summary.
 
-The default input (no ``--recordings``) is a seeded set of ``DEFAULT_SET`` recordings: per
-object split, the first recordings that ``python -m teleop.imitation.make_recordings --count N
---split SPLIT --seed DEFAULT_SEED`` makes (the same files, same bytes; 96 frames each). It is made
-on first use into ``estimator.resources.cache_path("recordings", default_set_name())`` (one
-folder per split), a recording at a time, each written atomically, so that an interrupted
-making resumes where it stopped; an attempt whose grasp cannot be planned is noted in the split's
-``skipped.json`` and not tried again.
+The default input (no ``--recordings``) is the first ``DEFAULT_SET`` recordings of each object
+split of the project's seeded recording set (``teleop.recording_sets``), made on first use.
 """
 
 from __future__ import annotations
@@ -52,7 +47,6 @@ from __future__ import annotations
 import json
 import sys
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -60,10 +54,9 @@ from tqdm import tqdm
 
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, PALM, TIPS, WRIST
 from teleop import TeleopError
+from teleop.recording_sets import recording_files, seeded_set, set_name
 
-DEFAULT_SET = {"train": 24, "test": 24}  # recordings per object split
-DEFAULT_SEED = 100
-SET_VERSION = 1  # raised whenever the recordings of the same definition change
+DEFAULT_SET = {"train": 24, "test": 24}  # recordings per object split (``seeded_set``)
 GROUPS: dict[str, list[int]] = {
     "wrist": [WRIST],
     **{
@@ -72,12 +65,6 @@ GROUPS: dict[str, list[int]] = {
     },
 }
 PINCH = (JOINT_INDEX["thumb_tip"], JOINT_INDEX["index_tip"])
-
-
-def default_set_name() -> str:
-    """The cache folder's name of the default set: its definition and version."""
-    splits = "-".join(f"{split}{count}" for split, count in DEFAULT_SET.items())
-    return f"perception-eval-v{SET_VERSION}-{splits}-seed{DEFAULT_SEED}"
 
 
 # -- the figures -------------------------------------------------------------------------------
@@ -162,109 +149,6 @@ def _timing_ms(seconds: list[float]) -> dict:
         "p95": round(float(np.percentile(ms, 95)), 3),
         "frames": len(ms),
     }
-
-
-# -- the recordings ----------------------------------------------------------------------------
-
-
-def recording_files(paths: list[str]) -> list[Path]:
-    """The recordings ``paths`` name (files, and the ``*.npz`` under folders), each checked to
-    hold the true joints and the camera's pose; a one-line ``TeleopError`` otherwise."""
-    files: list[Path] = []
-    for p in map(Path, paths):
-        if p.is_dir():
-            found = sorted(p.rglob("*.npz"))
-            if not found:
-                raise TeleopError(f"--recordings {p}: no recordings (*.npz) in it")
-            files += found
-        elif p.is_file():
-            files.append(p)
-        else:
-            raise TeleopError(f"--recordings {p}: no such file or folder")
-    for f in files:
-        _check_scorable(f)
-    return files
-
-
-def _check_scorable(path: Path) -> None:
-    """``path`` has the keys a score needs, read from the archive's member names alone."""
-    from teleop.recording import load_recording
-
-    try:
-        with zipfile.ZipFile(path) as z:
-            keys = {Path(n).stem for n in z.namelist()}
-    except (OSError, zipfile.BadZipFile):
-        load_recording(path)  # its one-line RecordingError says what the file is not
-        raise TeleopError(f"{path}: not a recording archive") from None
-    if "joints" not in keys:
-        raise TeleopError(f"{path}: the recording has no true joints ('joints') to score against")
-    if "camera_to_world" not in keys:
-        raise TeleopError(
-            f"{path}: camera_to_world is missing: perception cuts the table with the camera's pose"
-        )
-
-
-def default_set(progress: bool = True) -> list[Path]:
-    """The default set's recordings (module docstring), made where they are missing."""
-    from estimator.resources import cache_path
-
-    root = cache_path("recordings", default_set_name())
-    have = sum(len(list((root / s).glob("rec_*.npz"))) for s in DEFAULT_SET)
-    total = sum(DEFAULT_SET.values())
-    bar = tqdm(
-        total=total,
-        initial=min(have, total),
-        desc="default set (made once)",
-        disable=not progress or have >= total,
-        dynamic_ncols=True,
-    )
-    try:
-        return [
-            f
-            for split, count in DEFAULT_SET.items()
-            for f in _made(root / split, split, count, bar)
-        ]
-    finally:
-        bar.close()
-
-
-def _made(folder: Path, split: str, count: int, bar) -> list[Path]:
-    """The first ``count`` recordings of ``make_recordings`` for ``split`` and ``DEFAULT_SEED``
-    in ``folder``: those there are reused, the others made (failed attempts noted in
-    ``skipped.json``)."""
-    from estimator.io import write_json
-    from estimator.objects import ObjectLibrary
-    from teleop.cli import ERRORS
-    from teleop.imitation.make_recordings import attempts
-    from teleop.record_synthetic import record
-    from teleop.recording import save_recording
-
-    folder.mkdir(parents=True, exist_ok=True)
-    noted = folder / "skipped.json"
-    skipped = json.loads(noted.read_text()) if noted.is_file() else []
-    tried = {(s["object"], s["seed"]) for s in skipped}
-    library, written = ObjectLibrary.procedural(), []
-    for name, seed in attempts(split, DEFAULT_SEED, count):
-        if len(written) == count:
-            break
-        path = folder / f"rec_{len(written):03d}_{name}.npz"
-        if path.is_file():
-            written.append(path)
-            continue
-        if (name, seed) in tried:
-            continue
-        try:
-            rec = record(library.get(name), seed)
-        except ERRORS as e:
-            skipped.append({"object": name, "seed": seed, "error": str(e)})
-            write_json(noted, skipped)
-            continue
-        save_recording(rec, path)
-        written.append(path)
-        bar.update(1)
-    if len(written) < count:
-        print(f"warning: {folder}: only {len(written)} of {count} recordings", file=sys.stderr)
-    return written
 
 
 # -- the evaluation ----------------------------------------------------------------------------
@@ -429,13 +313,13 @@ def main(argv: list[str] | None = None) -> int:
     files = (
         recording_files(args.recordings)
         if args.recordings is not None
-        else default_set(not args.quiet)
+        else seeded_set(DEFAULT_SET, progress=not args.quiet)
     )
     result = evaluate(files, args.checkpoint, args.source, args.separation, not args.quiet)
     result["input"] = (
         [str(f) for f in args.recordings]
         if args.recordings is not None
-        else f"default set {default_set_name()}"
+        else f"seeded set {set_name()}: {DEFAULT_SET}"
     )
     if args.json:  # keys in their order (phases as they come), not sorted
         data = (json.dumps(result, indent=1) + "\n").encode()

@@ -11,7 +11,6 @@ import pytest
 import teleop.perception_eval as pe
 from estimator.infer import SEPARATIONS
 from estimator.skeleton import JOINT_INDEX, PALM, TIPS
-from teleop import TeleopError
 from teleop.cli import run as run_cli
 from teleop.recording import Recording, save_recording
 
@@ -89,9 +88,7 @@ def test_confidence_that_falls_as_errors_rise_ranks_negatively():
     assert out["confidence_spearman"] == pytest.approx(-1.0)
 
 
-def test_the_default_set_is_named_by_its_definition():
-    name = pe.default_set_name()
-    assert name == f"perception-eval-v{pe.SET_VERSION}-train24-test24-seed100"
+def test_the_default_set_is_at_least_48_recordings_of_both_splits():
     assert sum(pe.DEFAULT_SET.values()) >= 48 and set(pe.DEFAULT_SET) == {"train", "test"}
 
 
@@ -108,32 +105,6 @@ def _tiny(joints: bool = True, pose: bool = True, phases: bool = True) -> Record
             **({"phases": ["approach"] * frames} if phases else {}),
         },
     )
-
-
-def test_the_default_set_is_made_once_resumes_and_notes_what_failed(tmp_path, monkeypatch):
-    import teleop.record_synthetic
-
-    monkeypatch.setenv("HOME", str(tmp_path))
-    monkeypatch.setattr(pe, "DEFAULT_SET", {"train": 2, "test": 1})
-    made = []
-
-    def record(obj, seed, *args, **kwargs):
-        made.append(seed)
-        if seed % 3 == 1:
-            raise TeleopError(f"no grasp of {obj.name}")
-        return _tiny()
-
-    monkeypatch.setattr(teleop.record_synthetic, "record", record)
-    files = pe.default_set(progress=False)
-    root = tmp_path / ".cache" / "aae-teleop" / "recordings" / pe.default_set_name()
-    assert [f.parent for f in files] == [root / "train"] * 2 + [root / "test"]
-    assert [f.name[:8] for f in files] == ["rec_000_", "rec_001_", "rec_000_"]
-    skipped = json.loads((root / "train" / "skipped.json").read_text())
-    assert [s["seed"] for s in skipped] == [100]  # the first attempt (seed 100) failed
-    tried = len(made)
-    assert pe.default_set(progress=False) == files and len(made) == tried  # all reused
-    files[1].unlink()
-    assert pe.default_set(progress=False) == files and len(made) == tried + 1  # only it
 
 
 def test_bad_input_is_one_line(tmp_path, capsys):

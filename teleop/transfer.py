@@ -1,0 +1,248 @@
+"""Grasp transfer: does the robot hold what the human hand held? ``teleop.run`` over a fixed,
+seeded set of recordings, driven by the true joints and by the shipped estimator.
+
+    python -m teleop.transfer bench --hand adroit --json            # the default set
+    python -m teleop.transfer bench --recordings DIR --sources truth --out runs/transfer
+
+The default set is the first 48 recordings of each object split (train, test) of the seeded
+recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
+each are ``teleop.perception_eval``'s. ``--quick`` takes the first 4 of each split. A recording
+must name a procedural object (a mesh object needs ``teleop.run --object-mesh``).
+
+Per run (``teleop.run`` without video), the figures are read from its ``metrics.json`` and
+``trajectory.npz``:
+
+=================  ==========================================================================
+``success``        ``grasp_success``: lifted at least 5 cm and still touched at the end
+``pushed``         the object moved more than ``PUSH_SHIFT`` (or turned more than
+                   ``PUSH_TURN_DEG``) from its start before the recording's ``close`` phase:
+                   the robot knocked it before the human grasped
+``tracking``       ``tracking_error_mm``: the simulated palm (world) and fingertips (palm
+                   frame) from the IK's pose, mean over frames
+``loop_fps``       the run's loop (estimate + retarget + physics) frames per second
+=================  ==========================================================================
+
+The report, per source: the success rate over all recordings, per split and per object
+category, the share pushed before the grasp, the mean tracking errors and loop rate, and one row
+per recording. Each finished run is appended to ``OUT/runs.jsonl`` (``--out``), so that an
+interrupted bench resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from teleop import TeleopError
+
+SOURCES = ("truth", "estimate")
+DEFAULT_COUNT = 48  # recordings per object split
+QUICK_COUNT = 4
+PUSH_SHIFT = 0.01  # m
+PUSH_TURN_DEG = 10.0
+
+
+def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bool | None:
+    """Whether the object (T, 7 world poses, xyz + wxyz) left its start by more than
+    ``PUSH_SHIFT`` or turned by more than ``PUSH_TURN_DEG`` before the first ``close`` frame;
+    None when the recording names no phases."""
+    if not phases or "close" not in phases:
+        return None
+    before = object_pose[: phases.index("close")]
+    if len(before) == 0 or not np.isfinite(before).all():
+        return None
+    shift = np.linalg.norm(before[:, :3] - before[0, :3], axis=1).max()
+    dots = np.abs(before[:, 3:] @ before[0, 3:]).clip(0.0, 1.0)
+    turn = np.degrees(2 * np.arccos(dots)).max()
+    return bool(shift > PUSH_SHIFT or turn > PUSH_TURN_DEG)
+
+
+def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None) -> dict:
+    """One ``teleop.run`` (no video) of ``recording``: the row of the report."""
+    from teleop.recording import load_recording, recorded_object
+    from teleop.run import run
+
+    meta = load_recording(recording).meta
+    if recorded_object(meta) is None:
+        raise TeleopError(
+            f"{recording}: names no procedural object to grasp (a mesh object is "
+            "scored with teleop.run --object-mesh)"
+        )
+    obj = meta.get("object") if isinstance(meta.get("object"), dict) else {}
+    with tempfile.TemporaryDirectory(prefix="transfer-") as tmp:
+        m = run(
+            str(recording),
+            hand,
+            f"{tmp}/run",
+            video=False,
+            source=source,
+            checkpoint=checkpoint,
+            progress=False,
+        )
+        with np.load(f"{tmp}/run/trajectory.npz") as z:
+            object_pose = z["object_pose"]
+    phases = meta.get("phases") if isinstance(meta.get("phases"), list) else None
+    track = m["tracking_error_mm"] or {}
+    return {
+        "recording": recording.name,
+        "source": source,
+        "object": m["object"],
+        "category": obj.get("category"),
+        "split": obj.get("split"),
+        "success": bool(m["grasp_success"]),
+        "lift_m": m.get("object_lift_m"),
+        "pushed": pushed_before_grasp(object_pose, phases),
+        "palm_tracking_mm": track.get("palm", {}).get("mean"),
+        "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
+        "loop_fps": m["loop_fps"],
+    }
+
+
+def summarise(rows: list[dict]) -> dict:
+    """The figures of the module docstring over ``rows`` of one source."""
+
+    def rate(group: list[dict]) -> dict:
+        pushed = [r["pushed"] for r in group if r["pushed"] is not None]
+        return {
+            "runs": len(group),
+            "success": sum(r["success"] for r in group),
+            "success_rate": round(sum(r["success"] for r in group) / len(group), 3),
+            "pushed_before_grasp": round(sum(pushed) / len(pushed), 3) if pushed else None,
+        }
+
+    def mean(key: str) -> float | None:
+        values = [r[key] for r in rows if r[key] is not None]
+        return round(float(np.mean(values)), 2) if values else None
+
+    by: dict[str, dict[str, list[dict]]] = {
+        "split": defaultdict(list),
+        "category": defaultdict(list),
+    }
+    for r in rows:
+        for key in by:
+            by[key][str(r[key])].append(r)
+    return {
+        **rate(rows),
+        "splits": {k: rate(v) for k, v in sorted(by["split"].items())},
+        "categories": {k: rate(v) for k, v in sorted(by["category"].items())},
+        "palm_tracking_mm": mean("palm_tracking_mm"),
+        "fingertip_tracking_mm": mean("fingertip_tracking_mm"),
+        "loop_fps": mean("loop_fps"),
+    }
+
+
+def _done(log: Path | None) -> dict[tuple[str, str], dict]:
+    """The rows ``log`` (``runs.jsonl``) holds, by (recording, source)."""
+    if log is None or not log.is_file():
+        return {}
+    rows = {}
+    for line in log.read_text().splitlines():
+        try:
+            row = json.loads(line)
+            rows[(row["recording"], row["source"])] = row
+        except (ValueError, KeyError, TypeError):
+            continue  # a line cut short by a killed run: that run is made again
+    return rows
+
+
+def _check_sources(sources: tuple[str, ...]) -> None:
+    unknown = [s for s in sources if s not in SOURCES]
+    if unknown or not sources:
+        raise TeleopError(
+            f"--sources {','.join(unknown) or '(none)'}: use {' and/or '.join(SOURCES)}"
+        )
+
+
+def bench(
+    recordings: list[Path],
+    hand: str = "adroit",
+    sources: tuple[str, ...] = SOURCES,
+    out: str | Path | None = None,
+    checkpoint: str | None = None,
+    progress: bool = True,
+) -> dict:
+    """Every recording under every source; the report (module docstring)."""
+    _check_sources(sources)
+    log = None
+    if out is not None:
+        Path(out).mkdir(parents=True, exist_ok=True)
+        log = Path(out) / "runs.jsonl"
+    done = _done(log)
+    rows: dict[str, list[dict]] = {s: [] for s in sources}
+    jobs = [(r, s) for s in sources for r in recordings]
+    with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
+        for recording, source in jobs:
+            row = done.get((recording.name, source))
+            if row is None:
+                row = run_one(recording, hand, source, checkpoint)
+                if log is not None:
+                    with log.open("a") as f:
+                        f.write(json.dumps(row) + "\n")
+            rows[source].append(row)
+            bar.update(1)
+    return {
+        "hand": hand,
+        "recordings": len(recordings),
+        "sources": {s: summarise(r) for s, r in rows.items()},
+        "runs": [r for s in sources for r in rows[s]],
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    from estimator.cli import ArgumentParser
+
+    p = ArgumentParser(prog="python -m teleop.transfer", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    b = sub.add_parser("bench", help="grasp transfer over a set of recordings")
+    b.add_argument("--hand", default="adroit", help="a robot hand of assets/hands or a TOML file")
+    b.add_argument(
+        "--recordings",
+        nargs="+",
+        default=None,
+        help="recordings or folders of them (default: the seeded set)",
+    )
+    b.add_argument(
+        "--quick",
+        action="store_true",
+        help=f"the first {QUICK_COUNT} recordings of each split of the seeded set",
+    )
+    b.add_argument("--sources", default="truth,estimate", help="truth and/or estimate")
+    b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
+    b.add_argument("--out", default=None, help="a folder for runs.jsonl (resumable)")
+    b.add_argument("--json", action="store_true", help="print the whole report as JSON")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    from teleop.recording_sets import recording_files, seeded_set
+
+    sources = tuple(s for s in args.sources.split(",") if s)
+    _check_sources(sources)  # before any recording is made
+    count = QUICK_COUNT if args.quick else DEFAULT_COUNT
+    files = (
+        recording_files(args.recordings)
+        if args.recordings
+        else seeded_set({"train": count, "test": count}, progress=not args.quiet)
+    )
+    report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet)
+    if args.json:
+        print(json.dumps(report))
+    else:
+        for source, s in report["sources"].items():
+            splits = ", ".join(f"{k} {v['success']}/{v['runs']}" for k, v in s["splits"].items())
+            print(
+                f"{report['hand']} {source}: {s['success']}/{s['runs']} lifted ({splits}); "
+                f"pushed before the grasp {s['pushed_before_grasp']}; tracking palm "
+                f"{s['palm_tracking_mm']} mm, fingertips {s['fingertip_tracking_mm']} mm"
+            )
+    return 0
+
+
+if __name__ == "__main__":
+    from teleop.cli import run as run_cli
+
+    sys.exit(run_cli(main))

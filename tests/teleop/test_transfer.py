@@ -1,0 +1,103 @@
+"""Grasp transfer's figures (teleop.transfer): pushes before the grasp, rates, resume."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import teleop.transfer as tr
+from teleop.cli import run as run_cli
+
+
+def _poses(
+    frames: int, moved_at: int | None = None, shift=(0.0, 0.0, 0.0), quat=(1.0, 0.0, 0.0, 0.0)
+) -> np.ndarray:
+    poses = np.tile([0.3, 0.3, 0.05, 1.0, 0.0, 0.0, 0.0], (frames, 1))
+    if moved_at is not None:
+        poses[moved_at:, :3] += shift
+        poses[moved_at:, 3:] = quat
+    return poses
+
+
+def test_a_push_is_a_shift_or_a_turn_before_the_close_phase():
+    phases = ["approach"] * 4 + ["descend"] * 2 + ["close"] * 2 + ["lift"] * 2
+    assert tr.pushed_before_grasp(_poses(10), phases) is False
+    assert tr.pushed_before_grasp(_poses(10, 3, shift=(0.02, 0, 0)), phases) is True
+    assert tr.pushed_before_grasp(_poses(10, 3, shift=(0.005, 0, 0)), phases) is False
+    half = np.radians(20) / 2  # a 20 degree turn about z
+    turned = _poses(10, 5, quat=(np.cos(half), 0, 0, np.sin(half)))
+    assert tr.pushed_before_grasp(turned, phases) is True
+    # moved only once the hand closes or lifts: a grasp, not a push
+    assert tr.pushed_before_grasp(_poses(10, 6, shift=(0, 0, 0.1)), phases) is False
+    assert tr.pushed_before_grasp(_poses(10), None) is None
+    assert tr.pushed_before_grasp(_poses(10), ["approach"] * 10) is None
+
+
+def _row(split, category, success, pushed):
+    return {
+        "recording": f"{category}.npz",
+        "source": "truth",
+        "split": split,
+        "category": category,
+        "success": success,
+        "pushed": pushed,
+        "palm_tracking_mm": 10.0,
+        "fingertip_tracking_mm": 1.0,
+        "loop_fps": 100.0,
+    }
+
+
+def test_rates_over_all_splits_and_categories():
+    rows = [
+        _row("train", "box", True, False),
+        _row("train", "mug", False, True),
+        _row("test", "box", False, None),
+        _row("test", "bowl", True, False),
+    ]
+    s = tr.summarise(rows)
+    assert (s["success"], s["runs"], s["success_rate"]) == (2, 4, 0.5)
+    assert s["pushed_before_grasp"] == pytest.approx(1 / 3, abs=1e-3)  # None: not counted
+    assert s["splits"]["train"]["success"] == 1 and s["splits"]["test"]["runs"] == 2
+    assert s["categories"]["box"] == {
+        "runs": 2,
+        "success": 1,
+        "success_rate": 0.5,
+        "pushed_before_grasp": 0.0,
+    }
+    assert s["palm_tracking_mm"] == 10.0 and s["loop_fps"] == 100.0
+
+
+def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
+    short_recording, tmp_path, monkeypatch
+):
+    row = tr.run_one(short_recording, "adroit", "truth")
+    assert row["recording"] == short_recording.name and row["split"] in ("train", "test")
+    assert isinstance(row["success"], bool) and row["pushed"] in (True, False)
+    assert row["fingertip_tracking_mm"] < 5.0 and row["loop_fps"] > 0
+    calls = []
+    monkeypatch.setattr(
+        tr,
+        "run_one",
+        lambda rec, hand, source, ckpt=None: calls.append(source) or {**row, "source": source},
+    )
+    out = tmp_path / "bench"
+    first = tr.bench([short_recording], out=out, progress=False)
+    assert calls == ["truth", "estimate"] and len(first["runs"]) == 2
+    with (out / "runs.jsonl").open("a") as f:
+        f.write('{"recording": "cut sh')  # a line a killed run left half written
+    again = tr.bench([short_recording], out=out, progress=False)
+    assert calls == ["truth", "estimate"]  # both reused
+    assert again["sources"] == first["sources"]
+    assert json.loads((out / "runs.jsonl").read_text().splitlines()[0])["source"] == "truth"
+
+
+def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
+    assert run_cli(tr.main, ["bench", "--recordings", str(tmp_path / "none.npz")]) == 1
+    assert "no such file or folder" in capsys.readouterr().err
+    assert (
+        run_cli(tr.main, ["bench", "--sources", "truth,guess", "--recordings", str(tmp_path)]) == 1
+    )
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1
