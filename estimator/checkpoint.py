@@ -176,14 +176,19 @@ def main(argv: list[str] | None = None) -> int:
 
     from estimator.cli import ArgumentParser
 
-    p = ArgumentParser(prog="python -m estimator.checkpoint",
-                       description="Export a training checkpoint as a shippable one.")
+    p = ArgumentParser(
+        prog="python -m estimator.checkpoint",
+        description="Export a training checkpoint as a shippable one.",
+    )
     sub = p.add_subparsers(dest="command", required=True)
     e = sub.add_parser("export", help="weights, configs, metrics and history; no optimiser state")
     e.add_argument("src", help="a training run's checkpoint.pt")
     e.add_argument("dst", help="the exported file (e.g. assets/checkpoints/aae-cpu.pt)")
-    e.add_argument("--training-data", default=None,
-                   help="a JSON file: how the training data was made (stored as training_data)")
+    e.add_argument(
+        "--training-data",
+        default=None,
+        help="a JSON file: how the training data was made (stored as training_data)",
+    )
     args = p.parse_args(argv)
     training_data = None
     if args.training_data is not None:

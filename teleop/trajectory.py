@@ -30,13 +30,17 @@ def tracking_gaps(scene: RobotScene, retargeter: Retargeter) -> tuple[float, flo
     sim, ik = scene.robot.keypoint_sites, retargeter.robot.keypoint_sites
     tips = [t for t in TIPS if t in sim and t in ik]
     gaps = []
-    for data, sites, palm in ((scene.data, sim, scene.robot.palm_site),
-                              (retargeter.configuration.data, ik, retargeter.robot.palm_site)):
+    for data, sites, palm in (
+        (scene.data, sim, scene.robot.palm_site),
+        (retargeter.configuration.data, ik, retargeter.robot.palm_site),
+    ):
         origin, frame = data.site_xpos[palm], data.site_xmat[palm].reshape(3, 3)
         gaps.append((origin, (data.site_xpos[[sites[t] for t in tips]] - origin) @ frame))
     (palm_sim, tips_sim), (palm_ik, tips_ik) = gaps
-    return (float(np.linalg.norm(palm_sim - palm_ik)),
-            float(np.linalg.norm(tips_sim - tips_ik, axis=1).mean()))
+    return (
+        float(np.linalg.norm(palm_sim - palm_ik)),
+        float(np.linalg.norm(tips_sim - tips_ik, axis=1).mean()),
+    )
 
 
 class Trajectory:
@@ -132,10 +136,17 @@ class Trajectory:
         metrics["fingertip_retarget_error_mm"] = (
             round(1000 * float(np.mean(self.tip_errors)), 2) if self.tip_errors else None
         )
-        metrics["tracking_error_mm"] = {
-            part: {"mean": round(float(g.mean()), 2), "p95": round(float(np.percentile(g, 95)), 2)}
-            for part, g in zip(("palm", "fingertips_in_palm"), 1000 * self.gaps.T, strict=True)
-        } if frames else None
+        metrics["tracking_error_mm"] = (
+            {
+                part: {
+                    "mean": round(float(g.mean()), 2),
+                    "p95": round(float(np.percentile(g, 95)), 2),
+                }
+                for part, g in zip(("palm", "fingertips_in_palm"), 1000 * self.gaps.T, strict=True)
+            }
+            if frames
+            else None
+        )
         if object_name is not None:
             rise = self.object_pose[:, 2] - self.scene.object_start[2]
             metrics["object"] = object_name
@@ -157,10 +168,12 @@ class Trajectory:
         seen = np.isfinite(per_frame)
         return {
             "mean": round(float(per_frame[seen].mean()), 2) if seen.any() else None,
-            "fingertips_mean": (round(float(error[seen][:, list(TIPS)].mean()), 2)
-                                if seen.any() else None),
-            "per_frame": [round(float(e), 2) if s else None
-                          for e, s in zip(per_frame, seen, strict=True)],
+            "fingertips_mean": (
+                round(float(error[seen][:, list(TIPS)].mean()), 2) if seen.any() else None
+            ),
+            "per_frame": [
+                round(float(e), 2) if s else None for e, s in zip(per_frame, seen, strict=True)
+            ],
         }
 
 

@@ -14,16 +14,20 @@ def main(argv: list[str] | None = None) -> int:
 
     from estimator.cli import ArgumentParser, positive_int
 
-    p = ArgumentParser(prog="python -m teleop.retarget",
-                       description=teleop.retarget.__doc__.split("\n")[0])
+    p = ArgumentParser(
+        prog="python -m teleop.retarget", description=teleop.retarget.__doc__.split("\n")[0]
+    )
     sub = p.add_subparsers(dest="command", required=True)
     b = sub.add_parser("bench", help="speed and accuracy on a natural pose stream")
     b.add_argument("--hand", default="adroit")
     b.add_argument("--frames", type=positive_int, default=600)
     b.add_argument("--seed", type=int, default=0)
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.add_argument("--baseline", default=None,
-                   help="'scipy': also a plain SciPy least-squares IK on the same stream")
+    b.add_argument(
+        "--baseline",
+        default=None,
+        help="'scipy': also a plain SciPy least-squares IK on the same stream",
+    )
     v = sub.add_parser("preview", help="a PNG of the robot in retargeted pose families")
     v.add_argument("--hand", default="adroit")
     v.add_argument("--out", required=True)

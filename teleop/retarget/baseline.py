@@ -13,8 +13,10 @@ def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     """Lower and upper bounds (nq,) of every qpos: the joint's range where it is limited,
     unbounded where not. Only for models of hinge and slide joints (qpos = qvel coordinates)."""
     if model.nq != model.nv or any(int(t) not in SCALAR_JOINTS for t in model.jnt_type):
-        raise TeleopError("the least-squares baseline needs a model of hinge and slide joints "
-                          f"only (nq {model.nq}, nv {model.nv})")
+        raise TeleopError(
+            "the least-squares baseline needs a model of hinge and slide joints "
+            f"only (nq {model.nq}, nv {model.nv})"
+        )
     lower, upper = np.full(model.nq, -np.inf), np.full(model.nq, np.inf)
     for j in range(model.njnt):
         if model.jnt_limited[j]:
@@ -22,8 +24,9 @@ def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:
     return lower, upper
 
 
-def least_squares_ik(r: Retargeter, q0: np.ndarray, data: mujoco.MjData,
-                     bounds: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, int]:
+def least_squares_ik(
+    r: Retargeter, q0: np.ndarray, data: mujoco.MjData, bounds: tuple[np.ndarray, np.ndarray]
+) -> tuple[np.ndarray, int]:
     """Plain least-squares IK towards the position targets ``r``'s tasks hold now (set by
     ``r.stream_targets``): the baseline ``bench`` compares mink with.
 

@@ -29,8 +29,11 @@ def _coupling_figures(errors_deg: list[np.ndarray], tol_deg: float = 0.5) -> dic
     by more than ``tol_deg``, and the largest break."""
     e = np.array(errors_deg)  # (frames, couplings)
     broken = int((e > tol_deg).any(axis=1).sum()) if e.size else 0
-    return {"couplings": int(e.shape[1]) if e.ndim == 2 else 0, "coupling_broken_frames": broken,
-            "coupling_error_deg_max": round(float(e.max()), 2) if e.size else 0.0}
+    return {
+        "couplings": int(e.shape[1]) if e.ndim == 2 else 0,
+        "coupling_broken_frames": broken,
+        "coupling_error_deg_max": round(float(e.max()), 2) if e.size else 0.0,
+    }
 
 
 def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
@@ -65,7 +68,8 @@ def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
         "fingertip_target_error_mm": round(1000 * float(np.mean(tip_targets)), 2),
         "evaluations_per_frame": round(float(np.mean(evaluations)), 1),
         "measured_frames": len(tips),
-        "joint_limit_violations": limits, "self_collisions": cols,
+        "joint_limit_violations": limits,
+        "self_collisions": cols,
         **_coupling_figures(couplings),
     }
 
@@ -100,20 +104,25 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         converged.append(r.fingertip_error(joints))
     ms = 1000.0 * np.array(times)
     result = {
-        "hand": hand, "frames": frames, "iterations_per_frame": r.settings.iterations,
+        "hand": hand,
+        "frames": frames,
+        "iterations_per_frame": r.settings.iterations,
         "retarget_ms_p50": round(float(np.percentile(ms, 50)), 3),
         "retarget_ms_p95": round(float(np.percentile(ms, 95)), 3),
         "fingertip_error_mm": round(1000 * float(np.mean(tips)), 2),
         "fingertip_error_mm_converged": round(1000 * float(np.mean(converged)), 2),
         "fingertip_target_error_mm": round(1000 * float(np.mean(tip_targets)), 2),
         "pinch_error_mm": round(1000 * float(np.mean(pinches)), 2) if pinches else None,
-        "pinch_frames": len(pinches), "measured_frames": len(tips),
-        "joint_limit_violations": limits, "self_collisions": cols,
+        "pinch_frames": len(pinches),
+        "measured_frames": len(tips),
+        "joint_limit_violations": limits,
+        "self_collisions": cols,
         **_coupling_figures(couplings),
         "scale": round(r.current_scale(stream[0]), 4),
     }
     if baseline == "scipy":
         result["scipy_baseline"] = _scipy_stream(robot, stream)
-        result["scipy_over_mink_p50"] = round(result["scipy_baseline"]["retarget_ms_p50"]
-                                              / result["retarget_ms_p50"], 2)
+        result["scipy_over_mink_p50"] = round(
+            result["scipy_baseline"]["retarget_ms_p50"] / result["retarget_ms_p50"], 2
+        )
     return result

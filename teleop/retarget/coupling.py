@@ -50,16 +50,24 @@ def couplings(model: mujoco.MjModel) -> list[Coupling]:
         joints = np.array([model.wrap_objid[w] for w in wraps])
         coef = np.array([model.wrap_prm[w] for w in wraps], dtype=np.float64)
         lo, hi = (float(v) for v in model.tendon_range[t])
-        ranges = np.where(model.jnt_limited[joints, None], model.jnt_range[joints],
-                          [-np.inf, np.inf])
+        ranges = np.where(
+            model.jnt_limited[joints, None], model.jnt_range[joints], [-np.inf, np.inf]
+        )
         ends = coef[:, None] * ranges  # each joint's contribution at its two limits
         with np.errstate(invalid="ignore"):
             reach = np.nansum(ends.min(axis=1)), np.nansum(ends.max(axis=1))
         if lo <= reach[0] and reach[1] <= hi:
             continue  # holds everywhere in the joints' box: it never binds
-        out.append(Coupling(mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TENDON, t) or str(t),
-                            model.jnt_qposadr[joints].copy(), model.jnt_dofadr[joints].copy(),
-                            coef, lo, hi))
+        out.append(
+            Coupling(
+                mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_TENDON, t) or str(t),
+                model.jnt_qposadr[joints].copy(),
+                model.jnt_dofadr[joints].copy(),
+                coef,
+                lo,
+                hi,
+            )
+        )
     return out
 
 
@@ -94,8 +102,7 @@ class TendonLimit(mink.Limit):
         self._lo = np.array([c.lo for c in self.couplings])
         self._hi = np.array([c.hi for c in self.couplings])
 
-    def compute_qp_inequalities(self, configuration: mink.Configuration,
-                                dt: float) -> Constraint:
+    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
         del dt  # position limits do not depend on the step's duration
         if not self.couplings:
             return Constraint()

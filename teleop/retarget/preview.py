@@ -11,8 +11,11 @@ from teleop.retarget.retargeter import Retargeter
 from teleop.retarget.stream import HumanHand, reference_palm
 
 
-def preview(hand: str, out: str, families: tuple[str, ...] = (
-        "open", "fist", "pinch", "power", "tripod", "point")) -> str:
+def preview(
+    hand: str,
+    out: str,
+    families: tuple[str, ...] = ("open", "fist", "pinch", "power", "tripod", "point"),
+) -> str:
     """A PNG: the robot retargeted from pose-prior families, the human skeleton drawn in."""
     from PIL import Image
 
@@ -26,14 +29,15 @@ def preview(hand: str, out: str, families: tuple[str, ...] = (
     data = mujoco.MjData(robot.model)
     tiles = []
     centre = origin + frame @ np.array([0.09, 0.0, 0.0])
-    with SceneCamera(robot.model, 320, 240, look_at_camera(centre, 0.42, 200.0, -35.0),
-                     transparent=True) as cam:
+    with SceneCamera(
+        robot.model, 320, 240, look_at_camera(centre, 0.42, 200.0, -35.0), transparent=True
+    ) as cam:
         for name in families:
             joints = human.joints(np.r_[family_angles(name), 0.0, 0.0], frame, origin)
             res = r.solve(joints.astype(np.float64), qpos=robot.model.qpos0)
             data.qpos[:] = res.qpos
             mujoco.mj_kinematics(robot.model, data)
             tiles.append(label(cam.render(data, skeleton=joints), f"{hand}: {name}"))
-    rows = [np.concatenate(tiles[i:i + 3], axis=1) for i in range(0, len(tiles), 3)]
+    rows = [np.concatenate(tiles[i : i + 3], axis=1) for i in range(0, len(tiles), 3)]
     Image.fromarray(np.concatenate(rows, axis=0)).save(out)
     return out

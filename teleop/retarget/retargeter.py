@@ -43,8 +43,13 @@ class RetargetResult:
 class Retargeter:
     """Human joints (21, 3) in the world frame -> robot qpos (module docstring)."""
 
-    def __init__(self, robot: RobotHand | str, min_confidence: float = 0.3,
-                 filter: OneEuroFilter | None = None, collisions: bool = True):
+    def __init__(
+        self,
+        robot: RobotHand | str,
+        min_confidence: float = 0.3,
+        filter: OneEuroFilter | None = None,
+        collisions: bool = True,
+    ):
         self.robot = robot if isinstance(robot, RobotHand) else load_robot(robot)
         self.config = self.robot.config
         self.settings = self.config.retarget
@@ -56,33 +61,51 @@ class Retargeter:
         kp = self.robot.keypoint_sites
         self._frame_ids = [JOINT_INDEX[j] for j in FRAME_JOINTS]
         self._kp_joints = np.array(sorted(j for j in kp if j != 0))
-        self._kp_weights = np.array([s.fingertip if j in TIPS else s.intermediate
-                                     for j in self._kp_joints])
+        self._kp_weights = np.array(
+            [s.fingertip if j in TIPS else s.intermediate for j in self._kp_joints]
+        )
         self._kp_is_tip = np.isin(self._kp_joints, TIPS)
         self.keypoints = KeypointTask(self.model, [kp[j] for j in self._kp_joints])
         self._pinch_fingers = np.array([t for t in TIPS[1:] if t in kp and THUMB_TIP in kp])
-        self.pinch = (KeypointTask(self.model, [kp[t] for t in self._pinch_fingers],
-                                   [kp[THUMB_TIP]] * len(self._pinch_fingers))
-                      if len(self._pinch_fingers) else None)
-        self.wrist = mink.FrameTask(PREFIX + "retarget_palm", "site",
-                                    position_cost=s.wrist_position,
-                                    orientation_cost=s.wrist_orientation)
+        self.pinch = (
+            KeypointTask(
+                self.model,
+                [kp[t] for t in self._pinch_fingers],
+                [kp[THUMB_TIP]] * len(self._pinch_fingers),
+            )
+            if len(self._pinch_fingers)
+            else None
+        )
+        self.wrist = mink.FrameTask(
+            PREFIX + "retarget_palm",
+            "site",
+            position_cost=s.wrist_position,
+            orientation_cost=s.wrist_orientation,
+        )
         self.posture = mink.PostureTask(self.model, cost=s.posture)
         self.posture.set_target(self.model.qpos0)
-        robot_joints = [self.model.joint(j).name for j in range(self.model.njnt)
-                        if self.model.joint(j).name.startswith(PREFIX)
-                        and int(self.model.jnt_type[j]) in SCALAR_JOINTS]
-        self._limits_step = [mink.ConfigurationLimit(self.model),
-                             mink.VelocityLimit(self.model, {n: s.velocity_limit
-                                                             for n in robot_joints})]
+        robot_joints = [
+            self.model.joint(j).name
+            for j in range(self.model.njnt)
+            if self.model.joint(j).name.startswith(PREFIX)
+            and int(self.model.jnt_type[j]) in SCALAR_JOINTS
+        ]
+        self._limits_step = [
+            mink.ConfigurationLimit(self.model),
+            mink.VelocityLimit(self.model, {n: s.velocity_limit for n in robot_joints}),
+        ]
         self.tendons = TendonLimit(self.model)  # the MJCF's joint couplings (``coupling``)
         if self.tendons.couplings:
             self._limits_step.append(self.tendons)
         if collisions and self.collision_pairs:
-            self._limits_step.append(mink.CollisionAvoidanceLimit(
-                self.model, self.collision_pairs,
-                minimum_distance_from_collisions=self.config.collision_margin,
-                collision_detection_distance=self.config.collision_margin + 0.03))
+            self._limits_step.append(
+                mink.CollisionAvoidanceLimit(
+                    self.model,
+                    self.collision_pairs,
+                    minimum_distance_from_collisions=self.config.collision_margin,
+                    collision_detection_distance=self.config.collision_margin + 0.03,
+                )
+            )
         self._wxyz_xyz = np.zeros(7)
         self.scale = s.scale
         self._scale_samples: list[float] = []
@@ -99,13 +122,18 @@ class Retargeter:
             for name in bodies:
                 body = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PREFIX + name)
                 if body < 0:
-                    raise TeleopError(f"{self.config.source}: collision.fingers.{finger}: no "
-                                      f"body {name!r}")
-                ids += [g for g in range(model.ngeom) if model.geom_bodyid[g] == body
-                        and (model.geom_contype[g] or model.geom_conaffinity[g])]
+                    raise TeleopError(
+                        f"{self.config.source}: collision.fingers.{finger}: no body {name!r}"
+                    )
+                ids += [
+                    g
+                    for g in range(model.ngeom)
+                    if model.geom_bodyid[g] == body
+                    and (model.geom_contype[g] or model.geom_conaffinity[g])
+                ]
             fingers.append(ids)
         # every finger against every other, whatever the order of the TOML table
-        pairs = [(a, b) for i, a in enumerate(fingers) for b in fingers[i + 1:] if a and b]
+        pairs = [(a, b) for i, a in enumerate(fingers) for b in fingers[i + 1 :] if a and b]
         if self.config.table_collision:
             table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")
             tips = [g for f in fingers for g in f]
@@ -186,8 +214,9 @@ class Retargeter:
         return tasks
 
     # -- solving -----------------------------------------------------------------------------
-    def stream_targets(self, joints_world: np.ndarray | None, dt: float,
-                       confidence: float | None = None) -> str | None:
+    def stream_targets(
+        self, joints_world: np.ndarray | None, dt: float, confidence: float | None = None
+    ) -> str | None:
         """The first half of ``step``: check the frame, filter it and set the tasks' targets
         from it. Returns why the frame must hold (nothing is then set), or None."""
         joints = None if joints_world is None else np.asarray(joints_world, dtype=np.float64)
@@ -197,8 +226,9 @@ class Retargeter:
             self._set_targets(joints, self._current_scale(joints, update=True))
         return reason
 
-    def step(self, joints_world: np.ndarray | None, dt: float,
-             confidence: float | None = None) -> RetargetResult:
+    def step(
+        self, joints_world: np.ndarray | None, dt: float, confidence: float | None = None
+    ) -> RetargetResult:
         """One frame of a stream: filter, then ``iterations`` warm-started IK iterations whose
         motion respects the velocity limit over ``dt``. Bad frames hold the last pose."""
         reason = self.stream_targets(joints_world, dt, confidence)
@@ -208,14 +238,25 @@ class Retargeter:
         n = self.settings.iterations
         tasks = self._tasks()
         for _ in range(n):
-            v = mink.solve_ik(self.configuration, tasks, dt / n, SOLVER,
-                              damping=self.settings.damping, limits=self._limits_step)
+            v = mink.solve_ik(
+                self.configuration,
+                tasks,
+                dt / n,
+                SOLVER,
+                damping=self.settings.damping,
+                limits=self._limits_step,
+            )
             self.configuration.integrate_inplace(v, dt / n)
         self.last = RetargetResult(self.configuration.q.copy(), held=False, iterations=n)
         return self.last
 
-    def solve(self, joints_world: np.ndarray, max_iterations: int = 300,
-              tolerance: float = 1e-5, qpos: np.ndarray | None = None) -> RetargetResult:
+    def solve(
+        self,
+        joints_world: np.ndarray,
+        max_iterations: int = 300,
+        tolerance: float = 1e-5,
+        qpos: np.ndarray | None = None,
+    ) -> RetargetResult:
         """One frame to convergence (no filter), from ``qpos`` or the current configuration,
         in steps of at most the velocity limit times ``SOLVE_DT`` so that the collision limit
         sees every approach; ``tolerance`` is on the step norm."""
@@ -229,8 +270,14 @@ class Retargeter:
         tasks = self._tasks()
         it = 0
         for it in range(1, max_iterations + 1):  # noqa: B007 - reported
-            v = mink.solve_ik(self.configuration, tasks, SOLVE_DT, SOLVER,
-                              damping=self.settings.damping, limits=self._limits_step)
+            v = mink.solve_ik(
+                self.configuration,
+                tasks,
+                SOLVE_DT,
+                SOLVER,
+                damping=self.settings.damping,
+                limits=self._limits_step,
+            )
             self.configuration.integrate_inplace(v, SOLVE_DT)
             if np.linalg.norm(v) * SOLVE_DT < tolerance:
                 break
@@ -247,8 +294,13 @@ class Retargeter:
         human = (joints[list(TIPS)] - w) @ palm_frame(w, i, li) * scale
         d = self.configuration.data
         site = self.robot.palm_site
-        robot_tips = np.array([d.site_xpos[self.robot.keypoint_sites[t]] for t in TIPS
-                               if t in self.robot.keypoint_sites])
+        robot_tips = np.array(
+            [
+                d.site_xpos[self.robot.keypoint_sites[t]]
+                for t in TIPS
+                if t in self.robot.keypoint_sites
+            ]
+        )
         robot = (robot_tips - d.site_xpos[site]) @ d.site_xmat[site].reshape(3, 3)
         mapped = [k for k, t in enumerate(TIPS) if t in self.robot.keypoint_sites]
         return float(np.linalg.norm(robot - human[mapped], axis=1).mean())

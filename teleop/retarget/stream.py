@@ -41,9 +41,15 @@ def reference_palm(robot: RobotHand) -> tuple[np.ndarray, np.ndarray]:
     return data.site_xmat[site].reshape(3, 3).copy(), data.site_xpos[site].copy()
 
 
-def pose_stream(robot: RobotHand, frames: int, fps: float = 30.0, seed: int = 0,
-                key_seconds: float = 0.6, wrist_travel: float = 0.05,
-                wrist_turn_deg: float = 20.0) -> np.ndarray:
+def pose_stream(
+    robot: RobotHand,
+    frames: int,
+    fps: float = 30.0,
+    seed: int = 0,
+    key_seconds: float = 0.6,
+    wrist_travel: float = 0.05,
+    wrist_turn_deg: float = 20.0,
+) -> np.ndarray:
     """(frames, 21, 3) world joints of the synthetic human hand: poses of the pose prior
     every ``key_seconds``, blended smoothly, with the palm frame moving around the robot's
     reference palm frame (``wrist_travel`` m, ``wrist_turn_deg``)."""
@@ -63,12 +69,15 @@ def pose_stream(robot: RobotHand, frames: int, fps: float = 30.0, seed: int = 0,
         u = u * u * (3 - 2 * u)
         angles = (1 - u) * poses[k] + u * poses[k + 1]
         time_s = t / fps
-        offset = wrist_travel * np.sin(2 * np.pi * np.array([0.23, 0.31, 0.17]) * time_s
-                                       + phase[:3])
-        turn = np.deg2rad(wrist_turn_deg) * np.sin(2 * np.pi * np.array([0.19, 0.27, 0.13])
-                                                   * time_s + phase[3:])
-        mujoco.mju_axisAngle2Quat(quat, turn / (np.linalg.norm(turn) + 1e-12),
-                                  float(np.linalg.norm(turn)))
+        offset = wrist_travel * np.sin(
+            2 * np.pi * np.array([0.23, 0.31, 0.17]) * time_s + phase[:3]
+        )
+        turn = np.deg2rad(wrist_turn_deg) * np.sin(
+            2 * np.pi * np.array([0.19, 0.27, 0.13]) * time_s + phase[3:]
+        )
+        mujoco.mju_axisAngle2Quat(
+            quat, turn / (np.linalg.norm(turn) + 1e-12), float(np.linalg.norm(turn))
+        )
         mujoco.mju_quat2Mat(rot, quat)
         out[t] = human.joints(angles, rot.reshape(3, 3) @ r_ref, centre + offset)
     return out

@@ -178,10 +178,12 @@ def test_export_command_keeps_the_weights_and_stores_the_training_data(tmp_path,
     exported, shipped = load_checkpoint(dst), load_checkpoint(src)
     assert exported["training_data"] == {"clean": "20000 samples, seed 0"}
     assert exported["model_state"].keys() == shipped["model_state"].keys()
-    assert all(torch.equal(exported["model_state"][k], v)
-               for k, v in shipped["model_state"].items())
+    assert all(
+        torch.equal(exported["model_state"][k], v) for k, v in shipped["model_state"].items()
+    )
     info.write_text("[1, 2]")
-    assert run(main, ["export", str(src), str(tmp_path / "bad.pt"),
-                      "--training-data", str(info)]) == 1
+    assert (
+        run(main, ["export", str(src), str(tmp_path / "bad.pt"), "--training-data", str(info)]) == 1
+    )
     assert "not a JSON object" in capsys.readouterr().err
     assert not (tmp_path / "bad.pt").exists()

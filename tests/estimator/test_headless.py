@@ -18,6 +18,7 @@ with Sampler(GenerateConfig(count=1)) as s:
 
 def test_inference_then_rendering_without_mujoco_gl_set():
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
-    done = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True,
-                          text=True, timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True, timeout=120
+    )
     assert done.returncode == 0, done.stderr[-2000:]

@@ -21,15 +21,25 @@ from estimator.train import TrainConfig, train
 def data(tmp_path_factory):
     root = tmp_path_factory.mktemp("data")
     generate(GenerateConfig(count=24, shard_size=12, seed=5), root / "clean", progress=False)
-    generate(GenerateConfig(kind="interacting", count=6, shard_size=6, seed=6),
-             root / "inter", progress=False)
+    generate(
+        GenerateConfig(kind="interacting", count=6, shard_size=6, seed=6),
+        root / "inter",
+        progress=False,
+    )
     return root
 
 
 def _config(data, **kw):
-    base = dict(steps=6, batch=8, train_points=64, test_points=96,
-                data=(str(data / "clean"), str(data / "inter")), val=(str(data / "clean"),),
-                checkpoint_minutes=1e-9, emd_subset=16)
+    base = dict(
+        steps=6,
+        batch=8,
+        train_points=64,
+        test_points=96,
+        data=(str(data / "clean"), str(data / "inter")),
+        val=(str(data / "clean"),),
+        checkpoint_minutes=1e-9,
+        emd_subset=16,
+    )
     base.update(kw)
     return TrainConfig(**base)
 
@@ -52,8 +62,9 @@ def test_resume_continues_bit_identically(data, tmp_path):
 
 def test_checkpoint_round_trip_and_inference(data, tmp_path):
     train(_config(data, interacting_ratio=0.5), tmp_path / "run", progress=False)
-    export_checkpoint(tmp_path / "run" / "checkpoint.pt", tmp_path / "ship.pt",
-                      {"clean": 24, "interacting": 6})
+    export_checkpoint(
+        tmp_path / "run" / "checkpoint.pt", tmp_path / "ship.pt", {"clean": 24, "interacting": 6}
+    )
     shipped = load_checkpoint(tmp_path / "ship.pt")
     assert "optimizer_state" not in shipped and shipped["training_data"]["clean"] == 24
     est = HandPoseEstimator.from_checkpoint(tmp_path / "ship.pt")
@@ -95,20 +106,49 @@ def test_nan_loss_stops_with_one_line_and_keeps_the_checkpoint(data, tmp_path, m
 
 def test_ddp_with_two_processes_runs(data, tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2",
-           "--master_port=29533", "-m", "estimator.train", "--data", str(data / "clean"),
-           "--data", str(data / "inter"), "--out", str(tmp_path / "ddp"), "--steps", "3",
-           "--batch", "8", "--points", "64", "--quiet"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--nproc_per_node=2",
+        "--master_port=29533",
+        "-m",
+        "estimator.train",
+        "--data",
+        str(data / "clean"),
+        "--data",
+        str(data / "inter"),
+        "--out",
+        str(tmp_path / "ddp"),
+        "--steps",
+        "3",
+        "--batch",
+        "8",
+        "--points",
+        "64",
+        "--quiet",
+    ]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300, env=env)
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert load_checkpoint(tmp_path / "ddp" / "checkpoint.pt")["step"] == 3
 
 
 def test_train_cli_errors_are_one_line(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "estimator.train", "--data", str(tmp_path),
-                           "--out", str(tmp_path / "o"), "--steps", "1"],
-                          capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "estimator.train",
+            "--data",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "o"),
+            "--steps",
+            "1",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1
     assert proc.stderr.strip().count("\n") == 0 and "no shards" in proc.stderr
-
-

@@ -65,32 +65,35 @@ def test_a_minimal_toml_hand_builds(tmp_path):
     assert robot.model.nu == 6  # the floating base's servos
 
 
-@pytest.mark.parametrize(("change", "message"), [
-    (('little_mcp = "l"', 'little_mcp = "nope"'), "keypoints.little_mcp: no site 'nope'"),
-    (('wrist = "w"', 'wristt = "w"'), "keypoints.wristt: not a joint name"),
-    (('wrist = "w"\n', ''), "keypoints lacks ['wrist']"),
-    (('file = "h.xml"', 'file = "../../etc/passwd"'), "leaves"),
-    (('file = "h.xml"', 'file = "missing.xml"'), "no such file"),
-    (('root = "palm"', 'root = "hand"'), "model.root: no body 'hand'"),
-    (('scale = 1.0', 'scale = -2'), "retarget.scale must be"),
-    (('scale = 1.0', 'scale = 1.0\nweight = 3'), "unknown retarget keys ['weight']"),
-    (('base = "floating"', 'base = "rocket"'), "model.base must be"),
-    (('[model]', '[modle]'), "unknown keys ['modle']"),
-    (('[model]', '[model'), "not valid TOML"),
-    (('[model]', 'x = ' + '[' * 3000 + ']' * 3000 + '\n[model]'), "nested too deeply"),
-    (('file = "h.xml"', 'file = "h\\u0000.xml"'), "not a usable path"),
-    (('file = "h.xml"', 'file = "h.xml"\npackage = "os.path"'), "top-level package"),
-    (('file = "h.xml"', 'file = "h.xml"\neulr = [0, 0, 0]'), "unknown model keys ['eulr']"),
-    (('scale = 1.0', 'scale = true'), "retarget.scale must be"),
-    (('scale = 1.0', 'scale = 1.0\niterations = 1000000'), "retarget.iterations must be"),
-    (('scale = 1.0', 'scale = 1.0\n[collision]\nfingers = 3'), "collision.fingers must be"),
-    (('scale = 1.0', 'scale = 1.0\n[collision]\nmargin = "x"'), "collision.margin must be"),
-    (('scale = 1.0', 'scale = 1.0\n[collision]\ntable = "no"'), "collision.table must be"),
-    (('wrist = "w"', '"wri\\nst" = "w"'), "keypoints.wri\\nst: not a joint name"),
-    (('scale = 1.0', 'scale = 1.0\n[sim]\narm_kp_scale = 0'), "sim.arm_kp_scale must be"),
-    (('scale = 1.0', 'scale = 1.0\n[sim]\nfinger_kp = true'), "sim.finger_kp must be"),
-    (('scale = 1.0', 'scale = 1.0\n[sim]\narm_kp = 3'), "unknown sim keys ['arm_kp']"),
-])
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (('little_mcp = "l"', 'little_mcp = "nope"'), "keypoints.little_mcp: no site 'nope'"),
+        (('wrist = "w"', 'wristt = "w"'), "keypoints.wristt: not a joint name"),
+        (('wrist = "w"\n', ""), "keypoints lacks ['wrist']"),
+        (('file = "h.xml"', 'file = "../../etc/passwd"'), "leaves"),
+        (('file = "h.xml"', 'file = "missing.xml"'), "no such file"),
+        (('root = "palm"', 'root = "hand"'), "model.root: no body 'hand'"),
+        (("scale = 1.0", "scale = -2"), "retarget.scale must be"),
+        (("scale = 1.0", "scale = 1.0\nweight = 3"), "unknown retarget keys ['weight']"),
+        (('base = "floating"', 'base = "rocket"'), "model.base must be"),
+        (("[model]", "[modle]"), "unknown keys ['modle']"),
+        (("[model]", "[model"), "not valid TOML"),
+        (("[model]", "x = " + "[" * 3000 + "]" * 3000 + "\n[model]"), "nested too deeply"),
+        (('file = "h.xml"', 'file = "h\\u0000.xml"'), "not a usable path"),
+        (('file = "h.xml"', 'file = "h.xml"\npackage = "os.path"'), "top-level package"),
+        (('file = "h.xml"', 'file = "h.xml"\neulr = [0, 0, 0]'), "unknown model keys ['eulr']"),
+        (("scale = 1.0", "scale = true"), "retarget.scale must be"),
+        (("scale = 1.0", "scale = 1.0\niterations = 1000000"), "retarget.iterations must be"),
+        (("scale = 1.0", "scale = 1.0\n[collision]\nfingers = 3"), "collision.fingers must be"),
+        (("scale = 1.0", 'scale = 1.0\n[collision]\nmargin = "x"'), "collision.margin must be"),
+        (("scale = 1.0", 'scale = 1.0\n[collision]\ntable = "no"'), "collision.table must be"),
+        (('wrist = "w"', '"wri\\nst" = "w"'), "keypoints.wri\\nst: not a joint name"),
+        (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp_scale = 0"), "sim.arm_kp_scale must be"),
+        (("scale = 1.0", "scale = 1.0\n[sim]\nfinger_kp = true"), "sim.finger_kp must be"),
+        (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp = 3"), "unknown sim keys ['arm_kp']"),
+    ],
+)
 def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
     (tmp_path / "h.xml").write_text(XML)
     path = _write(tmp_path, BASE.replace(*change))
@@ -125,14 +128,17 @@ def test_a_symlink_out_of_the_hand_folder_is_refused(tmp_path):
     assert load_hand(path).mjcf == hand / "h.xml"
 
 
-@pytest.mark.parametrize("mjcf", [
-    '<mujoco><include file="/etc/passwd"/></mujoco>',
-    '<mujoco><include file="../secret.xml"/></mujoco>',
-    '<mujoco><compiler meshdir="/etc"/><asset><mesh name="m" file="a.stl"/></asset></mujoco>',
-    '<mujoco><asset><mesh name="m" file="../../a.stl"/></asset></mujoco>',
-    '<mujoco><asset><texture name="t" type="cube" fileleft="/etc/a.png"/></asset></mujoco>',
-    '<mujoco><include file="inc.xml"/></mujoco>',  # inc.xml sets meshdir="../.."
-])
+@pytest.mark.parametrize(
+    "mjcf",
+    [
+        '<mujoco><include file="/etc/passwd"/></mujoco>',
+        '<mujoco><include file="../secret.xml"/></mujoco>',
+        '<mujoco><compiler meshdir="/etc"/><asset><mesh name="m" file="a.stl"/></asset></mujoco>',
+        '<mujoco><asset><mesh name="m" file="../../a.stl"/></asset></mujoco>',
+        '<mujoco><asset><texture name="t" type="cube" fileleft="/etc/a.png"/></asset></mujoco>',
+        '<mujoco><include file="inc.xml"/></mujoco>',  # inc.xml sets meshdir="../.."
+    ],
+)
 def test_an_mjcf_cannot_name_files_outside_the_hand_folder(tmp_path, mjcf):
     (tmp_path / "h.xml").write_text(mjcf)
     (tmp_path / "inc.xml").write_text('<mujocoinclude><compiler meshdir="../.."/></mujocoinclude>')
@@ -166,21 +172,70 @@ def _toml_document(config: dict) -> str:
 
 
 SHIPPED = {name: tomllib.loads((hands_dir() / f"{name}.toml").read_text()) for name in hand_names()}
-PLAUSIBLE_KEYS = ["model", "file", "package", "root", "palm", "base", "pos", "euler", "sites",
-                  "body", "keypoints", "wrist", "index_tip", "retarget", "scale", "tip_scale",
-                  "iterations", "pinch", "collision", "fingers", "table", "margin", "sim",
-                  "finger_kp", "arm_kp_scale", "name"]
-PLAUSIBLE_VALUES = st.sampled_from([
-    "auto", "scale", "floating", "model", "palm", "gymnasium_robotics", "os.path", "", "h.xml",
-    "../../etc/passwd", "/etc/passwd", "human/../human/human.xml", "quad16", 0, -1, 1e300, 10**30,
-    True, [0.0, 0.0], [0.0, 0.0, 0.0, 0.0], {"body": "palm"},
-])
+PLAUSIBLE_KEYS = [
+    "model",
+    "file",
+    "package",
+    "root",
+    "palm",
+    "base",
+    "pos",
+    "euler",
+    "sites",
+    "body",
+    "keypoints",
+    "wrist",
+    "index_tip",
+    "retarget",
+    "scale",
+    "tip_scale",
+    "iterations",
+    "pinch",
+    "collision",
+    "fingers",
+    "table",
+    "margin",
+    "sim",
+    "finger_kp",
+    "arm_kp_scale",
+    "name",
+]
+PLAUSIBLE_VALUES = st.sampled_from(
+    [
+        "auto",
+        "scale",
+        "floating",
+        "model",
+        "palm",
+        "gymnasium_robotics",
+        "os.path",
+        "",
+        "h.xml",
+        "../../etc/passwd",
+        "/etc/passwd",
+        "human/../human/human.xml",
+        "quad16",
+        0,
+        -1,
+        1e300,
+        10**30,
+        True,
+        [0.0, 0.0],
+        [0.0, 0.0, 0.0, 0.0],
+        {"body": "palm"},
+    ]
+)
 TOML_VALUES = st.recursive(
-    st.booleans() | st.integers(-(2**70), 2**70) | st.floats() | st.text(max_size=6)
+    st.booleans()
+    | st.integers(-(2**70), 2**70)
+    | st.floats()
+    | st.text(max_size=6)
     | PLAUSIBLE_VALUES,
-    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner,
-                                                                 max_size=3),
-    max_leaves=6).map(copy.deepcopy)  # a fresh copy: mutations must not reach a sampled list
+    lambda inner: (
+        st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=4), inner, max_size=3)
+    ),
+    max_leaves=6,
+).map(copy.deepcopy)  # a fresh copy: mutations must not reach a sampled list
 
 
 def _places(node, prefix=()):
@@ -239,8 +294,9 @@ def _loads_or_one_line_error(path) -> None:
         assert inside or "gymnasium_robotics" in config.mjcf.parts, config.mjcf
 
 
-SETTINGS = settings(max_examples=120, deadline=None,
-                    suppress_health_check=[HealthCheck.function_scoped_fixture])
+SETTINGS = settings(
+    max_examples=120, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 
 
 @SETTINGS
@@ -282,10 +338,15 @@ def test_the_one_frame_palm_frame_agrees_with_the_batched_one():
     rng = np.random.default_rng(0)
     w, i, li = rng.normal(size=(3, 500, 3))  # (500, 3) each
     batched = palm_frame(w, i, li)  # (500, 3, 3)
-    np.testing.assert_allclose(batched @ batched.transpose(0, 2, 1), np.broadcast_to(
-        np.eye(3), batched.shape), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        batched @ batched.transpose(0, 2, 1),
+        np.broadcast_to(np.eye(3), batched.shape),
+        rtol=0,
+        atol=1e-12,
+    )
     np.testing.assert_allclose(np.linalg.det(batched), 1.0, rtol=0, atol=1e-12)
     for k in range(len(w)):
-        np.testing.assert_allclose(palm_frame_one(w[k], i[k], li[k]), batched[k], rtol=0,
-                                   atol=1e-12)
+        np.testing.assert_allclose(
+            palm_frame_one(w[k], i[k], li[k]), batched[k], rtol=0, atol=1e-12
+        )
         np.testing.assert_allclose(palm_frame(w[k], i[k], li[k]), batched[k], rtol=0, atol=1e-12)
