@@ -174,6 +174,19 @@ BENCHES = (
             Spec("render_fps", "teleop video rendering + encoding", "frames/s"),
         ),
     ),
+    Bench(
+        "transfer",
+        "teleop.transfer bench --hand adroit --quick --json --quiet",
+        f"teleop.transfer bench --hand adroit --recordings {DEMO} --json --quiet",
+        (
+            Spec("sources.truth.success_rate", "grasp transfer, truth-driven, 8 recordings",
+                 "share"),
+            Spec("sources.estimate.success_rate",
+                 "grasp transfer, estimate-driven, 8 recordings", "share"),
+            Spec("sources.truth.pushed_before_grasp", "objects pushed before the grasp, truth",
+                 "share"),
+        ),
+    ),
 )
 
 
