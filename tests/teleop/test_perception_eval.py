@@ -12,7 +12,7 @@ import teleop.perception_eval as pe
 from estimator.infer import SEPARATIONS
 from estimator.skeleton import JOINT_INDEX, PALM, TIPS
 from teleop.cli import run as run_cli
-from teleop.recording import Recording, save_recording
+from teleop.recording import save_recording
 
 
 def _joints(frames: int = 4) -> np.ndarray:
@@ -92,24 +92,9 @@ def test_the_default_set_is_at_least_48_recordings_of_both_splits():
     assert sum(pe.DEFAULT_SET.values()) >= 48 and set(pe.DEFAULT_SET) == {"train", "test"}
 
 
-def _tiny(joints: bool = True, pose: bool = True, phases: bool = True) -> Recording:
-    frames = 3
-    return Recording(
-        depth=np.zeros((frames, 8, 8), np.uint16),
-        intrinsics=np.array([10.0, 10.0, 3.5, 3.5]),
-        timestamps=np.arange(frames) / 30.0,
-        joints=_joints(frames).astype(np.float32) if joints else None,
-        camera_to_world=np.eye(4) if pose else None,
-        meta={
-            "object": {"name": "x", "split": "train"},
-            **({"phases": ["approach"] * frames} if phases else {}),
-        },
-    )
-
-
-def test_bad_input_is_one_line(tmp_path, capsys):
-    save_recording(_tiny(joints=False), tmp_path / "nojoints.npz")
-    save_recording(_tiny(pose=False), tmp_path / "nopose.npz")
+def test_bad_input_is_one_line(tmp_path, capsys, tiny):
+    save_recording(tiny(joints=False), tmp_path / "nojoints.npz")
+    save_recording(tiny(pose=False), tmp_path / "nopose.npz")
     (tmp_path / "empty").mkdir()
     (tmp_path / "junk.npz").write_text("not an archive")
     cases = {
@@ -124,7 +109,7 @@ def test_bad_input_is_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
     good = tmp_path / "good.npz"
-    save_recording(_tiny(), good)
+    save_recording(tiny(), good)
     for flags in (["--separation", "sideways"], ["--source", "guess"]):
         assert run_cli(pe.main, ["--recordings", str(good), "--quiet", *flags]) == 1
         assert capsys.readouterr().err.count("\n") == 1

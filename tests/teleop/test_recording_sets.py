@@ -4,33 +4,11 @@ from __future__ import annotations
 
 import json
 
-import numpy as np
-
 from teleop import TeleopError
-from teleop.recording import Recording
 from teleop.recording_sets import seeded_set, set_name
 
 
-def _joints(frames: int) -> np.ndarray:
-    return np.zeros((frames, 21, 3)) + [0.0, 0.0, 0.5]
-
-
-def _tiny(joints: bool = True, pose: bool = True, phases: bool = True) -> Recording:
-    frames = 3
-    return Recording(
-        depth=np.zeros((frames, 8, 8), np.uint16),
-        intrinsics=np.array([10.0, 10.0, 3.5, 3.5]),
-        timestamps=np.arange(frames) / 30.0,
-        joints=_joints(frames).astype(np.float32) if joints else None,
-        camera_to_world=np.eye(4) if pose else None,
-        meta={
-            "object": {"name": "x", "split": "train"},
-            **({"phases": ["approach"] * frames} if phases else {}),
-        },
-    )
-
-
-def test_the_set_is_made_once_resumes_and_notes_what_failed(tmp_path, monkeypatch):
+def test_the_set_is_made_once_resumes_and_notes_what_failed(tmp_path, monkeypatch, tiny):
     import teleop.record_synthetic
 
     monkeypatch.setenv("HOME", str(tmp_path))
@@ -41,7 +19,7 @@ def test_the_set_is_made_once_resumes_and_notes_what_failed(tmp_path, monkeypatc
         made.append(seed)
         if seed % 3 == 1:
             raise TeleopError(f"no grasp of {obj.name}")
-        return _tiny()
+        return tiny()
 
     monkeypatch.setattr(teleop.record_synthetic, "record", record)
     files = seeded_set(counts, progress=False)
