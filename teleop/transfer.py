@@ -169,6 +169,8 @@ def bench(
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
     _check_sources(sources)
+    if not recordings:
+        raise TeleopError("grasp transfer needs at least one recording")
     log = None
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
