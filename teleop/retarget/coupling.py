@@ -21,7 +21,6 @@ from typing import NamedTuple
 import mink
 import mujoco
 import numpy as np
-from mink.limits.limit import Constraint
 
 _JOINT_WRAP = int(mujoco.mjtWrap.mjWRAP_JOINT)
 
@@ -71,10 +70,15 @@ def couplings(model: mujoco.MjModel) -> list[Coupling]:
     return out
 
 
+def tendon_lengths(coupled: list[Coupling], qpos: np.ndarray) -> np.ndarray:
+    """(n,) each coupling's tendon length (m) at ``qpos``: ``coef . q``."""
+    return np.array([c.coef @ qpos[c.qpos] for c in coupled])
+
+
 def coupling_violation(coupled: list[Coupling], qpos: np.ndarray) -> np.ndarray:
     """(n,) how far (tendon metres) each coupling's length lies outside its range at ``qpos``
     (0 where it holds)."""
-    length = np.array([c.coef @ qpos[c.qpos] for c in coupled])
+    length = tendon_lengths(coupled, qpos)
     lo = np.array([c.lo for c in coupled])
     hi = np.array([c.hi for c in coupled])
     return np.maximum(0.0, np.maximum(lo - length, length - hi)) if coupled else np.zeros(0)
@@ -102,14 +106,15 @@ class TendonLimit(mink.Limit):
         self._lo = np.array([c.lo for c in self.couplings])
         self._hi = np.array([c.hi for c in self.couplings])
 
-    def compute_qp_inequalities(self, configuration: mink.Configuration, dt: float) -> Constraint:
+    def compute_qp_inequalities(
+        self, configuration: mink.Configuration, dt: float
+    ) -> mink.Constraint:
         del dt  # position limits do not depend on the step's duration
         if not self.couplings:
-            return Constraint()
-        q = configuration.q
-        length = np.array([c.coef @ q[c.qpos] for c in self.couplings])
+            return mink.Constraint()
+        length = tendon_lengths(self.couplings, configuration.q)
         h = np.concatenate([self.gain * (self._hi - length), self.gain * (length - self._lo)])
-        return Constraint(G=self._G, h=h)
+        return mink.Constraint(G=self._G, h=h)
 
 
-__all__ = ["Coupling", "TendonLimit", "coupling_violation", "couplings"]
+__all__ = ["Coupling", "TendonLimit", "coupling_violation", "couplings", "tendon_lengths"]

@@ -10,7 +10,7 @@ from teleop.record_synthetic import record
 from teleop.recording import Recording, save_recording
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="package")
 def short_recording(tmp_path_factory):
     """About 30 frames of the hand reaching for, grasping and lifting a mug."""
     path = tmp_path_factory.mktemp("rec") / "short.npz"
