@@ -1,13 +1,16 @@
 """Headless grasp-quality evaluation in MuJoCo physics.
 
     python -m teleop.grasp_eval --run runs/demo --json grasp.json --plots plots/
+    python -m teleop.grasp_eval --run runs/bunny --object-mesh bunny.obj
     python -m teleop.grasp_eval --grasps grasps.npz --json grasp.json
     python -m teleop.grasp_eval --dataset teleop/grasp-adroit-truth-v0 --root runs/minari
 
 A grasp is a robot hand configuration (commanded and actual actuated joints), an object and
 its pose, all in the world of ``scenes/table.xml``. From a teleop run (``teleop.run``'s
 ``trajectory.npz``) the grasp is the frame of firmest hold, the one with the most robot-object
-contacts (the latest of ties), or ``--frame K``. A ``--grasps`` file holds several: ``hand``
+contacts (the latest of ties), or ``--frame K``. A run of a mesh object (``teleop.run
+--object-mesh``) remembers the mesh's path and SHA-256 in ``metrics.json``: it is scored with
+that file while its content is unchanged, or with ``--object-mesh FILE`` of the same content. A ``--grasps`` file holds several: ``hand``
 (a string), ``object`` (G,) names, ``object_pose`` (G, 7) xyz + wxyz, ``robot_joint_names``
 (n,), ``robot_qpos`` (G, n) and optionally ``robot_target`` (G, n) (default: ``robot_qpos``).
 From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
@@ -75,6 +78,7 @@ class Grasp:
     qpos: np.ndarray  # (n,) actual
     target: np.ndarray  # (n,) commanded
     source: str  # where it came from (file and frame)
+    object_mesh: str | None = None  # the mesh file of a mesh object (``teleop.run --object-mesh``)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -93,6 +97,30 @@ def _file_hand(source: str | Path, hand, override: str | None) -> str:
         raise TeleopError(one_line(f"{source}: hand {str(hand)[:80]!r} is not a shipped hand "
                                    f"({', '.join(hand_names())}); name its TOML file with --hand"))
     return hand
+
+
+def _run_mesh(folder: Path, recorded, override: str | None) -> str | None:
+    """The mesh file to score a run with: ``override`` or the one ``metrics.json`` recorded,
+    which must still hold the content the run was made with."""
+    if recorded is None and override is None:
+        return None
+    if not (isinstance(recorded, dict) and isinstance(recorded.get("path"), str)
+            and isinstance(recorded.get("sha256"), str)):
+        if recorded is not None:
+            raise TeleopError(f"{folder / 'metrics.json'}: object_mesh must hold a path and a "
+                              "sha256")
+        raise TeleopError(f"{folder}: --object-mesh: the run grasped a procedural object, not "
+                          "a mesh")
+    from teleop.recording import mesh_identity
+
+    path = Path(override if override is not None else recorded["path"])
+    if not path.is_file():
+        hint = "" if override is not None else "; pass --object-mesh FILE"
+        raise TeleopError(one_line(f"{folder}: the run's object mesh {path} is gone{hint}"))
+    if mesh_identity(path)["sha256"] != recorded["sha256"]:
+        raise TeleopError(one_line(f"{folder}: {path} is not the mesh the run grasped (its "
+                                   "content changed since)"))
+    return str(path)
 
 
 def _check_grasp_arrays(source: str | Path, data: dict, frames: int | None = None) -> int:
@@ -120,8 +148,9 @@ def _check_grasp_arrays(source: str | Path, data: dict, frames: int | None = Non
 
 
 def grasp_from_run(folder: str | Path, frame: int | None = None,
-                   hand: str | None = None) -> Grasp:
-    """The grasp of a ``teleop.run`` folder (module docstring); ``hand`` replaces the run's."""
+                   hand: str | None = None, object_mesh: str | None = None) -> Grasp:
+    """The grasp of a ``teleop.run`` folder (module docstring); ``hand`` replaces the run's,
+    ``object_mesh`` is the file of a mesh object moved since the run."""
     folder = Path(folder)
     try:
         metrics = json.loads((folder / "metrics.json").read_text())
@@ -143,10 +172,11 @@ def grasp_from_run(folder: str | Path, frame: int | None = None,
         frame = int(len(contacts) - 1 - np.argmax(contacts[::-1]))
     if not 0 <= frame < len(contacts):
         raise TeleopError(f"{folder}: --frame {frame} outside 0..{len(contacts) - 1}")
+    mesh = _run_mesh(folder, metrics.get("object_mesh"), object_mesh)
     return Grasp(_file_hand(folder / "metrics.json", metrics.get("hand"), hand),
                  str(metrics["object"]), traj["object_pose"][frame],
                  tuple(str(n) for n in traj["robot_joint_names"]), traj["robot_qpos"][frame],
-                 traj.get("robot_target", traj["robot_qpos"])[frame], f"{folder}#{frame}")
+                 traj.get("robot_target", traj["robot_qpos"])[frame], f"{folder}#{frame}", mesh)
 
 
 def grasps_from_dataset(dataset_id: str, root: str | None = None,
@@ -266,7 +296,7 @@ class _Setup:
         from teleop.sim import RobotScene
 
         try:
-            self.obj = load_object(grasp.object, None)
+            self.obj = load_object(grasp.object, grasp.object_mesh)
         except EstimatorError as e:
             raise TeleopError(str(e)) from None
         self.scene = RobotScene(grasp.hand, self.obj, np.asarray(grasp.object_pose), settle=0.0)
@@ -505,6 +535,9 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--dataset", help="a Minari dataset of teleop/GraspImitation-v0 episodes")
     p.add_argument("--root", default=None, help="with --dataset: the Minari datasets folder")
     p.add_argument("--frame", type=int, default=None, help="with --run: this frame's grasp")
+    p.add_argument("--object-mesh", default=None,
+                   help="with --run: the mesh file of a run made with --object-mesh, when it "
+                        "moved since (its content must be the same)")
     p.add_argument("--hand", default=None,
                    help="evaluate with this hand (a name or a TOML file) instead of the one the "
                         "run or grasps file names (which must be a shipped hand)")
@@ -515,7 +548,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     if args.run:
-        grasps = [grasp_from_run(r, args.frame, args.hand) for r in args.run]
+        grasps = [grasp_from_run(r, args.frame, args.hand, args.object_mesh) for r in args.run]
     elif args.dataset:
         grasps = grasps_from_dataset(args.dataset, args.root, args.hand)
     else:

@@ -2,6 +2,7 @@
 
     python -m teleop.record_synthetic --object mug_001 --out rec.npz --seed 0
     python -m teleop.record_synthetic --object-mesh bunny.obj --out rec.npz
+    python -m teleop.record_synthetic --object mug_001 --out reach.npz --no-grasp
 
 The world is the table's frame (top at z = 0, origin at its centre). The synthetic human hand
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
@@ -18,12 +19,22 @@ lift       hand and object rise ``lift`` m together
 hold       they stay
 =========  ====================================================================================
 
+With ``--no-grasp`` the hand reaches and withdraws without closing (what a teleoperated robot
+must not turn into a grasp): approach and descend as above, then
+
+=========  ====================================================================================
+hover      the open hand stays at the grasp pose as long as ``close`` would last
+withdraw   it rises ``lift`` m, still open, as long as ``lift`` would last; the object stays
+hold       the hand stays there
+=========  ====================================================================================
+
 A fixed depth camera behind and above the hand (the egocentric views the estimator was trained
 on) records uint16 millimetres with the sensor noise of ``estimator.synth.render.DepthNoise``,
 table included. The file follows the recording format (``teleop.recording``; docs/formats.md):
 ``joints`` are the true joints in the camera frame, ``camera_to_world`` the camera's pose, and
 ``meta`` holds the object (name, category, the per-frame world pose ``object_poses`` (T, 7)
-xyz + wxyz), the grasp family, the hand shape, the phases and the seed.
+xyz + wxyz), the grasp family, the hand shape, the phases, the seed and ``intent``: ``"grasp"``,
+or ``"reach"`` for a recording made with ``--no-grasp``.
 """
 
 from __future__ import annotations
@@ -46,6 +57,8 @@ CAMERA = Intrinsics(fx=SYNTHHANDS.fx / 2, fy=SYNTHHANDS.fy / 2, cx=159.5, cy=119
 # Camera position relative to the grasp's palm centre, and the point it looks at (world).
 CAMERA_OFFSET = np.array([0.05, -0.36, 0.40])
 PHASES = (("approach", 0.8), ("descend", 0.5), ("close", 0.6), ("lift", 0.9), ("hold", 0.4))
+REACH_PHASES = (("approach", 0.8), ("descend", 0.5), ("hover", 0.6), ("withdraw", 0.9),
+                ("hold", 0.4))  # --no-grasp
 TABLE_HALF = (0.45, 0.45, 0.025)
 WANTED_PALM = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])  # fingers +y, palm down
 MAX_PALM_OFFSET = np.deg2rad(35)
@@ -152,14 +165,16 @@ def _smooth(u: float) -> float:
     return u * u * (3 - 2 * u)
 
 
-def trajectory(plan: Plan, lift: float = 0.15, time_scale: float = 1.0):
+def trajectory(plan: Plan, lift: float = 0.15, time_scale: float = 1.0, grasp: bool = True):
     """Per frame: (phase, hand angles (22,), palm body position, object position); the
-    phases last ``time_scale`` times their ``PHASES`` durations."""
+    phases last ``time_scale`` times their ``PHASES`` (``REACH_PHASES`` without ``grasp``)
+    durations."""
     open_angles = 0.2 * plan.angles
     up = np.array([0.0, 0.0, 1.0])
     above = plan.hand_pos + 0.06 * up
     start = plan.hand_pos + np.array([0.0, -0.12, 0.16])
-    phases = [(name, duration * time_scale) for name, duration in PHASES]
+    phases = [(name, duration * time_scale) for name, duration in
+              (PHASES if grasp else REACH_PHASES)]
     t_total = sum(d for _, d in phases)
     frames = []
     for i in range(round(t_total * FPS)):
@@ -178,6 +193,9 @@ def trajectory(plan: Plan, lift: float = 0.15, time_scale: float = 1.0):
             angles, pos = open_angles, above + (plan.hand_pos - above) * u
         elif name == "close":
             angles, pos = open_angles + (plan.angles - open_angles) * u, plan.hand_pos
+        elif not grasp:  # hover, withdraw and hold: open, and the object stays
+            rise = {"hover": 0.0, "withdraw": u}.get(name, 1.0)
+            angles, pos = open_angles, plan.hand_pos + lift * rise * up
         else:
             height = lift * (u if name == "lift" else 1.0)
             angles, pos = plan.angles, plan.hand_pos + height * up
@@ -200,15 +218,17 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return pose
 
 
-def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: float = 1.0):
-    """Render the recording; returns a ``teleop.recording.Recording``."""
+def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: float = 1.0,
+           grasp: bool = True):
+    """Render the recording (``grasp=False``: ``--no-grasp``); returns a
+    ``teleop.recording.Recording``."""
     from estimator.synth.hand import HandModel, build_hand_spec
     from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera
     from teleop.recording import Recording
 
     rng = np.random.default_rng(seed)
     plan = plan_grasp(obj, rng)
-    frames = trajectory(plan, lift, time_scale)
+    frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
     world_to_cam = np.linalg.inv(cam_to_world)
@@ -249,6 +269,7 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
         "object": {"name": obj.name, "category": obj.category, "split": obj.split},
         "object_poses": poses, "grasp_family": plan.family, "hand_shape": "mean",
         "phases": [name for name, *_ in frames], "lift_m": lift,
+        "intent": "grasp" if grasp else "reach",
     }
     return Recording(depth=depth, intrinsics=CAMERA.as_array().astype(np.float64),
                      timestamps=np.arange(len(frames)) / FPS, joints=joints,
@@ -272,17 +293,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--lift", type=float, default=0.15, help="metres the object is lifted")
     p.add_argument("--no-noise", action="store_true", help="perfect depth")
+    p.add_argument("--no-grasp", action="store_true",
+                   help="the hand reaches and withdraws open: the object must stay")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="phase durations times this (0.5: twice as fast, half the frames)")
     args = p.parse_args(argv)
     if not 0.1 <= args.time_scale <= 10:
         raise TeleopError("--time-scale must lie in [0.1, 10]")
     obj = load_object(args.object, args.object_mesh)
-    rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale)
+    rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale,
+                 grasp=not args.no_grasp)
     save_recording(rec, args.out)
     size = Path(args.out).stat().st_size
     print(json.dumps({"written": args.out, "frames": rec.frames, "bytes": size,
-                      "object": obj.name, "grasp_family": rec.meta["grasp_family"]}))
+                      "object": obj.name, "grasp_family": rec.meta["grasp_family"],
+                      "intent": rec.meta["intent"]}))
     return 0
 
 

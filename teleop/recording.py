@@ -37,6 +37,7 @@ one-line error and exit status 1.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import sys
@@ -191,6 +192,12 @@ def recorded_object(meta: dict, mesh: str | None = None) -> SynthObject | None:
         return None  # a mesh object needs --object-mesh: a recording never names files to read
     library = ObjectLibrary.procedural()
     return library.get(name) if name in library.names() else None
+
+
+def mesh_identity(path: str | Path) -> dict:
+    """What a run records of its ``--object-mesh`` file: absolute path and SHA-256."""
+    path = Path(path).resolve()
+    return {"path": str(path), "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
 
 
 # --- validation ---------------------------------------------------------------------------

@@ -10,6 +10,10 @@ of a larger one and both share the files. They are made into
 recording at a time, each written atomically, so that an interrupted making resumes where it
 stopped; an attempt whose grasp cannot be planned is noted in the split's ``skipped.json`` and
 not tried again.
+
+A third kind, ``reach``, holds recordings whose hand reaches for the object and withdraws
+without closing (``teleop.record_synthetic --no-grasp``), of objects of both splits (the
+attempts of ``make_recordings --split all``): the robot must leave those objects on the table.
 """
 
 from __future__ import annotations
@@ -25,6 +29,7 @@ from teleop import TeleopError
 
 SEED = 100
 SET_VERSION = 1  # raised whenever the recordings of the same seed change
+REACH = "reach"  # the kind of no-grasp recordings
 
 
 def set_name(seed: int = SEED) -> str:
@@ -95,9 +100,9 @@ def _check_scorable(path: Path) -> None:
 
 
 def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
-    """The first ``count`` recordings of ``make_recordings`` for ``split`` and ``seed`` in
-    ``folder``: those there are reused, the others made (failed attempts noted in
-    ``skipped.json``)."""
+    """The first ``count`` recordings of ``make_recordings`` for ``split`` (``REACH``: the
+    attempts of split ``all``, recorded ``--no-grasp``) and ``seed`` in ``folder``: those there
+    are reused, the others made (failed attempts noted in ``skipped.json``)."""
     from estimator.io import write_json
     from estimator.objects import ObjectLibrary
     from teleop.cli import ERRORS
@@ -110,7 +115,8 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     skipped = json.loads(noted.read_text()) if noted.is_file() else []
     tried = {(s["object"], s["seed"]) for s in skipped}
     library, written = ObjectLibrary.procedural(), []
-    for name, attempt_seed in attempts(split, seed, count):
+    reach = split == REACH
+    for name, attempt_seed in attempts("all" if reach else split, seed, count):
         if len(written) == count:
             break
         path = folder / f"rec_{len(written):03d}_{name}.npz"
@@ -120,7 +126,7 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
         if (name, attempt_seed) in tried:
             continue
         try:
-            rec = record(library.get(name), attempt_seed)
+            rec = record(library.get(name), attempt_seed, grasp=not reach)
         except ERRORS as e:
             skipped.append({"object": name, "seed": attempt_seed, "error": str(e)})
             write_json(noted, skipped)
@@ -133,4 +139,4 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     return written
 
 
-__all__ = ["SEED", "SET_VERSION", "recording_files", "seeded_set", "set_name"]
+__all__ = ["REACH", "SEED", "SET_VERSION", "recording_files", "seeded_set", "set_name"]

@@ -38,7 +38,9 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     robot is from the IK's pose: ``palm``, world; ``fingertips_in_palm``),
                     ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
-                    ``render_fps``, and the settings (``separation`` when one is on)
+                    ``render_fps``, and the settings (``separation`` when one is on);
+                    with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
+                    and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
 ==================  ==========================================================================
 
 ``grasp_success``: the object rose at least ``LIFT_SUCCESS`` (``teleop.trajectory``) above where
@@ -92,7 +94,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
         object_mesh: str | None = None, separation: str = "none") -> dict:
     from teleop.perception import separation_named
-    from teleop.recording import first_object_pose, load_recording
+    from teleop.recording import first_object_pose, load_recording, mesh_identity
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
@@ -114,6 +116,8 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         metrics["input"] = str(input_path)
         if separation != "none":
             metrics["separation"] = separation
+        if object_mesh is not None:  # what teleop.grasp_eval needs to score this run
+            metrics["object_mesh"] = mesh_identity(object_mesh)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
         commit()
     except BaseException:

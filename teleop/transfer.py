@@ -6,8 +6,10 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
-each are ``teleop.perception_eval``'s. ``--quick`` takes the first 4 of each split. A recording
-must name a procedural object (a mesh object needs ``teleop.run --object-mesh``).
+each are ``teleop.perception_eval``'s, and the first 16 of the set's no-grasp recordings (kind
+``reach``: the hand reaches and withdraws open). ``--quick`` takes the first 4 of each split and
+2 no-grasp ones. A recording must name a procedural object (a mesh object needs ``teleop.run
+--object-mesh``); one whose meta says ``"intent": "reach"`` is a no-grasp recording.
 
 Per run (``teleop.run`` without video), the figures are read from its ``metrics.json`` and
 ``trajectory.npz``:
@@ -17,13 +19,17 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 ``pushed``         the object moved more than ``PUSH_SHIFT`` (or turned more than
                    ``PUSH_TURN_DEG``) from its start before the recording's ``close`` phase:
                    the robot knocked it before the human grasped
+``stayed``         no-grasp recordings: the object never rose ``STAY_RISE`` above where it
+                   rested (it stayed on the table); ``disturbed``: it moved more than
+                   ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at some point
 ``tracking``       ``tracking_error_mm``: the simulated palm (world) and fingertips (palm
                    frame) from the IK's pose, mean over frames
 ``loop_fps``       the run's loop (estimate + retarget + physics) frames per second
 =================  ==========================================================================
 
-The report, per source: the success rate over all recordings, per split and per object
-category, the share pushed before the grasp, the mean tracking errors and loop rate, and one row
+The report, per source: the success rate over the grasp recordings, per split and per object
+category, the share pushed before the grasp, the share of no-grasp recordings that stayed on
+the table (``no_grasp``), the mean tracking errors and loop rate, and one row
 per recording. Each finished run is appended to ``OUT/runs.jsonl`` (``--out``), so that an
 interrupted bench resumes where it stopped.
 """
@@ -44,23 +50,30 @@ from teleop import TeleopError
 SOURCES = ("truth", "estimate")
 DEFAULT_COUNT = 48  # recordings per object split
 QUICK_COUNT = 4
+REACH_COUNT = 16  # no-grasp recordings in the default set
+QUICK_REACH_COUNT = 2
+STAY_RISE = 0.01  # m
 PUSH_SHIFT = 0.01  # m
 PUSH_TURN_DEG = 10.0
 
 
-def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bool | None:
-    """Whether the object (T, 7 world poses, xyz + wxyz) left its start by more than
-    ``PUSH_SHIFT`` or turned by more than ``PUSH_TURN_DEG`` before the first ``close`` frame;
-    None when the recording names no phases."""
-    if not phases or "close" not in phases:
+def moved(object_pose: np.ndarray) -> bool | None:
+    """Whether the object (T, 7 world poses, xyz + wxyz) left its first pose by more than
+    ``PUSH_SHIFT`` or turned by more than ``PUSH_TURN_DEG``; None without finite poses."""
+    if len(object_pose) == 0 or not np.isfinite(object_pose).all():
         return None
-    before = object_pose[: phases.index("close")]
-    if len(before) == 0 or not np.isfinite(before).all():
-        return None
-    shift = np.linalg.norm(before[:, :3] - before[0, :3], axis=1).max()
-    dots = np.abs(before[:, 3:] @ before[0, 3:]).clip(0.0, 1.0)
+    shift = np.linalg.norm(object_pose[:, :3] - object_pose[0, :3], axis=1).max()
+    dots = np.abs(object_pose[:, 3:] @ object_pose[0, 3:]).clip(0.0, 1.0)
     turn = np.degrees(2 * np.arccos(dots)).max()
     return bool(shift > PUSH_SHIFT or turn > PUSH_TURN_DEG)
+
+
+def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bool | None:
+    """``moved`` before the first ``close`` frame; None when the recording names no phases
+    or no close."""
+    if not phases or "close" not in phases:
+        return None
+    return moved(object_pose[: phases.index("close")])
 
 
 def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None) -> dict:
@@ -89,15 +102,20 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
             object_pose = z["object_pose"]
     phases = meta.get("phases") if isinstance(meta.get("phases"), list) else None
     track = m["tracking_error_mm"] or {}
+    reach = meta.get("intent") == "reach"
+    rise = m.get("object_lift_m")
     return {
-        "recording": recording.name,
+        "recording": _key(recording),
         "source": source,
+        "intent": "reach" if reach else "grasp",
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
         "success": bool(m["grasp_success"]),
         "lift_m": m.get("object_lift_m"),
-        "pushed": pushed_before_grasp(object_pose, phases),
+        "pushed": None if reach else pushed_before_grasp(object_pose, phases),
+        "stayed": bool(rise is not None and rise < STAY_RISE) if reach else None,
+        "disturbed": moved(object_pose) if reach else None,
         "palm_tracking_mm": track.get("palm", {}).get("mean"),
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
         "loop_fps": m["loop_fps"],
@@ -120,6 +138,15 @@ def summarise(rows: list[dict]) -> dict:
         values = [r[key] for r in rows if r[key] is not None]
         return round(float(np.mean(values)), 2) if values else None
 
+    reach = [r for r in rows if r.get("intent") == "reach"]
+    rows = [r for r in rows if r.get("intent") != "reach"]
+    no_grasp = {
+        "runs": len(reach),
+        "stayed_on_table": sum(r["stayed"] for r in reach),
+        "stayed_rate": round(sum(r["stayed"] for r in reach) / len(reach), 3) if reach else None,
+        "disturbed": sum(bool(r["disturbed"]) for r in reach),
+    }
+
     by: dict[str, dict[str, list[dict]]] = {
         "split": defaultdict(list),
         "category": defaultdict(list),
@@ -128,13 +155,19 @@ def summarise(rows: list[dict]) -> dict:
         for key in by:
             by[key][str(r[key])].append(r)
     return {
-        **rate(rows),
+        **(rate(rows) if rows else {"runs": 0}),
+        "no_grasp": no_grasp,
         "splits": {k: rate(v) for k, v in sorted(by["split"].items())},
         "categories": {k: rate(v) for k, v in sorted(by["category"].items())},
         "palm_tracking_mm": mean("palm_tracking_mm"),
         "fingertip_tracking_mm": mean("fingertip_tracking_mm"),
         "loop_fps": mean("loop_fps"),
     }
+
+
+def _key(recording: Path) -> str:
+    """A recording's name in the report: its folder and file (the set's kinds share names)."""
+    return f"{recording.parent.name}/{recording.name}"
 
 
 def _done(log: Path | None) -> dict[tuple[str, str], dict]:
@@ -180,7 +213,7 @@ def bench(
     jobs = [(r, s) for s in sources for r in recordings]
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
-            row = done.get((recording.name, source))
+            row = done.get((_key(recording), source))
             if row is None:
                 row = run_one(recording, hand, source, checkpoint)
                 if log is not None:
@@ -220,15 +253,18 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--json", action="store_true", help="print the whole report as JSON")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    from teleop.recording_sets import recording_files, seeded_set
+    from teleop.recording_sets import REACH, recording_files, seeded_set
 
     sources = tuple(s for s in args.sources.split(",") if s)
     _check_sources(sources)  # before any recording is made
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
+    reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
     files = (
         recording_files(args.recordings)
         if args.recordings
-        else seeded_set({"train": count, "test": count}, progress=not args.quiet)
+        else seeded_set(
+            {"train": count, "test": count, REACH: reach}, progress=not args.quiet
+        )
     )
     report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet)
     if args.json:
@@ -236,10 +272,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for source, s in report["sources"].items():
             splits = ", ".join(f"{k} {v['success']}/{v['runs']}" for k, v in s["splits"].items())
+            ng = s["no_grasp"]
             print(
-                f"{report['hand']} {source}: {s['success']}/{s['runs']} lifted ({splits}); "
-                f"pushed before the grasp {s['pushed_before_grasp']}; tracking palm "
-                f"{s['palm_tracking_mm']} mm, fingertips {s['fingertip_tracking_mm']} mm"
+                f"{report['hand']} {source}: {s.get('success', 0)}/{s['runs']} lifted "
+                f"({splits}); pushed before the grasp {s.get('pushed_before_grasp')}; "
+                f"no-grasp left on the table {ng['stayed_on_table']}/{ng['runs']}; tracking "
+                f"palm {s['palm_tracking_mm']} mm, fingertips {s['fingertip_tracking_mm']} mm"
             )
     return 0
 

@@ -212,3 +212,39 @@ def test_a_diverged_settle_fails_every_test_it_started(monkeypatch):
     assert not any(d["held"] for d in result["disturbance"]["directions"].values())
     with pytest.raises(TeleopError, match="no grasps"):
         ge.summarise([])
+
+
+def test_a_mesh_run_is_scored_with_the_mesh_it_grasped(tmp_path):
+    import json
+
+    import trimesh
+
+    from teleop.recording import mesh_identity
+
+    mesh = tmp_path / "block.stl"
+    trimesh.creation.box(extents=[0.05, 0.04, 0.06]).export(mesh)
+    run = tmp_path / "run"
+    run.mkdir()
+    metrics = {"hand": "adroit", "object": "block", "object_mesh": mesh_identity(mesh)}
+    (run / "metrics.json").write_text(json.dumps(metrics))
+    np.savez(run / "trajectory.npz", contacts=np.array([0, 2]),
+             **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))})
+    grasp = grasp_from_run(run)
+    assert grasp.object_mesh == str(mesh.resolve())
+    from dataclasses import replace
+
+    far = replace(_grasp_at([0.0, 0.3, 0.03, 1, 0, 0, 0]), object="block",
+                  object_mesh=grasp.object_mesh)
+    result = evaluate(far, duration=0.1)  # the mesh object, built and simulated, is not held
+    assert result["penetration_m"] == 0.0 and not result["lift"]["success"]
+    moved = tmp_path / "moved.stl"
+    mesh.rename(moved)
+    with pytest.raises(TeleopError, match=r"object mesh .*block\.stl is gone; pass --object-mesh"):
+        grasp_from_run(run)
+    assert grasp_from_run(run, object_mesh=str(moved)).object_mesh == str(moved)
+    trimesh.creation.box(extents=[0.05, 0.05, 0.05]).export(moved)
+    with pytest.raises(TeleopError, match="not the mesh the run grasped"):
+        grasp_from_run(run, object_mesh=str(moved))
+    (run / "metrics.json").write_text(json.dumps({**metrics, "object_mesh": None}))
+    with pytest.raises(TeleopError, match="grasped a procedural object, not a mesh"):
+        grasp_from_run(run, object_mesh=str(moved))

@@ -35,3 +35,24 @@ def test_the_set_is_made_once_resumes_and_notes_what_failed(tmp_path, monkeypatc
     # a larger set starts with the same files
     more = seeded_set({"train": 3, "test": 1}, progress=False)
     assert more[:2] == files[:2] and more[3:] == files[2:]
+
+
+def test_the_no_grasp_kind_is_recorded_open_from_both_splits(tmp_path, monkeypatch, tiny):
+    import teleop.record_synthetic
+    from estimator.objects import ObjectLibrary
+    from teleop.recording_sets import REACH
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    asked = []
+
+    def record(obj, seed, *args, grasp=True, **kwargs):
+        asked.append((obj.name, grasp))
+        return tiny()
+
+    monkeypatch.setattr(teleop.record_synthetic, "record", record)
+    files = seeded_set({REACH: 6}, progress=False)
+    assert [f.parent.name for f in files] == [REACH] * 6
+    assert all(grasp is False for _, grasp in asked)
+    test = set(ObjectLibrary.procedural().names("test"))
+    splits = {name in test for name, _ in asked}
+    assert splits == {True, False}  # objects of both splits

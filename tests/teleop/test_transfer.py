@@ -73,7 +73,8 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     short_recording, tmp_path, monkeypatch
 ):
     row = tr.run_one(short_recording, "adroit", "truth")
-    assert row["recording"] == short_recording.name and row["split"] in ("train", "test")
+    assert row["recording"] == f"{short_recording.parent.name}/{short_recording.name}"
+    assert row["split"] in ("train", "test") and row["intent"] == "grasp"
     assert isinstance(row["success"], bool) and row["pushed"] in (True, False)
     assert row["fingertip_tracking_mm"] < 5.0 and row["loop_fps"] > 0
     calls = []
@@ -101,3 +102,30 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
     )
     err = capsys.readouterr().err
     assert err.startswith("error: ") and len(err.strip().splitlines()) == 1
+
+
+def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
+    reach = {**_row("test", "mug", False, None), "intent": "reach", "disturbed": True}
+    rows = [_row("train", "box", True, False), {**reach, "stayed": True},
+            {**reach, "stayed": False, "recording": "other.npz"}]
+    s = tr.summarise(rows)
+    assert (s["success"], s["runs"]) == (1, 1)  # the grasp rows alone
+    assert s["no_grasp"] == {"runs": 2, "stayed_on_table": 1, "stayed_rate": 0.5, "disturbed": 2}
+    assert tr.summarise(rows[1:])["runs"] == 0
+
+
+def test_a_recording_that_reaches_and_withdraws_open_leaves_the_object(tmp_path):
+    from estimator.objects import load_object
+    from teleop.record_synthetic import record
+    from teleop.recording import save_recording
+
+    rec = record(load_object("box_001", None), seed=0, time_scale=0.5, grasp=False)
+    assert rec.meta["intent"] == "reach" and "close" not in rec.meta["phases"]
+    assert rec.meta["phases"][-1] == "hold" and "withdraw" in rec.meta["phases"]
+    poses = np.array(rec.meta["object_poses"])
+    assert np.ptp(poses, axis=0).max() == 0.0  # the recorded object never moves
+    path = tmp_path / "reach.npz"
+    save_recording(rec, path)
+    row = tr.run_one(path, "adroit", "truth")
+    assert row["intent"] == "reach" and row["pushed"] is None
+    assert row["stayed"] is True and row["success"] is False
