@@ -11,8 +11,10 @@ are driven correctly. The robot's bodies are gravity-compensated (``body_gravcom
 A diverged simulation is one that MuJoCo itself found unstable (a NaN, infinite or huge
 ``qpos``, ``qvel`` or ``qacc``: MuJoCo then resets the data to the model's defaults, a finite
 state the simulation never reached), a state that is not finite, a degree of freedom faster than
-``MAX_JOINT_SPEED`` or an object flung faster than ``MAX_OBJECT_SPEED``. ``step`` then puts the
-scene back into its last good state, returns False and says why in ``divergence``.
+``MAX_JOINT_SPEED`` or an object flung faster than ``max_object_speed`` (``MAX_OBJECT_SPEED``;
+a caller that tells a thrown object from a simulator failure itself sets it to ``math.inf``,
+and ``reject_step`` is how it calls a step diverged). ``step`` then puts the scene back into its
+last good state, returns False and says why in ``divergence``.
 """
 
 from __future__ import annotations
@@ -118,6 +120,7 @@ class RobotScene:
         self._ctrl_lo = np.where(limited, m.actuator_ctrlrange[ids, 0], -np.inf)
         self._ctrl_hi = np.where(limited, m.actuator_ctrlrange[ids, 1], np.inf)
         self.divergence: str | None = None  # why the last step diverged; None if it did not
+        self.max_object_speed = MAX_OBJECT_SPEED  # m/s: a faster object is a divergence
         self.reset(object_pose, settle)
 
     def _stiffen(self, finger_kp: float | None, arm_scale: float) -> None:
@@ -189,17 +192,31 @@ class RobotScene:
         mujoco.mj_step(m, d, nstep=max(1, round(seconds / m.opt.timestep)))
         self.divergence = self._divergence()
         if self.divergence is not None:
-            d.time, qpos, qvel, act, ctrl = self._good
-            d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = qpos, qvel, act, ctrl
-            mujoco.mj_forward(m, d)
+            self._restore_good()
             return False
+        before = self._good
         self.mark_good()
+        self._before = before
         return True
+
+    def reject_step(self, reason: str) -> None:
+        """Call the step just taken diverged after all (a caller's own test found it bad): the
+        scene goes back to the good state before it, and ``divergence`` is ``reason``."""
+        self._good = self._before
+        self._restore_good()
+        self.divergence = reason
 
     def mark_good(self) -> None:
         """The state now is the one a diverged step returns to."""
         d = self.data
         self._good = (d.time, d.qpos.copy(), d.qvel.copy(), d.act.copy(), d.ctrl.copy())
+        self._before = self._good
+
+    def _restore_good(self) -> None:
+        m, d = self.model, self.data
+        d.time, qpos, qvel, act, ctrl = self._good
+        d.qpos[:], d.qvel[:], d.act[:], d.ctrl[:] = qpos, qvel, act, ctrl
+        mujoco.mj_forward(m, d)
 
     def _divergence(self) -> str | None:
         """Why the state just reached is not a good one, or None when it is."""
@@ -212,7 +229,7 @@ class RobotScene:
             return f"a degree of freedom at {speed:.3g} rad/s or m/s"
         if self.object_qpos is not None:
             speed = math.hypot(*d.qvel[self._object_dof:self._object_dof + 3])
-            if speed > MAX_OBJECT_SPEED:
+            if speed > self.max_object_speed:
                 return f"the object flung at {speed:.3g} m/s"
         return None
 

@@ -23,8 +23,10 @@ from estimator.geometry import quat_from_matrix
 from estimator.objects import SPLITS, ObjectLibrary, open_library
 from estimator.skeleton import TIPS
 from teleop import TeleopError, is_finite_number
+from teleop.envs import EPISODE_SECONDS
 from teleop.hands import PREFIX, build_scene_spec, load_hand
-from teleop.sim import RobotScene
+from teleop.render import look_at_camera
+from teleop.sim import MAX_OBJECT_SPEED, RobotScene
 
 # Reward terms (dense): summed each step.
 APPROACH = 0.1  # per m of palm-frame origin -> object centre distance, subtracted
@@ -38,6 +40,12 @@ HOLD_HEIGHT = 0.10  # m
 SUCCESS_SECONDS = 0.5  # s held, consecutively
 FALL_HEIGHT = -0.05  # m: an object centre below it has fallen off the table
 TOUCH_DISTANCE = 1e-3  # m: contacts closer than this count as touching
+# Throws: an object faster than THROW_SPEED in a stable simulation was thrown by the hand when no
+# faster than THROW_RATIO times the hand's fastest point during the step (what a collision with
+# a heavier body can give it at most); faster still, the contact solver ejected it: a divergence.
+THROW_SPEED = MAX_OBJECT_SPEED  # m/s
+THROW_RATIO = 2.0
+THROW_PENALTY = 10.0  # subtracted from the reward of the step that throws (either reward)
 
 # Reset.
 OBJECT_XY_RANGE = 0.03  # m, uniform about the table's centre
@@ -62,12 +70,25 @@ INTEGRATOR = mujoco.mjtIntegrator.mjINT_IMPLICITFAST  # implicit in the servos' 
 TABLE_CONDIM = 3  # contacts with the table: sliding friction only (the objects' 4 adds torsion)
 
 RENDER_SIZE = (240, 320)  # height, width
-RENDER_CAMERA = "front"
+# The render camera: a free camera at this azimuth and elevation (degrees, MuJoCo's convention:
+# from the +x side, a little in front, looking down 30 degrees), aimed and distanced so that the
+# workspace fills the frame but CAMERA_MARGIN of each side: the hand (palm and fingers, each
+# colliding geom grown by HAND_REACH for the reset offsets) at its reference pose and moved, as
+# it is, to put its palm GRASP_PALM_HEIGHTS above the table's centre (reaching the object,
+# lifting it), and the box +-WORKSPACE_XY x [0, WORKSPACE_Z] the object starts and rises in.
+CAMERA_AZIMUTH = -160.0
+CAMERA_ELEVATION = -30.0
+CAMERA_MARGIN = 0.08  # of the half-width / half-height
+HAND_REACH = 0.05  # m
+WORKSPACE_XY = 0.1  # m
+WORKSPACE_Z = 0.25  # m
+GRASP_PALM_HEIGHTS = (0.05, 0.25)  # m
 REWARDS = ("dense", "sparse")
 # MjData fields that make up the simulation state (qacc_warmstart: the solver's warm start, so
 # that a restored environment continues bit for bit).
 STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qfrc_applied",
                 "xfrc_applied", "mocap_pos", "mocap_quat")
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION  # what a step is replayed from
 
 
 @lru_cache(maxsize=4)
@@ -106,6 +127,59 @@ def _without_visuals(spec: mujoco.MjSpec) -> mujoco.MjSpec:
     return stripped if same else spec
 
 
+def _fastest_point(m: mujoco.MjModel, d: mujoco.MjData, geoms: np.ndarray) -> float:
+    """m/s: a bound on the speed of any point of ``geoms`` (each its centre's speed plus its
+    angular speed times its bounding radius), from ``d.cvel`` (spatial velocities about each
+    tree's centre of mass, ``subtree_com`` of its root body)."""
+    body = m.geom_bodyid[geoms]
+    angular, linear = d.cvel[body, :3], d.cvel[body, 3:]
+    arm = d.geom_xpos[geoms] - d.subtree_com[m.body_rootid[body]]
+    centre = linear + np.cross(angular, arm)
+    bound = np.linalg.norm(centre, axis=1) + np.linalg.norm(angular, axis=1) * m.geom_rbound[geoms]
+    return float(bound.max(initial=0.0))
+
+
+def _workspace_camera(e: _Scene) -> mujoco.MjvCamera:
+    """A free camera at ``CAMERA_AZIMUTH`` / ``CAMERA_ELEVATION`` that frames the hand at its
+    reference pose and moved to grasp (each colliding geom of the palm and fingers as a sphere,
+    its bounding radius plus ``HAND_REACH``) and the object's workspace box, ``CAMERA_MARGIN``
+    inside each side of the image (module constants)."""
+    m = e.scene.model
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)  # the reference pose, qpos0
+    geoms = np.flatnonzero(e.hand_geom)
+    hand = d.geom_xpos[geoms]
+    palm = d.site_xpos[e.scene.robot.palm_site]
+    corners = np.array([[x, y, z] for x in (-WORKSPACE_XY, WORKSPACE_XY)
+                        for y in (-WORKSPACE_XY, WORKSPACE_XY) for z in (0.0, WORKSPACE_Z)])
+    grasping = [hand - palm + [0.0, 0.0, z] for z in GRASP_PALM_HEIGHTS]
+    centres = np.vstack([hand, *grasping, corners])
+    radii = np.r_[np.tile(m.geom_rbound[geoms] + HAND_REACH, 1 + len(grasping)),
+                  np.zeros(len(corners))]
+    az, el = np.radians(CAMERA_AZIMUTH), np.radians(CAMERA_ELEVATION)
+    forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+    up = np.array([-np.sin(el) * np.cos(az), -np.sin(el) * np.sin(az), np.cos(el)])
+    right = np.cross(forward, up)
+    half_v = np.tan(np.radians(m.vis.global_.fovy) / 2) * (1 - CAMERA_MARGIN)
+    half_u = half_v * RENDER_SIZE[1] / RENDER_SIZE[0]
+
+    def fit(lookat):  # the distance at which every sphere is in frame, and the coordinates
+        rel = centres - lookat
+        x, y, z = rel @ right, rel @ up, rel @ forward
+        distance = float(max(((np.abs(x) + radii) / half_u - z).max(),
+                             ((np.abs(y) + radii) / half_v - z).max()))
+        return distance, x, y, z + distance
+
+    lookat = (centres.min(axis=0) + centres.max(axis=0)) / 2
+    for _ in range(4):  # centre the image on the spheres' extent
+        distance, x, y, depth = fit(lookat)
+        u = np.r_[(x - radii) / depth, (x + radii) / depth]
+        v = np.r_[(y - radii) / depth, (y + radii) / depth]
+        lookat = lookat + distance * ((u.min() + u.max()) / 2 * right
+                                      + (v.min() + v.max()) / 2 * up)
+    return look_at_camera(lookat, fit(lookat)[0], CAMERA_AZIMUTH, CAMERA_ELEVATION)
+
+
 @dataclass
 class _Scene:
     """A compiled scene for one object and the indices the env reads it by."""
@@ -121,6 +195,8 @@ class _Scene:
     object_geom: np.ndarray  # (ngeom,) bool
     object_qpos: int
     object_dof: int
+    hand_geom: np.ndarray  # (ngeom,) bool: colliding geoms of the palm body and the fingers
+    state: np.ndarray  # mj_getState buffer: the state before a step, to replay it
     renderer: mujoco.Renderer | None = None
 
     def close(self) -> None:
@@ -237,10 +313,10 @@ class GraspImitationEnv(gymnasium.Env):
 
     def __init__(self, hand: str = "adroit", objects: str = "procedural", split: str = "train",
                  reward: str = "dense", render_mode: str | None = None, control_hz: float = 30,
-                 max_timestep: float = MAX_TIMESTEP):
+                 max_timestep: float = MAX_TIMESTEP, episode_seconds: float = EPISODE_SECONDS):
         self._kwargs = {"hand": hand, "objects": objects, "split": split, "reward": reward,
                         "render_mode": render_mode, "control_hz": control_hz,
-                        "max_timestep": max_timestep}
+                        "max_timestep": max_timestep, "episode_seconds": episode_seconds}
         if reward not in REWARDS:
             raise TeleopError(f"reward={reward!r}: use one of {', '.join(REWARDS)}")
         if split not in SPLITS:
@@ -251,6 +327,8 @@ class GraspImitationEnv(gymnasium.Env):
             raise TeleopError(f"control_hz={control_hz!r}: use a number in [1, 500]")
         if not is_finite_number(max_timestep) or not 1e-4 <= max_timestep <= 0.01:
             raise TeleopError(f"max_timestep={max_timestep!r}: use seconds in [0.0001, 0.01]")
+        if not is_finite_number(episode_seconds) or not 0 < episode_seconds <= 3600:
+            raise TeleopError(f"episode_seconds={episode_seconds!r}: use seconds in (0, 3600]")
         self._config = load_hand(hand)  # TeleopError for an unknown hand
         self._spec = build_scene_spec(self._config)  # parsed once, copied per object
         self._cache_size = SCENE_CACHE_SIZE
@@ -268,6 +346,8 @@ class GraspImitationEnv(gymnasium.Env):
         self.control_hz = float(control_hz)
         self.metadata = {**self.metadata, "render_fps": self.control_hz}
         self._success_steps = max(1, math.ceil(SUCCESS_SECONDS * self.control_hz - 1e-9))
+        self.episode_seconds = float(episode_seconds)
+        self.max_episode_steps = max(1, round(self.episode_seconds * self.control_hz))
         self._scenes: OrderedDict[str, _Scene] = OrderedDict()
         self._cur = self._use(self._names[0])
         m = self._cur.scene.model
@@ -289,6 +369,8 @@ class GraspImitationEnv(gymnasium.Env):
         self._targets = self._reference.copy()
         self._start_z = 0.0
         self._held_steps = 0
+        self._succeeded = False
+        self._camera = None  # the render camera, made on the first render
         self._place(self._names[0], np.random.default_rng(0))  # a valid state before reset
 
     # --- scenes --------------------------------------------------------------------------
@@ -300,6 +382,7 @@ class GraspImitationEnv(gymnasium.Env):
             return self._scenes[name]
         obj = self._library.get(name)
         scene = RobotScene(self._config, obj, None, settle=0.0, spec=self._spec.copy())
+        scene.max_object_speed = math.inf  # step tells a throw from a divergence itself
         m = scene.model
         m.opt.timestep, m.opt.integrator = self.timestep, INTEGRATOR
         robot_body = np.array([m.body(b).name.startswith(PREFIX) for b in range(m.nbody)])
@@ -311,6 +394,9 @@ class GraspImitationEnv(gymnasium.Env):
         m.geom_condim[table] = TABLE_CONDIM
         vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
         above = self._palm_and_ancestors(m)
+        palm = m.body(PREFIX + self._config.palm).id
+        in_hand = np.array([robot_body[b] and (b == palm or b not in above)
+                            for b in range(m.nbody)])
         finger_of_body = np.full(m.nbody, -1)
         tip_sites = []
         for i, t in enumerate(t for t in TIPS if t in scene.robot.keypoint_sites):
@@ -329,7 +415,9 @@ class GraspImitationEnv(gymnasium.Env):
             robot_geom=robot_body[m.geom_bodyid],
             object_geom=m.geom_bodyid == scene.object,
             object_qpos=int(m.jnt_qposadr[m.body_jntadr[scene.object]]),
-            object_dof=int(m.jnt_dofadr[m.body_jntadr[scene.object]]))
+            object_dof=int(m.jnt_dofadr[m.body_jntadr[scene.object]]),
+            hand_geom=in_hand[m.geom_bodyid] & ((m.geom_contype | m.geom_conaffinity) > 0),
+            state=np.empty(mujoco.mj_stateSize(m, STATE_SPEC)))
         self._scenes[name] = entry
         while len(self._scenes) > self._cache_size:
             _, old = self._scenes.popitem(last=False)
@@ -380,7 +468,7 @@ class GraspImitationEnv(gymnasium.Env):
                                   "+ wxyz quaternion (non-zero)")
             pose = np.r_[pose[:3], pose[3:] / np.linalg.norm(pose[3:])]
         self._place(str(name), rng, pose)
-        return self._observation(), self._info(False, 0, 0.0, False)
+        return self._observation(), self._info(0, 0.0, False)
 
     def _place(self, name: str, rng: np.random.Generator,
                object_pose: np.ndarray | None = None) -> None:
@@ -425,6 +513,7 @@ class GraspImitationEnv(gymnasium.Env):
         self._targets = targets
         self._start_z = float(d.xpos[scene.object, 2])
         self._held_steps = 0
+        self._succeeded = False
 
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
@@ -435,8 +524,11 @@ class GraspImitationEnv(gymnasium.Env):
             raise TeleopError("action has non-finite values")
         e = self._cur
         scene = e.scene
+        mujoco.mj_getState(scene.model, scene.data, e.state, STATE_SPEC)
         self._targets = self.action_to_targets(action)
         ok = scene.step(self._targets, 1.0 / self.control_hz)
+        thrown = ok and self._thrown(e)
+        ok = ok and scene.divergence is None  # _thrown found the contacts' ejection
         # observe the state reached (mj_step leaves positions and contacts of the one before):
         # its kinematics and contacts are all the observation and reward read
         mujoco.mj_kinematics(scene.model, scene.data)
@@ -448,18 +540,48 @@ class GraspImitationEnv(gymnasium.Env):
         distance = math.dist(obj, d.site_xpos[scene.robot.palm_site])
         held = fingers >= MIN_HOLD_FINGERS and lift >= HOLD_HEIGHT
         self._held_steps = self._held_steps + 1 if held else 0
-        success = self._held_steps >= self._success_steps
+        holding = self._held_steps >= self._success_steps
+        self._succeeded |= holding
         if self.reward_mode == "sparse":
-            reward = 1.0 if success else 0.0
+            reward = 1.0 if holding else 0.0
         else:
             reward = -APPROACH * distance + CONTACT * min(fingers, CONTACT_CAP)
             if fingers >= MIN_HOLD_FINGERS:
                 reward += LIFT * min(max(lift, 0.0), LIFT_CAP)
             if held:
                 reward += HOLD
-        terminated = float(obj[2]) < FALL_HEIGHT
-        return (self._observation(), float(reward), bool(terminated), not ok,
-                self._info(success, fingers, lift, not ok, distance))
+        fell = ok and float(obj[2]) < FALL_HEIGHT
+        if thrown:
+            reward -= THROW_PENALTY
+        return (self._observation(), float(reward), bool(fell or thrown), not ok,
+                self._info(fingers, lift, not ok, distance, fell, thrown))
+
+    def _thrown(self, e: _Scene) -> bool:
+        """Whether the step just taken threw the object (faster than ``THROW_SPEED``, and no
+        faster than ``THROW_RATIO`` times the fastest point of the robot's colliding geoms at
+        any physics step of it). An object faster than that was ejected by the contact solver:
+        the scene goes back to its good state before the step (``RobotScene.reject_step``),
+        ``divergence`` says why, and this returns False."""
+        scene = e.scene
+        m, d = scene.model, scene.data
+        speed = math.hypot(*d.qvel[e.object_dof:e.object_dof + 3])
+        if speed <= THROW_SPEED:
+            return False
+        # replay the step from the state before it (bit for bit) to see how fast the robot went
+        mujoco.mj_setState(m, d, e.state, STATE_SPEC)
+        scene.set_targets(self._targets)
+        geoms = np.flatnonzero(e.robot_geom & ((m.geom_contype | m.geom_conaffinity) > 0))
+        fastest = 0.0
+        for _ in range(self._substeps):  # mj_step's velocities: of the state it started from
+            mujoco.mj_step(m, d)
+            fastest = max(fastest, _fastest_point(m, d, geoms))
+        mujoco.mj_forward(m, d)  # and of the state reached
+        fastest = max(fastest, _fastest_point(m, d, geoms))
+        if speed <= THROW_RATIO * fastest:
+            return True
+        scene.reject_step(f"the object flung at {speed:.3g} m/s, over {THROW_RATIO:g} times "
+                            f"the robot's fastest point ({fastest:.3g} m/s)")
+        return False
 
     def render(self):
         if self.render_mode != "rgb_array":
@@ -467,8 +589,15 @@ class GraspImitationEnv(gymnasium.Env):
         e = self._cur
         if e.renderer is None:
             e.renderer = mujoco.Renderer(e.scene.model, *RENDER_SIZE)
-        e.renderer.update_scene(e.scene.data, camera=RENDER_CAMERA)
+        e.renderer.update_scene(e.scene.data, camera=self.camera)
         return e.renderer.render().copy()
+
+    @property
+    def camera(self) -> mujoco.MjvCamera:
+        """The render camera (module constants ``CAMERA_*``): the same for every object."""
+        if self._camera is None:
+            self._camera = _workspace_camera(self._cur)
+        return self._camera
 
     def close(self) -> None:
         for entry in self._scenes.values():
@@ -494,6 +623,11 @@ class GraspImitationEnv(gymnasium.Env):
         for name in self._names:
             _ = self._library.get(name).meshes
         return len(self._names)
+
+    @property
+    def dt(self) -> float:
+        """s of simulated time per step, ``1 / control_hz``."""
+        return 1.0 / self.control_hz
 
     @property
     def object_name(self) -> str:
@@ -544,14 +678,15 @@ class GraspImitationEnv(gymnasium.Env):
             np.sqrt(np.square(d.site_xpos[e.tip_sites] - obj_p).sum(axis=1)),
         ]).astype(np.float32)
 
-    def _info(self, success: bool, fingers: int, lift: float, diverged: bool,
-              distance: float | None = None) -> dict:
+    def _info(self, fingers: int, lift: float, diverged: bool, distance: float | None = None,
+              fell: bool = False, thrown: bool = False) -> dict:
         if distance is None:
             scene = self._cur.scene
             distance = math.dist(scene.data.xpos[scene.object],
                                  scene.data.site_xpos[scene.robot.palm_site])
-        return {"success": bool(success), "object": self._cur.name, "lift_m": float(lift),
-                "diverged": bool(diverged), "fingers_in_contact": int(fingers),
+        return {"success": self._succeeded, "is_success": self._succeeded,
+                "object": self._cur.name, "lift_m": float(lift), "diverged": bool(diverged),
+                "fell": bool(fell), "thrown": bool(thrown), "fingers_in_contact": int(fingers),
                 "held_steps": int(self._held_steps), "distance_m": float(distance)}
 
     # --- pickling: rebuild the scene, restore the state ------------------------------------
@@ -563,7 +698,7 @@ class GraspImitationEnv(gymnasium.Env):
                 "object": self._cur.name, "time": float(d.time),
                 "sim": {f: getattr(d, f).copy() for f in STATE_FIELDS},
                 "episode": {"targets": self._targets.copy(), "start_z": self._start_z,
-                            "held_steps": self._held_steps}}
+                            "held_steps": self._held_steps, "succeeded": self._succeeded}}
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(**state["kwargs"])
@@ -583,4 +718,15 @@ class GraspImitationEnv(gymnasium.Env):
         ep = state["episode"]
         self._targets = ep["targets"].copy()
         self._start_z, self._held_steps = ep["start_z"], ep["held_steps"]
+        self._succeeded = ep["succeeded"]
+
+
+def make_grasp_env(**kwargs) -> gymnasium.Env:
+    """The registered ids' entry point: a ``GraspImitationEnv(**kwargs)`` in gymnasium's
+    ``TimeLimit`` of its ``max_episode_steps`` (``episode_seconds`` times ``control_hz``)."""
+    env = GraspImitationEnv(**kwargs)
+    return gymnasium.wrappers.TimeLimit(env, env.max_episode_steps)
+
+
+make_grasp_env.metadata = GraspImitationEnv.metadata  # what gymnasium.make checks render_mode by
 
