@@ -22,8 +22,7 @@ from gymnasium.utils.env_checker import check_env
 import teleop
 from estimator.objects import ObjectLibrary
 from teleop import TeleopError
-from teleop.envs import GRASP_HAND_IDS, GRASP_ID, register_envs
-from teleop.envs import grasp
+from teleop.envs import GRASP_HAND_IDS, GRASP_ID, grasp, register_envs
 from teleop.envs.grasp import HOLD, LIFT, THROW_PENALTY, GraspImitationEnv
 from teleop.hands import hand_names
 
