@@ -3,7 +3,7 @@
     python -m teleop.envs bench [--hand adroit] [--steps 1500] [--control-hz 30] [--json]
 
 ``bench`` steps ``teleop/GraspImitation-v0`` alone and as a ``SyncVectorEnv`` of two with uniform
-random actions (drawn before the clock starts), resets included as the 150-step time limit falls
+random actions (drawn before the clock starts), resets included as the 5 s time limit falls
 (each draws an object; one whose scene the env has not cached is compiled, about 6 ms; the
 objects' meshes are made before the clock starts, ``prepare_objects``, as a long run has them). It
 reports env steps per second of wall time: ``single.env_steps_per_s``;

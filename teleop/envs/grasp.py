@@ -1,8 +1,10 @@
 """Grasp-and-lift with a robot hand on the table scene, for imitation learning.
 
-    env = gymnasium.make("teleop/GraspImitation-v0", hand="adroit", split="train")
+    env = gymnasium.make("teleop:teleop/GraspImitation-v0", hand="adroit", split="train")
 
-See ``GraspImitationEnv``.
+(the ``teleop:`` prefix has gymnasium import ``teleop``, which registers the ids; after
+``import teleop`` the id alone does; ``teleop.envs`` lists the ids). See ``GraspImitationEnv``;
+``make_grasp_env`` is the registered entry point.
 """
 
 from __future__ import annotations
@@ -210,7 +212,14 @@ class GraspImitationEnv(gymnasium.Env):
 
     The scene is ``teleop.sim.RobotScene``: ``scenes/table.xml`` (table top z = 0 about the
     origin), the hand (``teleop.hands``) and the object as a free body. Registered as
-    ``teleop/GraspImitation-v0`` (``import teleop``), 150 steps per episode (5 s at 30 Hz).
+    ``teleop/GraspImitation-v0`` (any hand, ``hand=``) and once per shipped hand with ``hand``
+    fixed (``teleop/GraspImitationAdroit-v0``, ``...Human-v0``, ``...Quad16-v0``), each made
+    ``gymnasium.make("teleop:ID")`` from a fresh interpreter or ``gymnasium.make("ID")`` after
+    ``import teleop``. An episode lasts ``episode_seconds`` of simulated time (5 s): the
+    registered entry point wraps the env in gymnasium's ``TimeLimit`` of ``max_episode_steps``
+    = ``round(episode_seconds * control_hz)`` steps (150 at 30 Hz, 300 at 60 Hz), which
+    ``env.spec.max_episode_steps`` reports; ``gymnasium.make``'s ``max_episode_steps`` can only
+    shorten it. ``dt`` = ``1 / control_hz`` s per step.
 
     Parameters
     ----------
@@ -218,11 +227,12 @@ class GraspImitationEnv(gymnasium.Env):
     hand               ``"adroit"`` (default), ``"quad16"``, ``"human"`` or a hand TOML's path
     objects            ``"procedural"`` (``estimator.objects``, default) or a folder of meshes
     split              ``"train"`` (default), ``"test"`` or ``"all"``: objects episodes draw from
-    reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 on success, else 0
-    render_mode        ``None`` or ``"rgb_array"``: (240, 320, 3) uint8 from camera ``front``
+    reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 while held 0.5 s
+    render_mode        ``None`` or ``"rgb_array"``: (240, 320, 3) uint8 from ``camera`` (below)
     control_hz         env steps per simulated second (30): each holds the targets for
                        the fewest equal physics steps of at most ``max_timestep``
     max_timestep       s (``MAX_TIMESTEP`` = 0.006): at 30 Hz, 6 physics steps of 5.56 ms
+    episode_seconds    s of simulated time per episode (``EPISODE_SECONDS`` = 5), in (0, 3600]
     ================== ============================================================================
 
     Physics
@@ -286,24 +296,67 @@ class GraspImitationEnv(gymnasium.Env):
     HOLD        +1.0 while held: >= 2 fingers touch it and it has risen >= ``HOLD_HEIGHT`` = 0.10 m
     =========== ================================================================================
 
-    Success: held for ``SUCCESS_SECONDS`` = 0.5 s of consecutive steps (15 at 30 Hz). As in
-    Adroit relocate an episode does not end on success (the time limit truncates it); it
-    terminates when the object falls off the table (centre below -0.05 m). A simulation that
-    diverges (``RobotScene.step`` returned False and went back to its last good state: NaN state,
-    exploding contacts) truncates the episode with ``info["diverged"]``: a failure of the
-    simulator, not a state of the task, so it is neither terminal nor data to learn from.
+    The sparse reward is 1 on each step at which the object has been held for
+    ``SUCCESS_SECONDS`` = 0.5 s of consecutive steps (15 at 30 Hz), else 0. Success is reaching
+    that once: ``info["success"]`` (and ``info["is_success"]``, the key stable-baselines3's
+    callbacks read) turns True at that step and stays True to the episode's end, the object
+    let go or not. As in Adroit relocate an episode does not end on success (the time limit
+    truncates it).
+
+    Endings
+    -------
+    ============ ============ =================================================================
+    fell         terminated   the object's centre below ``FALL_HEIGHT`` = -0.05 m: off the
+                              table (``info["fell"]``)
+    thrown       terminated   the hand threw the object: faster than ``THROW_SPEED`` = 5 m/s,
+                              and no faster than ``THROW_RATIO`` = 2 times the fastest point of
+                              the robot's colliding geoms during the step (a heavier body that
+                              hits it gives it at most twice its own speed). The step's reward,
+                              dense or sparse, is ``THROW_PENALTY`` = 10 lower
+                              (``info["thrown"]``); the observation is the state reached. Full-
+                              range random actions move Adroit's palm at 5-12 m/s at most in
+                              an episode and points of its hand at 10-23 m/s: a learner that
+                              flails throws objects, and learns that it costs.
+    diverged     truncated    a failure of the simulator, not a state of the task, so neither
+                              terminal nor data to learn from (``info["diverged"]``; why in
+                              ``scene.divergence``); the scene is back in its last good state:
+                              MuJoCo's instability warnings, a state that is not finite or a
+                              joint over 1000 rad/s (``RobotScene.step``), or an object faster
+                              than 5 m/s and than ``THROW_RATIO`` times the robot's fastest
+                              point (the contact solver ejected it: an object pushed into the
+                              table in one physics step)
+    time limit   truncated    ``max_episode_steps`` steps (gymnasium's ``TimeLimit``)
+    ============ ============ =================================================================
+
+    Under uniform random actions (seeds 0-29) 6 of 30 Adroit episodes end thrown and none
+    diverged; quad16's: 9 thrown, none diverged; the human hand's: 8 thrown and 5 diverged, its
+    floating base's servos (no force limit) pushing objects into the table.
 
     Info
     ----
     ==================== ======================================================================
-    success              bool, held for 0.5 s up to now (consecutively)
+    success              bool, the object has been held for 0.5 s (consecutively) at some step
+                         of this episode: kept once reached
+    is_success           bool, the same (stable-baselines3's key)
     object               str, the object's name
     lift_m               float, m, object centre height above its start
     diverged             bool, this step's simulation diverged (the episode is truncated)
+    fell                 bool, the object fell off the table (the episode is terminated)
+    thrown               bool, the hand threw the object (terminated, ``THROW_PENALTY``)
     fingers_in_contact   int
     held_steps           int, consecutive steps held
     distance_m           float, palm -> object centre
     ==================== ======================================================================
+
+    Rendering
+    ---------
+    ``render()`` (``render_mode="rgb_array"``) views the scene from ``camera``, a free camera
+    the same for every object of the env: from the +x side, a little in front (azimuth
+    ``CAMERA_AZIMUTH`` = -160 degrees), looking down ``CAMERA_ELEVATION`` = 30 degrees, aimed
+    and distanced to frame the workspace: the hand (its palm and fingers, each geom grown by
+    ``HAND_REACH`` = 5 cm) at its reference pose and moved to put its palm 5 cm and 25 cm above
+    the table's centre, and the box of +-10 cm x [0, 25 cm] that the object starts and rises in,
+    8 % inside each side of the image. The arm behind the palm (Adroit's forearm) may leave it.
 
     Copies: ``pickle`` / ``copy.deepcopy`` rebuild the MuJoCo scene from the constructor's
     arguments and restore the simulation state and ``np_random``: the copy continues identically.

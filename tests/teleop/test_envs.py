@@ -258,8 +258,8 @@ def test_a_fall_terminates_and_a_divergence_truncates():
 
 
 def test_random_actions_throw_objects_and_that_is_a_termination_not_a_divergence():
-    # PPO's first updates act as uniform random actions do: Adroit's palm reaches 8 m/s, its
-    # points 20 m/s, and a hit object flies off faster than 5 m/s (episode 5 at step 38)
+    # PPO's first updates act as uniform random actions do: Adroit's palm reaches 5-12 m/s, its
+    # points 10-23 m/s, and a hit object flies off faster than 5 m/s (episode 5 at step 38)
     e = gymnasium.make(GRASP_ID)
     diverged, thrown = 0, 0
     for episode in range(8):
