@@ -207,6 +207,8 @@ CASES = [
         ["--dataset", "teleop/none-v0", "--root", "{empty}"],
         "no Minari dataset",
     ),
+    ("teleop.imitation.bc", ["eval", "--policy", "{junk_pt}"], "not a loadable policy file"),
+    ("teleop.imitation.bc", ["eval", "--policy", "{evil_pt}"], "not a loadable policy file"),
 ]
 
 

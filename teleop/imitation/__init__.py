@@ -23,8 +23,9 @@ shipped hand and the procedural objects (a hand TOML or mesh folder named on the
 may replace them).
 
 Datasets live where Minari keeps them: ``MINARI_DATASETS_PATH``, else ``~/.minari/datasets``;
-``--root DIR`` (``dataset_root``) puts them under DIR instead. Minari is an optional extra:
-``pip install -e '.[imitation]'`` (``minari[create,hdf5]``).
+``--root DIR`` (``dataset_root``) puts them under DIR instead. Minari is the package's optional
+extra ``imitation`` (``minari[create,hdf5]``): ``pip install 'aae-teleop[imitation]'``, or
+``pip install -e '.[imitation]'`` in a checkout; without it the commands say so in one line.
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ import numpy as np
 
 from teleop import TeleopError
 
-MINARI_INSTALL = "pip install 'minari[create,hdf5]==0.5.4' (or pip install -e '.[imitation]')"
+MINARI_INSTALL = ("install the imitation extra: pip install 'aae-teleop[imitation]' "
+                  "(in a checkout: pip install -e '.[imitation]')")
 
 
 def require_minari():

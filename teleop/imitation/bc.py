@@ -1,8 +1,10 @@
 """Behaviour cloning on a teleoperation dataset, evaluated in the grasp env.
 
     python -m teleop.imitation.bc --dataset teleop/grasp-adroit-truth-v0 --eval-episodes 50 \\
-        --json bc.json [--root DIR] [--episodes successful|all] [--policy residual|absolute] \\
-        [--epochs N] [--results RESULTS.md]
+        --json bc.json [--save bc.pt] [--seed 0 1 2] [--root DIR] [--episodes successful|all] \\
+        [--policy residual|absolute] [--epochs N] [--results RESULTS.md]
+    python -m teleop.imitation.bc eval --policy bc.pt [--dataset ID] [--root DIR] \\
+        [--eval-episodes 50] [--seed N ...] [--json OUT]
 
 **Training**: every step of the Minari dataset's episodes (``--dataset``, under ``--root`` or
 Minari's root) is a pair (observation, action); ``--episodes successful`` (default) keeps those
@@ -41,10 +43,24 @@ test_split               the env's test split, objects no dataset of train recor
 ======================== =========================================================================
 
 The last three take ``--eval-episodes`` episodes each, policies ``bc`` and ``random`` (uniform
-actions, seeded). ``--json`` gets everything; the ``## Grasp imitation`` section of
-``--results`` (default ``RESULTS.md``; ``--results ''``: none) is written or replaced with the
-table, the commands (the recordings' and the dataset's, from its metadata, and this one), the
-data sizes, timings, the date and the hand.
+actions, seeded). The ``replay`` of ``dataset_starts`` is the ceiling: the demonstrations' own
+actions from their own starts, what imitating them perfectly would reach.
+
+**Seeds**: ``--seed`` takes one or more; each trains a policy and evaluates it (a seed sets the
+training's randomness and the eval episodes: reset seeds ``EVAL_SEED[set] + seed`` onwards),
+the replay once (it is deterministic). ``--save FILE`` writes each trained policy
+(``teleop.imitation.policy``'s policy file: the weights, standardisation, joint ranges, config,
+env and dataset; FILE itself for one seed, ``FILE-seedN.pt`` for several); ``bc eval --policy
+FILE`` evaluates one again, by default on the dataset and seed it was trained with (the same
+episodes and figures as the training run's evaluation).
+
+**Output**: ``--json`` gets everything (``runs``: per seed ``training``, ``evaluation`` and
+``policy_file``; ``replay``; ``summary``: per eval set and policy every seed's episodes pooled,
+with ``per_seed`` successes), written atomically. ``--results FILE`` (none unless given) writes
+or replaces FILE's ``## Grasp imitation`` section: the table of successes per seed (train-split
+and test-split objects among the sets, the replay ceiling above), the pooled table, the
+commands (the recordings' and the dataset's, from its metadata, and this one), the data sizes,
+timings, the date and the hand. The last line of standard output is a one-line JSON summary.
 """
 
 from __future__ import annotations
@@ -52,7 +68,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import json
-import re
 import shlex
 import sys
 import time
@@ -62,18 +77,26 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from estimator.io import write_json, write_section
 from teleop import TeleopError
 from teleop.imitation import dataset_env_kwargs, dataset_root, datasets_path, load_dataset
+from teleop.imitation.policy import (
+    CLIP,
+    POLICIES,
+    JointScale,
+    Policy,
+    load_policy,
+    make_net,
+    save_policy,
+)
 
 STD_FLOOR = 1e-3
-CLIP = 10.0
 EVAL_SEED = {"seen_objects_new_poses": 1_000_000, "train_split_new_poses": 2_000_000,
              "test_split": 3_000_000}
 SECTION = "## Grasp imitation"
 
 
 EPISODES = ("successful", "all")
-POLICIES = ("residual", "absolute")
 DEFAULT_SAMPLES = 300_000  # default epochs: about this many samples seen, at least MIN_EPOCHS
 MIN_EPOCHS = 20
 
@@ -130,83 +153,6 @@ def read_dataset(dataset) -> Data:
     if not episodes:
         raise TeleopError(f"{dataset.spec.dataset_id}: the dataset has no episodes")
     return Data(np.concatenate(obs), np.concatenate(act), episodes, np.concatenate(owner))
-
-
-class Policy:
-    """observation -> the next ``chunk`` actions in [-1, 1] through the standardisation and the
-    MLP, and ``act``: the action of a step, their temporal ensemble.
-
-    With ``joints`` (the env's joint ranges) the policy is residual: the net's outputs are added
-    to the observed joint positions in action units; without, they are actions, through a tanh.
-    ``act(obs, step)`` averages every action predicted for this step by the last ``chunk`` calls,
-    the oldest with weight 1 and each newer one ``exp(-decay)`` times the one before (ACT's
-    temporal ensembling; Zhao et al. 2023): the actions change smoothly, and one bad prediction
-    is outvoted. One observation at a time
-    runs in numpy on the net's weights: torch's per-call overhead (and its threads on busy
-    cores) would cost more than the env step."""
-
-    def __init__(self, net, mean: np.ndarray, std: np.ndarray,
-                 joints: JointScale | None = None, chunk: int = 1, decay: float = 0.01):
-        import torch
-
-        self.net, self.mean, self.std = net, mean.astype(np.float32), std.astype(np.float32)
-        self.joints, self.chunk_size, self.decay = joints, chunk, decay
-        self._layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
-                        for m in net if isinstance(m, torch.nn.Linear)]
-        self._pending: dict[int, list[np.ndarray]] = {}
-
-    def chunk(self, obs: np.ndarray) -> np.ndarray:
-        """The next ``chunk`` actions from here, (chunk, n)."""
-        obs = np.asarray(obs, np.float32)
-        h = np.clip((obs - self.mean) / self.std, -CLIP, CLIP)
-        for i, (w, b) in enumerate(self._layers):
-            h = h @ w + b
-            if i < len(self._layers) - 1:
-                h = np.maximum(h, 0.0)
-        h = h.reshape(self.chunk_size, -1)
-        if self.joints is not None:
-            return np.clip(h + self.joints(obs), -1.0, 1.0).astype(np.float32)
-        return np.tanh(h).astype(np.float32)
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        """The first action of the chunk (no ensemble, no state)."""
-        return self.chunk(obs)[0]
-
-    def act(self, obs: np.ndarray, step: int) -> np.ndarray:
-        """The ensembled action of ``step`` of an episode (step 0 starts a new one)."""
-        if step == 0:
-            self._pending = {}
-        for k, a in enumerate(self.chunk(obs)):
-            self._pending.setdefault(step + k, []).append(a)
-        preds = np.stack(self._pending.pop(step))  # oldest first
-        w = np.exp(-self.decay * np.arange(len(preds)))
-        return np.clip((w / w.sum()) @ preds, -1.0, 1.0).astype(np.float32)
-
-
-@dataclass
-class JointScale:
-    """The observation's joint positions (its first n values) in action units: each joint's
-    range onto [-1, 1], as the env maps actions onto targets."""
-
-    low: np.ndarray
-    high: np.ndarray
-
-    def __call__(self, obs: np.ndarray) -> np.ndarray:
-        n = len(self.low)
-        return ((obs[..., :n] - self.low) / (self.high - self.low) * 2.0 - 1.0).astype(np.float32)
-
-
-def make_net(d: int, n: int, hidden: int = 256, layers: int = 2, tanh: bool = True):
-    import torch
-
-    mods, width = [], d
-    for _ in range(layers):
-        mods += [torch.nn.Linear(width, hidden), torch.nn.ReLU()]
-        width = hidden
-    mods.append(torch.nn.Linear(width, n))
-    if tanh:
-        mods.append(torch.nn.Tanh())
-    return torch.nn.Sequential(*mods)
 
 
 def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
@@ -314,11 +260,13 @@ def _summary(results: list[dict]) -> dict:
             "mean_max_lift_m": round(float(np.mean([r["max_lift_m"] for r in results])), 4)}
 
 
-def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int = 0,
-             progress: bool = True) -> dict:
-    """Success rates per eval set and policy (see the module docstring); each a dict of
+def evaluate(policy: Policy, data: Data, env_id: str, env_kwargs: dict, episodes: int = 50,
+             seed: int = 0, progress: bool = True, replay: bool = True) -> dict:
+    """Success rates per eval set and policy (see the module docstring) in
+    ``gymnasium.make(env_id, **env_kwargs)`` (its split replaced per set); each a dict of
     ``success_rate`` in [0, 1], ``successes``, ``episodes``, ``mean_return``,
-    ``mean_max_lift_m``; plus ``seconds``."""
+    ``mean_max_lift_m``; plus ``seconds``. ``replay`` False: no open-loop replay of the
+    demonstrations (it is the same for every seed)."""
     import gymnasium
 
     import teleop.envs  # noqa: F401  (registers the env)
@@ -331,10 +279,10 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
         if used & set(range(base + seed, base + seed + episodes)):
             raise TeleopError(f"the dataset's reset seeds overlap the {name} eval seeds "
                               f"{base + seed}..: pass another --seed")
-    kwargs = dict(env_spec.kwargs)
+    kwargs = dict(env_kwargs)
     demos = data.demonstrations
     objects = [e["options"].get("object") for e in demos]
-    bar = tqdm(total=len(demos) * 2 + episodes * 6, desc="eval", disable=not progress,
+    bar = tqdm(total=len(demos) * (1 + replay) + episodes * 6, desc="eval", disable=not progress,
                dynamic_ncols=True)
 
     def bc(obs, step):
@@ -358,14 +306,14 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
 
     sets, env = {}, None
     try:
-        env = gymnasium.make(env_spec.id, **(kwargs | {"split": "train"}))
+        env = gymnasium.make(env_id, **(kwargs | {"split": "train"}))
 
-        def replay(index, _):
+        def open_loop(index, _):
             actions = demos[index]["actions"]
             return lambda obs, step: actions[min(step, len(actions) - 1)]
 
         sets["dataset_starts"] = run_set(
-            env, {"replay": replay, "bc": lambda i, s: bc},
+            env, ({"replay": open_loop} if replay else {}) | {"bc": lambda i, s: bc},
             [(e["seed"], e["options"] or None, i) for i, e in enumerate(demos)])
         known = [o for o in objects if o]
         base = EVAL_SEED["seen_objects_new_poses"] + seed
@@ -378,7 +326,7 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
             env, {"bc": lambda i, s: bc, "random": random_policy},
             [(base + i, None, i) for i in range(episodes)])
         env.close()
-        env = gymnasium.make(env_spec.id, **(kwargs | {"split": "test"}))
+        env = gymnasium.make(env_id, **(kwargs | {"split": "test"}))
         base = EVAL_SEED["test_split"] + seed
         sets["test_split"] = run_set(
             env, {"bc": lambda i, s: bc, "random": random_policy},
@@ -391,57 +339,151 @@ def evaluate(policy: Policy, data: Data, env_spec, episodes: int = 50, seed: int
             "eval_seeds": {k: v + seed for k, v in EVAL_SEED.items()}}
 
 
+def seed_list(seeds) -> list[int]:
+    """``seeds`` (an int or several) as a list of distinct ints, or a TeleopError."""
+    seeds = [seeds] if isinstance(seeds, int | np.integer) else list(seeds)
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, int | np.integer)
+                        for s in seeds):
+        raise TeleopError(f"--seed must be one or more integers, not {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise TeleopError(f"--seed {' '.join(map(str, seeds))}: a seed is repeated")
+    return [int(s) for s in seeds]
+
+
+def policy_paths(save: str | Path, seeds: list[int]) -> list[Path]:
+    """Where ``--save FILE`` puts each seed's policy: FILE itself for one seed, else FILE with
+    ``-seedN`` before its suffix (``bc.pt`` -> ``bc-seed0.pt``, ``bc-seed1.pt``...)."""
+    save = Path(save)
+    if save.is_dir():
+        raise TeleopError(f"--save {save}: a folder; name the policy file (e.g. bc.pt)")
+    if len(seeds) == 1:
+        return [save]
+    return [save.with_name(f"{save.stem}-seed{s}{save.suffix}") for s in seeds]
+
+
 def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
            epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
-           hidden: int = 256, layers: int = 2, seed: int = 0, progress: bool = True,
-           episodes: str = "successful", policy: str = "residual", chunk: int = 10,
-           decay: float = 0.01) -> dict:
-    """Load, train, evaluate; the result (what ``--json`` gets)."""
+           hidden: int = 256, layers: int = 2, seeds: int | list[int] = 0,
+           progress: bool = True, episodes: str = "successful", policy: str = "residual",
+           chunk: int = 10, decay: float = 0.01, save: str | Path | None = None) -> dict:
+    """Load, then train and evaluate once per seed of ``seeds``; the result (what ``--json``
+    gets). ``save``: write each seed's policy file (``policy_paths``)."""
     start = time.perf_counter()
+    seeds = seed_list(seeds)
+    paths = policy_paths(save, seeds) if save else [None] * len(seeds)
     with dataset_root(root):
         dataset = load_dataset(dataset_id)
         where = datasets_path()
         data = read_dataset(dataset)
         meta = dict(dataset.storage.metadata)
     kwargs = dataset_env_kwargs(dataset, dataset_id)  # our env, a shipped hand: nothing else
-    env_spec = dataset.spec.env_spec
+    env_id = dataset.spec.env_spec.id
     chosen = data.select(episodes)
-    joints = _joint_scale(env_spec.id, kwargs)
-    bc, training = train(chosen, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
-                         joints, chunk, decay)
-    training["episodes"] = episodes
-    training["trained_episodes"] = len(np.unique(chosen.episode_of))
-    evaluation = evaluate(bc, chosen, env_spec, eval_episodes, seed, progress)
+    joints, _ = _env_facts(env_id, kwargs)
+    runs = []
+    for i, (seed, path) in enumerate(zip(seeds, paths, strict=True)):
+        bc, training = train(chosen, epochs, batch_size, lr, hidden, layers, seed, progress,
+                             policy, joints, chunk, decay)
+        training["episodes"] = episodes
+        training["trained_episodes"] = len(np.unique(chosen.episode_of))
+        if path is not None:
+            save_policy(path, bc, env_id=env_id, env_kwargs=kwargs, dataset=dataset_id,
+                        training=training)
+        evaluation = evaluate(bc, chosen, env_id, kwargs, eval_episodes, seed, progress,
+                              replay=i == 0)
+        runs.append({"seed": seed, "training": training, "evaluation": evaluation,
+                     "policy_file": None if path is None else str(path)})
     collect_info = meta.get("teleop_collect") or {}
-    size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
-    episodes_info = collect_info.get("episodes") or []
     return {
-        "dataset": dataset_id, "root": str(where),
-        "hand": env_spec.kwargs.get("hand", "adroit"),
-        "source": collect_info.get("source"),
-        "date": datetime.datetime.now().astimezone().isoformat(timespec="seconds"),
-        "data": {"episodes": len(data.episodes), "demonstrations": len(data.demonstrations),
-                 "perturbed_episodes": len(data.episodes) - len(data.demonstrations),
-                 "noise": collect_info.get("noise", 0.0), "steps": len(data.obs),
-                 "obs_dim": int(data.obs.shape[1]), "act_dim": int(data.act.shape[1]),
-                 "dataset_bytes": size,
-                 "recordings_bytes": sum(e.get("recording_bytes", 0) for e in episodes_info
-                                         if not e.get("noise")),
-                 "recording_frames": sum(e.get("frames", 0) for e in episodes_info
-                                         if not e.get("noise")),
-                 "objects": sorted({e["options"].get("object") for e in data.episodes
-                                    if e["options"].get("object")}),
-                 "collect_replay_successes": sum(bool(e.get("success")) for e in episodes_info
-                                                 if not e.get("noise")),
-                 "run_grasp_successes": sum(bool(e.get("run_grasp_success"))
-                                            for e in episodes_info if not e.get("noise"))},
-        "training": training, "evaluation": evaluation,
+        "dataset": dataset_id, "root": str(where), "hand": kwargs.get("hand", "adroit"),
+        "source": collect_info.get("source"), "date": _now(),
+        "data": _data_record(data, collect_info, where / dataset_id), **_pooled(runs),
         "commands": {"recordings": collect_info.get("recordings_command"),
                      "collect": collect_info.get("command")},
         "seconds": round(time.perf_counter() - start, 1)}
 
 
-def _joint_scale(env_id: str, kwargs: dict) -> JointScale:
+def run_eval(policy_file: str | Path, dataset_id: str | None = None, root: str | None = None,
+             eval_episodes: int = 50, seeds: int | list[int] | None = None,
+             progress: bool = True) -> dict:
+    """Evaluate a saved policy (``bc eval``) on the eval sets of ``dataset_id`` (None: the one
+    it was trained on), once per seed of ``seeds`` (None: its training seed, which repeats its
+    training run's evaluation); the result (what ``--json`` gets)."""
+    start = time.perf_counter()
+    policy, info = load_policy(policy_file)
+    dataset_id = dataset_id or info["dataset"]
+    seeds = seed_list(info["training"].get("seed", 0) if seeds is None else seeds)
+    with dataset_root(root):
+        dataset = load_dataset(dataset_id)
+        where = datasets_path()
+        data = read_dataset(dataset)
+    kwargs = dataset_env_kwargs(dataset, dataset_id)
+    env_id = dataset.spec.env_spec.id
+    _, dims = _env_facts(env_id, kwargs)
+    cfg = info["config"]
+    if info["env"]["id"] != env_id or dims != (cfg["obs_dim"], cfg["act_dim"]):
+        raise TeleopError(f"{policy_file}: a policy of {info['env']['id']} (observation "
+                          f"{cfg['obs_dim']}, action {cfg['act_dim']}) cannot act in "
+                          f"{dataset_id}'s env {env_id} (observation {dims[0]}, action "
+                          f"{dims[1]})")
+    runs = [{"seed": seed, "evaluation": evaluate(policy, data, env_id, kwargs, eval_episodes,
+                                                  seed, progress, replay=i == 0)}
+            for i, seed in enumerate(seeds)]
+    return {"policy_file": str(policy_file), "dataset": dataset_id, "root": str(where),
+            "hand": kwargs.get("hand", "adroit"), "date": _now(), "policy": cfg,
+            "training": info["training"], **_pooled(runs),
+            "seconds": round(time.perf_counter() - start, 1)}
+
+
+def _now() -> str:
+    return datetime.datetime.now().astimezone().isoformat(timespec="seconds")
+
+
+def _data_record(data: Data, collect_info: dict, folder: Path) -> dict:
+    """The ``data`` entry of a result: the dataset's sizes and what ``collect`` recorded."""
+    size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
+    demos = [e for e in collect_info.get("episodes") or [] if not e.get("noise")]
+    return {"episodes": len(data.episodes), "demonstrations": len(data.demonstrations),
+            "perturbed_episodes": len(data.episodes) - len(data.demonstrations),
+            "noise": collect_info.get("noise", 0.0), "steps": len(data.obs),
+            "obs_dim": int(data.obs.shape[1]), "act_dim": int(data.act.shape[1]),
+            "dataset_bytes": size,
+            "recordings_bytes": sum(e.get("recording_bytes", 0) for e in demos),
+            "recording_frames": sum(e.get("frames", 0) for e in demos),
+            "objects": sorted({e["options"].get("object") for e in data.episodes
+                               if e["options"].get("object")}),
+            "collect_replay_successes": sum(bool(e.get("success")) for e in demos),
+            "run_grasp_successes": sum(bool(e.get("run_grasp_success")) for e in demos)}
+
+
+def _pooled(runs: list[dict]) -> dict:
+    """``seeds``, ``runs``, ``replay`` (the open-loop replay of the demonstrations from their
+    own starts: the ceiling, the same for every seed) and ``summary``: per eval set and policy,
+    every run's episodes pooled (``success_rate``, ``successes``, ``episodes``, ``mean_return``,
+    ``mean_max_lift_m``) and ``per_seed``, the successes of each run in order."""
+    by_set: dict[str, dict[str, list[dict]]] = {}
+    for run in runs:
+        for set_name, policies in run["evaluation"]["sets"].items():
+            for pname, s in policies.items():
+                by_set.setdefault(set_name, {}).setdefault(pname, []).append(s)
+    summary = {}
+    for set_name, policies in by_set.items():
+        summary[set_name] = {}
+        for pname, ss in policies.items():
+            n, k = sum(s["episodes"] for s in ss), sum(s["successes"] for s in ss)
+            summary[set_name][pname] = {
+                "success_rate": round(k / n, 4), "successes": k, "episodes": n,
+                "mean_return": round(sum(s["mean_return"] * s["episodes"] for s in ss) / n, 3),
+                "mean_max_lift_m": round(sum(s["mean_max_lift_m"] * s["episodes"]
+                                             for s in ss) / n, 4),
+                "per_seed": [s["successes"] for s in ss]}
+    replay = runs[0]["evaluation"]["sets"]["dataset_starts"].get("replay")
+    return {"seeds": [r["seed"] for r in runs], "runs": runs, "replay": replay,
+            "summary": summary}
+
+
+def _env_facts(env_id: str, kwargs: dict) -> tuple[JointScale, tuple[int, int]]:
+    """The env's joint ranges and its (observation, action) sizes."""
     import gymnasium
 
     import teleop.envs  # noqa: F401  (registers the env)
@@ -449,16 +491,53 @@ def _joint_scale(env_id: str, kwargs: dict) -> JointScale:
     env = gymnasium.make(env_id, **kwargs)
     try:
         low, high = env.unwrapped.joint_range
-        return JointScale(low.astype(np.float32), high.astype(np.float32))
+        dims = (int(env.observation_space.shape[0]), int(env.action_space.shape[0]))
+        return JointScale(low.astype(np.float32), high.astype(np.float32)), dims
     finally:
         env.close()
 
 
+SET_LABELS = {"dataset_starts": "dataset starts", "seen_objects_new_poses":
+              "seen objects, new poses", "train_split_new_poses": "train-split objects",
+              "test_split": "test-split objects"}
+
+
+def _seed_table(result: dict) -> list[str]:
+    """The table of successes: the replay (the ceiling), BC per seed and pooled, random."""
+    sets, summary, seeds = list(SET_LABELS), result["summary"], result["seeds"]
+    every = f"all {len(seeds)}" if len(seeds) > 1 else str(seeds[0])
+
+    def cell(s: dict | None, rate: bool) -> str:
+        if s is None:
+            return "–"
+        return f"{s['successes']}/{s['episodes']}" + (f" ({s['success_rate']:.3f})"
+                                                      if rate else "")
+
+    rows = ["| policy | `--seed` | " + " | ".join(SET_LABELS[s] for s in sets) + " |",
+            "| --- " * (2 + len(sets)) + "|"]
+    rows.append("| replay (the ceiling: the demonstrations' own actions) | – | "
+                + " | ".join(cell((summary.get(s) or {}).get("replay"), True) for s in sets)
+                + " |")
+    for i, run in enumerate(result["runs"]):
+        ev = run["evaluation"]["sets"]
+        rows.append(f"| bc | {run['seed']} | " + " | ".join(
+            cell((ev.get(s) or {}).get("bc"), len(seeds) == 1) for s in sets) + " |")
+        if i == 0 and len(seeds) == 1:
+            break
+    if len(seeds) > 1:
+        rows.append(f"| bc | {every} | " + " | ".join(
+            cell((summary.get(s) or {}).get("bc"), True) for s in sets) + " |")
+    rows.append(f"| random | {every} | " + " | ".join(
+        cell((summary.get(s) or {}).get("random"), True) for s in sets) + " |")
+    return rows
+
+
 def results_section(result: dict) -> str:
     """The RESULTS.md section of a result."""
-    d, t, ev = result["data"], result["training"], result["evaluation"]
+    d, runs = result["data"], result["runs"]
+    t = runs[0]["training"]
     rows = []
-    for set_name, policies in ev["sets"].items():
+    for set_name, policies in result["summary"].items():
         for pname, s in policies.items():
             rows.append(f"| {pname} | {set_name} | {s['success_rate']:.3f} "
                         f"({s['successes']}/{s['episodes']}) | {s['episodes']} | "
@@ -475,6 +554,10 @@ def results_section(result: dict) -> str:
     if t.get("chunk", 1) > 1:
         head += (f", the next {t['chunk']} actions per step, temporally ensembled "
                  f"(decay {t['decay']})")
+    per_seed = "; ".join(
+        f"seed {r['seed']}: MSE {r['training']['loss_first']} -> {r['training']['loss_last']}, "
+        f"training {r['training']['seconds']} s, evaluation {r['evaluation']['seconds']} s"
+        for r in runs)
     lines = [
         SECTION, "",
         f"Date: {result['date']}. Hand: {result['hand']}. Dataset `{result['dataset']}` "
@@ -488,53 +571,56 @@ def results_section(result: dict) -> str:
         f"{d['run_grasp_successes']}/{demos} by `teleop.run`'s own `grasp_success` "
         "(lift >= 5 cm, touching at the end).", "",
         f"BC: MLP {t['layers']} x {t['hidden']} ReLU, {head} ({t['parameters']} parameters), "
-        f"trained on the {t.get('episodes', 'all')} episodes ({t.get('trained_episodes')} "
+        f"trained on {_which(t.get('episodes', 'all'))} episodes ({t.get('trained_episodes')} "
         f"episodes, {t['samples']} pairs), {t['epochs']} epochs, batch {t['batch_size']}, Adam lr "
-        f"{t['lr']}, seed {t['seed']}; MSE {t['loss_first']} -> {t['loss_last']}; training "
-        f"{t['seconds']} s, evaluation {ev['seconds']} s, all {result['seconds']} s.", "",
+        f"{t['lr']}, once per seed ({per_seed}); all {result['seconds']} s.", "",
+        *_seed_table(result), "",
+        "Over all seeds:", "",
         "| policy | eval set | success rate | episodes | mean return | mean max lift (m) |",
         "| --- | --- | --- | --- | --- | --- |", *rows, "",
         "Eval sets: `dataset_starts` the dataset's demonstrations (seeds, objects, recorded "
-        "start poses; `replay` = their actions open-loop); `seen_objects_new_poses` the "
-        "demonstrations' objects, at poses the env draws; `train_split_new_poses` env split train; "
-        "`test_split` env split test. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, "
-        "at any step of the 150-step episode.", "",
+        "start poses; `replay` = their actions open-loop, the ceiling of imitating them); "
+        "`seen_objects_new_poses` the demonstrations' objects, at poses the env draws; "
+        "`train_split_new_poses` env split train (objects drawn from the whole split, most never "
+        "in the data); `test_split` env split test. A seed sets the training and the eval "
+        "episodes. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, at any step of the "
+        "150-step episode.", "",
         "Commands:", "", "```", *commands, "```", ""]
     return "\n".join(lines)
 
 
+def _which(episodes: str) -> str:
+    return "all" if episodes == "all" else f"the {episodes}"
+
+
 def write_results(path: str | Path, result: dict) -> None:
-    """Write or replace the section in ``path`` (created when absent)."""
-    path = Path(path)
-    text = path.read_text() if path.exists() else ""
-    section = results_section(result)
-    pattern = re.compile(rf"^{re.escape(SECTION)}\n.*?(?=^## |\Z)", re.S | re.M)
-    if pattern.search(text):
-        text = pattern.sub(lambda _: section + "\n", text, count=1)
-    elif text.strip():
-        text = text.rstrip("\n") + "\n\n" + section
-    else:
-        text = section
-    path.write_text(text.rstrip("\n") + "\n")
+    """Atomically write or replace the section in ``path`` (created when absent)."""
+    write_section(path, results_section(result), SECTION)
 
 
-def main(argv: list[str] | None = None) -> int:
+def _non_negative_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
+def build_parser():
+    """The training command's parser (``bc eval`` has ``build_eval_parser``)."""
     from estimator.cli import ArgumentParser, positive_int
 
-    def non_negative_float(text: str) -> float:
-        try:
-            value = float(text)
-        except ValueError:
-            value = float("nan")
-        if not (np.isfinite(value) and value >= 0):
-            raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
-        return value
-
-    p = ArgumentParser(prog="python -m teleop.imitation.bc", description=__doc__.split("\n")[0])
+    p = ArgumentParser(prog="python -m teleop.imitation.bc", description=__doc__.split("\n")[0],
+                       epilog="python -m teleop.imitation.bc eval --policy FILE evaluates a "
+                              "saved policy (eval --help)")
     p.add_argument("--dataset", required=True, help="a Minari dataset id")
     p.add_argument("--eval-episodes", type=positive_int, default=50,
                    help="episodes per eval set (the dataset's own starts: all of them)")
     p.add_argument("--json", default=None, help="write the result here")
+    p.add_argument("--save", default=None, metavar="FILE",
+                   help="write the trained policy here (with several seeds, FILE-seedN.pt each)")
     p.add_argument("--root", default=None,
                    help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
     p.add_argument("--epochs", type=positive_int, default=None,
@@ -547,34 +633,77 @@ def main(argv: list[str] | None = None) -> int:
                    help="residual (default: joint positions + the net) or absolute")
     p.add_argument("--chunk", type=positive_int, default=10,
                    help="actions predicted per step, temporally ensembled (default 10; 1: none)")
-    p.add_argument("--decay", type=non_negative_float, default=0.01,
+    p.add_argument("--decay", type=_non_negative_float, default=0.01,
                    help="ensemble weight decay per newer prediction (default 0.01)")
     p.add_argument("--batch-size", type=positive_int, default=256)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--hidden", type=positive_int, default=256)
     p.add_argument("--layers", type=positive_int, default=2)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--results", default="RESULTS.md",
-                   help="markdown file whose imitation section is written ('' for none)")
+    p.add_argument("--seed", type=int, nargs="+", default=[0],
+                   help="one or more seeds (e.g. 0 1 2): train and evaluate once per seed")
+    p.add_argument("--results", default=None, metavar="FILE",
+                   help="markdown file (e.g. RESULTS.md) whose imitation section is written "
+                        "(default: none)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
-    args = p.parse_args(argv)
-    result = run_bc(args.dataset, args.eval_episodes, args.root, args.epochs, args.batch_size,
-                    args.lr, args.hidden, args.layers, args.seed, not args.quiet,
-                    args.episodes, args.policy, args.chunk, args.decay)
-    result["commands"]["bc"] = shlex.join(["python", "-m", "teleop.imitation.bc",
-                                           *(sys.argv[1:] if argv is None else argv)])
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(result, indent=1) + "\n")
-    if args.results:
-        write_results(args.results, result)
-    print(json.dumps({"dataset": result["dataset"], "success_rate": {
-        f"{s}/{pname}": v["success_rate"] for s, ps in result["evaluation"]["sets"].items()
+    return p
+
+
+def build_eval_parser():
+    from estimator.cli import ArgumentParser, positive_int
+
+    p = ArgumentParser(prog="python -m teleop.imitation.bc eval",
+                       description="Evaluate a saved behaviour-cloning policy in the grasp env.")
+    p.add_argument("--policy", required=True, metavar="FILE",
+                   help="a policy file (bc --save)")
+    p.add_argument("--dataset", default=None,
+                   help="the Minari dataset of the eval sets (default: the one it was trained on)")
+    p.add_argument("--root", default=None,
+                   help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
+    p.add_argument("--eval-episodes", type=positive_int, default=50,
+                   help="episodes per eval set (the dataset's own starts: all of them)")
+    p.add_argument("--seed", type=int, nargs="+", default=None,
+                   help="eval seeds (default: the policy's training seed)")
+    p.add_argument("--json", default=None, help="write the result here")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    return p
+
+
+def _print_summary(result: dict) -> None:
+    print(json.dumps({"dataset": result["dataset"], "seeds": result["seeds"], "success_rate": {
+        f"{s}/{pname}": v["success_rate"] for s, ps in result["summary"].items()
         for pname, v in ps.items()}, "seconds": result["seconds"]}))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from estimator.io import ensure_writable_dir
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["eval"]:
+        args = build_eval_parser().parse_args(argv[1:])
+        outputs = [args.json]
+    else:
+        args = build_parser().parse_args(argv)
+        outputs = [args.json, args.save, args.results]
+    for out in filter(None, outputs):  # before hours of work, not after
+        ensure_writable_dir(Path(out).parent)
+    if argv[:1] == ["eval"]:
+        result = run_eval(args.policy, args.dataset, args.root, args.eval_episodes, args.seed,
+                          not args.quiet)
+    else:
+        result = run_bc(args.dataset, args.eval_episodes, args.root, args.epochs,
+                        args.batch_size, args.lr, args.hidden, args.layers, args.seed,
+                        not args.quiet, args.episodes, args.policy, args.chunk, args.decay,
+                        args.save)
+        result["commands"]["bc"] = shlex.join(["python", "-m", "teleop.imitation.bc", *argv])
+    if args.json:
+        write_json(args.json, result)
+    if getattr(args, "results", None):
+        write_results(args.results, result)
+    _print_summary(result)
     return 0
 
 
 if __name__ == "__main__":
-    from teleop.cli import run
+    from teleop.cli import run as run_cli
 
-    sys.exit(run(main))
+    sys.exit(run_cli(main))

@@ -2,7 +2,8 @@
 
     python -m teleop.imitation.collect --recordings recs --out teleop/grasp-adroit-truth-v0 \\
         --source truth [--noise 0.01 --repeats 5] [--hand adroit] [--root DIR] \\
-        [--checkpoint aae.pt] [--overwrite]
+        [--checkpoint aae.pt] [--author NAME] [--author-email ADDR] [--code-permalink URL] \\
+        [--overwrite]
 
 Per recording (``*.npz`` of the folder, in name order), one episode:
 
@@ -32,10 +33,21 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
 A recording without a procedural object, one ``teleop.run`` refuses, or one whose replay
 diverges is skipped with a line on stderr (the summary counts the ``diverged`` ones). The
 dataset (``--out``, a Minari id ``(namespace/)name-vN``) goes to Minari's root
-(``MINARI_DATASETS_PATH`` or ``~/.minari/datasets``; ``--root DIR`` instead), with
-``algorithm_name`` "teleop-replay" and, besides Minari's own metadata, ``teleop_collect``: the
-source, hand, per-episode recording files / objects / replay success, the skipped recordings
-and why, and the command.
+(``MINARI_DATASETS_PATH`` or ``~/.minari/datasets``; ``--root DIR`` instead). Its metadata,
+what a user of the dataset needs:
+
+- ``env_spec`` (and ``eval_env_spec``, the same): ``teleop/GraspImitation-v0`` with every
+  keyword but ``render_mode`` spelled out (``env_kwargs``: hand, objects, split, reward,
+  control_hz, max_timestep), so ``dataset.recover_environment()`` makes the env the data came
+  from even if a default changes;
+- ``requirements``: ``aae-teleop==<this version>`` (installing it registers the env) and
+  ``mujoco~=<this version>`` (the physics); Minari warns on recovering the env where they are
+  not met;
+- ``algorithm_name`` "teleop-replay", ``description``; ``author``, ``author_email`` and
+  ``code_permalink`` as given (``--author``, ``--author-email``, ``--code-permalink URL``: the
+  code at the commit that made it), none unless given;
+- ``teleop_collect``: the source, hand, per-episode recording files / objects / replay success,
+  the skipped recordings and why, and the command.
 """
 
 from __future__ import annotations
@@ -65,9 +77,36 @@ from teleop.imitation import (
 )
 
 ALGORITHM = "teleop-replay"
-AUTHOR = "aae-teleop (teleop.imitation.collect)"
-CODE_PERMALINK = "local"
 SOURCES = ("estimate", "truth")
+PACKAGE = "aae-teleop"  # the distribution that registers the env (its gymnasium.envs entry point)
+
+
+def env_kwargs(hand: str) -> dict:
+    """Every keyword of ``teleop/GraspImitation-v0`` but ``render_mode``, its defaults with
+    ``hand``: the dataset's env spec then says the whole env, not only what differs from
+    today's defaults."""
+    import inspect
+
+    from teleop.envs.grasp import GraspImitationEnv
+
+    params = inspect.signature(GraspImitationEnv).parameters
+    return {name: p.default for name, p in params.items() if name != "render_mode"} | {
+        "hand": hand}
+
+
+def requirements() -> list[str]:
+    """The pip requirements that recover the dataset's env (Minari's ``requirements``): this
+    package at its version (it registers the env) and MuJoCo at this minor version (its physics
+    changes between minor releases)."""
+    import importlib.metadata
+
+    import mujoco
+
+    try:
+        ours = f"{PACKAGE}=={importlib.metadata.version(PACKAGE)}"
+    except importlib.metadata.PackageNotFoundError:  # a checkout on sys.path, not installed
+        ours = PACKAGE
+    return [ours, f"mujoco~={mujoco.__version__}"]
 
 
 def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | None,
@@ -152,8 +191,11 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
             source: str = "estimate", root: str | Path | None = None,
             checkpoint: str | None = None, seed: int = 0, overwrite: bool = False,
             progress: bool = True, command: str | None = None, noise: float = 0.0,
-            repeats: int = 5) -> dict:
-    """Make the dataset; returns a summary (what ``main`` prints)."""
+            repeats: int = 5, author: str | None = None, author_email: str | None = None,
+            code_permalink: str | None = None) -> dict:
+    """Make the dataset; returns a summary (what ``main`` prints). ``author``,
+    ``author_email`` and ``code_permalink`` (a URL of the code at the commit that made it) go
+    into Minari's metadata as they are; None: not recorded."""
     if source not in SOURCES:
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
     if not (np.isfinite(noise) and 0.0 <= noise <= 1.0):
@@ -183,16 +225,19 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
                 made_by = json.loads(index_file.read_text()).get("command")
             except (ValueError, AttributeError, RecursionError):
                 made_by = None
+        credit = {"author": author, "author_email": author_email,
+                  "code_permalink": code_permalink}
         return _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite,
-                        progress, command, made_by, where, noise, repeats if noise > 0 else 0)
+                        progress, command, made_by, where, noise, repeats if noise > 0 else 0,
+                        credit)
 
 
 def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite, progress,
-             command, made_by, where, noise, repeats) -> dict:
+             command, made_by, where, noise, repeats, credit) -> dict:
     from teleop.envs import GRASP_ID
 
     start = time.perf_counter()
-    env = gymnasium.make(GRASP_ID, hand=hand)  # TeleopError for an unknown hand
+    env = gymnasium.make(GRASP_ID, **env_kwargs(hand))  # TeleopError for an unknown hand
     noisy = ActionNoise(env)
     collector = minari.DataCollector(noisy, record_infos=True)
     episodes, skipped, perturbed_diverged, demos = [], [], 0, 0
@@ -248,10 +293,10 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
         if dataset_exists(dataset_id) and overwrite:
             shutil.rmtree(where / dataset_id)
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # author_email: none
+            warnings.simplefilter("ignore", UserWarning)  # Minari's for each field left None
             dataset = collector.create_dataset(
                 dataset_id=dataset_id, eval_env=env.spec, algorithm_name=ALGORITHM,
-                author=AUTHOR, code_permalink=CODE_PERMALINK,
+                requirements=requirements(), **credit,
                 description=(f"{hand} hand grasping and lifting procedural objects in "
                              f"{GRASP_ID}: teleoperation recordings ({source} joints) "
                              "retargeted and replayed open-loop, one episode per recording"
@@ -301,6 +346,10 @@ def main(argv: list[str] | None = None) -> int:
                         "the actions plus Gaussian noise of this standard deviation (0: none)")
     p.add_argument("--repeats", type=positive_int, default=5,
                    help="perturbed episodes per recording with --noise (default 5)")
+    p.add_argument("--author", default=None, help="Minari metadata: who made the dataset")
+    p.add_argument("--author-email", default=None, help="Minari metadata: how to reach them")
+    p.add_argument("--code-permalink", default=None, metavar="URL",
+                   help="Minari metadata: the code that made it, at its commit (default: none)")
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -308,7 +357,8 @@ def main(argv: list[str] | None = None) -> int:
                           *(sys.argv[1:] if argv is None else argv)])
     summary = collect(args.recordings, args.out, args.hand, args.source, args.root,
                       args.checkpoint, args.seed, args.overwrite, not args.quiet, command,
-                      args.noise, args.repeats)
+                      args.noise, args.repeats, args.author, args.author_email,
+                      args.code_permalink)
     print(json.dumps(summary))
     return 0
 

@@ -5,9 +5,13 @@ Minari is the ``imitation`` extra; these tests need it (no skip: CI installs it)
 from __future__ import annotations
 
 import json
+import re
+import sys
+from pathlib import Path
 
 import gymnasium
 import minari
+from gymnasium.envs.registration import EnvSpec
 import numpy as np
 import pytest
 
@@ -17,6 +21,7 @@ from teleop.cli import run as run_cli
 from teleop.envs import GRASP_ID
 from teleop.imitation import bc, collect, dataset_root, load_dataset, targets_to_actions
 from teleop.imitation.make_recordings import make_recordings
+from teleop.imitation.policy import load_policy, make_net, save_policy
 from teleop.record_synthetic import record
 from teleop.recording import save_recording
 
@@ -35,23 +40,29 @@ def recordings(tmp_path_factory):
     return folder, poses
 
 
+AUTHOR = {"author": "A. Tester", "author_email": "tester@example.org",
+          "code_permalink": "https://example.org/aae-teleop/tree/0123abc"}
+
+
 @pytest.fixture(scope="module")
 def made(recordings, tmp_path_factory):
     root = tmp_path_factory.mktemp("minari")
     summary = collect.collect(recordings[0], DATASET, source="truth", root=root,
-                              progress=False, command="collect (test)")
+                              progress=False, command="collect (test)", **AUTHOR)
     return root, summary
 
 
 @pytest.fixture(scope="module")
 def bc_run(made, tmp_path_factory):
+    """Two seeds of a tiny BC run, their policies saved."""
     root, _ = made
     out = tmp_path_factory.mktemp("bc")
     results = out / "RESULTS.md"
     results.write_text("# Results\n\n## Another section\n\nkept\n")
     code = bc.main(["--dataset", DATASET, "--root", str(root), "--eval-episodes", "1",
                     "--epochs", "2", "--episodes", "all", "--json", str(out / "bc.json"),
-                    "--results", str(results), "--quiet"])
+                    "--results", str(results), "--quiet", "--seed", "0", "1",
+                    "--save", str(out / "policies" / "bc.pt")])
     assert code == 0
     return json.loads((out / "bc.json").read_text()), results
 
@@ -72,8 +83,17 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
         assert ep.truncations[-1] and not ep.terminations.any()
         assert {"success", "object", "lift_m"} <= set(ep.infos)
     meta = ds.storage.metadata
-    assert meta["algorithm_name"] == "teleop-replay" and meta["code_permalink"] == "local"
-    assert meta["author"] and meta["teleop_collect"]["source"] == "truth"
+    assert meta["algorithm_name"] == "teleop-replay" and meta["teleop_collect"]["source"] == "truth"
+    assert meta["code_permalink"] == AUTHOR["code_permalink"]
+    assert meta["author"] == {AUTHOR["author"]} and meta["author_email"] == {AUTHOR["author_email"]}
+    # what recovers the env: this package (it registers it) and the physics' version
+    assert meta["requirements"][0].startswith("aae-teleop")
+    assert meta["requirements"][1].startswith("mujoco~=")
+    # the env's every keyword, not only those that differ from today's defaults
+    for spec in (ds.spec.env_spec, EnvSpec.from_json(meta["eval_env_spec"])):
+        assert spec.id == GRASP_ID and spec.kwargs == {
+            "hand": "adroit", "objects": "procedural", "split": "train", "reward": "dense",
+            "control_hz": 30, "max_timestep": 0.006}
     episodes = list(ds.storage.get_episode_metadata(ds.episode_indices))
     assert [e["seed"] for e in episodes] == [0, 1]
     for e, pose in zip(episodes, recordings[1], strict=True):
@@ -212,33 +232,151 @@ def test_perturbed_copies_record_the_demonstrations_actions(recordings, tmp_path
     np.testing.assert_array_equal(eps[0].observations[0], eps[1].observations[0])  # one reset
     assert not np.array_equal(eps[1].observations, eps[2].observations)  # each its own noise
     assert len(data.demonstrations) == 2
+    meta = ds.storage.metadata  # no author or permalink given: none recorded, none made up
+    assert not {"author", "author_email", "code_permalink"} & set(meta)
     with pytest.raises(TeleopError, match="--noise"):
         collect.collect(recordings[0], "teleop/test-dart-v1", root=tmp_path, noise=-1)
 
 
 def test_evaluate_gives_rates_in_0_1(bc_run, made):
     result, _ = bc_run
-    sets = result["evaluation"]["sets"]
-    assert set(sets) == {"dataset_starts", "seen_objects_new_poses", "train_split_new_poses",
-                         "test_split"}
-    assert set(sets["dataset_starts"]) == {"replay", "bc"}
-    assert sets["dataset_starts"]["replay"]["episodes"] == 2
-    for policies in sets.values():
-        for s in policies.values():
-            assert 0.0 <= s["success_rate"] <= 1.0 and s["episodes"] >= 1
+    assert result["seeds"] == [0, 1] and [r["seed"] for r in result["runs"]] == [0, 1]
+    for run in result["runs"]:
+        sets = run["evaluation"]["sets"]
+        assert set(sets) == {"dataset_starts", "seen_objects_new_poses",
+                             "train_split_new_poses", "test_split"}
+        for policies in sets.values():
+            for s in policies.values():
+                assert 0.0 <= s["success_rate"] <= 1.0 and s["episodes"] >= 1
+    # the replay (the ceiling) runs once: it is the same for every seed
+    assert set(result["runs"][0]["evaluation"]["sets"]["dataset_starts"]) == {"replay", "bc"}
+    assert set(result["runs"][1]["evaluation"]["sets"]["dataset_starts"]) == {"bc"}
+    assert result["replay"]["episodes"] == 2
     # the replay in fresh resets is the collection again (the env is deterministic)
-    assert sets["dataset_starts"]["replay"]["success_rate"] == made[1]["replay_success_rate"]
+    assert result["replay"]["success_rate"] == made[1]["replay_success_rate"]
     assert result["hand"] == "adroit" and result["data"]["steps"] == 300
+    # the summary pools the seeds' episodes
+    for set_name in ("train_split_new_poses", "test_split"):
+        pooled = result["summary"][set_name]["bc"]
+        per = [r["evaluation"]["sets"][set_name]["bc"] for r in result["runs"]]
+        assert pooled["episodes"] == 2 and pooled["per_seed"] == [p["successes"] for p in per]
+        assert pooled["successes"] == sum(p["successes"] for p in per)
 
 
 def test_results_section_written_once_and_replaced(bc_run):
     result, results = bc_run
     text = results.read_text()
     assert text.count(bc.SECTION) == 1 and "## Another section\n\nkept" in text
-    assert "| replay | dataset_starts |" in text and "collect (test)" in text
+    assert "collect (test)" in text and "--seed 0 1" in text
+    head = ("| policy | `--seed` | dataset starts | seen objects, new poses | "
+            "train-split objects | test-split objects |")
+    assert head in text
+    replay = result["replay"]
+    assert (f"| replay (the ceiling: the demonstrations' own actions) | – | "
+            f"{replay['successes']}/2 ({replay['success_rate']:.3f}) | – | – | – |") in text
+    for run in result["runs"]:
+        sets = run["evaluation"]["sets"]
+        assert (f"| bc | {run['seed']} | " + " | ".join(
+            f"{sets[s]['bc']['successes']}/{sets[s]['bc']['episodes']}" for s in bc.SET_LABELS)
+            + " |") in text
+    assert "| bc | all 2 | " in text and "| random | all 2 | – | " in text
+    assert "seed 0: MSE" in text and "seed 1: MSE" in text
     bc.write_results(results, result | {"date": "REPLACED"})
     text = results.read_text()
     assert text.count(bc.SECTION) == 1 and "Date: REPLACED" in text and "kept" in text
+
+
+def test_results_are_written_only_when_asked():
+    assert bc.build_parser().parse_args(["--dataset", DATASET]).results is None
+
+
+def test_a_saved_policy_evaluates_as_it_did_when_trained(bc_run, made, tmp_path):
+    result, _ = bc_run
+    root, _ = made
+    files = [Path(r["policy_file"]) for r in result["runs"]]
+    assert [f.name for f in files] == ["bc-seed0.pt", "bc-seed1.pt"]
+    assert all(f.is_file() for f in files) and not any(files[0].parent.glob(".*.tmp"))
+    policy, info = load_policy(files[1])
+    assert policy.chunk(np.zeros(85, np.float32)).shape == (10, 30)
+    assert info["dataset"] == DATASET and info["training"]["seed"] == 1
+    assert info["env"]["id"] == GRASP_ID and info["env"]["kwargs"]["hand"] == "adroit"
+    assert info["config"] == {"policy": "residual", "obs_dim": 85, "act_dim": 30,
+                              "hidden": 256, "layers": 2, "chunk": 10, "decay": 0.01}
+    out = tmp_path / "eval.json"
+    assert bc.main(["eval", "--policy", str(files[1]), "--root", str(root), "--eval-episodes",
+                    "1", "--json", str(out), "--quiet"]) == 0
+    again = json.loads(out.read_text())
+    assert again["seeds"] == [1]  # the training seed: the same episodes
+    trained = result["runs"][1]["evaluation"]["sets"]
+    for set_name, policies in again["runs"][0]["evaluation"]["sets"].items():
+        for pname, s in policies.items():
+            expected = result["replay"] if pname == "replay" else trained[set_name][pname]
+            assert s == expected, (set_name, pname)
+
+
+def _policy_file(path, **change):
+    """A small valid policy file, then ``change`` applied to its payload (None: key removed)."""
+    import torch
+
+    net = make_net(4, 2 * 3, hidden=5, layers=1, tanh=False)
+    policy = bc.Policy(net, np.zeros(4), np.ones(4),
+                       bc.JointScale(-np.ones(2, np.float32), np.ones(2, np.float32)), chunk=3)
+    save_policy(path, policy, env_id=GRASP_ID, env_kwargs={"hand": "adroit"}, dataset=DATASET,
+                training={"seed": 0})
+    payload = torch.load(path, weights_only=True)
+    for key, value in change.items():
+        if value is None:
+            payload.pop(key)
+        else:
+            payload[key] = value(payload[key]) if callable(value) else value
+    torch.save(payload, path)
+    return path
+
+
+def test_bad_policy_files_are_refused_in_one_line(tmp_path, made, capsys):
+    import torch
+
+    good = _policy_file(tmp_path / "good.pt")
+    policy, info = load_policy(good)
+    assert info["config"]["chunk"] == 3 and policy.chunk(np.zeros(4, np.float32)).shape == (3, 2)
+    cases = {
+        "format": ({"format_version": 2}, "policy format 2, this code reads 1"),
+        "kind": ({"kind": None}, "not a teleop.imitation.bc policy file"),
+        "config": ({"config": lambda c: c | {"hidden": 0}}, "config 'hidden' must be a positive"),
+        "decay": ({"config": lambda c: c | {"decay": float("nan")}}, "config 'decay'"),
+        "std": ({"std": torch.zeros(4)}, "'std' must be positive"),
+        "mean": ({"mean": torch.zeros(5)}, "'mean' has shape (5,), the config says (4,)"),
+        "joints": ({"joint_low": None}, "'joint_low' must be a floating-point tensor"),
+        "state": ({"state": lambda st: st | {"0.weight": torch.zeros(5, 3)}},
+                  "state '0.weight' has shape (5, 3), the config makes (5, 4)"),
+        "extra": ({"state": lambda st: st | {"9.bias": torch.zeros(1)}}, "has '9.bias'"),
+        "nan": ({"state": lambda st: st | {"2.bias": torch.full((6,), float("nan"))}},
+                "state '2.bias' must be dense, finite"),
+        "env": ({"env": "adroit"}, "'env' must be a dict"),
+    }
+    for name, (change, words) in cases.items():
+        with pytest.raises(TeleopError, match=re.escape(words)):
+            load_policy(_policy_file(tmp_path / f"{name}.pt", **change))
+    (tmp_path / "torn.pt").write_bytes(b"PK\x03\x04 torn")
+    with pytest.raises(TeleopError, match="not a loadable policy file"):
+        load_policy(tmp_path / "torn.pt")
+    with pytest.raises(TeleopError, match="no such policy file"):
+        load_policy(tmp_path / "missing.pt")
+    # a valid file of another env's sizes: refused by eval before any episode
+    root, _ = made
+    err = _one_line_error(bc.main, ["eval", "--policy", str(good), "--root", str(root)], capsys)
+    assert "(observation 4, action 2) cannot act in teleop/test-grasp-v0's env" in err
+    err = _one_line_error(bc.main, ["eval", "--policy", str(tmp_path / "mean.pt")], capsys)
+    assert "mean.pt: 'mean' has shape (5,)" in err
+
+
+def test_without_minari_the_error_names_the_extra(tmp_path, monkeypatch, capsys, recordings):
+    monkeypatch.setitem(sys.modules, "minari", None)  # import minari now fails
+    err = _one_line_error(bc.main, ["--dataset", DATASET, "--root", str(tmp_path)], capsys)
+    assert "minari is not installed" in err and "pip install 'aae-teleop[imitation]'" in err
+    err = _one_line_error(collect.main, ["--recordings", str(recordings[0]), "--out", DATASET,
+                                         "--root", str(tmp_path)], capsys)
+    assert "pip install 'aae-teleop[imitation]'" in err
 
 
 def test_make_recordings(tmp_path):
@@ -329,3 +467,4 @@ def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(recordings, t
     info = ds.storage.metadata["teleop_collect"]
     assert [e["file"] for e in info["episodes"]] == ["rec_0.npz"]
     assert [(s["file"], s["diverged"]) for s in info["skipped"]] == [("rec_1.npz", True)]
+
