@@ -15,11 +15,27 @@ A caller that tracks the hand can cut what is not the hand out of the crop befor
 sees it: ``find_hand`` gives the crop, ``separate`` (``estimator.separation``, with its named
 settings ``SEPARATIONS``) keeps the surfaces connected to the last estimate's palm, and
 ``predict_points`` runs the network on what is left.
+
+From the command line, a recording ``.npz`` or a folder of 16-bit depth PNGs with its
+``intrinsics.json`` (``estimator.frames``) in, the joints of every frame out::
+
+    python -m estimator.infer rec.npz --out joints.npz [--checkpoint FILE.pt] [--batch 16]
+    python -m estimator.infer frames/ --out joints.json [--quiet]
+
+``--out`` ``.npz``: ``joints`` float32 (T, 21, 3) metres in the camera frame
+(``estimator.skeleton``'s joint order), NaN where no hand was found; ``confidence`` float32
+(T,), NaN there; ``found`` bool (T,); ``intrinsics`` float64 (4,); ``timestamps`` float64 (T,)
+when the recording has them. ``.json``: the same as lists (``null`` where no hand), with
+``joint_names``, ``input``, ``frames`` and, for a folder, ``files``. The file is written
+atomically; a progress bar counts the frames (``--quiet``: none); the last line of standard
+output is a one-line JSON summary. A bad input is one line naming the file and key.
 """
 
 from __future__ import annotations
 
 import os
+import sys
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -129,6 +145,88 @@ class HandPoseEstimator:
         return out
 
 
+def infer_frames(estimator: HandPoseEstimator, frames, batch: int = 16,
+                 progress: bool = True) -> dict[str, np.ndarray]:
+    """The joints of every frame of ``frames`` (``estimator.frames.Frames``), ``batch`` at a
+    time: ``joints`` (T, 21, 3), ``confidence`` (T,) (NaN where no hand) and ``found`` (T,)."""
+    from tqdm import tqdm
+
+    n = len(frames)
+    joints = np.full((n, 21, 3), np.nan, np.float32)
+    confidence = np.full(n, np.nan, np.float32)
+    with tqdm(total=n, desc="infer", unit="frame", disable=not progress,
+              dynamic_ncols=True) as bar:
+        for start in range(0, n, batch):
+            depth = frames.depth[start:start + batch].astype(np.float32) / 1000.0
+            for t, pose in enumerate(estimator.predict_batch(depth, frames.intrinsics)):
+                if pose is not None:
+                    joints[start + t], confidence[start + t] = pose.joints, pose.confidence
+            bar.update(len(depth))
+    return {"joints": joints, "confidence": confidence, "found": ~np.isnan(joints[:, 0, 0])}
+
+
+def _write_output(out: Path, source: str, frames, result: dict[str, np.ndarray]) -> None:
+    from estimator.io import write_json, write_npz
+    from estimator.skeleton import JOINT_NAMES
+
+    intrinsics = np.array([frames.intrinsics.fx, frames.intrinsics.fy, frames.intrinsics.cx,
+                           frames.intrinsics.cy])
+    if out.suffix == ".npz":
+        arrays = {**result, "intrinsics": intrinsics}
+        if frames.timestamps is not None:
+            arrays["timestamps"] = frames.timestamps
+        write_npz(out, arrays, compress=True)
+        return
+    found = result["found"]
+    doc = {"input": source, "frames": len(frames), "joint_names": list(JOINT_NAMES),
+           "units": "metres, camera frame",
+           "joints": [np.round(j, 6).tolist() if f else None
+                      for j, f in zip(result["joints"], found, strict=True)],
+           "confidence": [round(float(c), 6) if f else None
+                          for c, f in zip(result["confidence"], found, strict=True)],
+           "intrinsics": intrinsics.tolist(),
+           "timestamps": None if frames.timestamps is None else frames.timestamps.tolist()}
+    if frames.names is not None:
+        doc["files"] = frames.names
+    write_json(out, doc)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import json
+
+    from estimator.cli import ArgumentParser, positive_int
+    from estimator.frames import read_frames
+    from estimator.io import ensure_writable_dir
+
+    p = ArgumentParser(prog="python -m estimator.infer",
+                       description="Hand joints of every depth frame of a recording or a folder "
+                                   "of 16-bit depth PNGs, by the shipped (or a given) checkpoint.")
+    p.add_argument("input", metavar="INPUT",
+                   help="a recording .npz or a folder of depth PNGs with intrinsics.json")
+    p.add_argument("--out", required=True, metavar="FILE",
+                   help="joints.npz or joints.json (written atomically)")
+    p.add_argument("--checkpoint", default=None,
+                   help=f"estimator checkpoint (default: the shipped {SHIPPED_CHECKPOINT})")
+    p.add_argument("--batch", type=positive_int, default=16, help="frames per network call")
+    p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    if out.suffix not in (".npz", ".json"):
+        raise EstimatorError(f"--out {out}: name a .npz or .json file")
+    ensure_writable_dir(out.parent)
+    frames = read_frames(args.input)
+    estimator = HandPoseEstimator.from_checkpoint(args.checkpoint, threads=args.threads)
+    start = time.perf_counter()
+    result = infer_frames(estimator, frames, args.batch, not args.quiet)
+    seconds = time.perf_counter() - start
+    _write_output(out, args.input, frames, result)
+    print(json.dumps({"input": args.input, "out": str(out), "frames": len(frames),
+                      "found": int(result["found"].sum()), "seconds": round(seconds, 2),
+                      "frames_per_s": round(len(frames) / max(seconds, 1e-9), 1)}))
+    return 0
+
+
 __all__ = [
     "CONFIDENCE_SCALE",
     "SEPARATIONS",
@@ -136,5 +234,12 @@ __all__ = [
     "HandPose",
     "HandPoseEstimator",
     "Separation",
+    "infer_frames",
+    "main",
     "separate",
 ]
+
+if __name__ == "__main__":
+    from estimator.cli import run
+
+    sys.exit(run(main))

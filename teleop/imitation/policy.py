@@ -63,14 +63,24 @@ class Policy:
     runs in numpy on the net's weights: torch's per-call overhead (and its threads on busy
     cores) would cost more than the env step."""
 
-    def __init__(self, net, mean: np.ndarray, std: np.ndarray,
-                 joints: JointScale | None = None, chunk: int = 1, decay: float = 0.01):
+    def __init__(
+        self,
+        net,
+        mean: np.ndarray,
+        std: np.ndarray,
+        joints: JointScale | None = None,
+        chunk: int = 1,
+        decay: float = 0.01,
+    ):
         import torch
 
         self.net, self.mean, self.std = net, mean.astype(np.float32), std.astype(np.float32)
         self.joints, self.chunk_size, self.decay = joints, chunk, decay
-        self._layers = [(m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
-                        for m in net if isinstance(m, torch.nn.Linear)]
+        self._layers = [
+            (m.weight.detach().numpy().T.copy(), m.bias.detach().numpy().copy())
+            for m in net
+            if isinstance(m, torch.nn.Linear)
+        ]
         self._pending: dict[int, list[np.ndarray]] = {}
 
     @property
@@ -78,10 +88,15 @@ class Policy:
         """What rebuilds it: ``policy``, ``obs_dim``, ``act_dim``, ``hidden``, ``layers``,
         ``chunk``, ``decay`` (the policy file's ``config``)."""
         first, last = self._layers[0][0], self._layers[-1][0]
-        return {"policy": "absolute" if self.joints is None else "residual",
-                "obs_dim": int(first.shape[0]), "act_dim": int(last.shape[1] // self.chunk_size),
-                "hidden": int(first.shape[1]), "layers": len(self._layers) - 1,
-                "chunk": int(self.chunk_size), "decay": float(self.decay)}
+        return {
+            "policy": "absolute" if self.joints is None else "residual",
+            "obs_dim": int(first.shape[0]),
+            "act_dim": int(last.shape[1] // self.chunk_size),
+            "hidden": int(first.shape[1]),
+            "layers": len(self._layers) - 1,
+            "chunk": int(self.chunk_size),
+            "decay": float(self.decay),
+        }
 
     def chunk(self, obs: np.ndarray) -> np.ndarray:
         """The next ``chunk`` actions from here, (chunk, n)."""
@@ -138,8 +153,15 @@ def make_net(d: int, n: int, hidden: int = 256, layers: int = 2, tanh: bool = Tr
     return torch.nn.Sequential(*mods)
 
 
-def save_policy(path: str | os.PathLike, policy: Policy, *, env_id: str, env_kwargs: dict,
-                dataset: str, training: dict) -> Path:
+def save_policy(
+    path: str | os.PathLike,
+    policy: Policy,
+    *,
+    env_id: str,
+    env_kwargs: dict,
+    dataset: str,
+    training: dict,
+) -> Path:
     """Atomically write ``policy`` as a policy file (module docstring); returns the path."""
     import torch
 
@@ -147,16 +169,20 @@ def save_policy(path: str | os.PathLike, policy: Policy, *, env_id: str, env_kwa
 
     path = Path(path)
     ensure_writable_dir(path.parent)
-    payload = {"format_version": POLICY_FORMAT, "kind": POLICY_KIND, "config": policy.config,
-               "state": {k: v.detach().cpu().clone() for k, v in policy.net.state_dict().items()},
-               "mean": torch.from_numpy(policy.mean.copy()),
-               "std": torch.from_numpy(policy.std.copy()),
-               "env": {"id": env_id, "kwargs": dict(env_kwargs)}, "dataset": dataset,
-               "training": dict(training)}
+    payload = {
+        "format_version": POLICY_FORMAT,
+        "kind": POLICY_KIND,
+        "config": policy.config,
+        "state": {k: v.detach().cpu().clone() for k, v in policy.net.state_dict().items()},
+        "mean": torch.from_numpy(policy.mean.copy()),
+        "std": torch.from_numpy(policy.std.copy()),
+        "env": {"id": env_id, "kwargs": dict(env_kwargs)},
+        "dataset": dataset,
+        "training": dict(training),
+    }
     if policy.joints is not None:
         payload["joint_low"] = torch.from_numpy(np.asarray(policy.joints.low, np.float32).copy())
-        payload["joint_high"] = torch.from_numpy(
-            np.asarray(policy.joints.high, np.float32).copy())
+        payload["joint_high"] = torch.from_numpy(np.asarray(policy.joints.high, np.float32).copy())
     buf = io.BytesIO()
     torch.save(payload, buf)
     atomic_write(path, lambda f: f.write(buf.getvalue()))
@@ -174,13 +200,17 @@ def load_policy(path: str | os.PathLike) -> tuple[Policy, dict]:
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many types for bad files
-        raise TeleopError(f"{path}: not a loadable policy file ({type(e).__name__}: "
-                          f"{(str(e).splitlines() or [''])[0][:200]})") from None
+        raise TeleopError(
+            f"{path}: not a loadable policy file ({type(e).__name__}: "
+            f"{(str(e).splitlines() or [''])[0][:200]})"
+        ) from None
     if not isinstance(payload, dict) or payload.get("kind") != POLICY_KIND:
         raise TeleopError(f"{path}: not a {POLICY_KIND} file (no 'kind': {POLICY_KIND!r})")
     if payload.get("format_version") != POLICY_FORMAT:
-        raise TeleopError(f"{path}: policy format {payload.get('format_version')!r}, this code "
-                          f"reads {POLICY_FORMAT}")
+        raise TeleopError(
+            f"{path}: policy format {payload.get('format_version')!r}, this code "
+            f"reads {POLICY_FORMAT}"
+        )
     cfg = _check_config(path, payload)
     mean = _vector(path, payload, "mean", cfg["obs_dim"])
     std = _vector(path, payload, "std", cfg["obs_dim"])
@@ -194,13 +224,21 @@ def load_policy(path: str | os.PathLike) -> tuple[Policy, dict]:
             raise TeleopError(f"{path}: 'joint_high' must exceed 'joint_low' for every joint")
         joints = JointScale(low, high)
     _check_state(path, payload.get("state"), cfg)
-    net = make_net(cfg["obs_dim"], cfg["act_dim"] * cfg["chunk"], cfg["hidden"], cfg["layers"],
-                   tanh=cfg["policy"] == "absolute")
+    net = make_net(
+        cfg["obs_dim"],
+        cfg["act_dim"] * cfg["chunk"],
+        cfg["hidden"],
+        cfg["layers"],
+        tanh=cfg["policy"] == "absolute",
+    )
     net.load_state_dict(payload["state"])
     net.eval()
     env = payload.get("env")
-    if not (isinstance(env, dict) and isinstance(env.get("id"), str)
-            and isinstance(env.get("kwargs"), dict)):
+    if not (
+        isinstance(env, dict)
+        and isinstance(env.get("id"), str)
+        and isinstance(env.get("kwargs"), dict)
+    ):
         raise TeleopError(f"{path}: 'env' must be a dict of 'id' (str) and 'kwargs' (dict)")
     if not isinstance(payload.get("dataset"), str):
         raise TeleopError(f"{path}: 'dataset' must be a string (the Minari id)")
@@ -208,8 +246,7 @@ def load_policy(path: str | os.PathLike) -> tuple[Policy, dict]:
     if not isinstance(training, dict):
         raise TeleopError(f"{path}: 'training' must be a dict")
     policy = Policy(net, mean, std, joints, cfg["chunk"], cfg["decay"])
-    return policy, {"env": env, "dataset": payload["dataset"], "training": training,
-                    "config": cfg}
+    return policy, {"env": env, "dataset": payload["dataset"], "training": training, "config": cfg}
 
 
 def _check_config(path: Path, payload: dict) -> dict:
@@ -217,18 +254,23 @@ def _check_config(path: Path, payload: dict) -> dict:
     if not isinstance(cfg, dict):
         raise TeleopError(f"{path}: 'config' must be a dict")
     if cfg.get("policy") not in POLICIES:
-        raise TeleopError(f"{path}: config 'policy' must be one of {', '.join(POLICIES)}, not "
-                          f"{str(cfg.get('policy'))[:40]!r}")
+        raise TeleopError(
+            f"{path}: config 'policy' must be one of {', '.join(POLICIES)}, not "
+            f"{str(cfg.get('policy'))[:40]!r}"
+        )
     for key in CONFIG_INTS:
         value = cfg.get(key)
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-            raise TeleopError(f"{path}: config {key!r} must be a positive integer, not "
-                              f"{str(value)[:40]!r}")
+            raise TeleopError(
+                f"{path}: config {key!r} must be a positive integer, not {str(value)[:40]!r}"
+            )
     decay = cfg.get("decay")
-    if (isinstance(decay, bool) or not isinstance(decay, int | float)
-            or not (math.isfinite(decay) and decay >= 0)):
-        raise TeleopError(f"{path}: config 'decay' must be a number >= 0, not "
-                          f"{str(decay)[:40]!r}")
+    if (
+        isinstance(decay, bool)
+        or not isinstance(decay, int | float)
+        or not (math.isfinite(decay) and decay >= 0)
+    ):
+        raise TeleopError(f"{path}: config 'decay' must be a number >= 0, not {str(decay)[:40]!r}")
     return {**{k: cfg[k] for k in (*CONFIG_INTS, "policy")}, "decay": float(decay)}
 
 
@@ -239,8 +281,9 @@ def _vector(path: Path, payload: dict, key: str, size: int) -> np.ndarray:
     if not isinstance(value, torch.Tensor) or not value.is_floating_point():
         raise TeleopError(f"{path}: {key!r} must be a floating-point tensor")
     if tuple(value.shape) != (size,):
-        raise TeleopError(f"{path}: {key!r} has shape {tuple(value.shape)}, the config says "
-                          f"({size},)")
+        raise TeleopError(
+            f"{path}: {key!r} has shape {tuple(value.shape)}, the config says ({size},)"
+        )
     out = value.detach().to(torch.float32).numpy().copy()
     if not np.isfinite(out).all():
         raise TeleopError(f"{path}: {key!r} is not finite")
@@ -252,25 +295,46 @@ def _check_state(path: Path, state, cfg: dict) -> None:
     shapes, dense, floating point and finite."""
     import torch
 
-    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor)
-                                              for v in state.values()):
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise TeleopError(f"{path}: 'state' must be a dict of tensors")
     with torch.device("meta"):
-        expected = make_net(cfg["obs_dim"], cfg["act_dim"] * cfg["chunk"], cfg["hidden"],
-                            cfg["layers"], tanh=cfg["policy"] == "absolute").state_dict()
+        expected = make_net(
+            cfg["obs_dim"],
+            cfg["act_dim"] * cfg["chunk"],
+            cfg["hidden"],
+            cfg["layers"],
+            tanh=cfg["policy"] == "absolute",
+        ).state_dict()
     missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
     if missing or extra:
-        raise TeleopError(f"{path}: 'state' is not the network its config makes ("
-                          + (f"lacks {missing[0]!r}" if missing else f"has {extra[0]!r}") + ")")
+        raise TeleopError(
+            f"{path}: 'state' is not the network its config makes ("
+            + (f"lacks {missing[0]!r}" if missing else f"has {extra[0]!r}")
+            + ")"
+        )
     for name, tensor in expected.items():
         got = state[name]
         if tuple(got.shape) != tuple(tensor.shape):
-            raise TeleopError(f"{path}: state {name!r} has shape {tuple(got.shape)}, the config "
-                              f"makes {tuple(tensor.shape)}")
-        if (got.layout != torch.strided or not got.is_floating_point()
-                or not torch.isfinite(got).all()):
+            raise TeleopError(
+                f"{path}: state {name!r} has shape {tuple(got.shape)}, the config "
+                f"makes {tuple(tensor.shape)}"
+            )
+        if (
+            got.layout != torch.strided
+            or not got.is_floating_point()
+            or not torch.isfinite(got).all()
+        ):
             raise TeleopError(f"{path}: state {name!r} must be dense, finite floating point")
 
 
-__all__ = ["CLIP", "POLICIES", "POLICY_FORMAT", "POLICY_KIND", "JointScale", "Policy",
-           "load_policy", "make_net", "save_policy"]
+__all__ = [
+    "CLIP",
+    "POLICIES",
+    "POLICY_FORMAT",
+    "POLICY_KIND",
+    "JointScale",
+    "Policy",
+    "load_policy",
+    "make_net",
+    "save_policy",
+]
