@@ -208,7 +208,7 @@ CASES = [
         "no Minari dataset",
     ),
     ("teleop.imitation.bc", ["eval", "--policy", "{junk_pt}"], "not a loadable policy file"),
-    ("teleop.imitation.bc", ["eval", "--policy", "{evil_pt}"], "not a loadable policy file"),
+    ("teleop.imitation.bc", ["eval", "--policy", "{evil_pt}"], "policy file (UnpicklingError"),
 ]
 
 

@@ -4,7 +4,8 @@
     python -m teleop.imitation.collect --recordings recs --out teleop/grasp-adroit-truth-v0 \\
         --source truth
     python -m teleop.imitation.bc --dataset teleop/grasp-adroit-truth-v0 --eval-episodes 50 \\
-        --json bc.json
+        --seed 0 1 2 --json bc.json --save bc.pt
+    python -m teleop.imitation.bc eval --policy bc-seed0.pt --json bc-eval.json
 
 =================== ===========================================================================
 make_recordings     synthetic recordings (``teleop.record_synthetic``) of a hand grasping and
@@ -13,8 +14,11 @@ collect             each recording retargeted (``teleop.run``) to robot joint ta
                     env's 30 Hz, replayed as actions in ``teleop/GraspImitation-v0`` reset with
                     the recording's object at its recorded start pose, recorded by
                     ``minari.DataCollector``: one episode per recording
-bc                  behaviour cloning (a torch MLP, observation -> action) on a dataset,
-                    evaluated beside a random policy and the open-loop replay of the dataset
+bc                  behaviour cloning (a torch MLP, observation -> action) on a dataset, once
+                    per seed, evaluated beside a random policy and the open-loop replay of the
+                    dataset (the ceiling); ``bc eval`` evaluates a saved policy
+policy              the policy (``Policy``: standardise, MLP, temporal ensemble) and its file
+                    (``save_policy``, ``load_policy``: weights-only torch, checked on load)
 =================== ===========================================================================
 
 A dataset's ``env_spec`` is read, never made: a spec names its entry point (any callable, code

@@ -11,9 +11,9 @@ from pathlib import Path
 
 import gymnasium
 import minari
-from gymnasium.envs.registration import EnvSpec
 import numpy as np
 import pytest
+from gymnasium.envs.registration import EnvSpec
 
 from estimator.objects import load_object
 from teleop import TeleopError
