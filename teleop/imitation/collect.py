@@ -204,6 +204,9 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
         raise TeleopError(f"--repeats must be at least 1, not {repeats}")
     if seed < 0:
         raise TeleopError(f"--seed must be >= 0 (reset seeds are), not {seed}")
+    if code_permalink is not None and not code_permalink.startswith(("https://", "http://")):
+        raise TeleopError(f"--code-permalink {code_permalink[:80]!r}: give a URL of the code at "
+                          "its commit (https://...), or leave it out")
     folder = Path(recordings)
     if not folder.is_dir():
         raise TeleopError(f"--recordings {folder}: no such folder")

@@ -421,6 +421,10 @@ def test_bad_inputs_give_one_line_errors(tmp_path, made, recordings, capsys):
                                          "teleop/x-v0", "--root", str(root), "--seed", "-1"],
                           capsys)
     assert "--seed must be >= 0" in err
+    err = _one_line_error(collect.main, ["--recordings", str(recordings[0]), "--out",
+                                         "teleop/x-v0", "--root", str(root), "--code-permalink",
+                                         "local"], capsys)
+    assert "--code-permalink 'local': give a URL" in err
     with pytest.raises(TeleopError, match="exists"):
         collect.collect(recordings[0], DATASET, root=root)  # checked before any replay
 
