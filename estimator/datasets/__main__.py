@@ -53,10 +53,12 @@ def _parser() -> ArgumentParser:
                       help="synthhands: comma-separated subsets (default all)")
     conv.add_argument("--split", default=None, help="hands2017: split (default training)")
     conv.add_argument("--sequences", default=None,
-                      help="egodexter: comma-separated sequences (default Desk,Fruits,Rotunda)")
+                      help="egodexter: comma-separated sequences, each of which must exist "
+                           "(default those of Desk,Fruits,Rotunda the folder holds)")
     conv.add_argument("--no-mirror", action="store_true",
                       help="egodexter: keep the left hands as they are")
-    conv.add_argument("--quiet", action="store_true", help="no progress bar")
+    conv.add_argument("--quiet", action="store_true",
+                      help="no progress bar (notes of frames left out are still printed)")
     return parser
 
 
@@ -92,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
                      clean_placeholder=not args.no_clean_placeholder, progress=not args.quiet)
     print(json.dumps({"out": str(result.out), "frames": result.frames,
                       "samples": result.written, "skipped": result.skipped,
-                      "shards": len(result.shards)}))
+                      "shards": len(result.shards), "notes": list(result.notes)}))
     return 0
 
 

@@ -4,14 +4,17 @@
 
 Per frame: the hand is cut out by ``estimator.preprocess.hand_points`` around ``frame_center``,
 ``points`` of its points are drawn, and the sample goes to the shard series of its kind; a
-series is written whenever it holds ``shard_size`` samples, and at the end. The package
-docstring (``estimator.datasets``) says what converted shards hold and why interacting ones
-carry a placeholder clean cloud.
+series is written whenever it holds ``shard_size`` samples, and at the end. What the reader
+left out (``Reader.notes``: frames of half a pair, sequences not found) is printed on stderr as
+``note: DATASET: ...`` lines, also with ``progress=False``, and kept in the manifest and the
+result. The package docstring (``estimator.datasets``) says what converted shards hold and
+why interacting ones carry a placeholder clean cloud.
 """
 
 from __future__ import annotations
 
 import os
+import sys
 from dataclasses import asdict
 from pathlib import Path
 from typing import Final, NamedTuple
@@ -48,6 +51,7 @@ class ConvertResult(NamedTuple):
     written: dict[str, int]  # samples by kind
     skipped: dict[str, int]  # "no_annotation", "no_hand"
     shards: list[str]
+    notes: tuple[str, ...] = ()  # the reader's: what it left out
 
 
 def _frame_rng(seed: int, index: int) -> np.random.Generator:
@@ -203,6 +207,7 @@ def _manifest(
         "frames_read": frames,
         "samples": series.samples(),
         "skipped": skipped,
+        "notes": list(reader.notes),
         "shards": series.shards,
     }
 
@@ -225,7 +230,8 @@ def convert(
     Each frame is cut out by ``estimator.preprocess.hand_points`` around ``frame_center``
     (``center`` mode) and ``points`` of its points are drawn by ``sample_indices`` with a
     generator seeded by (``seed``, frame index), so the bytes depend only on the inputs.
-    Frames without any annotated joint, or where no hand is found, are skipped and counted.
+    Frames without any annotated joint, or where no hand is found, are skipped and counted;
+    the reader's ``notes`` (what it left out) are printed on stderr and kept in the manifest.
     One shard series per kind; ``clean_placeholder`` adds the input cloud as
     ``clean_points`` to interacting shards (package docstring). ``out`` must hold no shards.
     """
@@ -253,7 +259,9 @@ def convert(
         "crop": asdict(crop),
     }
     write_json(out / MANIFEST, _manifest(reader, options, series, frames, skipped))
-    return ConvertResult(out, frames, series.samples(), skipped, series.shards)
+    for note in reader.notes:
+        print(f"note: {reader.dataset}: {note}", file=sys.stderr)
+    return ConvertResult(out, frames, series.samples(), skipped, series.shards, reader.notes)
 
 
 __all__ = ["CENTER_MODES", "ConvertResult", "convert", "frame_center"]

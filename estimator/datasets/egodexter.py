@@ -5,12 +5,16 @@ Layout: ``ROOT/data/{Desk,Fruits,Kitchen,Rotunda}/`` with ``depth/image_{idx:05d
 ``annotation.txt_3D.txt`` (and ``color/``, ``color_on_depth/``, ``annotation.txt``: not read).
 ``root`` may also be the ``data`` folder itself.
 
-- ``annotation.txt_3D.txt``: line i belongs to the i-th depth frame in index order. A line is
-  five ``x, y, z;`` triples (thumb, index, middle, ring, little tips), millimetres, depth-camera
-  frame (OpenCV); separators may carry spaces. A tip of all zeros (also ``-0``) is missing
-  (NaN). An empty line, a line of fewer than 15 numbers or of five missing tips, or no line
-  at all for a frame means the frame has no annotation; more than 15 numbers, or a non-empty
-  line beyond the last frame, is an error naming the file and line.
+- ``annotation.txt_3D.txt``: line i (counting from 1) belongs to the depth image of index
+  i - 1, whatever other images exist: frames are paired by index, not by position, so a
+  missing image leaves its line unused (said in ``notes`` when the line is annotated) and
+  shifts no label. A line is five ``x, y, z;`` triples (thumb, index, middle, ring, little
+  tips), millimetres, depth-camera frame (OpenCV); separators may carry spaces. A tip of all
+  zeros (also ``-0``) is missing (NaN). An empty line, a line of fewer than 15 numbers or of
+  five missing tips, or no line at all for a frame means the frame has no annotation; more
+  than 15 numbers, a token that is no finite number (``nan``, ``inf``), a non-empty line
+  beyond the last depth image, or two depth images of one index, is an error naming the file
+  (and line).
 - Tips map to the project's joints 4, 8, 12, 16, 20 (``estimator.skeleton.TIPS``); the other
   16 are NaN. The metric is the mean fingertip error over annotated tips.
 - Depth: single-channel 16-bit PNG, millimetres; SynthHands' intrinsics (``SYNTHHANDS``).
@@ -18,6 +22,9 @@ Layout: ``ROOT/data/{Desk,Fruits,Kitchen,Rotunda}/`` with ``depth/image_{idx:05d
   for the project's model (``estimator.datasets.mirror_frame``: columns u -> W - 1 - u, joints
   x -> (W - 1 - 2 cx) z / fx - x).
 - Kitchen has many wrong labels and is excluded by default, as the paper does.
+- Sequences: by default those of the paper's three that the folder holds (a partial copy is
+  read, ``notes`` saying which were found and which not; none of them is an error); sequences
+  named explicitly must all exist.
 
 All frames are kind "interacting".
 """
@@ -37,11 +44,11 @@ from estimator.datasets.frames import (
     MM,
     Frame,
     Reader,
+    left_out,
     mirror_frame,
     parse_numbers,
     read_depth_png,
     read_text,
-    sorted_numbered,
 )
 from estimator.errors import EstimatorError
 from estimator.skeleton import TIPS
@@ -78,8 +85,8 @@ class EgoDexter(Reader):
     Parameters
     ----------
     root : the dataset folder holding ``data/`` (or ``data/`` itself).
-    sequences : which sequences, in this order (default Desk, Fruits, Rotunda; add
-        "Kitchen" to include it).
+    sequences : which sequences, in this order, each of which must exist; by default those of
+        Desk, Fruits, Rotunda that exist (add "Kitchen" to a list to include it).
     mirror : flip every frame into a right hand (default True).
     unannotated : "skip" frames without any annotated tip (default, for evaluation) or yield
         them with all-NaN joints ("nan").
@@ -89,7 +96,7 @@ class EgoDexter(Reader):
 
     dataset = "egodexter"
 
-    def __init__(self, root: str | os.PathLike, sequences: tuple[str, ...] = EGODEXTER_SEQUENCES,
+    def __init__(self, root: str | os.PathLike, sequences: tuple[str, ...] | None = None,
                  mirror: bool = True, unannotated: str = "skip",
                  intrinsics: Intrinsics = SYNTHHANDS, depth_scale: float = MM):
         if unannotated not in ("skip", "nan"):
@@ -100,34 +107,60 @@ class EgoDexter(Reader):
             raise EstimatorError(f"{self.root}: no such EgoDexter folder")
         if isinstance(sequences, str):
             sequences = (sequences,)
-        self.sequences = tuple(sequences)
-        if not self.sequences:
-            raise EstimatorError("no EgoDexter sequences chosen")
+        self.sequences = self._present(data, sequences)
         self.mirror = bool(mirror)
         self.unannotated = unannotated
         self.intrinsics = intrinsics
         self.depth_scale = float(depth_scale)
         self._items: list[tuple[Path, np.ndarray | None]] = []
         for seq in self.sequences:
-            folder = data / seq
-            if not (folder / "depth").is_dir():
-                raise EstimatorError(f"{folder / 'depth'}: no such EgoDexter depth folder "
-                                     f"(sequences: {', '.join(ALL_SEQUENCES)})")
-            depth = sorted_numbered(folder / "depth", _DEPTH_RE)
-            labels = self._read_annotation(folder / ANNOTATION_3D, len(depth))
-            for path, joints in zip(depth, labels, strict=True):
+            depth = _depth_images(data / seq / "depth")
+            labels, orphans = self._read_annotation(data / seq / ANNOTATION_3D, depth)
+            for index, path in sorted(depth.items()):
+                joints = labels[index] if index < len(labels) else None
                 if joints is not None or unannotated == "nan":
                     self._items.append((path, joints))
+            if orphans:
+                missing = [data / seq / "depth" / f"image_{i:05d}_depth.png" for i in orphans]
+                self.notes += (left_out(missing, self.root, "an annotated frame without its "
+                                        "depth image"),)
+
+    def _present(self, data: Path, sequences: tuple[str, ...] | None) -> tuple[str, ...]:
+        """The sequences to read: all of ``sequences`` (each must exist), or by default the
+        paper's three that ``data`` holds (at least one), noting those not found."""
+        wanted = EGODEXTER_SEQUENCES if sequences is None else tuple(sequences)
+        if not wanted:
+            raise EstimatorError("no EgoDexter sequences chosen")
+        for seq in wanted if sequences is not None else ():
+            if not (data / seq / "depth").is_dir():
+                raise EstimatorError(f"{data / seq / 'depth'}: no such EgoDexter depth folder "
+                                     f"(sequences: {', '.join(ALL_SEQUENCES)})")
+        found = tuple(s for s in wanted if (data / s / "depth").is_dir())
+        if not found:
+            raise EstimatorError(f"{data}: holds none of the EgoDexter sequences "
+                                 f"{', '.join(wanted)} (folders with a depth/ folder)")
+        if len(found) < len(wanted):
+            lost = [s for s in wanted if s not in found]
+            self.notes = (f"a partial copy: sequences {', '.join(found)} found, "
+                          f"{', '.join(lost)} not found",)
+        return found
 
     @staticmethod
-    def _read_annotation(path: Path, frames: int) -> list[np.ndarray | None]:
+    def _read_annotation(path: Path, depth: dict[int, Path]
+                         ) -> tuple[list[np.ndarray | None], list[int]]:
+        """The labels of the annotation file's lines (line i + 1 for the frame of index i), and
+        the indices of annotated lines that have no depth image."""
         lines = read_text(path, "annotation file").splitlines()
-        for n in range(frames, len(lines)):
+        last = max(depth, default=-1)
+        for n in range(last + 1, len(lines)):
             if lines[n].strip():
-                raise EstimatorError(f"{path}:{n + 1}: an annotation line beyond the last of "
-                                     f"the {frames} depth frames")
+                after = (f"the last depth image ({depth[last].name})" if depth
+                         else "the depth images (there are none)")
+                raise EstimatorError(f"{path}:{n + 1}: an annotation line for frame {n}, "
+                                     f"beyond {after}")
         labels = [parse_tips_line(line, f"{path}:{n}") for n, line in enumerate(lines, 1)]
-        return (labels + [None] * frames)[:frames]
+        orphans = [i for i, joints in enumerate(labels) if joints is not None and i not in depth]
+        return labels, orphans
 
     def __len__(self) -> int:
         return len(self._items)
@@ -144,6 +177,19 @@ class EgoDexter(Reader):
                           nan.copy() if joints is None else joints.copy(),
                           path.relative_to(self.root).as_posix(), "interacting")
             yield mirror_frame(frame) if self.mirror else frame
+
+
+def _depth_images(folder: Path) -> dict[int, Path]:
+    """The depth images of a sequence by frame index; two files of one index are refused."""
+    found: dict[int, Path] = {}
+    for path in sorted(folder.iterdir()):
+        if m := _DEPTH_RE.match(path.name):
+            index = int(m.group(1))
+            if index in found:
+                raise EstimatorError(f"{folder}: two depth images of frame {index}: "
+                                     f"{found[index].name} and {path.name}")
+            found[index] = path
+    return found
 
 
 __all__ = ["ALL_SEQUENCES", "ANNOTATION_3D", "EGODEXTER_SEQUENCES", "EgoDexter",

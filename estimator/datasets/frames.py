@@ -1,6 +1,6 @@
 """What every dataset reader shares: the ``Frame`` it yields, the ``Reader`` base, the file
-helpers (16-bit depth PNGs, numbers and text with the file and line at fault, numbered files)
-and mirroring.
+helpers (16-bit depth PNGs, finite numbers and text with the file and line at fault, the note
+for frames a reader leaves out) and mirroring.
 
 Mirroring (``mirror_frame``, EgoDexter's left hands -> the project's right hand): the image is
 flipped about its vertical centre line, column u -> u' = W - 1 - u, with the intrinsics kept;
@@ -16,7 +16,6 @@ back with the same function before scoring against unmirrored labels.
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Final, NamedTuple
@@ -52,6 +51,9 @@ class Reader:
     dataset: str = ""
     root: Path
     intrinsics: Intrinsics
+    # What the reader found on disk but leaves out (frames of half a pair, sequences not
+    # found), one line each; ``convert`` says them on stderr and keeps them in the manifest.
+    notes: tuple[str, ...] = ()
 
     def frames(self) -> Iterator[Frame]:
         raise NotImplementedError
@@ -109,12 +111,19 @@ def read_depth_png(
 
 
 def parse_numbers(tokens: list[str], where: str) -> np.ndarray:
-    """Text tokens -> float64 array; ``where`` ("file:line") names the place of a bad one."""
+    """Text tokens -> float64 array; ``where`` ("file:line") names the place of a bad one.
+    Only finite numbers are accepted: ``nan``, ``inf`` or a number too large for a float is an
+    error too (the datasets mark a missing joint otherwise, never with NaN)."""
     try:
-        return np.array([float(t) for t in tokens], dtype=np.float64)
+        values = np.array([float(t) for t in tokens], dtype=np.float64)
     except ValueError:
         bad = next(t for t in tokens if not _is_number(t))
         raise EstimatorError(f"{where}: not a number: {bad!r}") from None
+    finite = np.isfinite(values)
+    if not finite.all():
+        bad = tokens[int(np.flatnonzero(~finite)[0])]
+        raise EstimatorError(f"{where}: not a finite number: {bad!r}")
+    return values
 
 
 def _is_number(text: str) -> bool:
@@ -153,20 +162,22 @@ def mirror_frame(frame: Frame) -> Frame:
     )
 
 
-def sorted_numbered(folder: Path, pattern: re.Pattern) -> list[Path]:
-    """Files of ``folder`` whose names match ``pattern`` (group 1 an index), by index."""
-    found = [(int(m.group(1)), p) for p in folder.iterdir() if (m := pattern.match(p.name))]
-    return [p for _, p in sorted(found)]
+def left_out(paths: list[Path], root: Path, what: str) -> str:
+    """A note for ``Reader.notes``: how many frames are left out for ``what``, naming the
+    first file (relative to ``root``)."""
+    n = len(paths)
+    first = paths[0].relative_to(root).as_posix()
+    return f"{n} frame{'s' if n != 1 else ''} left out: {what} (first: {first})"
 
 
 __all__ = [
     "MM",
     "Frame",
     "Reader",
+    "left_out",
     "mirror_frame",
     "mirror_joints",
     "parse_numbers",
     "read_depth_png",
     "read_text",
-    "sorted_numbered",
 ]

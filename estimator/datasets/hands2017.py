@@ -15,7 +15,9 @@ has no joints and is not read.
   fy = 475.065857, cx = 315.944855, cy = 245.287079 (``HANDS2017``).
 
 The annotation is streamed line by line (it is large): a malformed line is an error when it
-is reached, naming the file and line. All frames are kind "clean".
+is reached, naming the file and line. An image annotated on two lines is refused (naming both
+lines) before any frame is read, rather than deduplicated: the two labels need not agree, and
+a frame read twice would be scored twice. All frames are kind "clean".
 """
 
 from __future__ import annotations
@@ -96,14 +98,30 @@ class Hands2017(Reader):
 
     def __len__(self) -> int:
         if self._len is None:
-            self._len = sum(1 for _ in self._lines())
+            self._len = self._scan()
         return self._len
+
+    def _scan(self) -> int:
+        """The annotated frames, counted in one pass over the file; an image named on two
+        lines is an ``EstimatorError`` naming both."""
+        seen: set[str] = set()
+        count = 0
+        for n, line in self._lines():
+            name = line.split(None, 1)[0]
+            if name in seen:
+                first = next(m for m, other in self._lines() if other.split(None, 1)[0] == name)
+                raise EstimatorError(f"{self.annotation}:{n}: {name} is annotated again (first "
+                                     f"on line {first}); keep one of the two lines")
+            seen.add(name)
+            count += 1
+        return count
 
     def options(self) -> dict:
         return {"split": self.split, "depth_scale": self.depth_scale}
 
     def frames(self) -> Iterator[Frame]:
         shape = (self.intrinsics.height, self.intrinsics.width)
+        len(self)  # refuses an image annotated twice before the first frame
         for n, line in self._lines():
             name, joints = parse_annotation_line(line, f"{self.annotation}:{n}")
             path = self.images / name

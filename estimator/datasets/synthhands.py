@@ -13,8 +13,10 @@ Layout: ``ROOT/{male,female}_{noobject,object}/seqNN/camNN/PP/`` holding, per fr
   sets metres per stored unit). Intrinsics fx = fy = 475.62, cx = 311.125, cy = 245.965
   (``estimator.camera.SYNTHHANDS``).
 
-Frames come in the order subset (as given), seq, cam, partition, index; a depth image without
-its joint file or the reverse is skipped like a missing index (counted in ``unpaired``).
+Frames come in the order subset (as given), seq, cam, partition, index. A depth image without
+its joint file, or the reverse, leaves its frame out: counted in ``unpaired`` and said in
+``notes`` (by reason, with the first such file), which ``convert`` prints and keeps in the
+manifest.
 """
 
 from __future__ import annotations
@@ -28,12 +30,21 @@ from typing import Final
 import numpy as np
 
 from estimator.camera import SYNTHHANDS, Intrinsics
-from estimator.datasets.frames import MM, Frame, Reader, parse_numbers, read_depth_png, read_text
+from estimator.datasets.frames import (
+    MM,
+    Frame,
+    Reader,
+    left_out,
+    parse_numbers,
+    read_depth_png,
+    read_text,
+)
 from estimator.errors import EstimatorError
 
 SYNTHHANDS_SUBSETS: Final = ("male_noobject", "male_object", "female_noobject",
                              "female_object")
 _DEPTH_RE: Final = re.compile(r"^(\d{8})_depth\.png$")
+_JOINTS_RE: Final = re.compile(r"^(\d{8})_joint_pos\.txt$")
 _JOINTS_SUFFIX: Final = "_joint_pos.txt"
 
 
@@ -95,18 +106,26 @@ class SynthHands(Reader):
             raise EstimatorError(f"{self.root}: holds none of the SynthHands subsets "
                                  f"{', '.join(SYNTHHANDS_SUBSETS)}")
         self.subsets = tuple(present)
-        self.unpaired = 0
         self._items: list[tuple[Path, Path, str]] = []  # depth, joints, kind
+        depth_only: list[Path] = []
+        joints_only: list[Path] = []
         for s in self.subsets:
             kind = "interacting" if s.endswith("_object") else "clean"
             for part in sorted(p for p in (self.root / s).glob("seq*/cam*/*") if p.is_dir()):
                 names = {p.name for p in part.iterdir()}
                 indices = {m.group(1) for n in names if (m := _DEPTH_RE.match(n))}
-                joints = {n[: -len(_JOINTS_SUFFIX)] for n in names if n.endswith(_JOINTS_SUFFIX)}
-                self.unpaired += len(indices ^ joints)
+                joints = {m.group(1) for n in names if (m := _JOINTS_RE.match(n))}
+                depth_only += [part / f"{i}_depth.png" for i in sorted(indices - joints)]
+                joints_only += [part / f"{i}{_JOINTS_SUFFIX}" for i in sorted(joints - indices)]
                 for idx in sorted(indices & joints, key=int):
                     self._items.append((part / f"{idx}_depth.png",
                                         part / f"{idx}{_JOINTS_SUFFIX}", kind))
+        self.unpaired = len(depth_only) + len(joints_only)
+        self.notes = tuple(
+            left_out(paths, self.root, what)
+            for paths, what in ((depth_only, "a depth image without its joint file"),
+                                (joints_only, "a joint file without its depth image"))
+            if paths)
 
     def __len__(self) -> int:
         return len(self._items)

@@ -334,8 +334,8 @@ def test_egodexter_bad_input_is_one_clear_line(tmp_path):
     with pytest.raises(EstimatorError, match=r"txt_3D.txt:2: expected five .* found 18"):
         EgoDexter(root, sequences=("Desk",))
     ann.write_text("\n".join([*lines, lines[0], lines[0], ""]))
-    with pytest.raises(EstimatorError, match=r"txt_3D.txt:5: an annotation line beyond the "
-                                             "last of the 4 depth frames"):
+    with pytest.raises(EstimatorError, match=r"txt_3D.txt:5: an annotation line for frame 4, "
+                                             r"beyond the last depth image \(image_00003_"):
         EgoDexter(root, sequences=("Desk",))
     ann.unlink()
     with pytest.raises(EstimatorError) as e:
@@ -479,3 +479,114 @@ def test_datasets_do_not_import_teleop():
     code = ("import sys, estimator.datasets, estimator.datasets.__main__; "
             "sys.exit(any(m.split('.')[0] == 'teleop' for m in sys.modules))")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
+
+
+# ---------------------------------------------------------------------------------------------
+# Damaged copies: non-finite numbers, missing or repeated files, changed folders.
+
+
+def test_a_non_finite_token_is_refused_with_file_and_line(tmp_path):
+    root, joints, _ = synthhands_root(tmp_path / "s")
+    jfile = root / "male_noobject" / "seq01" / "cam01" / "01" / "00000000_joint_pos.txt"
+    h_root, _, _ = hands2017_root(tmp_path / "h")
+    ann = h_root / "training" / "Training_Annotation.txt"
+    h_lines = ann.read_text().splitlines()
+    e_root, _ = egodexter_root(tmp_path / "e")
+    e_ann = e_root / "data" / "Desk" / "annotation.txt_3D.txt"
+    e_lines = e_ann.read_text().splitlines()
+    for token in ("nan", "inf", "-Infinity", "1e999"):
+        values = [f"{x:.6f}" for x in joints.ravel()]
+        values[22] = token  # joint 7's y
+        jfile.write_text(",".join(values) + "\n")
+        with pytest.raises(EstimatorError) as e:
+            list(SynthHands(root, subsets=("male_noobject",)))
+        assert str(e.value) == f"{jfile}:1: not a finite number: {token!r}"
+        parts = h_lines[2].split()
+        parts[5] = token
+        ann.write_text("\n".join([h_lines[0], h_lines[1], " ".join(parts)]) + "\n")
+        with pytest.raises(EstimatorError) as e:
+            list(Hands2017(h_root))
+        assert str(e.value) == f"{ann}:3: not a finite number: {token!r}"
+        e_ann.write_text("\n".join([e_lines[0], e_lines[1].replace("0, 0, 0;", f"0, {token}, 0;",
+                                                                   1)]))
+        with pytest.raises(EstimatorError) as e:
+            EgoDexter(e_root, sequences=("Desk",))
+        assert str(e.value) == f"{e_ann}:2: not a finite number: {token!r}"
+
+
+def test_egodexter_pairs_labels_with_images_by_frame_index(tmp_path):
+    root, tips = egodexter_root(tmp_path)
+    depth = root / "data" / "Desk" / "depth"
+    (depth / "image_00000_depth.png").unlink()  # line 1 now has no image
+    reader = EgoDexter(root, sequences=("Desk",), mirror=False, unannotated="nan")
+    frames = list(reader)
+    assert [f.name[-21:] for f in frames] == ["image_00001_depth.png", "image_00002_depth.png",
+                                              "image_00003_depth.png"]
+    # frame 1 keeps line 2's labels (middle and little tips), not line 1's
+    np.testing.assert_array_equal(frames[0].annotated, np.isin(np.arange(21), [12, 20]))
+    np.testing.assert_allclose(frames[0].joints[[12, 20]], tips[[2, 4]] / 1000, atol=1e-6)
+    assert not frames[1].annotated.any() and not frames[2].annotated.any()
+    assert reader.notes == ("1 frame left out: an annotated frame without its depth image "
+                            "(first: data/Desk/depth/image_00000_depth.png)",)
+    assert len(EgoDexter(root, sequences=("Desk",))) == 1
+    # a missing image in the middle shifts nothing after it either
+    write_png16(depth / "image_00000_depth.png", depth_with_blob(tips))
+    (depth / "image_00001_depth.png").unlink()
+    f0, f2, f3 = EgoDexter(root, sequences=("Desk",), mirror=False, unannotated="nan")
+    np.testing.assert_array_equal(f0.annotated, np.isin(np.arange(21), [4, 8, 16, 20]))
+    assert not f2.annotated.any() and not f3.annotated.any()
+    # two images of one index
+    write_png16(depth / "image_2_depth.png", depth_with_blob(tips))
+    with pytest.raises(EstimatorError) as e:
+        EgoDexter(root, sequences=("Desk",))
+    assert str(e.value) == (f"{depth}: two depth images of frame 2: image_00002_depth.png and "
+                            "image_2_depth.png")
+
+
+def test_egodexter_conversion_with_an_image_missing_says_so(tmp_path, capsys):
+    root, _ = egodexter_root(tmp_path)
+    (root / "data" / "Desk" / "depth" / "image_00000_depth.png").unlink()
+    assert run(main, ["convert", "--dataset", "egodexter", "--root", str(root), "--out",
+                      str(tmp_path / "ego"), "--points", "32", "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    note = ("1 frame left out: an annotated frame without its depth image (first: "
+            "data/Desk/depth/image_00000_depth.png)")
+    assert json.loads(out.splitlines()[-1])["notes"] == [note]
+    assert err == f"note: egodexter: {note}\n"
+    assert json.loads((tmp_path / "ego" / "manifest.json").read_text())["notes"] == [note]
+
+
+def test_hands2017_refuses_an_image_annotated_twice(tmp_path):
+    root, _, _ = hands2017_root(tmp_path)
+    ann = root / "training" / "Training_Annotation.txt"
+    lines = ann.read_text().splitlines()
+    ann.write_text("\n".join([*lines, lines[0]]) + "\n")
+    expected = (f"{ann}:4: image_D00000001.png is annotated again (first on line 1); keep one "
+                "of the two lines")
+    with pytest.raises(EstimatorError) as e:
+        len(Hands2017(root))
+    assert str(e.value) == expected
+    with pytest.raises(EstimatorError) as e:
+        next(iter(Hands2017(root)))  # before the first frame
+    assert str(e.value) == expected
+
+
+def test_synthhands_frames_of_half_a_pair_are_counted_and_said(tmp_path, capsys):
+    root, _, _ = synthhands_root(tmp_path)
+    part = root / "male_noobject" / "seq01" / "cam01" / "01"
+    (part / "00000000_joint_pos.txt").unlink()
+    (part / "00000007_joint_pos.txt").write_text(fmt(hand_joints_mm(), ","))
+    (part / "notes_joint_pos.txt").write_text("not a frame")
+    reader = SynthHands(root)
+    assert len(reader) == 2 and reader.unpaired == 3
+    assert reader.notes == (
+        "2 frames left out: a depth image without its joint file (first: "
+        "male_noobject/seq01/cam01/01/00000000_depth.png)",
+        "1 frame left out: a joint file without its depth image (first: "
+        "male_noobject/seq01/cam01/01/00000007_joint_pos.txt)")
+    result = convert(reader, tmp_path / "out", points=32, progress=False)
+    assert result.notes == reader.notes
+    err = capsys.readouterr().err
+    assert err == "".join(f"note: synthhands: {n}\n" for n in reader.notes)
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    assert manifest["notes"] == list(reader.notes)
