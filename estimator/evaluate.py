@@ -5,7 +5,10 @@
     python -m estimator.evaluate --checkpoint a.pt --checkpoint b.pt --data data/inter-test ...
 
 Per model and test set (each ``--data`` folder; its shards' ``kind`` names it clean or
-interacting), over the frames' annotated joints (real sets may lack some: NaN joints):
+interacting), over the frames' annotated joints (real sets may lack some: NaN joints). A set is
+named by its folder, a real dataset (``--data synthhands:ROOT``) by its dataset; ``--data`` that
+would share a name are told apart by the folder above (``test-a/clean`` -> ``test-a-clean``)
+or the root's name (``synthhands-ROOTNAME``), and the same ``--data`` twice is refused:
 
 =============================  ================================================================
 ``mean_joint_error_mm``        mean Euclidean joint error
@@ -33,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from estimator.errors import EstimatorError
 from estimator.skeleton import BONES, JOINT_NAMES, TIPS
 
 THRESHOLDS_MM = np.arange(0, 81, 5)
@@ -85,16 +89,45 @@ def predict_pool(estimator, points: np.ndarray, batch: int = 256, progress: bool
     return np.stack(joints), np.array(conf)
 
 
-def _load(folder: str, limit: int | None) -> list[tuple]:
-    """The test sets of one ``--data``: (name, kind, points, joints, focal) per kind of shard
-    in it; named by the folder, or ``synthhands`` etc. for a real dataset (``NAME:ROOT``), with
-    ``-clean`` / ``-interacting`` added when it holds both kinds."""
+def _set_names(data: list[str]) -> list[str]:
+    """The name of each ``--data``'s test sets: the folder's name, or ``synthhands`` etc. for
+    a real dataset (``NAME:ROOT``); where several ``--data`` would share a name, each gets its
+    folder's parent (of a real dataset: its root's name) joined with a dash. The same ``--data``
+    twice, or names that still clash, are an ``EstimatorError``."""
     from estimator.datasets import READERS
+
+    for i, folder in enumerate(data):
+        if folder in data[:i]:
+            raise EstimatorError(f"--data {folder} is given twice")
+
+    def base(folder: str) -> str:
+        prefix, sep, _ = folder.partition(":")
+        return prefix if sep and prefix in READERS else Path(folder).name
+
+    def longer(folder: str) -> str:
+        prefix, sep, root = folder.partition(":")
+        if sep and prefix in READERS:
+            return f"{prefix}-{Path(root).name}"
+        path = Path(folder)
+        return f"{path.parent.name}-{path.name}"
+
+    names = [base(f) for f in data]
+    names = [longer(f) if names.count(n) > 1 else n for f, n in zip(data, names, strict=True)]
+    for i, name in enumerate(names):
+        if name in names[:i]:
+            raise EstimatorError(f"--data {data[names.index(name)]} and --data {data[i]} would "
+                                 f"both be named {name!r} in the results: evaluate them "
+                                 "separately")
+    return names
+
+
+def _load(folder: str, name: str, limit: int | None, progress: bool = True) -> list[tuple]:
+    """The test sets of one ``--data``: (name, kind, points, joints, focal) per kind of shard
+    in it, named ``name`` (``_set_names``), with ``-clean`` / ``-interacting`` added when it
+    holds both kinds."""
     from estimator.pools import load_pools
 
-    prefix = folder.partition(":")[0]
-    name = prefix if ":" in folder and prefix in READERS else Path(folder).name
-    pools = load_pools([folder])
+    pools = load_pools([folder], progress=progress)
     sets = []
     for kind, pool in sorted(pools.items()):
         n = len(pool) if limit is None else min(limit, len(pool))
@@ -105,11 +138,13 @@ def _load(folder: str, limit: int | None) -> list[tuple]:
 
 def evaluate(checkpoints: list[str | None], data: list[str], limit: int | None = None,
              progress: bool = True) -> tuple[dict, dict]:
-    """Results by model, then set; and what the plots need."""
+    """Results by model, then set (``_set_names``); and what the plots need. ``progress``:
+    the progress bars, of prediction and of a real dataset's conversion."""
     from estimator.infer import HandPoseEstimator
 
     results, raw = {}, {}
-    sets = [entry for folder in data for entry in _load(folder, limit)]
+    sets = [entry for folder, name in zip(data, _set_names(list(data)), strict=True)
+            for entry in _load(folder, name, limit, progress)]
     for ckpt in checkpoints:
         est = HandPoseEstimator.from_checkpoint(ckpt)
         label = "shipped" if ckpt is None else (
@@ -205,11 +240,13 @@ def main(argv: list[str] | None = None) -> int:
     p = ArgumentParser(prog="python -m estimator.evaluate", description=__doc__.split("\n")[0])
     p.add_argument("--checkpoint", action="append", default=None,
                    help="a checkpoint (repeat to compare; default the shipped one)")
-    p.add_argument("--data", action="append", required=True, help="a shard folder (repeat)")
+    p.add_argument("--data", action="append", required=True,
+                   help="a shard folder, or a real dataset as NAME:ROOT (repeat)")
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--plots", default=None, help="folder for the figures")
     p.add_argument("--limit", type=positive_int, default=None, help="frames per set at most")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bars (prediction, a real dataset's conversion)")
     args = p.parse_args(argv)
     results, raw = evaluate(args.checkpoint or [None], args.data, args.limit, not args.quiet)
     out = {"results": results, "command": " ".join(["python -m estimator.evaluate",

@@ -40,13 +40,14 @@ class Pool:
         return len(self.points)
 
 
-def load_pools(folders: list[str] | tuple[str, ...]) -> dict[str, Pool]:
+def load_pools(folders: list[str] | tuple[str, ...], progress: bool = True) -> dict[str, Pool]:
     """Shards of the given folders, by kind ("clean", "interacting"). A folder may also be a
     real dataset as ``synthhands:ROOT``, ``hands2017:ROOT`` or ``egodexter:ROOT``
-    (``estimator.datasets.resolve``: converted once, then cached)."""
+    (``estimator.datasets.resolve``: converted once, then cached; ``progress``: the
+    conversion's progress bar)."""
     parts: dict[str, list[tuple[Path, dict]]] = {}
     for folder in folders:
-        shards = list_shards(resolve(folder))
+        shards = list_shards(resolve(folder, progress=progress))
         if not shards:
             raise EstimatorError(f"--data {folder}: no shards in it")
         for path in shards:

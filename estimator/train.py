@@ -350,17 +350,19 @@ def _parallel(model: AugmentedAutoencoder, world: int, device: str) -> torch.nn.
         model, device_ids=[device] if str(device).startswith("cuda") else None)
 
 
-def _data(cfg: TrainConfig, model_cfg: ModelConfig) -> tuple[BatchMaker, dict[str, Pool]]:
+def _data(cfg: TrainConfig, model_cfg: ModelConfig, progress: bool = True
+          ) -> tuple[BatchMaker, dict[str, Pool]]:
     """The batch maker over ``cfg.data`` (with the procedural objects' point bank when
-    augmenting) and the held-out pools of ``cfg.val``."""
-    pools = load_pools(cfg.data)
+    augmenting) and the held-out pools of ``cfg.val``; ``progress``: the progress bar of a real
+    dataset's conversion."""
+    pools = load_pools(cfg.data, progress=progress)
     bank = None
     if cfg.augment:
         from estimator.objects import procedural_point_bank
 
         bank, _ = procedural_point_bank("train", 512, cfg.seed)
     maker = BatchMaker(pools, cfg, model_cfg.grid**2, bank)
-    val_pools = load_pools(cfg.val) if cfg.val else {}
+    val_pools = load_pools(cfg.val, progress=progress) if cfg.val else {}
     return maker, val_pools
 
 
@@ -467,7 +469,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     elif cfg.init is not None:
         run.warm_start(cfg.init)
     net = _parallel(run.model, world, device)
-    maker, val_pools = _data(run.cfg, run.model_cfg)
+    maker, val_pools = _data(run.cfg, run.model_cfg, progress and rank == 0)
     _loop(run, net, maker, val_pools, device, progress, stop_after_steps, stop_after_minutes)
     payload = load_checkpoint(ckpt_path) if rank == 0 else {"metrics": {}}
     if world > 1:
@@ -511,7 +513,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="warm start from this checkpoint's weights (new schedule from step 0)")
     p.add_argument("--stop-after-minutes", type=float, default=None,
                    help="save and stop after this long (finish later with --resume)")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true",
+                   help="no progress bars (training, a real dataset's conversion)")
     args = p.parse_args(argv)
     if not 0.0 <= args.interacting_ratio <= 1.0:
         raise EstimatorError("--interacting-ratio must lie in [0, 1]")

@@ -34,15 +34,23 @@ those samples get zero reconstruction weight in training (pose and KL only), as
 The synthetic keys real data lacks (shape, angles, wrist_pose, family, blend_family, blend,
 view, family_names, shape_names, angle_names, is_object and the object keys) are omitted:
 neither ``load_pools`` nor ``estimator.evaluate`` reads them. ``manifest.json`` describes the
-source, options and counts. EgoDexter shards (NaN joints but the tips) are for
-``estimator.evaluate``, which scores annotated joints only; training on them gives NaN losses.
+source, options and counts, and what the reader left out (``notes``: files of half a frame,
+sequences not found; also printed on stderr as ``note:`` lines). EgoDexter shards (NaN joints
+but the tips) are for ``estimator.evaluate``, which scores annotated joints only; training on
+them gives NaN losses.
 
 Without converting by hand: ``resolve("synthhands:/data/SynthHands_Release")`` (also
 ``hands2017:`` and ``egodexter:``; what ``--data`` of ``estimator.train`` and
 ``estimator.evaluate`` pass through it) converts the dataset with the defaults above once, into
-``$AAE_DATA_CACHE`` (default ``~/.cache/aae-teleop/datasets``), a folder named by the dataset
-and a hash of its absolute root, written whole or not at all; later calls reuse it. Any other
-string is returned as it is (a shard folder).
+``$AAE_DATA_CACHE`` (default ``~/.cache/aae-teleop/datasets``), a folder written whole or not
+at all and named ``NAME-ROOTHASH-CONTENTHASH``: a hash of the absolute root, and one of the
+root's content, the relative path, size and modification time of every file under it (every
+call walks the folder and stats each file: about ten seconds for Hands2017's million images
+with the file system's cache warm). Later calls reuse a
+conversion while the content is unchanged; after a file is added, removed, replaced or touched
+the dataset is converted again and the conversions of the root's earlier content are deleted.
+``progress=False`` (``--quiet``) silences the conversion's progress bar; its notes of frames
+left out are still printed. Any other string is returned as it is (a shard folder).
 """
 
 from __future__ import annotations
@@ -68,9 +76,45 @@ def cache_root() -> Path:
     return Path(os.environ.get(CACHE_ENV) or cache_path("datasets"))
 
 
+def _content_hash(root: Path) -> str:
+    """A hash of what lies under ``root``: every file's relative path, size and modification
+    time, in sorted order (symbolic links followed, each folder walked once)."""
+    import hashlib
+
+    digest = hashlib.sha1()
+    visited: set[tuple[int, int]] = set()
+
+    def walk(folder: Path, rel: str) -> None:
+        info = folder.stat()
+        if (info.st_dev, info.st_ino) in visited:
+            return
+        visited.add((info.st_dev, info.st_ino))
+        try:
+            with os.scandir(folder) as it:
+                entries = sorted(it, key=lambda e: e.name)
+        except OSError as e:
+            raise EstimatorError(f"{folder}: cannot list the dataset folder "
+                                 f"({e.strerror or e})") from None
+        for entry in entries:
+            name = f"{rel}{entry.name}"
+            try:
+                if entry.is_dir():
+                    walk(Path(entry.path), name + "/")
+                elif entry.is_file():
+                    st = entry.stat()
+                    digest.update(f"{name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode(
+                        "utf-8", "surrogateescape"))
+            except OSError:  # a dangling link or a file removed meanwhile: not content
+                continue
+
+    walk(root, "")
+    return digest.hexdigest()[:12]
+
+
 def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
     """``NAME:ROOT`` (NAME a key of ``READERS``) -> a shard folder converted from that dataset
-    (module docstring); anything else unchanged."""
+    as it is now (module docstring); anything else unchanged. ``progress``: the conversion's
+    progress bar."""
     import hashlib
     import shutil
 
@@ -82,8 +126,9 @@ def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
     root_path = Path(root).expanduser().resolve()
     if not root_path.is_dir():
         raise EstimatorError(f"--data {spec}: {root_path} is not a folder")
-    digest = hashlib.sha1(f"{name}\0{root_path}".encode()).hexdigest()[:12]
-    target = cache_root() / f"{name}-{digest}"
+    where = hashlib.sha1(f"{name}\0{root_path}".encode("utf-8", "surrogateescape"))
+    stem = f"{name}-{where.hexdigest()[:12]}"
+    target = cache_root() / f"{stem}-{_content_hash(root_path)}"
     if (target / MANIFEST).exists():
         return str(target)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
@@ -104,6 +149,9 @@ def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    for stale in cache_root().glob(f"{stem}-*"):  # the root's earlier content
+        if stale != target:
+            shutil.rmtree(stale, ignore_errors=True)
     return str(target)
 
 

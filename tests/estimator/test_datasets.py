@@ -590,3 +590,104 @@ def test_synthhands_frames_of_half_a_pair_are_counted_and_said(tmp_path, capsys)
     assert err == "".join(f"note: synthhands: {n}\n" for n in reader.notes)
     manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
     assert manifest["notes"] == list(reader.notes)
+
+
+def test_data_spec_cache_follows_the_folder_content(tmp_path, monkeypatch):
+    import os
+
+    from estimator.datasets import resolve
+    from estimator.pools import load_pools
+
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("AAE_DATA_CACHE", str(cache))
+    root = tmp_path / "SynthHands"
+    (root / "male_noobject" / "seq01" / "cam01" / "01").mkdir(parents=True)
+    spec = f"synthhands:{root}"
+    with pytest.raises(EstimatorError, match="no shards in it"):
+        load_pools([spec])
+    empty = resolve(spec, progress=False)
+    synthhands_root(tmp_path)  # the folder is filled
+    pools = load_pools([spec])
+    assert len(pools["clean"]) == 1 and len(pools["interacting"]) == 1
+    filled = resolve(spec, progress=False)
+    assert filled != empty and not Path(empty).exists()  # the stale conversion is gone
+    assert resolve(spec, progress=False) == filled  # unchanged: reused
+    # a file rewritten in place (same name and size, new time) is new content
+    joint = root / "female_object" / "seq01" / "cam02" / "01" / "00000005_joint_pos.txt"
+    os.utime(joint, ns=(joint.stat().st_atime_ns, joint.stat().st_mtime_ns + 10**9))
+    touched = resolve(spec, progress=False)
+    assert touched != filled and [p.name for p in cache.iterdir()] == [Path(touched).name]
+
+
+def test_egodexter_partial_copy_is_read_with_what_it_holds(tmp_path, monkeypatch, capsys):
+    import shutil
+
+    from estimator.datasets import resolve
+    from estimator.pools import load_pools
+
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
+    root, _ = egodexter_root(tmp_path)
+    shutil.rmtree(root / "data" / "Fruits")
+    reader = EgoDexter(root)
+    assert reader.sequences == ("Desk", "Rotunda") and len(reader) == 3
+    note = "a partial copy: sequences Desk, Rotunda found, Fruits not found"
+    assert reader.notes == (note,)
+    pools = load_pools([f"egodexter:{root}"])
+    assert len(pools["interacting"]) == 3
+    assert f"note: egodexter: {note}\n" in capsys.readouterr().err
+    # named explicitly, a sequence must exist
+    with pytest.raises(EstimatorError, match="Fruits/depth: no such EgoDexter depth folder"):
+        EgoDexter(root, sequences=("Desk", "Fruits"))
+    for seq in ("Desk", "Rotunda"):
+        shutil.rmtree(root / "data" / seq)
+    with pytest.raises(EstimatorError) as e:  # Kitchen alone is not one of the default three
+        resolve(f"egodexter:{root}", progress=False)
+    assert str(e.value) == (f"{root / 'data'}: holds none of the EgoDexter sequences Desk, "
+                            "Fruits, Rotunda (folders with a depth/ folder)")
+
+
+def test_quiet_silences_the_conversion_progress_bar(tmp_path, monkeypatch, capsys):
+    from estimator.evaluate import main as evaluate_main
+
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
+    root, _, _ = synthhands_root(tmp_path)
+    assert run(evaluate_main, ["--data", f"synthhands:{root}", "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "convert synthhands" not in err and "%|" not in err
+    assert err.startswith("note: synthhands: 1 frame left out")  # notes are not progress
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache2"))
+    assert run(evaluate_main, ["--data", f"synthhands:{root}"]) == 0
+    assert "convert synthhands" in capsys.readouterr().err
+    # training's --quiet too
+    from estimator.train import main as train_main
+
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache3"))
+    assert run(train_main, ["--data", f"synthhands:{root}", "--out", str(tmp_path / "run"),
+                            "--steps", "1", "--batch", "2", "--points", "32", "--no-augment",
+                            "--quiet"]) == 0
+    err = capsys.readouterr().err
+    assert "convert synthhands" not in err and "%|" not in err
+
+
+def test_evaluate_keeps_the_results_of_two_copies_of_one_dataset(tmp_path, monkeypatch):
+    import shutil
+
+    from estimator.evaluate import evaluate
+
+    monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
+    a = synthhands_root(tmp_path / "a")[0].rename(tmp_path / "a" / "Synth")
+    b = synthhands_root(tmp_path / "b")[0].rename(tmp_path / "b" / "Hands")
+    shutil.rmtree(b / "female_object")  # one kind: no -clean suffix
+    specs = [f"synthhands:{a}", f"synthhands:{b}"]
+    results, raw = evaluate([None], specs, progress=False)
+    assert sorted(results["shipped"]) == ["synthhands-Hands", "synthhands-Synth-clean",
+                                          "synthhands-Synth-interacting"]
+    assert sorted(raw["shipped"]) == sorted(results["shipped"])
+    assert all(r["frames"] == 1 for r in results["shipped"].values())
+    with pytest.raises(EstimatorError) as e:
+        evaluate([None], [specs[0], specs[0]], progress=False)
+    assert str(e.value) == f"--data {specs[0]} is given twice"
+    # two roots of one name: no name tells them apart
+    shutil.copytree(a, tmp_path / "c" / "Synth")
+    with pytest.raises(EstimatorError, match=r"would both be named 'synthhands-Synth'"):
+        evaluate([None], [specs[0], f"synthhands:{tmp_path / 'c' / 'Synth'}"], progress=False)
