@@ -19,7 +19,11 @@ A checkpoint (``checkpoint.pt``, ``estimator.checkpoint``'s format, written atom
 killed even while saving keeps the last complete one) is saved every ``checkpoint_minutes``
 (0: every step) and at the end; ``--resume`` restores model, optimiser, step and random state,
 so the resumed run continues exactly as the uninterrupted one would. A non-finite loss stops
-training with one line and leaves the last good checkpoint in place. Only rank 0 logs and saves.
+training with one line and leaves the last good checkpoint in place. Only rank 0 logs and saves;
+it alone checks the run folder (writable, no checkpoint unless resuming) and tells every other
+process its verdict, so under ``torchrun`` a refused run stops every process with the same line.
+``--resume`` checks what it restores (``TrainConfig.from_dict``, the weights): a damaged
+checkpoint is one line naming the file and key.
 """
 
 from __future__ import annotations
@@ -98,10 +102,73 @@ class TrainConfig:
         d["data"], d["val"] = list(self.data), list(self.val)
         return d
 
+    @classmethod
+    def from_dict(cls, d, source: str = "train_config") -> TrainConfig:
+        """The config ``to_dict`` wrote (a checkpoint's ``train_config``); keys it lacks take
+        the defaults. An unknown key or a value of the wrong type or range is an
+        ``EstimatorError`` naming ``source`` and the key."""
+        if not isinstance(d, dict):
+            raise EstimatorError(f"{source}: train_config must be a dict, got "
+                                 f"{type(d).__name__}")
+        unknown = sorted(str(k) for k in d if k not in _CONFIG_CHECKS)
+        if unknown:
+            raise EstimatorError(f"{source}: train_config: unknown key {unknown[0]!r}")
+        values = {}
+        for key, value in d.items():
+            check, wanted = _CONFIG_CHECKS[key]
+            if not check(value):
+                raise EstimatorError(f"{source}: train_config: {key!r} must be {wanted}, got "
+                                     f"{repr(value)[:80]}")
+            values[key] = tuple(value) if key in ("data", "val") else value
+        return cls(**values)
+
     def architecture(self) -> dict:
         """What must match on resume."""
         return {"preset": self.preset, "reconstruct": self.reconstruct,
                 "train_points": self.train_points}
+
+
+def _integer(low: int | None = None):
+    return lambda v: isinstance(v, int) and not isinstance(v, bool) and (low is None or v >= low)
+
+
+def _number(low: float, high: float = math.inf, open_low: bool = False):
+    def check(v) -> bool:
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            return False
+        return (v > low if open_low else v >= low) and v <= high
+    return check
+
+
+def _flag(v) -> bool:
+    return isinstance(v, bool)
+
+
+def _strings(v) -> bool:
+    return isinstance(v, list | tuple) and all(isinstance(x, str) for x in v)
+
+
+# What ``TrainConfig.from_dict`` accepts for each key: (check, description).
+_CONFIG_CHECKS: dict = {
+    "preset": (lambda v: isinstance(v, str), "a preset name"),
+    "steps": (_integer(1), "a positive integer"),
+    "batch": (_integer(1), "a positive integer"),
+    "train_points": (_integer(1), "a positive integer"),
+    "test_points": (_integer(1), "a positive integer"),
+    "interacting_ratio": (_number(0.0, 1.0), "a number in [0, 1]"),
+    "augment": (_flag, "true or false"),
+    "reconstruct": (_flag, "true or false"),
+    "interacting_reconstruction": (_flag, "true or false"),
+    "lr_start": (_number(0.0, open_low=True), "a positive number"),
+    "lr_end": (_number(0.0, open_low=True), "a positive number"),
+    "emd_subset": (lambda v: v is None or _integer(1)(v), "a positive integer or null"),
+    "kl_weight": (_number(0.0), "a number >= 0"),
+    "seed": (_integer(), "an integer"),
+    "checkpoint_minutes": (_number(0.0), "a number >= 0"),
+    "init": (lambda v: v is None or isinstance(v, str), "a checkpoint path or null"),
+    "data": (_strings, "a list of folders"),
+    "val": (_strings, "a list of folders"),
+}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -269,24 +336,31 @@ class _Run:
         """Restore the state of the run's checkpoint; the run continues with its own settings
         (which must have ``cfg``'s architecture)."""
         payload = load_checkpoint(self.path)
-        saved = TrainConfig(**{**payload["train_config"],
-                               "data": tuple(payload["train_config"]["data"]),
-                               "val": tuple(payload["train_config"]["val"])})
+        saved = TrainConfig.from_dict(payload["train_config"], str(self.path))
         if saved.architecture() != self.cfg.architecture():
             raise EstimatorError(f"{self.path} was trained with {saved.architecture()}, "
                                  f"not {self.cfg.architecture()}")
         self.cfg = saved
-        self.model.load_state_dict(payload["model_state"])
-        self.optimizer.load_state_dict(payload["optimizer_state"])
-        self.step = int(payload["step"])
-        self.elapsed = float(payload.get("train_seconds", 0.0))
-        self.history = json.loads(payload.get("history", "[]"))
-        if len(payload["generator_states"]) != self.world:
-            raise EstimatorError(f"{self.path} was trained by "
-                                 f"{len(payload['generator_states'])} processes; resume it "
+        check_weights(self.path, self.model_cfg, saved.reconstruct, payload["model_state"])
+        gens = payload.get("generator_states")
+        if not isinstance(gens, list):
+            raise EstimatorError(f"{self.path}: generator_states must be a list (one state per "
+                                 f"process), got {type(gens).__name__}")
+        if len(gens) != self.world:
+            raise EstimatorError(f"{self.path} was trained by {len(gens)} processes; resume it "
                                  f"with as many, not {self.world}")
-        self.g.set_state(payload["generator_states"][self.rank])
-        self.g_model.set_state(payload["model_generator_states"][self.rank])
+        try:
+            self.model.load_state_dict(payload["model_state"])
+            self.optimizer.load_state_dict(payload["optimizer_state"])
+            self.step = int(payload["step"])
+            self.elapsed = float(payload.get("train_seconds", 0.0))
+            self.history = json.loads(payload.get("history", "[]"))
+            self.g.set_state(gens[self.rank])
+            self.g_model.set_state(payload["model_generator_states"][self.rank])
+        except (KeyError, IndexError, TypeError, ValueError, RuntimeError) as e:
+            detail = str(e).splitlines()[0][:200] if str(e) else ""
+            raise EstimatorError(f"{self.path}: cannot resume from it ({type(e).__name__}: "
+                                 f"{detail})") from None
 
     def warm_start(self, source: str) -> None:
         """Load the weights (only) of checkpoint ``source``, of the same architecture."""
@@ -327,17 +401,37 @@ class _Run:
         }
 
 
-def _prepare_out(out: Path, rank: int, resume: bool) -> Path:
+def _prepare_out(out: Path, rank: int, world: int, resume: bool) -> Path:
     """The checkpoint path in run folder ``out``; rank 0 makes the folder, sweeps the
-    temporaries of a killed save and refuses to overwrite a run unless resuming."""
+    temporaries of a killed save and refuses to overwrite a run unless resuming. Under DDP
+    rank 0's verdict goes to every process (``_from_rank0``), so all of them raise the same
+    error and none is left waiting for the others."""
     ckpt_path = out / CHECKPOINT_NAME
+    problem = None
     if rank == 0:
-        ensure_writable_dir(out)
-        remove_temporaries(ckpt_path)  # of a save that was killed
-        if ckpt_path.exists() and not resume:
-            raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or use "
-                                 "another --out")
+        try:
+            ensure_writable_dir(out)
+            remove_temporaries(ckpt_path)  # of a save that was killed
+            if ckpt_path.exists() and not resume:
+                raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or "
+                                     "use another --out")
+        except EstimatorError as e:
+            problem = str(e)
+    problem = _from_rank0(world, problem)
+    if problem is not None:
+        raise EstimatorError(problem)
     return ckpt_path
+
+
+def _from_rank0(world: int, value: str | None) -> str | None:
+    """Rank 0's ``value`` on every process (itself when there is one process)."""
+    if world == 1:
+        return value
+    import torch.distributed as dist
+
+    box = [value]
+    dist.broadcast_object_list(box, src=0)
+    return box[0]
 
 
 def _parallel(model: AugmentedAutoencoder, world: int, device: str) -> torch.nn.Module:
@@ -459,7 +553,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     hours of two cores) is finished later with ``resume=True``.
     """
     rank, world, device = _distributed(device)
-    ckpt_path = _prepare_out(Path(out), rank, resume)
+    ckpt_path = _prepare_out(Path(out), rank, world, resume)
     if cfg.batch % world or cfg.batch // world < 2:
         raise EstimatorError(f"batch {cfg.batch} must split into at least 2 samples for each "
                              f"of {world} processes (batch norm needs 2)")

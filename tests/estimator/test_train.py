@@ -152,3 +152,92 @@ def test_train_cli_errors_are_one_line(tmp_path):
     )
     assert proc.returncode == 1
     assert proc.stderr.strip().count("\n") == 0 and "no shards" in proc.stderr
+
+
+def test_resume_from_a_malformed_checkpoint_is_one_line(tmp_path, capsys):
+    from estimator.checkpoint import save_checkpoint
+    from estimator.cli import run
+    from estimator.train import _Run, main
+
+    # a run's checkpoint before its first step (what resume reads is all there)
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    ckpt = run_dir / "checkpoint.pt"
+    cfg = _config(tmp_path, steps=2)
+    save_checkpoint(ckpt, _Run.start(cfg, ckpt, 0, 1, "cpu").payload())
+    good = load_checkpoint(ckpt)
+    bad_configs = [
+        ({"colour": "red"}, "train_config: unknown key 'colour'"),
+        ({"steps": "many"}, "train_config: 'steps' must be a positive integer, got 'many'"),
+        ({"steps": 0}, "train_config: 'steps' must be a positive integer, got 0"),
+        ({"data": 5}, "train_config: 'data' must be a list of folders, got 5"),
+        ({"augment": "yes"}, "train_config: 'augment' must be true or false, got 'yes'"),
+        ({"lr_start": float("nan")}, "train_config: 'lr_start' must be a positive number"),
+        ({"emd_subset": 2.5}, "train_config: 'emd_subset' must be a positive integer or null"),
+    ]
+    for change, expected in bad_configs:
+        save_checkpoint(ckpt, {**good, "train_config": {**good["train_config"], **change}})
+        with pytest.raises(EstimatorError) as e:
+            train(cfg, run_dir, resume=True, progress=False)
+        assert str(e.value).startswith(f"{ckpt}: {expected}"), str(e.value)
+    state = dict(good["model_state"])
+    state.pop(next(iter(state)))
+    for payload, expected in (
+        ({**good, "model_state": state}, "model_state lacks 1 of the tensors"),
+        ({**good, "generator_states": "x"}, "generator_states must be a list"),
+        ({**good, "step": "two"}, r"cannot resume from it \(ValueError"),
+    ):
+        save_checkpoint(ckpt, payload)
+        with pytest.raises(EstimatorError, match=expected):
+            train(cfg, run_dir, resume=True, progress=False)
+    # on the command line: one line, exit status 1
+    save_checkpoint(ckpt, {**good, "train_config": {**good["train_config"], "colour": "red"}})
+    argv = ["--data", str(tmp_path / "clean"), "--out", str(run_dir), "--steps", "2", "--batch",
+            "8", "--points", "64", "--resume", "--quiet"]
+    assert run(main, argv) == 1
+    assert capsys.readouterr().err == f"error: {ckpt}: train_config: unknown key 'colour'\n"
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _train_as_rank(rank: int, port: int, out, answer) -> None:
+    """One DDP process (forked: torch is already imported): train into ``out``, and send
+    the error it stopped with through pipe end ``answer``."""
+    os.environ.update(RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE="2",
+                      MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    try:
+        train(TrainConfig(steps=1, batch=8, data=(str(out / "none"),)), out, progress=False)
+        answer.send("trained")
+    except EstimatorError as e:
+        answer.send(str(e))
+    finally:
+        os._exit(0)  # not pytest's teardown, in a forked copy of it
+
+
+def test_ddp_every_rank_refuses_an_existing_checkpoint(tmp_path):
+    import multiprocessing
+
+    (tmp_path / "checkpoint.pt").write_bytes(b"a finished run")
+    ctx = multiprocessing.get_context("fork")
+    port = _free_port()
+    pipes = [ctx.Pipe(duplex=False) for _ in range(2)]
+    procs = [ctx.Process(target=_train_as_rank, args=(rank, port, tmp_path, pipes[rank][1]))
+             for rank in (0, 1)]
+    for p in procs:
+        p.start()
+    try:
+        # a rank left waiting for the others sends nothing
+        got = [end.recv() if end.poll(60) else "no answer" for end, _ in pipes]
+    finally:
+        for p in procs:
+            p.join(timeout=5)
+            p.kill()
+    expected = (f"{tmp_path / 'checkpoint.pt'} exists: pass --resume to continue it, or use "
+                "another --out")
+    assert got == [expected, expected]
