@@ -23,6 +23,12 @@ Anything else (a missing or unknown key, a wrong dtype or shape, a pickled objec
 that is no zip archive) is a ``RecordingError`` whose one-line message names the file, the key
 and, for a per-frame problem, the first bad frame.
 
+Size cap: the arrays of one recording may take at most ``MAX_RECORDING_BYTES`` (8 GiB, about
+7.5 minutes of 640 x 480 depth at 30 fps; ``load_recording``'s ``max_bytes`` changes it) once
+decompressed. Each array's size is read from the archive's ``.npy`` headers (shape and dtype)
+before anything is decompressed, so a small file that would expand to more (a zip bomb) is
+refused at once, naming the key, without the memory being taken.
+
 ``load_recording`` also reads a folder of 16-bit depth PNGs (``*.png`` in name order, Pillow
 mode ``I;16``, all of one size) with an ``intrinsics.json`` ``{"fx", "fy", "cx", "cy"}`` and
 either an optional ``"fps"`` in it (default 30: frame i at i / fps seconds) or a
@@ -38,6 +44,7 @@ one-line error and exit status 1.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import zipfile
@@ -63,6 +70,7 @@ REQUIRED_KEYS = ("depth", "intrinsics", "timestamps")
 OPTIONAL_KEYS = ("joints", "camera_to_world", "rgb", "meta")
 FILE_KEYS = ("format_version", *REQUIRED_KEYS, *OPTIONAL_KEYS)
 DEFAULT_FPS = 30.0
+MAX_RECORDING_BYTES = 8 * 2**30  # the arrays of one recording, decompressed (module docstring)
 RIGID_TOLERANCE = 1e-6  # on |R^T R - I| and on the last row of camera_to_world
 
 _ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # what np.load takes for an .npz
@@ -126,12 +134,13 @@ class Recording:
         _meta_json(self.meta, source)
 
 
-def load_recording(path: str | os.PathLike) -> Recording:
-    """Read and validate a ``recording.npz`` or a folder of 16-bit depth PNGs."""
+def load_recording(path: str | os.PathLike, max_bytes: int = MAX_RECORDING_BYTES) -> Recording:
+    """Read and validate a ``recording.npz`` or a folder of 16-bit depth PNGs whose arrays take
+    at most ``max_bytes`` in memory (checked before decompressing: module docstring)."""
     path = Path(path)
     if path.is_dir():
-        return _load_png_folder(path)
-    arrays = _read_npz(path)
+        return _load_png_folder(path, max_bytes)
+    arrays = _read_npz(path, max_bytes)
     source = str(path)
     _check_format_version(arrays.pop("format_version"), source)
     meta = _parse_meta(arrays.pop("meta"), source) if "meta" in arrays else {}
@@ -288,13 +297,15 @@ def _meta_json(meta, source: str) -> str:
 # --- reading ------------------------------------------------------------------------------
 
 
-def _read_npz(path: Path) -> dict[str, object]:
-    """Every member of the archive at ``path``, after checking its keys."""
+def _read_npz(path: Path, max_bytes: int) -> dict[str, object]:
+    """Every member of the archive at ``path``, after checking its keys and sizes."""
     source = str(path)
     try:
         with path.open("rb") as f:
             if f.read(4) not in _ZIP_MAGIC:
                 raise RecordingError(f"{source}: not an .npz archive (no zip file)")
+            f.seek(0)
+            _check_sizes(f, source, max_bytes)
             f.seek(0)
             with np.load(f, allow_pickle=False) as z:
                 keys = list(z.files)
@@ -314,6 +325,42 @@ def _read_npz(path: Path) -> dict[str, object]:
     except (OSError, EOFError, ValueError, NotImplementedError, zipfile.BadZipFile) as e:
         # NotImplementedError: zipfile's answer to a compression method or zip version it lacks.
         raise RecordingError(f"{source}: not a readable .npz archive ({e})") from None
+
+
+def _size(nbytes: int) -> str:
+    if nbytes >= 2**30:
+        return f"{nbytes / 2**30:.3g} GiB"
+    return f"{nbytes / 2**20:.3g} MiB" if nbytes >= 2**20 else f"{nbytes} bytes"
+
+
+def _check_sizes(f, source: str, max_bytes: int) -> None:
+    """Refuse an archive whose ``.npy`` members would take more than ``max_bytes`` in all once
+    read; only each member's header (its shape and dtype) is decompressed."""
+    total = 0
+    with zipfile.ZipFile(f) as zf:
+        for info in zf.infolist():
+            if not info.filename.endswith(".npy"):
+                continue  # not an array: np.load's keys, refused as unknown
+            key = info.filename[: -len(".npy")]
+            try:
+                with zf.open(info) as member:
+                    version = np.lib.format.read_magic(member)
+                    if version == (1, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_1_0(member)
+                    elif version == (2, 0):
+                        shape, _, dtype = np.lib.format.read_array_header_2_0(member)
+                    else:
+                        _fail(source, key, f".npy format version {version[0]}.{version[1]} is "
+                                           "not read (1.0 or 2.0)")
+            except (OSError, EOFError, ValueError, NotImplementedError, zipfile.BadZipFile,
+                    zlib.error) as e:
+                _fail(source, key, f"cannot be read ({e})")
+            nbytes = math.prod(shape) * dtype.itemsize
+            total += nbytes
+            if total > max_bytes:
+                _fail(source, key, f"{dtype} of shape {shape} would take {_size(nbytes)} "
+                                   f"decompressed ({_size(total)} with the keys before it): over "
+                                   f"the cap of {_size(max_bytes)} for a recording")
 
 
 def _read_member(z, key: str, source: str):
@@ -352,12 +399,16 @@ def _describe(value) -> str:
     return type(value).__name__
 
 
-def _load_png_folder(folder: Path) -> Recording:
+def _load_png_folder(folder: Path, max_bytes: int) -> Recording:
     spec = _read_intrinsics_json(folder / "intrinsics.json")
     pngs = sorted(folder.glob("*.png"))
     if not pngs:
         raise RecordingError(f"{folder}: no *.png depth frames")
     first = _read_png(pngs[0])
+    if first.nbytes * len(pngs) > max_bytes:
+        raise RecordingError(f"{folder}: {len(pngs)} frames of {first.shape[1]}x{first.shape[0]} "
+                             f"would take {_size(first.nbytes * len(pngs))}: over the cap of "
+                             f"{_size(max_bytes)} for a recording")
     frames = [first]
     for png in pngs[1:]:
         frame = _read_png(png)
@@ -465,8 +516,8 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["FORMAT_VERSION", "Recording", "RecordingError", "first_object_pose", "load_recording",
-           "recorded_object", "save_recording"]
+__all__ = ["FORMAT_VERSION", "MAX_RECORDING_BYTES", "Recording", "RecordingError",
+           "first_object_pose", "load_recording", "recorded_object", "save_recording"]
 
 
 if __name__ == "__main__":

@@ -272,6 +272,69 @@ def test_corrupt_member_names_key(tmp_path):
     message(excinfo)
 
 
+def write_bomb(path: Path, shape: tuple[int, ...], data_bytes: int) -> Path:
+    """A recording whose depth header claims ``shape`` (uint16), followed by ``data_bytes``
+    zero bytes, deflated: a few hundred kB that would expand to much more."""
+    arrays = valid_arrays()
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for key, value in arrays.items():
+            if key != "depth":
+                with zf.open(f"{key}.npy", "w") as f:
+                    np.lib.format.write_array(f, value)
+        with zf.open("depth.npy", "w", force_zip64=True) as f:
+            np.lib.format.write_array_header_1_0(
+                f, {"descr": "<u2", "fortran_order": False, "shape": shape})
+            chunk = bytes(2**20)
+            for _ in range(data_bytes // len(chunk)):
+                f.write(chunk)
+    return path
+
+
+def test_a_zip_bomb_is_refused_from_its_headers_without_decompressing(tmp_path):
+    import time
+    import tracemalloc
+
+    # a header claiming 100,000 frames of 640 x 480 (57 GiB) with no data behind it: over the
+    # default cap
+    claim = write_bomb(tmp_path / "claim.npz", (100_000, 480, 640), 0)
+    # 40 MiB of zeros compressed into ~40 kB: over a cap of 16 MiB
+    real = write_bomb(tmp_path / "real.npz", (64, 640, 512), 40 * 2**20)
+    assert real.stat().st_size < 2**20
+    for path, cap, expected in (
+        (claim, None, "uint16 of shape (100000, 480, 640) would take 57.2 GiB"),
+        (real, 16 * 2**20, "uint16 of shape (64, 640, 512) would take 40 MiB decompressed"),
+    ):
+        tracemalloc.start()
+        start = time.perf_counter()
+        with pytest.raises(RecordingError) as excinfo:
+            load_recording(path) if cap is None else load_recording(path, max_bytes=cap)
+        seconds = time.perf_counter() - start
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        text = message(excinfo)
+        assert text.startswith(f"{path}: depth: {expected}") and "over the cap of" in text
+        assert seconds < 0.5 and peak < 4 * 2**20, (seconds, peak)
+    # a recording of exactly the cap loads; one byte less refuses it at its last key
+    arrays = valid_arrays()
+    total = sum(value.nbytes for value in arrays.values())
+    good = write_raw(tmp_path / "good.npz", arrays)
+    load_recording(good, max_bytes=total)
+    with pytest.raises(RecordingError) as excinfo:
+        load_recording(good, max_bytes=total - 1)
+    meta = arrays["meta"]
+    assert message(excinfo) == (
+        f"{good}: meta: {meta.dtype} of shape () would take {meta.nbytes} bytes decompressed "
+        f"({total} bytes with the keys before it): over the cap of {total - 1} bytes for a "
+        "recording")
+    # a folder of PNGs: the first frame's size times the frames
+    folder = write_pngs(tmp_path / "pngs", arrays["depth"])
+    load_recording(folder, max_bytes=arrays["depth"].nbytes)
+    with pytest.raises(RecordingError) as excinfo:
+        load_recording(folder, max_bytes=arrays["depth"].nbytes - 1)
+    assert message(excinfo) == (f"{folder}: 4 frames of 8x6 would take 384 bytes: over the cap "
+                                "of 383 bytes for a recording")
+
+
 # --- in-memory recordings and saving ------------------------------------------------------
 
 
