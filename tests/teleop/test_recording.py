@@ -588,7 +588,7 @@ def malformed_arrays(draw) -> dict:
             arrays[key] = draw(st.sampled_from([value[None], value.reshape(1, 1)]))
         elif kind == "shape":
             arrays[key] = draw(st.sampled_from([value[:0], value[None], value.reshape(-1),
-                                                value.reshape(-1)[0].copy(), value[..., :-1]]))
+                                                np.array(value.reshape(-1)[0]), value[..., :-1]]))
         elif kind == "nonfinite" and value.dtype.kind == "f":
             value = value.copy()
             index = draw(st.integers(0, value.size - 1))
