@@ -62,6 +62,7 @@ REACH_PHASES = (("approach", 0.8), ("descend", 0.5), ("hover", 0.6), ("withdraw"
 TABLE_HALF = (0.45, 0.45, 0.025)
 WANTED_PALM = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])  # fingers +y, palm down
 MAX_PALM_OFFSET = np.deg2rad(35)
+REST_NUDGE = 0.2  # rad/s: the push a rest pose must survive (``_rests``)
 REST_POSES = (np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
               np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]))  # as built, on one side, another
 
@@ -91,37 +92,69 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.arccos(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
 
 
-def _rests(obj, pos: np.ndarray, quat: np.ndarray) -> bool:
-    """Whether ``obj`` set down at ``pos``, ``quat`` stays put on a table for 0.6 s."""
-    spec = mujoco.MjSpec()
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF),
-                            pos=[0, 0, -TABLE_HALF[2]])
+def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
+    """Whether ``obj`` set down at ``pos``, ``quat`` on the table of ``scenes/table.xml`` (the
+    robot scene's world: its physics options and table) stays put for ``seconds`` after a
+    nudge (``REST_NUDGE`` rad/s about a horizontal axis): a pose balanced on an edge or a
+    tip, which the nudge tips over, is not a rest."""
+    from estimator.resources import scene_path
+
+    spec = mujoco.MjSpec.from_file(str(scene_path("table.xml")))
     body = obj.add_to_spec(spec, "object")
     body.pos, body.quat = pos.tolist(), quat.tolist()
     model = spec.compile()
     data = mujoco.MjData(model)
-    mujoco.mj_forward(model, data)
-    start = data.xpos[1].copy(), data.xquat[1].copy()
-    for _ in range(int(0.6 / model.opt.timestep)):
-        mujoco.mj_step(model, data)
-    moved = np.linalg.norm(data.xpos[1] - start[0])
-    turned = 2 * np.arccos(min(1.0, abs(float(data.xquat[1] @ start[1]))))
-    return bool(moved < 0.01 and turned < np.deg2rad(8))
+    obj_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
+    dof = int(model.jnt_dofadr[model.body_jntadr[obj_id]])
+    for axis in ((1.0, 0.0), (0.0, 1.0)):
+        mujoco.mj_resetData(model, data)
+        data.qvel[dof + 3:dof + 5] = REST_NUDGE * np.array(axis)
+        mujoco.mj_forward(model, data)
+        start = data.xpos[obj_id].copy(), data.xquat[obj_id].copy()
+        mujoco.mj_step(model, data, nstep=int(seconds / model.opt.timestep))
+        moved = np.linalg.norm(data.xpos[obj_id] - start[0])
+        turned = 2 * np.arccos(min(1.0, abs(float(data.xquat[obj_id] @ start[1]))))
+        if not (moved < 0.01 and turned < np.deg2rad(8)):
+            return False
+    return True
 
 
-def plan_grasp(obj, rng: np.random.Generator, attempts: int = 60) -> Plan:
+def _placements(in_hand: np.ndarray, frame: np.ndarray):
+    """(world_from_palm-body, world_from_object) rotations of a grasp (``in_hand``: the
+    object's rotation in the palm body; ``frame``: the palm frame there): per rest pose, the
+    turn about the vertical nearest palm-down, fingers along +y; nearest first, those within
+    ``MAX_PALM_OFFSET``."""
+    found = []
+    for rest in REST_POSES:
+        best = None
+        for yaw in np.linspace(-np.pi, np.pi, 72, endpoint=False):
+            world_obj_rot = _rot([0, 0, 1], yaw) @ rest
+            hand_rot = world_obj_rot @ in_hand.T
+            off = _angle(hand_rot @ frame, WANTED_PALM)
+            if best is None or off < best[0]:
+                best = (off, hand_rot, world_obj_rot)
+        if best[0] <= MAX_PALM_OFFSET:
+            found.append(best)
+    return [(h, w) for _, h, w in sorted(found, key=lambda f: f[0])]
+
+
+def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
+               rest_seconds: float = 3.5) -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
-    table and whose hand stays above it."""
+    table (``_rests`` for ``rest_seconds``, a recording's length and more) and whose hand
+    stays above it."""
     from estimator.skeleton import JOINT_INDEX
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
     from estimator.synth.prior import FAMILY_NAMES
 
     sim, hand = GraspSimulator(cache_size=1), HandModel()
+    held = tried = 0
     for _ in range(attempts):
         grasp, _ = sim.grasp(obj, HandShape(), rng)
         if not grasp.held:
             continue
+        held += 1
         hand.set_pose(grasp.angles)
         k = hand.keypoints().astype(np.float64)
         # the palm frame (teleop.hands) of the grasp, in the palm body's frame
@@ -131,33 +164,27 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 60) -> Plan:
         in_hand = np.eye(4)
         in_hand[:3, :3], in_hand[:3, 3] = obj_rot.reshape(3, 3), grasp.object_pose[:3]
         # The object rests upright or on a side, turned about the vertical so that the hand
-        # comes as near palm-down, fingers forward as it can; too far from that is rejected.
-        best = None
-        for rest in REST_POSES:
-            for yaw in np.linspace(-np.pi, np.pi, 72, endpoint=False):
-                world_obj_rot = _rot([0, 0, 1], yaw) @ rest
-                hand_rot = world_obj_rot @ in_hand[:3, :3].T
-                off = _angle(hand_rot @ frame, WANTED_PALM)
-                if best is None or off < best[0]:
-                    best = (off, hand_rot, world_obj_rot)
-        if best[0] > MAX_PALM_OFFSET:
-            continue
-        _, hand_rot, world_obj_rot = best
-        verts = np.concatenate([m.vertices for m in obj.meshes]) @ world_obj_rot.T
-        xy = rng.uniform(-0.03, 0.03, 2)
-        obj_pos = np.array([xy[0], xy[1], 0.001 - verts[:, 2].min()])
-        hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
-        hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
-        start, end, radius = hand.capsules_world()
-        if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
-            continue  # fingers under the table
-        obj_quat = quat_from_matrix(world_obj_rot)
-        if not _rests(obj, obj_pos, obj_quat):
-            continue
-        return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
-                    FAMILY_NAMES[grasp.family])
+        # comes as near palm-down, fingers forward as it can; each rest pose's best turn is
+        # tried, nearest first, and those too far from palm-down are rejected.
+        placements = _placements(in_hand[:3, :3], frame)
+        xy = rng.uniform(-0.03, 0.03, 2) if placements else None  # where on the table
+        for hand_rot, world_obj_rot in placements:
+            tried += 1
+            verts = np.concatenate([m.vertices for m in obj.meshes]) @ world_obj_rot.T
+            obj_pos = np.array([xy[0], xy[1], 0.001 - verts[:, 2].min()])
+            hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
+            hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
+            start, end, radius = hand.capsules_world()
+            if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
+                continue  # fingers under the table
+            obj_quat = quat_from_matrix(world_obj_rot)
+            if not _rests(obj, obj_pos, obj_quat, rest_seconds):
+                continue
+            return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
+                        FAMILY_NAMES[grasp.family])
     raise TeleopError(f"no grasp of {obj.name} held with the palm down and the object resting "
-                      f"on the table in {attempts} attempts; try another --seed or object")
+                      f"on the table: {held} of {attempts} simulated grasps held, {tried} "
+                      "placements of them tried; try another --seed or object")
 
 
 def _smooth(u: float) -> float:
@@ -227,7 +254,8 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
     from teleop.recording import Recording
 
     rng = np.random.default_rng(seed)
-    plan = plan_grasp(obj, rng)
+    seconds = sum(duration for _, duration in PHASES) * time_scale
+    plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5)
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
