@@ -3,6 +3,7 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
 
     python -m teleop.transfer bench --hand adroit --json            # the default set
     python -m teleop.transfer bench --recordings DIR --sources truth --out runs/transfer
+    python -m teleop.transfer bench --sources estimate --separation grow
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
@@ -76,8 +77,10 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
     return moved(object_pose[: phases.index("close")])
 
 
-def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None) -> dict:
-    """One ``teleop.run`` (no video) of ``recording``: the row of the report."""
+def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
+            separation: str = "none") -> dict:
+    """One ``teleop.run`` (no video, ``separation`` for the estimate) of ``recording``: the
+    row of the report."""
     from teleop.recording import load_recording, recorded_object
     from teleop.run import run
 
@@ -96,6 +99,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
             video=False,
             source=source,
             checkpoint=checkpoint,
+            separation=separation if source == "estimate" else "none",
             progress=False,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
@@ -108,6 +112,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "recording": _key(recording),
         "source": source,
         "intent": "reach" if reach else "grasp",
+        "separation": separation if source == "estimate" else "none",
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
@@ -199,9 +204,13 @@ def bench(
     out: str | Path | None = None,
     checkpoint: str | None = None,
     progress: bool = True,
+    separation: str = "none",
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
+    from teleop.perception import separation_named
+
     _check_sources(sources)
+    separation_named(separation)  # an unknown name fails before any run
     if not recordings:
         raise TeleopError("grasp transfer needs at least one recording")
     log = None
@@ -214,8 +223,9 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            if row is None:
-                row = run_one(recording, hand, source, checkpoint)
+            wanted = separation if source == "estimate" else "none"
+            if row is None or row.get("separation", "none") != wanted:
+                row = run_one(recording, hand, source, checkpoint, separation)
                 if log is not None:
                     with log.open("a") as f:
                         f.write(json.dumps(row) + "\n")
@@ -223,6 +233,7 @@ def bench(
             bar.update(1)
     return {
         "hand": hand,
+        "separation": separation,
         "recordings": len(recordings),
         "sources": {s: summarise(r) for s, r in rows.items()},
         "runs": [r for s in sources for r in rows[s]],
@@ -249,6 +260,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     b.add_argument("--sources", default="truth,estimate", help="truth and/or estimate")
     b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
+    b.add_argument("--separation", default="none",
+                   help="the estimate's hand-object separation (teleop.run --separation)")
     b.add_argument("--out", default=None, help="a folder for runs.jsonl (resumable)")
     b.add_argument("--json", action="store_true", help="print the whole report as JSON")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -266,7 +279,8 @@ def main(argv: list[str] | None = None) -> int:
             {"train": count, "test": count, REACH: reach}, progress=not args.quiet
         )
     )
-    report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet)
+    report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
+                   args.separation)
     if args.json:
         print(json.dumps(report))
     else:
