@@ -62,7 +62,8 @@ REACH_PHASES = (("approach", 0.8), ("descend", 0.5), ("hover", 0.6), ("withdraw"
 TABLE_HALF = (0.45, 0.45, 0.025)
 WANTED_PALM = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])  # fingers +y, palm down
 MAX_PALM_OFFSET = np.deg2rad(35)
-REST_NUDGE = 0.2  # rad/s: the push a rest pose must survive (``_rests``)
+REST_NUDGE = 0.2  # rad/s: the push a rest pose must not fall from (``_rests``)
+REST_DROP = 0.002  # m: how far its centre may sink after the push
 REST_POSES = (np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
               np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]))  # as built, on one side, another
 
@@ -94,9 +95,10 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
 
 def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
     """Whether ``obj`` set down at ``pos``, ``quat`` on the table of ``scenes/table.xml`` (the
-    robot scene's world: its physics options and table) stays put for ``seconds`` after a
-    nudge (``REST_NUDGE`` rad/s about a horizontal axis): a pose balanced on an edge or a
-    tip, which the nudge tips over, is not a rest."""
+    robot scene's world: its physics options and table) stays put for ``seconds`` (moving under
+    1 cm, turning under 8 degrees), and does not fall when nudged (``REST_NUDGE`` rad/s about
+    either horizontal axis: its centre never sinks ``REST_DROP`` below where it rested). A pose
+    balanced on an edge or a tip falls at the nudge; a ball rolls but does not fall."""
     from estimator.resources import scene_path
 
     spec = mujoco.MjSpec.from_file(str(scene_path("table.xml")))
@@ -106,16 +108,23 @@ def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
     data = mujoco.MjData(model)
     obj_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, "object")
     dof = int(model.jnt_dofadr[model.body_jntadr[obj_id]])
-    for axis in ((1.0, 0.0), (0.0, 1.0)):
+    steps = int(seconds / model.opt.timestep)
+    for nudge in ((0.0, 0.0), (REST_NUDGE, 0.0), (0.0, REST_NUDGE)):
         mujoco.mj_resetData(model, data)
-        data.qvel[dof + 3:dof + 5] = REST_NUDGE * np.array(axis)
+        data.qvel[dof + 3:dof + 5] = nudge
         mujoco.mj_forward(model, data)
-        start = data.xpos[obj_id].copy(), data.xquat[obj_id].copy()
-        mujoco.mj_step(model, data, nstep=int(seconds / model.opt.timestep))
-        moved = np.linalg.norm(data.xpos[obj_id] - start[0])
-        turned = 2 * np.arccos(min(1.0, abs(float(data.xquat[obj_id] @ start[1]))))
-        if not (moved < 0.01 and turned < np.deg2rad(8)):
-            return False
+        start = data.xipos[obj_id].copy(), data.xquat[obj_id].copy()
+        lowest = start[0][2]
+        for _ in range(steps):
+            mujoco.mj_step(model, data)
+            lowest = min(lowest, data.xipos[obj_id, 2])
+        if start[0][2] - lowest > REST_DROP:
+            return False  # it fell
+        if nudge == (0.0, 0.0):
+            moved = np.linalg.norm(data.xipos[obj_id] - start[0])
+            turned = 2 * np.arccos(min(1.0, abs(float(data.xquat[obj_id] @ start[1]))))
+            if not (moved < 0.01 and turned < np.deg2rad(8)):
+                return False
     return True
 
 
