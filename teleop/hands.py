@@ -452,6 +452,9 @@ def attach_hand(scene: mujoco.MjSpec, config: HandConfig) -> None:
     child.option = scene.option
     for size in ("njmax", "nconmax", *(a for a in dir(child) if a.startswith("nuser_"))):
         setattr(child, size, getattr(scene, size))
+    # So does the scene's backdrop: a skybox the hand's MJCF brings (the Shadow hand's) goes.
+    for texture in [t for t in child.textures if t.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX]:
+        child.delete(texture)
     frame.attach_body(root, PREFIX, "")
 
 
