@@ -65,6 +65,10 @@ PALM_SITE = "retarget_palm"
 FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
+# The palm frame of a hand at work over the table, which the shipped hands are mounted for at
+# their reference pose: x (towards the fingers) along world +y, y along +x, z (out of the palm)
+# down (``teleop.retarget.bench``'s mount check).
+PALM_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 @dataclass(frozen=True)
@@ -403,6 +407,11 @@ def palm_frame(wrist: np.ndarray, index_mcp: np.ndarray, little_mcp: np.ndarray
     z = n - (n * x).sum(-1, keepdims=True) * x
     z = z / np.linalg.norm(z, axis=-1, keepdims=True)
     return np.stack([x, np.cross(z, x), z], axis=-1)
+
+
+def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle (rad) of the rotation between rotation matrices ``a`` and ``b`` (3, 3)."""
+    return float(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0)))
 
 
 def palm_frame_one(w: np.ndarray, i: np.ndarray, li: np.ndarray) -> np.ndarray:

@@ -37,6 +37,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     result = bench(args.hand, args.frames, args.seed, args.baseline)
     print(json.dumps(result) if args.json else "\n".join(f"{k}: {v}" for k, v in result.items()))
+    if not result["mount_ok"]:
+        print(
+            f"warning: {args.hand}: mount check failed: {result['mount_problem']}", file=sys.stderr
+        )
     return 0
 
 

@@ -7,6 +7,27 @@ tolerance each frame from the last frame's solution. ``fingertip_target_error_mm
 distance of the robot fingertips from the targets a solver was given) says how well each met
 its targets; ``fingertip_error_mm`` (in the palm frame) also counts a tilted palm, which the
 baseline, having no orientation term, trades for positions.
+
+The wrist figures say how far the robot's palm frame is from the human's over the measured
+frames: ``wrist_position_error_mm`` (origins' distance) and ``wrist_orientation_error_deg``
+(the angle between the frames), mean and ``_p95``; the first ``WRIST_WARMUP`` frames, in which
+the palm travels from the reference pose to where the stream starts (up to 5 cm away), are left
+out. A bench needs ``MIN_FRAMES`` (one second of stream).
+
+``mount_ok`` checks that the hand, as its TOML mounts it, works where a human hand works, palm
+down over the table (``mount_problem``: why not, in one line; the command line also warns on
+stderr):
+
+1. at the reference pose (``model.qpos0``: the arm's or the floating base's joints at zero),
+   the palm frame is within ``MOUNT_REFERENCE_DEG`` of palm down with the fingers along +y
+   (``teleop.hands.PALM_DOWN``; ``reference_palm_error_deg``). The stream moves around the
+   reference palm frame and a floating base can turn a hand any way, so this is what catches
+   a hand mounted upside down or backwards;
+2. the reference palm frame's origin lies above the table top, inside its edges;
+3. over the stream (which stays within 20 degrees and 5 cm of that reference) the palm follows
+   the human's: ``wrist_orientation_error_deg_p95`` at most ``MOUNT_ORIENTATION_DEG`` and
+   ``wrist_position_error_mm_p95`` at most ``MOUNT_POSITION_MM``, which an arm that cannot turn
+   or reach as the human does misses.
 """
 
 from __future__ import annotations
@@ -17,10 +38,19 @@ import mujoco
 import numpy as np
 
 from teleop import TeleopError
-from teleop.hands import RobotHand, load_robot
+from teleop.hands import PALM_DOWN, RobotHand, load_robot, rotation_angle
 from teleop.retarget.baseline import least_squares_ik, qpos_bounds
 from teleop.retarget.retargeter import Retargeter
-from teleop.retarget.stream import pose_stream
+from teleop.retarget.stream import pose_stream, reference_palm
+
+# The mount check (module docstring). The recordings' palms stay within 35 degrees of palm
+# down (``teleop.record_synthetic``); the shipped hands' reference palms are within 5 degrees,
+# and on the stream their palms miss the human's by at most 3.1 degrees and 16.4 mm (p95).
+MOUNT_REFERENCE_DEG = 30.0
+MOUNT_ORIENTATION_DEG = 10.0
+MOUNT_POSITION_MM = 30.0
+WRIST_WARMUP = 10  # stream frames left out of the wrist figures
+MIN_FRAMES = 30
 
 
 def _coupling_figures(errors_deg: list[np.ndarray], tol_deg: float = 0.5) -> dict:
@@ -34,6 +64,53 @@ def _coupling_figures(errors_deg: list[np.ndarray], tol_deg: float = 0.5) -> dic
         "coupling_broken_frames": broken,
         "coupling_error_deg_max": round(float(e.max()), 2) if e.size else 0.0,
     }
+
+
+def _wrist_figures(errors: list[tuple[float, float]]) -> dict:
+    """Mean and p95 of the measured frames' ``Retargeter.wrist_error`` (m, rad), in mm and
+    degrees."""
+    e = np.array(errors).reshape(-1, 2) * [1000.0, 180.0 / np.pi]
+    figures = {}
+    for k, name in enumerate(("wrist_position_error_mm", "wrist_orientation_error_deg")):
+        figures[name] = round(float(e[:, k].mean()), 2)
+        figures[f"{name}_p95"] = round(float(np.percentile(e[:, k], 95)), 2)
+    return figures
+
+
+def _vector(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
+
+
+def mount_problem(robot: RobotHand, wrist: dict) -> str | None:
+    """Why ``robot``, as mounted, cannot work palm down over the table (the module docstring's
+    three checks; ``wrist``: the ``_wrist_figures`` of its stream), or None."""
+    frame, origin = reference_palm(robot)
+    off = np.degrees(rotation_angle(frame, PALM_DOWN))
+    if off > MOUNT_REFERENCE_DEG:
+        return (
+            f"at the reference pose the palm faces {_vector(frame[:, 2])} and the fingers "
+            f"point {_vector(frame[:, 0])}, {off:.0f} deg from palm down with the fingers "
+            f"along +y (at most {MOUNT_REFERENCE_DEG:g}): check [model] euler"
+        )
+    table = robot.model.geom("table")
+    half, top = table.size[:2], table.pos[2] + table.size[2]
+    if origin[2] <= top or np.any(np.abs(origin[:2] - table.pos[:2]) > half):
+        return (
+            f"at the reference pose the palm frame's origin {_vector(origin)} m is not "
+            f"above the table top (z > {top:g}, |x|, |y| <= {half[0]:g}, {half[1]:g}): "
+            "check [model] pos"
+        )
+    for key, limit, unit in (
+        ("wrist_orientation_error_deg_p95", MOUNT_ORIENTATION_DEG, "deg"),
+        ("wrist_position_error_mm_p95", MOUNT_POSITION_MM, "mm"),
+    ):
+        if wrist[key] > limit:
+            return (
+                f"over the stream the palm misses the human palm frame by {wrist[key]:g} "
+                f"{unit} (p95; at most {limit:g}): the arm or base cannot follow a hand "
+                "turning and moving palm down over the table; check [model] pos and euler"
+            )
+    return None
 
 
 def _scipy_stream(robot: RobotHand, stream: np.ndarray) -> dict:
@@ -79,11 +156,15 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
     ``least_squares_ik`` on the same stream (``scipy_baseline``) and ``scipy_over_mink_p50``."""
     if baseline not in (None, "scipy"):
         raise TeleopError(f"unknown baseline {baseline!r}; known: scipy")
+    if frames < MIN_FRAMES:
+        raise TeleopError(
+            f"bench needs at least {MIN_FRAMES} frames (one second of stream), got {frames}"
+        )
     robot = load_robot(hand)
     stream = pose_stream(robot, frames, seed=seed)
     r = Retargeter(robot)
     times, tips, tip_targets, pinches, limits, cols = [], [], [], [], 0, 0
-    couplings = []
+    couplings, wrists = [], []
     r.step(stream[0], 1 / 30)
     for k, joints in enumerate(stream[1:]):
         t0 = time.perf_counter()
@@ -95,6 +176,8 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
             if p is not None:
                 pinches.append(p)
             tip_targets.append(r.fingertip_target_error())
+            if k + 1 >= WRIST_WARMUP:  # stream[k + 1]
+                wrists.append(r.wrist_error(joints))
             limits += r.limit_violations()
             cols += r.collisions()
             couplings.append(r.coupling_errors_deg())
@@ -103,6 +186,9 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         r.solve(joints)
         converged.append(r.fingertip_error(joints))
     ms = 1000.0 * np.array(times)
+    wrist = _wrist_figures(wrists)
+    reference = reference_palm(robot)[0]
+    problem = mount_problem(robot, wrist)
     result = {
         "hand": hand,
         "frames": frames,
@@ -118,6 +204,10 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         "joint_limit_violations": limits,
         "self_collisions": cols,
         **_coupling_figures(couplings),
+        **wrist,
+        "reference_palm_error_deg": round(np.degrees(rotation_angle(reference, PALM_DOWN)), 2),
+        "mount_ok": problem is None,
+        "mount_problem": problem,
         "scale": round(r.current_scale(stream[0]), 4),
     }
     if baseline == "scipy":

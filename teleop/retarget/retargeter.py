@@ -20,6 +20,7 @@ from teleop.hands import (
     load_robot,
     palm_frame,
     palm_frame_one,
+    rotation_angle,
 )
 from teleop.retarget.coupling import TendonLimit, coupling_violation
 from teleop.retarget.keypoint_task import KeypointTask
@@ -304,6 +305,16 @@ class Retargeter:
         robot = (robot_tips - d.site_xpos[site]) @ d.site_xmat[site].reshape(3, 3)
         mapped = [k for k, t in enumerate(TIPS) if t in self.robot.keypoint_sites]
         return float(np.linalg.norm(robot - human[mapped], axis=1).mean())
+
+    def wrist_error(self, joints_world: np.ndarray) -> tuple[float, float]:
+        """How far the robot's palm frame (``retarget_palm``), at the current configuration,
+        is from the human's: the origins' distance (m) and the angle (rad) between the frames."""
+        joints = np.asarray(joints_world, dtype=np.float64)
+        w, i, li = joints[self._frame_ids]
+        d = self.configuration.data
+        site = self.robot.palm_site
+        position = float(np.linalg.norm(d.site_xpos[site] - w))
+        return position, rotation_angle(d.site_xmat[site].reshape(3, 3), palm_frame(w, i, li))
 
     def fingertip_target_error(self) -> float:
         """Mean world distance (m) of the robot's fingertips, at the current configuration,
