@@ -5,7 +5,8 @@ code. Its tables:
 
 =============  ===================================================================================
 ``[model]``    ``file``: the MJCF, relative to the TOML's folder, or to the folder of an installed
-               Python ``package`` when that key is given (``gymnasium_robotics`` for Adroit).
+               Python ``package`` when that key is given (``gymnasium_robotics`` for Adroit and
+               Shadow).
                ``root``: the body attached (with its subtree, actuators and tendons) into the
                scene. ``pos`` / ``euler`` (radians, MuJoCo's xyz): where the root is mounted in
                the world, whose origin is the table top's centre (z up). ``palm``: the body that

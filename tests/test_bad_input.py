@@ -194,6 +194,7 @@ CASES = [
         "non-finite vertex coordinates",
     ),
     ("teleop.retarget", ["bench", "--hand", "{deep_toml}"], "nested too deeply"),
+    ("teleop.retarget", ["bench", "--frames", "5"], "at least 30 frames"),
     ("teleop.envs", ["bench", "--hand", "{escaping_toml}"], "leaves"),
     ("teleop.grasp_eval", ["--grasps", "{grasps}"], "is not a shipped hand"),
     ("teleop.grasp_eval", ["--grasps", "{junk_pt}"], "not a readable .npz archive"),

@@ -224,7 +224,8 @@ class GraspImitationEnv(gymnasium.Env):
     Parameters
     ----------
     ================== ============================================================================
-    hand               ``"adroit"`` (default), ``"quad16"``, ``"human"`` or a hand TOML's path
+    hand               ``"adroit"`` (default), ``"shadow"``, ``"quad16"``, ``"human"`` or a hand
+                       TOML's path
     objects            ``"procedural"`` (``estimator.objects``, default) or a folder of meshes
     split              ``"train"`` (default), ``"test"`` or ``"all"``: objects episodes draw from
     reward             ``"dense"`` (default): the terms below; ``"sparse"``: 1 while held 0.5 s
@@ -266,8 +267,9 @@ class GraspImitationEnv(gymnasium.Env):
 
     Spaces
     ------
-    n: actuated joints (``RobotScene.joint_names``; Adroit 30, quad16 22, human 28); k: fingertips
-    mapped (``estimator.skeleton.TIPS`` in ``[keypoints]``; Adroit 5, quad16 4, human 5).
+    n: actuated joints (``RobotScene.joint_names``; Adroit 30, Shadow 26, quad16 22, human 28);
+    k: fingertips mapped (``estimator.skeleton.TIPS`` in ``[keypoints]``; Adroit 5, Shadow 5,
+    quad16 4, human 5).
 
     ============================ ====== ==========================================================
     action                       n      in [-1, 1], linear onto each joint's ``jnt_range``

@@ -34,8 +34,9 @@ the last pose and is flagged ``held``; it never reaches the filter or the solver
 
 The runtime is ``Retargeter`` (``retargeter``) with its ``KeypointTask`` (``keypoint_task``),
 ``TendonLimit`` (``coupling``) and ``OneEuroFilter`` (``one_euro``); the natural pose stream
-(``stream``), the SciPy baseline (``baseline``), the benchmark (``bench``) and the pictures
-(``preview``) are for measuring it, behind ``python -m teleop.retarget``.
+(``stream``), the SciPy baseline (``baseline``), the benchmark and its check of the hand's mount
+(``bench``) and the pictures (``preview``) are for measuring it, behind
+``python -m teleop.retarget``.
 """
 
 from teleop.retarget.coupling import TendonLimit

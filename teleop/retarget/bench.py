@@ -24,10 +24,11 @@ stderr):
    reference palm frame and a floating base can turn a hand any way, so this is what catches
    a hand mounted upside down or backwards;
 2. the reference palm frame's origin lies above the table top, inside its edges;
-3. over the stream (which stays within 20 degrees and 5 cm of that reference) the palm follows
-   the human's: ``wrist_orientation_error_deg_p95`` at most ``MOUNT_ORIENTATION_DEG`` and
-   ``wrist_position_error_mm_p95`` at most ``MOUNT_POSITION_MM``, which an arm that cannot turn
-   or reach as the human does misses.
+3. over the stream (the human palm turned up to 20 degrees about each axis from that
+   reference and moved up to 5 cm along each) the robot's palm follows the human's:
+   ``wrist_orientation_error_deg_p95`` at most ``MOUNT_ORIENTATION_DEG`` and
+   ``wrist_position_error_mm_p95`` at most ``MOUNT_POSITION_MM``, which an arm that cannot
+   turn or reach as the human does misses.
 """
 
 from __future__ import annotations
@@ -45,7 +46,9 @@ from teleop.retarget.stream import pose_stream, reference_palm
 
 # The mount check (module docstring). The recordings' palms stay within 35 degrees of palm
 # down (``teleop.record_synthetic``); the shipped hands' reference palms are within 5 degrees,
-# and on the stream their palms miss the human's by at most 3.1 degrees and 16.4 mm (p95).
+# and on the 600-frame stream their palms miss the human's by at most 3.1 degrees and 15.5 mm
+# (p95; mostly the one-euro filter's lag), where a palm that stood still would miss it by up to
+# 35 degrees and 8.7 cm.
 MOUNT_REFERENCE_DEG = 30.0
 MOUNT_ORIENTATION_DEG = 10.0
 MOUNT_POSITION_MM = 30.0

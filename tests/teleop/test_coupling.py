@@ -13,12 +13,16 @@ from teleop.retarget.coupling import TendonLimit, coupling_violation, couplings
 from teleop.retarget.stream import pose_stream
 
 
-def test_adroit_declares_its_four_distal_couplings_and_the_other_hands_none():
-    found = couplings(load_robot("adroit").model)
-    assert [c.name for c in found] == [f"robot/T_{f}J1c" for f in ("FF", "MF", "RF", "LF")]
+@pytest.mark.parametrize("hand, prefix", [("adroit", ""), ("shadow", "robot0:")])
+def test_the_shadow_hands_declare_their_four_distal_couplings(hand, prefix):
+    found = couplings(load_robot(hand).model)
+    assert [c.name for c in found] == [f"robot/{prefix}T_{f}J1c" for f in ("FF", "MF", "RF", "LF")]
     for c in found:
         np.testing.assert_allclose(c.coef, [0.00705, -0.00805])
         assert (c.lo, c.hi) == (-0.001, 0.001)
+
+
+def test_the_other_hands_declare_none():
     # single-joint tendons whose range the joint's own range already keeps add no row
     assert couplings(load_robot("quad16").model) == []
     assert couplings(load_robot("human").model) == []
@@ -57,8 +61,9 @@ def test_gain_outside_the_unit_interval_is_refused(gain):
         TendonLimit(load_robot("adroit").model, gain=gain)
 
 
-def test_streamed_retargeting_keeps_every_coupling():
-    robot = load_robot("adroit")
+@pytest.mark.parametrize("hand", ["adroit", "shadow"])
+def test_streamed_retargeting_keeps_every_coupling(hand):
+    robot = load_robot(hand)
     r = Retargeter(robot)
     stream = pose_stream(robot, 60, seed=3)
     for joints in stream:

@@ -90,8 +90,9 @@ def test_the_documented_ways_to_make_it_work_in_a_fresh_interpreter(setup, env_i
 
 
 def test_one_id_per_shipped_hand():
-    assert sorted(GRASP_HAND_IDS) == hand_names() == ["adroit", "human", "quad16"]
+    assert sorted(GRASP_HAND_IDS) == hand_names() == ["adroit", "human", "quad16", "shadow"]
     assert GRASP_HAND_IDS["quad16"] == "teleop/GraspImitationQuad16-v0"
+    assert GRASP_HAND_IDS["shadow"] == "teleop/GraspImitationShadow-v0"
     for hand, env_id in GRASP_HAND_IDS.items():
         spec = gymnasium.spec(env_id)
         assert spec.kwargs == {"hand": hand} and spec.entry_point == gymnasium.spec(
@@ -367,7 +368,7 @@ def _in_frame(env: GraspImitationEnv, renderer: mujoco.Renderer) -> dict:
             "cut": int((hand & border).sum() + (obj & border).sum())}
 
 
-@pytest.mark.parametrize("hand", ["adroit", "quad16", "human"])
+@pytest.mark.parametrize("hand", ["adroit", "quad16", "human", "shadow"])
 def test_the_camera_frames_the_hand_and_the_object(hand):
     # segmentation: the hand and the object show, and neither touches the image's border, at
     # reset, with the palm at the object and with it lifted 20 cm above
@@ -411,7 +412,7 @@ def test_physics_steps_and_the_state_observed():
     e.close()
 
 
-@pytest.mark.parametrize("hand, tips", [("quad16", 4), ("human", 5)])
+@pytest.mark.parametrize("hand, tips", [("quad16", 4), ("human", 5), ("shadow", 5)])
 def test_other_hands(hand, tips):
     e = gymnasium.make(GRASP_HAND_IDS[hand])
     assert e.unwrapped.hand == hand

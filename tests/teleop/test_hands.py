@@ -11,6 +11,7 @@ import os
 import shutil
 import tomllib
 
+import mujoco
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
@@ -29,7 +30,7 @@ from teleop.hands import (
 
 
 def test_every_shipped_hand_loads():
-    assert {"adroit", "human", "quad16"} <= set(hand_names())
+    assert {"adroit", "human", "quad16", "shadow"} <= set(hand_names())
     for name in hand_names():
         robot = load_robot(name)
         assert len(robot.keypoint_sites) >= 18 and robot.reference_length > 0.1
@@ -104,8 +105,8 @@ def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):
 
 
 def test_unknown_hand_names_the_known_ones():
-    with pytest.raises(TeleopError, match="known: adroit"):
-        load_hand("shadow")
+    with pytest.raises(TeleopError, match="known: adroit, human, quad16, shadow"):
+        load_hand("allegro")
 
 
 def test_a_symlink_out_of_the_hand_folder_is_refused(tmp_path):
@@ -350,3 +351,10 @@ def test_the_one_frame_palm_frame_agrees_with_the_batched_one():
             palm_frame_one(w[k], i[k], li[k]), batched[k], rtol=0, atol=1e-12
         )
         np.testing.assert_allclose(palm_frame(w[k], i[k], li[k]), batched[k], rtol=0, atol=1e-12)
+
+
+def test_a_hands_skybox_gives_way_to_the_scenes_backdrop():
+    config = load_hand("shadow")
+    skybox = mujoco.mjtTexture.mjTEXTURE_SKYBOX
+    assert any(t.type == skybox for t in mujoco.MjSpec.from_file(str(config.mjcf)).textures)
+    assert skybox not in load_robot("shadow").model.tex_type

@@ -66,8 +66,8 @@ def test_a_hand_mounted_upside_down_fails_the_mount_check(tmp_path, capsys, hand
     out, err = capsys.readouterr()
     result = json.loads(out)
     assert result["mount_ok"] is False and result["reference_palm_error_deg"] > 170
-    assert "from palm down" in result["mount_problem"] and "[model] euler" in (
-        result["mount_problem"]
+    assert (
+        "from palm down" in result["mount_problem"] and "[model] euler" in (result["mount_problem"])
     )
     # the stream turns with the reference palm, and the arm or base follows it: only the
     # reference pose tells this mount from a good one
@@ -86,8 +86,9 @@ def test_a_palm_that_misses_the_stream_fails():
     robot = load_robot("adroit")
     assert mount_problem(robot, GOOD_WRIST) is None
     bad_turn = {**GOOD_WRIST, "wrist_orientation_error_deg_p95": MOUNT_ORIENTATION_DEG + 1}
-    assert re.search(r"misses the human palm frame by 11 deg \(p95; at most 10\)",
-                     mount_problem(robot, bad_turn))
+    assert re.search(
+        r"misses the human palm frame by 11 deg \(p95; at most 10\)", mount_problem(robot, bad_turn)
+    )
     bad_reach = {**GOOD_WRIST, "wrist_position_error_mm_p95": MOUNT_POSITION_MM + 5}
     assert "by 35 mm (p95" in mount_problem(robot, bad_reach)
 
