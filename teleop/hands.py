@@ -5,7 +5,8 @@ code. Its tables:
 
 =============  ===================================================================================
 ``[model]``    ``file``: the MJCF, relative to the TOML's folder, or to the folder of an installed
-               Python ``package`` when that key is given (``gymnasium_robotics`` for Adroit).
+               Python ``package`` when that key is given (``gymnasium_robotics`` for Adroit and
+               Shadow).
                ``root``: the body attached (with its subtree, actuators and tendons) into the
                scene. ``pos`` / ``euler`` (radians, MuJoCo's xyz): where the root is mounted in
                the world, whose origin is the table top's centre (z up). ``palm``: the body that
@@ -65,6 +66,10 @@ PALM_SITE = "retarget_palm"
 FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
+# The palm frame of a hand at work over the table, which the shipped hands are mounted for at
+# their reference pose: x (towards the fingers) along world +y, y along +x, z (out of the palm)
+# down (``teleop.retarget.bench``'s mount check).
+PALM_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
 @dataclass(frozen=True)
@@ -405,6 +410,11 @@ def palm_frame(wrist: np.ndarray, index_mcp: np.ndarray, little_mcp: np.ndarray
     return np.stack([x, np.cross(z, x), z], axis=-1)
 
 
+def rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """The angle (rad) of the rotation between rotation matrices ``a`` and ``b`` (3, 3)."""
+    return float(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0)))
+
+
 def palm_frame_one(w: np.ndarray, i: np.ndarray, li: np.ndarray) -> np.ndarray:
     """``palm_frame`` of one frame (3,) each, with MuJoCo's small-vector routines: the same
     axes, to rounding, five times as fast (it runs every streamed frame)."""
@@ -452,6 +462,9 @@ def attach_hand(scene: mujoco.MjSpec, config: HandConfig) -> None:
     child.option = scene.option
     for size in ("njmax", "nconmax", *(a for a in dir(child) if a.startswith("nuser_"))):
         setattr(child, size, getattr(scene, size))
+    # So does the scene's backdrop: a skybox the hand's MJCF brings (the Shadow hand's) goes.
+    for texture in [t for t in child.textures if t.type == mujoco.mjtTexture.mjTEXTURE_SKYBOX]:
+        child.delete(texture)
     frame.attach_body(root, PREFIX, "")
 
 
