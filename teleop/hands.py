@@ -25,6 +25,11 @@ code. Its tables:
                the palm body in simulation, where the MJCF's are too weak to hold an object;
                ``arm_kp_scale``: a factor on the stiffness of the servos on the palm body and
                above it (arm, wrist, floating base), where the MJCF's lag a moving hand.
+``[grip]``     ``squeeze`` (rad, default 0: off): once two of the human's fingertips touch the
+               object, the servo targets of the ``close`` joints (joint -> +1 or -1,
+               the direction that closes it) are moved that far past the retargeted pose, so
+               that a finger stopped by the object presses it (``teleop.grip``); ``engage``,
+               ``release`` (m), ``ramp`` (s).
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
                finger's; ``table``: whether they also keep off the table; ``margin`` (m).
 =============  ===================================================================================
@@ -111,6 +116,18 @@ class HandConfig:
     collision_margin: float = 0.002
     finger_kp: float | None = None
     arm_kp_scale: float = 1.0
+    grip: GripSettings = field(default_factory=lambda: GripSettings())
+
+
+@dataclass(frozen=True)
+class GripSettings:
+    """``[grip]`` (module docstring; ``teleop.grip``)."""
+
+    squeeze: float = 0.0  # rad past the retargeted pose; 0: no grip
+    close: dict[str, float] = field(default_factory=dict)  # joint -> +1 / -1
+    engage: float = 0.015  # m, a human fingertip keypoint from the object's surface
+    release: float = 0.04  # m
+    ramp: float = 0.2  # s to the full squeeze
 
 
 def hands_dir() -> Path:
@@ -224,7 +241,7 @@ def load_hand(name: str | Path) -> HandConfig:
 
 
 _TOP_KEYS = {"name", "description", "model", "sites", "keypoints", "retarget", "collision",
-             "sim"}
+             "sim", "grip"}
 _MODEL_KEYS = {"package", "file", "root", "palm", "base", "pos", "euler"}
 _COLLISION_KEYS = {"fingers", "table", "margin"}
 
@@ -258,12 +275,13 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     settings = _parse_retarget(where, _table(where, raw, "retarget", required=False), keypoints)
     collision = _parse_collision(where, _table(where, raw, "collision", required=False))
     sim = _parse_sim(where, _table(where, raw, "sim", required=False))
+    grip = _parse_grip(where, _table(where, raw, "grip", required=False))
     return HandConfig(
         name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
         mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
         mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
         palm=model["palm"], floating_base=floating, sites=sites, keypoints=keypoints,
-        retarget=settings, **collision, **sim)
+        retarget=settings, **collision, **sim, grip=grip)
 
 
 def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
@@ -374,6 +392,28 @@ def _parse_collision(where: Path, col: dict) -> dict:
     if not is_finite_number(margin) or margin < 0:
         raise _fail(where, f"collision.margin must be a number >= 0, got {margin!r}")
     return {"fingers": fingers, "table_collision": table, "collision_margin": float(margin)}
+
+
+def _parse_grip(where: Path, grip: dict) -> GripSettings:
+    """``[grip]``: ``GripSettings``; the ``close`` joints are checked against the model when
+    the robot scene is built (``teleop.grip``)."""
+    _known_keys(where, grip, "grip", set(GripSettings.__dataclass_fields__))
+    close = grip.get("close", {})
+    if not isinstance(close, dict) or not all(v in (1, -1) and not isinstance(v, bool)
+                                              for v in close.values()):
+        raise _fail(where, "grip.close must be a table of joint = 1 or -1 (the direction "
+                           "that closes the joint)")
+    values = {}
+    for key in ("squeeze", "engage", "release", "ramp"):
+        value = grip.get(key, getattr(GripSettings, key))
+        if not is_finite_number(value) or value < 0:
+            raise _fail(where, f"grip.{key} must be a number >= 0, got {value!r}")
+        values[key] = float(value)
+    if values["squeeze"] > 0 and not close:
+        raise _fail(where, "grip.squeeze needs grip.close: the joints it closes")
+    if values["release"] < values["engage"]:
+        raise _fail(where, "grip.release must be at least grip.engage")
+    return GripSettings(close={str(k): float(v) for k, v in close.items()}, **values)
 
 
 def _parse_sim(where: Path, sim: dict) -> dict:

@@ -13,7 +13,10 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    true joints instead (the upper bound); ``--separation grow`` (off by default) keeps only the
    crop's surfaces connected to the last estimate's palm (``estimator.separation``);
 3. **retarget**: the world joints go to ``teleop.retarget`` (a frame without a hand, or under
-   ``--min-confidence``, holds the last robot pose and counts in ``frames_held``);
+   ``--min-confidence``, holds the last robot pose and counts in ``frames_held``); where two
+   of the human's fingertips touch the simulated object, the hand's grip (``teleop.grip``,
+   ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
+   the retargeted pose, so that the fingers press what they touch;
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
    first recorded pose) steps ``dt`` under position control. A step that diverges (NaN state,
    exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
@@ -38,7 +41,8 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     robot is from the IK's pose: ``palm``, world; ``fingertips_in_palm``),
                     ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
-                    ``render_fps``, and the settings (``separation`` when one is on);
+                    ``render_fps``, ``grip_frames`` (frames the grip pressed), and the
+                    settings (``separation`` when one is on);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
 ==================  ==========================================================================
@@ -92,7 +96,7 @@ def _atomic_folder(out: Path, overwrite: bool):
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        object_mesh: str | None = None, separation: str = "none") -> dict:
+        object_mesh: str | None = None, separation: str = "none", grip: bool = True) -> dict:
     from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -112,7 +116,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       object_mesh, separation)
+                       object_mesh, separation, grip)
         metrics["input"] = str(input_path)
         if separation != "none":
             metrics["separation"] = separation
@@ -129,8 +133,9 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
          min_confidence: float, progress: bool, object_mesh: str | None = None,
-         separation: str = "none") -> dict:
+         separation: str = "none", grip: bool = True) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
+    from teleop.grip import Grip
     from teleop.hands import load_robot
     from teleop.perception import Perception
     from teleop.recording import first_object_pose, recorded_object
@@ -148,6 +153,10 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence)
     index = scene.qpos_index(robot.model)  # the retargeter's qpos -> the scene's joint order
+    settings = robot.config.grip
+    gripper = (Grip(settings, obj, scene.joint_names, str(robot.config.source))
+               if grip and obj is not None and settings.squeeze > 0 else None)
+    press = np.zeros(len(index))
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
@@ -158,6 +167,11 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
                     else perception.see(rec.depth[t]))
             result = retargeter.step(seen.joints_world, float(dts[t]), seen.confidence)
             target = result.qpos[index]
+            if gripper is not None:
+                if not result.held:  # a held frame keeps the last press
+                    press = gripper.offsets(seen.joints_world, scene.object_pose(),
+                                            float(dts[t]))
+                target = target + press
             stable = scene.step(target, float(dts[t]))
             log.loop_s += time.perf_counter() - t0
             followed = seen.joints_world is not None and not result.held
@@ -173,8 +187,10 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
         if film is not None:
             film.close()
     log.save(folder / "trajectory.npz", rec.timestamps)
-    return log.metrics(hand, source, min_confidence, rec.joints,
-                       obj.name if obj is not None else None)
+    metrics = log.metrics(hand, source, min_confidence, rec.joints,
+                          obj.name if obj is not None else None)
+    metrics["grip_frames"] = gripper.frames_engaged if gripper is not None else 0
+    return metrics
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -195,11 +211,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--separation", default="none",
                    help="hand-object separation before the network: none (default), grow, "
                         "grow-tight or grow-loose (estimator.separation)")
+    p.add_argument("--no-grip", action="store_true",
+                   help="no press where the human closed on the object (the hand's [grip])")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
                   args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
-                  args.object_mesh, args.separation)
+                  args.object_mesh, args.separation, not args.no_grip)
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

@@ -124,6 +124,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "palm_tracking_mm": track.get("palm", {}).get("mean"),
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
         "loop_fps": m["loop_fps"],
+        "grip_frames": m.get("grip_frames", 0),
     }
 
 

@@ -6,7 +6,7 @@ Objects are the split's (``ObjectLibrary.procedural().names(split)``, ``estimato
 in an order shuffled by ``--seed``, one per recording; attempt ``i`` records object ``i`` of that
 order (cycling) with recording seed ``seed + i`` (``teleop.record_synthetic.record``). An
 object/seed whose grasp cannot be planned (a TeleopError) is skipped and the next attempt made,
-up to ``3 * count + 10`` attempts. Files are ``rec_NNN_<object>.npz``; ``index.json`` lists them
+up to ``6 * count + 10`` attempts. Files are ``rec_NNN_<object>.npz``; ``index.json`` lists them
 with their objects and seeds, the skipped attempts and the command.
 """
 
@@ -34,7 +34,7 @@ def attempts(split: str, seed: int, count: int) -> list[tuple[str, int]]:
 
     names = ObjectLibrary.procedural().names(split)
     order = [names[i] for i in np.random.default_rng(seed).permutation(len(names))]
-    return [(order[i % len(order)], seed + i) for i in range(3 * count + 10)]
+    return [(order[i % len(order)], seed + i) for i in range(6 * count + 10)]
 
 
 def make_recordings(out: str | Path, count: int, split: str = "train", seed: int = 0,

@@ -93,6 +93,11 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp_scale = 0"), "sim.arm_kp_scale must be"),
         (("scale = 1.0", "scale = 1.0\n[sim]\nfinger_kp = true"), "sim.finger_kp must be"),
         (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp = 3"), "unknown sim keys ['arm_kp']"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nsqueeze = 0.3"), "grip.squeeze needs grip.close"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nclose = { j = 2 }"), "grip.close must be"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nsqueeze = -1"), "grip.squeeze must be"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nrelease = 0.001"), "grip.release must be"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\npress = 1"), "unknown grip keys ['press']"),
     ],
 )
 def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):

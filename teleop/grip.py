@@ -1,0 +1,120 @@
+"""The grip: where the human's hand has closed on the object, the robot's fingers press it.
+
+The retargeted pose puts the robot's fingers where the human's are. Under position control a
+finger whose target lies on the object's surface stops there with no force: nothing holds the
+object when it is lifted. The human pressed; the grip supplies that press, and only that:
+
+- ``ObjectProximity`` measures the distance from world points (the human's fingertip keypoints)
+  to the simulated object's surface, with MuJoCo's ``mj_geomDistance`` against the object's own
+  collision geoms at its simulated pose.
+- ``Grip`` engages when two of the human's fingertips come within ``[grip] engage`` of the
+  surface (a hand closing on the object: a single fingertip may graze it; a power grasp may
+  hold it without the thumb's tip), and lets go when fewer than two are within ``release`` (or
+  the hand is lost). While engaged, the servo targets of the hand's
+  ``close`` joints move ``squeeze`` radians past the retargeted pose in the direction that closes
+  them, ramped in over ``ramp`` seconds: a finger the object stops presses it with its servo's
+  stiffness times that offset, capped by the servo's force limit. A finger that touches nothing
+  closes a little further in the air.
+
+The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
+surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
+attaches the object (no welds, no changed mass or velocity): it is held by the contacts' forces.
+The grip is a hand property (``[grip]`` of the hand's TOML, ``teleop.hands``); a hand without
+``squeeze`` has none.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from estimator.skeleton import TIPS
+from teleop import TeleopError
+from teleop.hands import PREFIX, GripSettings
+
+PROBE_RADIUS = 1e-4  # m: the probe spheres stand for points
+REACH = 0.2  # m: farther is reported as this
+
+
+class ObjectProximity:
+    """Distances from world points to an object's surface (module docstring)."""
+
+    def __init__(self, obj, points: int = len(TIPS)):
+        spec = mujoco.MjSpec()
+        obj.add_to_spec(spec, "object", mocap=True, collide=False)
+        for i in range(points):
+            spec.worldbody.add_body(name=f"probe{i}", mocap=True).add_geom(
+                name=f"probe{i}",
+                type=mujoco.mjtGeom.mjGEOM_SPHERE,
+                size=[PROBE_RADIUS, 0, 0],
+                contype=0,
+                conaffinity=0,
+            )
+        self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+        self._object_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
+        self._probes = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, f"probe{i}") for i in range(points)
+        ]
+        self._fromto = np.zeros(6)
+
+    def distances(self, points: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
+        """(n,) distance (m) of each world point to the surface of the object at
+        ``object_pose`` (xyz + wxyz); negative inside, at most ``REACH``."""
+        m, d = self.model, self.data
+        d.mocap_pos[0], d.mocap_quat[0] = object_pose[:3], object_pose[3:]
+        d.mocap_pos[1 : 1 + len(points)] = points
+        mujoco.mj_kinematics(m, d)
+        out = np.full(len(points), REACH)
+        for i in range(len(points)):
+            for g in self._object_geoms:
+                r = mujoco.mj_geomDistance(m, d, self._probes[i], g, REACH, self._fromto)
+                out[i] = min(out[i], r + PROBE_RADIUS)
+        return out
+
+
+class Grip:
+    """Per frame, the offsets to add to the servo targets (module docstring)."""
+
+    def __init__(self, settings: GripSettings, obj, joint_names: list[str], source: str = ""):
+        """``joint_names``: the robot scene's actuated joints, in its target order."""
+        self.settings = settings
+        self.proximity = ObjectProximity(obj)
+        names = [n.removeprefix(PREFIX) for n in joint_names]
+        unknown = sorted(set(settings.close) - set(names))
+        if unknown:
+            raise TeleopError(
+                f"{source}: grip.close names joints the hand does not actuate: {unknown[:4]}"
+            )
+        self._direction = np.array([settings.close.get(n, 0.0) for n in names])
+        self.engaged_s: float | None = None  # seconds engaged; None when not
+        self.frames_engaged = 0
+
+    def reset(self) -> None:
+        self.engaged_s = None
+        self.frames_engaged = 0
+
+    def offsets(
+        self, joints_world: np.ndarray | None, object_pose: np.ndarray, dt: float
+    ) -> np.ndarray:
+        """The offsets (rad, target order) for this frame's human joints (world; None: no
+        hand) and the object's simulated pose."""
+        s = self.settings
+        if joints_world is None or not np.isfinite(joints_world).all():
+            self.engaged_s = None
+        else:
+            tips = np.asarray(joints_world, dtype=np.float64)[list(TIPS)]
+            dist = self.proximity.distances(tips, object_pose)
+            if self.engaged_s is None:
+                if (dist < s.engage).sum() >= 2:
+                    self.engaged_s = 0.0
+            elif (dist < s.release).sum() < 2:
+                self.engaged_s = None
+        if self.engaged_s is None:
+            return np.zeros_like(self._direction)
+        self.engaged_s += dt
+        self.frames_engaged += 1
+        ramp = 1.0 if s.ramp <= 0 else min(1.0, self.engaged_s / s.ramp)
+        return ramp * s.squeeze * self._direction
