@@ -11,8 +11,9 @@ its pose, all in the world of ``scenes/table.xml``. From a teleop run (``teleop.
 contacts (the latest of ties), or ``--frame K``. A run of a mesh object (``teleop.run
 --object-mesh``) remembers the mesh's path and SHA-256 in ``metrics.json``: it is scored with
 that file while its content is unchanged, or with ``--object-mesh FILE`` of the same content.
-A ``--grasps`` file holds several: ``hand`` (a string), ``object`` (G,) names, ``object_pose`` (G, 7) xyz + wxyz, ``robot_joint_names``
-(n,), ``robot_qpos`` (G, n) and optionally ``robot_target`` (G, n) (default: ``robot_qpos``).
+A ``--grasps`` file holds several: ``hand`` (a string), ``object`` (G,) names, ``object_pose``
+(G, 7) xyz + wxyz, ``robot_joint_names`` (n,), ``robot_qpos`` (G, n) and optionally
+``robot_target`` (G, n) (default: ``robot_qpos``).
 From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
 episode's step with the most fingers on the object.
 

@@ -14,8 +14,9 @@ Ids: ``teleop/GraspImitation-v0`` takes the hand as ``hand=`` (default ``"adroit
 shipped hand (``assets/hands/*.toml``) has its own id besides, ``hand`` fixed:
 ``teleop/GraspImitationAdroit-v0``, ``teleop/GraspImitationHuman-v0``,
 ``teleop/GraspImitationQuad16-v0``, ``teleop/GraspImitationShadow-v0`` (``GRASP_HAND_IDS``).
-An episode lasts ``EPISODE_SECONDS`` = 5 s of simulated time at any ``control_hz`` (150 steps at the default
-30 Hz; ``episode_seconds=`` changes it): the env's entry point wraps it in gymnasium's
+An episode lasts ``EPISODE_SECONDS`` = 5 s of simulated time at any ``control_hz`` (150 steps at
+the default 30 Hz; ``episode_seconds=`` changes it): the env's entry point wraps it in
+gymnasium's
 ``TimeLimit`` of that many steps, which ``env.spec.max_episode_steps`` reports.
 ``python -m teleop.envs bench --json`` measures their speed.
 
