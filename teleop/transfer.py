@@ -23,6 +23,10 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 ``stayed``         no-grasp recordings: the object never rose ``STAY_RISE`` above where it
                    rested (it stayed on the table); ``disturbed``: it moved more than
                    ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at some point
+``grasp_eval``     with ``--grasp-eval``, each lifted run's firmest grasp scored by
+                   ``teleop.grasp_eval``: its lift test, how many of the 6 disturbance
+                   directions (k = 10) it held, its penetration; the report gives the lift
+                   passes, the grasps holding at least 4 of 6 and the penetration's p95
 ``tracking``       ``tracking_error_mm``: the simulated palm (world) and fingertips (palm
                    frame) from the IK's pose, mean over frames
 ``loop_fps``       the run's loop (estimate + retarget + physics) frames per second
@@ -78,9 +82,9 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
 
 
 def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
-            separation: str = "none") -> dict:
+            separation: str = "none", grasp_eval: bool = False) -> dict:
     """One ``teleop.run`` (no video, ``separation`` for the estimate) of ``recording``: the
-    row of the report."""
+    row of the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
     from teleop.recording import load_recording, recorded_object
     from teleop.run import run
 
@@ -104,6 +108,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
+        scored = _grasp_scores(f"{tmp}/run", hand) if grasp_eval and m["grasp_success"] else {}
     phases = meta.get("phases") if isinstance(meta.get("phases"), list) else None
     track = m["tracking_error_mm"] or {}
     reach = meta.get("intent") == "reach"
@@ -125,6 +130,21 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
         "loop_fps": m["loop_fps"],
         "grip_frames": m.get("grip_frames", 0),
+        **scored,
+    }
+
+
+def _grasp_scores(run: str, hand: str) -> dict:
+    """``teleop.grasp_eval`` of a run's firmest grasp: the row's lift, disturbance and
+    penetration figures."""
+    from teleop.grasp_eval import evaluate, grasp_from_run
+
+    r = evaluate(grasp_from_run(run, hand=hand))
+    directions = r["disturbance"]["directions"].values()
+    return {
+        "grasp_lift": r["lift"]["success"],
+        "disturbance_held": sum(d["held"] for d in directions),
+        "penetration_mm": round(1000 * r["penetration_m"], 2),
     }
 
 
@@ -160,9 +180,18 @@ def summarise(rows: list[dict]) -> dict:
     for r in rows:
         for key in by:
             by[key][str(r[key])].append(r)
+    scored = [r for r in rows if "grasp_lift" in r]
+    grasps = {
+        "scored": len(scored),
+        "lift_passed": sum(r["grasp_lift"] for r in scored),
+        "disturbance_4_of_6": sum(r["disturbance_held"] >= 4 for r in scored),
+        "penetration_p95_mm": round(float(np.percentile([r["penetration_mm"] for r in scored],
+                                                        95)), 2) if scored else None,
+    }
     return {
         **(rate(rows) if rows else {"runs": 0}),
         "no_grasp": no_grasp,
+        "grasp_eval": grasps,
         "splits": {k: rate(v) for k, v in sorted(by["split"].items())},
         "categories": {k: rate(v) for k, v in sorted(by["category"].items())},
         "palm_tracking_mm": mean("palm_tracking_mm"),
@@ -206,6 +235,7 @@ def bench(
     checkpoint: str | None = None,
     progress: bool = True,
     separation: str = "none",
+    grasp_eval: bool = False,
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
     from teleop.perception import separation_named
@@ -225,8 +255,9 @@ def bench(
         for recording, source in jobs:
             row = done.get((_key(recording), source))
             wanted = separation if source == "estimate" else "none"
-            if row is None or row.get("separation", "none") != wanted:
-                row = run_one(recording, hand, source, checkpoint, separation)
+            if (row is None or row.get("separation", "none") != wanted
+                    or (grasp_eval and row["success"] and "grasp_lift" not in row)):
+                row = run_one(recording, hand, source, checkpoint, separation, grasp_eval)
                 if log is not None:
                     with log.open("a") as f:
                         f.write(json.dumps(row) + "\n")
@@ -263,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     b.add_argument("--separation", default="none",
                    help="the estimate's hand-object separation (teleop.run --separation)")
+    b.add_argument("--grasp-eval", action="store_true",
+                   help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)")
     b.add_argument("--out", default=None, help="a folder for runs.jsonl (resumable)")
     b.add_argument("--json", action="store_true", help="print the whole report as JSON")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -281,7 +314,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
-                   args.separation)
+                   args.separation, args.grasp_eval)
     if args.json:
         print(json.dumps(report))
     else:

@@ -81,7 +81,7 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     monkeypatch.setattr(
         tr,
         "run_one",
-        lambda rec, hand, source, ckpt=None, sep="none": calls.append((source, sep))
+        lambda rec, hand, source, ckpt=None, sep="none", *_: calls.append((source, sep))
         or {**row, "source": source, "separation": sep if source == "estimate" else "none"},
     )
     out = tmp_path / "bench"
@@ -132,3 +132,28 @@ def test_a_recording_that_reaches_and_withdraws_open_leaves_the_object(tmp_path)
     row = tr.run_one(path, "adroit", "truth")
     assert row["intent"] == "reach" and row["pushed"] is None
     assert row["stayed"] is True and row["success"] is False
+
+
+def test_grasp_scores_are_summarised_over_the_scored_runs():
+    rows = [
+        {**_row("train", "box", True, False), "grasp_lift": True, "disturbance_held": 6,
+         "penetration_mm": 1.0},
+        {**_row("test", "mug", True, False), "grasp_lift": False, "disturbance_held": 3,
+         "penetration_mm": 3.0},
+        _row("test", "mug", False, False),
+    ]
+    g = tr.summarise(rows)["grasp_eval"]
+    assert (g["scored"], g["lift_passed"], g["disturbance_4_of_6"]) == (2, 1, 1)
+    assert g["penetration_p95_mm"] == pytest.approx(2.9)
+    assert tr.summarise(rows[2:])["grasp_eval"]["penetration_p95_mm"] is None
+
+
+def test_a_lifted_run_is_scored_by_grasp_eval(tmp_path):
+    from estimator.resources import asset_path
+    from teleop.run import run
+
+    run(str(asset_path("recordings", "demo.npz")), out=str(tmp_path / "run"), video=False,
+        source="truth", progress=False)
+    scores = tr._grasp_scores(str(tmp_path / "run"), "adroit")
+    assert set(scores) == {"grasp_lift", "disturbance_held", "penetration_mm"}
+    assert 0 <= scores["disturbance_held"] <= 6 and scores["penetration_mm"] >= 0
