@@ -63,16 +63,68 @@ class ObjectProximity:
     def distances(self, points: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
         """(n,) distance (m) of each world point to the surface of the object at
         ``object_pose`` (xyz + wxyz); negative inside, at most ``REACH``."""
+        return self.nearest(points, object_pose)[0]
+
+    def nearest(self, points: np.ndarray, object_pose: np.ndarray):
+        """``distances`` and, per point, the nearest surface point (n, 3) in the world (the
+        point itself where the surface is beyond ``REACH``)."""
         m, d = self.model, self.data
         d.mocap_pos[0], d.mocap_quat[0] = object_pose[:3], object_pose[3:]
         d.mocap_pos[1 : 1 + len(points)] = points
         mujoco.mj_kinematics(m, d)
         out = np.full(len(points), REACH)
+        surface = np.array(points, dtype=np.float64)
         for i in range(len(points)):
             for g in self._object_geoms:
                 r = mujoco.mj_geomDistance(m, d, self._probes[i], g, REACH, self._fromto)
-                out[i] = min(out[i], r + PROBE_RADIUS)
-        return out
+                if r + PROBE_RADIUS < out[i]:
+                    out[i], surface[i] = r + PROBE_RADIUS, self._fromto[3:]
+        return out, surface
+
+
+def in_object_frame(points: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
+    """World points (n, 3) in the frame of an object at ``object_pose`` (xyz + wxyz)."""
+    rot = np.empty(9)
+    mujoco.mju_quat2Mat(rot, np.asarray(object_pose[3:], dtype=np.float64))
+    return (np.asarray(points) - object_pose[:3]) @ rot.reshape(3, 3)
+
+
+class ContactPlaces:
+    """Where on the object the robot touches, against where the human's fingertips touched:
+    per frame in which two of the human's fingertips (the recording's true joints) are within
+    ``engage`` of the recorded object and the robot touches the simulated one, the mean over
+    those fingertips of the distance, in the object's own frame, from the surface point under
+    the fingertip to the nearest robot-object contact."""
+
+    def __init__(self, obj, engage: float = GripSettings.engage):
+        self.proximity = ObjectProximity(obj)
+        self.engage = engage
+        self.distances: list[float] = []  # m, per frame both touched
+        self.human_frames = 0
+
+    def add(self, human_world: np.ndarray, human_object_pose: np.ndarray,
+            robot_points_world: np.ndarray, robot_object_pose: np.ndarray) -> None:
+        tips = np.asarray(human_world, dtype=np.float64)[list(TIPS)]
+        dist, surface = self.proximity.nearest(tips, human_object_pose)
+        touching = dist < self.engage
+        if touching.sum() < 2:
+            return
+        self.human_frames += 1
+        if len(robot_points_world) == 0:
+            return
+        human = in_object_frame(surface[touching], human_object_pose)
+        robot = in_object_frame(robot_points_world, robot_object_pose)
+        gaps = np.linalg.norm(human[:, None] - robot[None], axis=2).min(axis=1)
+        self.distances.append(float(gaps.mean()))
+
+    def figures(self) -> dict:
+        """``contact_distance_mm`` (mean over the frames both touched, None without any) and
+        the frame counts."""
+        return {
+            "contact_distance_mm": round(1000 * float(np.mean(self.distances)), 1)
+            if self.distances else None,
+            "contact_frames": {"human": self.human_frames, "both": len(self.distances)},
+        }
 
 
 class Grip:

@@ -41,8 +41,11 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     robot is from the IK's pose: ``palm``, world; ``fingertips_in_palm``),
                     ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
-                    ``render_fps``, ``grip_frames`` (frames the grip pressed), and the
-                    settings (``separation`` when one is on);
+                    ``render_fps``, ``grip_frames`` (frames the grip pressed),
+                    ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
+                    ContactPlaces``: how far, on the object, the robot's contacts are from
+                    the human's fingertip contacts; with true joints and per-frame object
+                    poses), and the settings (``separation`` when one is on);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
 ==================  ==========================================================================
@@ -135,7 +138,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
          min_confidence: float, progress: bool, object_mesh: str | None = None,
          separation: str = "none", grip: bool = True) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
-    from teleop.grip import Grip
+    from estimator.camera import transform_points
+    from teleop.grip import ContactPlaces, Grip
     from teleop.hands import load_robot
     from teleop.perception import Perception
     from teleop.recording import first_object_pose, recorded_object
@@ -157,6 +161,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     gripper = (Grip(settings, obj, scene.joint_names, str(robot.config.source))
                if grip and obj is not None and settings.squeeze > 0 else None)
     press = np.zeros(len(index))
+    human_poses = _object_poses(rec.meta, rec.frames) if rec.joints is not None else None
+    places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
@@ -174,6 +180,10 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
                 target = target + press
             stable = scene.step(target, float(dts[t]))
             log.loop_s += time.perf_counter() - t0
+            if places is not None:  # measured outside the loop's time
+                places.add(transform_points(rec.camera_to_world, rec.joints[t]), human_poses[t],
+                           np.array([c.pos for _, c, _, _ in scene.robot_object_contacts()]),
+                           scene.object_pose())
             followed = seen.joints_world is not None and not result.held
             log.add(t, seen, result.held, target, not stable,
                     retargeter.fingertip_error(seen.joints_world) if followed else None,
@@ -190,7 +200,21 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     metrics = log.metrics(hand, source, min_confidence, rec.joints,
                           obj.name if obj is not None else None)
     metrics["grip_frames"] = gripper.frames_engaged if gripper is not None else 0
+    if places is not None:
+        metrics.update(places.figures())
     return metrics
+
+
+def _object_poses(meta: dict, frames: int) -> np.ndarray | None:
+    """The recording's per-frame object poses (``meta["object_poses"]``, T x 7), or None
+    where it has none that fit."""
+    try:
+        poses = np.asarray(meta.get("object_poses"), dtype=np.float64)
+    except (TypeError, ValueError):
+        return None
+    if poses.shape != (frames, 7) or not np.isfinite(poses).all():
+        return None
+    return poses
 
 
 def main(argv: list[str] | None = None) -> int:

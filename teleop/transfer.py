@@ -23,6 +23,9 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 ``stayed``         no-grasp recordings: the object never rose ``STAY_RISE`` above where it
                    rested (it stayed on the table); ``disturbed``: it moved more than
                    ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at some point
+``contact``        ``contact_distance_mm``: how far, on the object, the robot's contacts were
+                   from the human's fingertip contacts (``teleop.grip.ContactPlaces``), mean
+                   over the frames both touched; the report's mean is over the runs with any
 ``grasp_eval``     with ``--grasp-eval``, each lifted run's firmest grasp scored by
                    ``teleop.grasp_eval``: its lift test, how many of the 6 disturbance
                    directions (k = 10) it held, its penetration; the report gives the lift
@@ -130,6 +133,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
         "loop_fps": m["loop_fps"],
         "grip_frames": m.get("grip_frames", 0),
+        "contact_distance_mm": m.get("contact_distance_mm"),
         **scored,
     }
 
@@ -161,7 +165,7 @@ def summarise(rows: list[dict]) -> dict:
         }
 
     def mean(key: str) -> float | None:
-        values = [r[key] for r in rows if r[key] is not None]
+        values = [r.get(key) for r in rows if r.get(key) is not None]
         return round(float(np.mean(values)), 2) if values else None
 
     reach = [r for r in rows if r.get("intent") == "reach"]
@@ -194,6 +198,7 @@ def summarise(rows: list[dict]) -> dict:
         "grasp_eval": grasps,
         "splits": {k: rate(v) for k, v in sorted(by["split"].items())},
         "categories": {k: rate(v) for k, v in sorted(by["category"].items())},
+        "contact_distance_mm": mean("contact_distance_mm"),
         "palm_tracking_mm": mean("palm_tracking_mm"),
         "fingertip_tracking_mm": mean("fingertip_tracking_mm"),
         "loop_fps": mean("loop_fps"),

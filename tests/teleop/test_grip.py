@@ -71,3 +71,23 @@ def test_the_human_hand_lifts_with_its_grip_and_not_without(tmp_path):
     }
     assert got[True]["grip_frames"] > 0 and got[False]["grip_frames"] == 0
     assert got[True]["grasp_success"] and not got[False]["grasp_success"]
+    # the same hand as the human's, pressing where the human touched
+    assert got[True]["contact_frames"]["both"] > 0 and got[True]["contact_distance_mm"] < 15
+
+
+def test_contact_places_are_compared_in_the_objects_frame():
+    from teleop.grip import ContactPlaces
+
+    places = ContactPlaces(BOX)
+    half = BOX.meshes[0].bounds[1][0]
+    human = _joints({THUMB: 0.005, 1: 0.005})
+    places.add(human, POSE, np.empty((0, 3)), POSE)  # the robot touches nothing
+    # the simulated object moved and turned a quarter about z: the robot's contact 1 cm from
+    # the human's place in the object's own frame
+    turned = np.r_[POSE[:3] + [0.3, 0.0, 0.0], np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]
+    robot = turned[:3] + [0.0, half, 0.01]  # object +x is world +y after the turn
+    places.add(human, POSE, robot[None], turned)
+    places.add(_joints({THUMB: 0.05}), POSE, robot[None], turned)  # the human does not touch
+    figures = places.figures()
+    assert figures["contact_frames"] == {"human": 2, "both": 1}
+    assert figures["contact_distance_mm"] == pytest.approx(10.0, abs=0.2)
