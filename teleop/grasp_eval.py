@@ -118,9 +118,13 @@ def _run_mesh(folder: Path, recorded, override: str | None) -> str | None:
     if not path.is_file():
         hint = "" if override is not None else "; pass --object-mesh FILE"
         raise TeleopError(one_line(f"{folder}: the run's object mesh {path} is gone{hint}"))
-    if mesh_identity(path)["sha256"] != recorded["sha256"]:
+    try:
+        digest = mesh_identity(path)["sha256"]
+    except OSError as e:
+        raise TeleopError(one_line(f"{folder}: cannot read the object mesh {path} ({e})")) from None
+    if digest != recorded["sha256"]:
         raise TeleopError(one_line(f"{folder}: {path} is not the mesh the run grasped (its "
-                                   "content changed since)"))
+                                   "SHA-256 differs from the one the run recorded)"))
     return str(path)
 
 

@@ -8,13 +8,15 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   to the simulated object's surface, with MuJoCo's ``mj_geomDistance`` against the object's own
   collision geoms at its simulated pose.
 - ``Grip`` engages when two of the human's fingertips come within ``[grip] engage`` of the
-  surface (a hand closing on the object: a single fingertip may graze it; a power grasp may
-  hold it without the thumb's tip), and lets go when fewer than two are within ``release`` (or
-  the hand is lost). While engaged, the servo targets of the hand's
-  ``close`` joints move ``squeeze`` radians past the retargeted pose in the direction that closes
-  them, ramped in over ``ramp`` seconds: a finger the object stops presses it with its servo's
-  stiffness times that offset, capped by the servo's force limit. A finger that touches nothing
-  closes a little further in the air.
+  surface (a hand closing on the object: a single fingertip may graze it; a power grasp may hold
+  it without the thumb's tip), and lets go when fewer than two are within ``release`` or a frame
+  has no hand. A frame the teleop loop holds (too low a confidence: ``teleop.run``) keeps the
+  last press (``hold``). The fingertips are the ones the loop follows: the estimate's, or the
+  recording's true joints with ``--source truth``. While engaged, the servo targets of the
+  hand's ``close`` joints move ``squeeze`` radians past the retargeted pose in the direction
+  that closes them, ramped in over ``ramp`` seconds: a finger the object stops presses it with
+  its servo's stiffness times that offset, capped by the servo's force limit. A finger that
+  touches nothing closes a little further in the air.
 
 The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
 surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
@@ -83,9 +85,11 @@ class ObjectProximity:
 
 
 def in_object_frame(points: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
-    """World points (n, 3) in the frame of an object at ``object_pose`` (xyz + wxyz)."""
+    """World points (n, 3) in the frame of an object at ``object_pose`` (xyz + wxyz, the
+    quaternion normalised here)."""
     rot = np.empty(9)
-    mujoco.mju_quat2Mat(rot, np.asarray(object_pose[3:], dtype=np.float64))
+    quat = np.asarray(object_pose[3:], dtype=np.float64)
+    mujoco.mju_quat2Mat(rot, quat / np.linalg.norm(quat))
     return (np.asarray(points) - object_pose[:3]) @ rot.reshape(3, 3)
 
 
@@ -143,10 +147,12 @@ class Grip:
         self._direction = np.array([settings.close.get(n, 0.0) for n in names])
         self.engaged_s: float | None = None  # seconds engaged; None when not
         self.frames_engaged = 0
+        self._last = np.zeros_like(self._direction)
 
-    def reset(self) -> None:
-        self.engaged_s = None
-        self.frames_engaged = 0
+    def hold(self) -> np.ndarray:
+        """The last press again, for a frame the loop holds (counted when it presses)."""
+        self.frames_engaged += int(self._last.any())
+        return self._last
 
     def offsets(
         self, joints_world: np.ndarray | None, object_pose: np.ndarray, dt: float
@@ -165,8 +171,10 @@ class Grip:
             elif (dist < s.release).sum() < 2:
                 self.engaged_s = None
         if self.engaged_s is None:
-            return np.zeros_like(self._direction)
+            self._last = np.zeros_like(self._direction)
+            return self._last
         self.engaged_s += dt
         self.frames_engaged += 1
         ramp = 1.0 if s.ramp <= 0 else min(1.0, self.engaged_s / s.ramp)
-        return ramp * s.squeeze * self._direction
+        self._last = ramp * s.squeeze * self._direction
+        return self._last

@@ -588,6 +588,7 @@ def _site(model: mujoco.MjModel, config: HandConfig, name: str, key: str) -> int
 def robot_from_spec(config: HandConfig, spec: mujoco.MjSpec) -> RobotHand:
     """Compile ``spec`` (made by ``build_scene_spec``, maybe with more added) into a hand."""
     model = _compile(spec, config)
+    _check_grip_joints(model, config)
     sites = {j: _site(model, config, s, f"keypoints.{JOINT_NAMES[j]}")
              for j, s in config.keypoints.items()}
     data = mujoco.MjData(model)
@@ -597,6 +598,16 @@ def robot_from_spec(config: HandConfig, spec: mujoco.MjSpec) -> RobotHand:
     length = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain)))
     return RobotHand(config, model, sites, _site(model, config, PALM_SITE, "palm frame"),
                      length)
+
+
+def _check_grip_joints(model: mujoco.MjModel, config: HandConfig) -> None:
+    """``[grip] close`` names only joints that a position servo of the hand drives."""
+    driven = {model.joint(int(model.actuator_trnid[a, 0])).name.removeprefix(PREFIX)
+              for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
+    unknown = sorted(set(config.grip.close) - driven)
+    if unknown:
+        raise _fail(config.source, f"grip.close: {unknown[:4]} are not joints the hand's servos "
+                                   "drive")
 
 
 @lru_cache(maxsize=8)

@@ -97,8 +97,10 @@ def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
     """Whether ``obj`` set down at ``pos``, ``quat`` on the table of ``scenes/table.xml`` (the
     robot scene's world: its physics options and table) stays put for ``seconds`` (moving under
     1 cm, turning under 8 degrees), and does not fall when nudged (``REST_NUDGE`` rad/s about
-    either horizontal axis: its centre never sinks ``REST_DROP`` below where it rested). A pose
-    balanced on an edge or a tip falls at the nudge; a ball rolls but does not fall."""
+    the object's own x and then y axis as it is set down, the free joint's angular velocity:
+    its centre never sinks ``REST_DROP`` below where it rested). A pose balanced on an edge or
+    a tip falls at the nudge; a ball rolls but does not fall. For an object set down on its
+    side one of the two axes is vertical, so that nudge only spins it."""
     from estimator.resources import scene_path
 
     spec = mujoco.MjSpec.from_file(str(scene_path("table.xml")))
@@ -263,7 +265,7 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
     from teleop.recording import Recording
 
     rng = np.random.default_rng(seed)
-    seconds = sum(duration for _, duration in PHASES) * time_scale
+    seconds = sum(duration for _, duration in (PHASES if grasp else REACH_PHASES)) * time_scale
     plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5)
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])

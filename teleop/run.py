@@ -160,7 +160,6 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     settings = robot.config.grip
     gripper = (Grip(settings, obj, scene.joint_names, str(robot.config.source))
                if grip and obj is not None and settings.squeeze > 0 else None)
-    press = np.zeros(len(index))
     human_poses = _object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
     log = Trajectory(rec.frames, scene)
@@ -174,9 +173,9 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
             result = retargeter.step(seen.joints_world, float(dts[t]), seen.confidence)
             target = result.qpos[index]
             if gripper is not None:
-                if not result.held:  # a held frame keeps the last press
-                    press = gripper.offsets(seen.joints_world, scene.object_pose(),
-                                            float(dts[t]))
+                press = (gripper.hold() if result.held  # a held frame keeps the last press
+                         else gripper.offsets(seen.joints_world, scene.object_pose(),
+                                              float(dts[t])))
                 target = target + press
             stable = scene.step(target, float(dts[t]))
             log.loop_s += time.perf_counter() - t0
@@ -210,11 +209,14 @@ def _object_poses(meta: dict, frames: int) -> np.ndarray | None:
     where it has none that fit."""
     try:
         poses = np.asarray(meta.get("object_poses"), dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         return None
     if poses.shape != (frames, 7) or not np.isfinite(poses).all():
         return None
-    return poses
+    norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    if not (norms > 1e-9).all():
+        return None
+    return np.c_[poses[:, :3], poses[:, 3:] / norms]
 
 
 def main(argv: list[str] | None = None) -> int:

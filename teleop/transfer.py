@@ -21,8 +21,9 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
                    ``PUSH_TURN_DEG``) from its start before the recording's ``close`` phase:
                    the robot knocked it before the human grasped
 ``stayed``         no-grasp recordings: the object never rose ``STAY_RISE`` above where it
-                   rested (it stayed on the table); ``disturbed``: it moved more than
-                   ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at some point
+                   rested and ended on the table top (not pushed off it); ``disturbed``: it
+                   moved more than ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at
+                   some point; ``gripped``: the hand's grip (``teleop.grip``) pressed in it
 ``contact``        ``contact_distance_mm``: how far, on the object, the robot's contacts were
                    from the human's fingertip contacts (``teleop.grip.ContactPlaces``), mean
                    over the frames both touched; the report's mean is over the runs with any
@@ -37,7 +38,8 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 
 The report, per source: the success rate over the grasp recordings, per split and per object
 category, the share pushed before the grasp, the share of no-grasp recordings that stayed on
-the table (``no_grasp``), the mean tracking errors and loop rate, and one row
+the table (``no_grasp``), the means (tracking, contact distance, loop rate) over the grasp
+recordings, the mean tracking errors and loop rate, and one row
 per recording. Each finished run is appended to ``OUT/runs.jsonl`` (``--out``), so that an
 interrupted bench resumes where it stopped.
 """
@@ -85,7 +87,7 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
 
 
 def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
-            separation: str = "none", grasp_eval: bool = False) -> dict:
+            separation: str = "none", grasp_eval: bool = False, grip: bool = True) -> dict:
     """One ``teleop.run`` (no video, ``separation`` for the estimate) of ``recording``: the
     row of the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
     from teleop.recording import load_recording, recorded_object
@@ -107,6 +109,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
             source=source,
             checkpoint=checkpoint,
             separation=separation if source == "estimate" else "none",
+            grip=grip,
             progress=False,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
@@ -120,14 +123,16 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "recording": _key(recording),
         "source": source,
         "intent": "reach" if reach else "grasp",
-        "separation": separation if source == "estimate" else "none",
+        **_settings(hand, source, checkpoint, separation, grip),
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
         "success": bool(m["grasp_success"]),
         "lift_m": m.get("object_lift_m"),
         "pushed": None if reach else pushed_before_grasp(object_pose, phases),
-        "stayed": bool(rise is not None and rise < STAY_RISE) if reach else None,
+        # never lifted, and still on the table top (z = 0) at the end, not pushed off it
+        "stayed": bool(rise is not None and rise < STAY_RISE and object_pose[-1, 2] > 0)
+        if reach else None,
         "disturbed": moved(object_pose) if reach else None,
         "palm_tracking_mm": track.get("palm", {}).get("mean"),
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
@@ -135,6 +140,17 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "grip_frames": m.get("grip_frames", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
         **scored,
+    }
+
+
+def _settings(hand: str, source: str, checkpoint: str | None, separation: str,
+              grip: bool) -> dict:
+    """What a row was run with: a resumed bench reruns the rows of other settings."""
+    return {
+        "hand": hand,
+        "checkpoint": checkpoint if source == "estimate" else None,
+        "separation": separation if source == "estimate" else "none",
+        "grip": grip,
     }
 
 
@@ -175,6 +191,7 @@ def summarise(rows: list[dict]) -> dict:
         "stayed_on_table": sum(r["stayed"] for r in reach),
         "stayed_rate": round(sum(r["stayed"] for r in reach) / len(reach), 3) if reach else None,
         "disturbed": sum(bool(r["disturbed"]) for r in reach),
+        "gripped": sum(r.get("grip_frames", 0) > 0 for r in reach),
     }
 
     by: dict[str, dict[str, list[dict]]] = {
@@ -241,6 +258,7 @@ def bench(
     progress: bool = True,
     separation: str = "none",
     grasp_eval: bool = False,
+    grip: bool = True,
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
     from teleop.perception import separation_named
@@ -259,10 +277,10 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            wanted = separation if source == "estimate" else "none"
-            if (row is None or row.get("separation", "none") != wanted
+            wanted = _settings(hand, source, checkpoint, separation, grip)
+            if (row is None or any(row.get(k) != v for k, v in wanted.items())
                     or (grasp_eval and row["success"] and "grasp_lift" not in row)):
-                row = run_one(recording, hand, source, checkpoint, separation, grasp_eval)
+                row = run_one(recording, hand, source, checkpoint, separation, grasp_eval, grip)
                 if log is not None:
                     with log.open("a") as f:
                         f.write(json.dumps(row) + "\n")
@@ -299,6 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     b.add_argument("--separation", default="none",
                    help="the estimate's hand-object separation (teleop.run --separation)")
+    b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
     b.add_argument("--grasp-eval", action="store_true",
                    help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)")
     b.add_argument("--out", default=None, help="a folder for runs.jsonl (resumable)")
@@ -319,7 +338,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
-                   args.separation, args.grasp_eval)
+                   args.separation, args.grasp_eval, not args.no_grip)
     if args.json:
         print(json.dumps(report))
     else:

@@ -42,9 +42,12 @@ def test_it_engages_on_thumb_and_finger_ramps_in_and_lets_go():
     full = grip.offsets(_joints({THUMB: 0.03, 1: 0.005}), POSE, 0.05)  # within release
     assert full == pytest.approx([0.3, -0.3, 0.0])
     assert not grip.offsets(_joints({THUMB: 0.06, 1: 0.005}), POSE, 0.05).any()  # let go
-    assert grip.offsets(_joints({1: 0.005, 2: 0.005}), POSE, 0.05).any()  # two fingers
-    assert not grip.offsets(None, POSE, 0.05).any()
-    assert grip.frames_engaged == 3
+    again = grip.offsets(_joints({1: 0.005, 2: 0.005}), POSE, 0.05)  # two fingers
+    assert again == pytest.approx([0.15, -0.15, 0.0])  # the ramp starts again
+    assert grip.hold() == pytest.approx(again)  # a held frame keeps the press
+    assert not grip.offsets(None, POSE, 0.05).any()  # no hand: let go
+    assert not grip.hold().any()
+    assert grip.frames_engaged == 4
 
 
 def test_a_close_joint_the_hand_lacks_is_one_line():

@@ -113,7 +113,8 @@ def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
             {**reach, "stayed": False, "recording": "other.npz"}]
     s = tr.summarise(rows)
     assert (s["success"], s["runs"]) == (1, 1)  # the grasp rows alone
-    assert s["no_grasp"] == {"runs": 2, "stayed_on_table": 1, "stayed_rate": 0.5, "disturbed": 2}
+    assert s["no_grasp"] == {"runs": 2, "stayed_on_table": 1, "stayed_rate": 0.5, "disturbed": 2,
+                             "gripped": 0}
     assert tr.summarise(rows[1:])["runs"] == 0
 
 
