@@ -6,7 +6,8 @@ Per frame (``Perception.see``), as a calibrated tabletop rig does:
    depth;
 2. the Augmented Autoencoder (``estimator.infer``) finds the hand, cropping around the last
    estimate's centroid when there is one, and looking again from scratch when it lost it there;
-   with a ``separation`` (``estimator.separation``; off by default), a crop around the last
+   with a ``separation`` (``estimator.separation``; ``DEFAULT_SEPARATION``, ``"grow"``, unless
+   told ``"none"``), a crop around the last
    estimate keeps only the surfaces depth-connected to that estimate's seed joints (its palm,
    ``estimator.skeleton.PALM``, unless the settings say otherwise) before the network sees it,
    so that an object standing apart from the hand does not reach it;
@@ -33,6 +34,10 @@ if TYPE_CHECKING:
     from estimator.infer import HandPose, HandPoseEstimator, Separation
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
+# The separation teleop.run, perception_eval and transfer use unless told otherwise: on the
+# seeded set it lifts 9 of 96 objects against 5 without, pushes 12% of them before the grasp
+# against 62%, and closes on none of 16 that the hand never grasped, against 6 (RESULTS.md).
+DEFAULT_SEPARATION = "grow"
 
 
 @dataclass(frozen=True)
@@ -71,7 +76,7 @@ class Perception:
         intrinsics: Intrinsics,
         camera_to_world: np.ndarray,
         checkpoint: str | None = None,
-        separation: str = "none",
+        separation: str = DEFAULT_SEPARATION,
     ) -> Perception:
         """Perception with the estimator of ``checkpoint`` (None: the shipped one) and the
         separation named ``separation`` (a key of ``estimator.infer.SEPARATIONS``)."""

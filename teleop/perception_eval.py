@@ -54,6 +54,7 @@ from tqdm import tqdm
 
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, PALM, TIPS, WRIST
 from teleop import TeleopError
+from teleop.perception import DEFAULT_SEPARATION
 from teleop.recording_sets import recording_files, seeded_set, set_name
 
 DEFAULT_SET = {"train": 24, "test": 24}  # recordings per object split (``seeded_set``)
@@ -190,7 +191,7 @@ def evaluate(
     files: list[Path],
     checkpoint: str | None = None,
     source: str = "estimate",
-    separation: str = "none",
+    separation: str = DEFAULT_SEPARATION,
     progress: bool = True,
 ) -> dict:
     """The JSON of the module docstring for recordings ``files``."""
@@ -304,8 +305,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument(
         "--separation",
-        default="none",
-        help="hand-object separation before the network: none (default), grow, "
+        default=DEFAULT_SEPARATION,
+        help="hand-object separation before the network: grow (default), none, "
         "grow-tight or grow-loose (estimator.separation)",
     )
     p.add_argument("--quiet", action="store_true", help="no progress bars")

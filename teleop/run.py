@@ -10,7 +10,8 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
 2. **estimate** (``teleop.perception``): the Augmented Autoencoder (``estimator.infer``, the
    shipped checkpoint by default) finds the hand, cropping around the last estimate's centroid
    when there is one, and the joints move to the world; ``--source truth`` uses the recording's
-   true joints instead (the upper bound); ``--separation grow`` (off by default) keeps only the
+   true joints instead (the upper bound); ``--separation grow`` (the default; ``none`` turns it
+   off) keeps only the
    crop's surfaces connected to the last estimate's palm (``estimator.separation``);
 3. **retarget**: the world joints go to ``teleop.retarget`` (a frame without a hand, or under
    ``--min-confidence``, holds the last robot pose and counts in ``frames_held``); where two
@@ -69,6 +70,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
+from teleop.perception import DEFAULT_SEPARATION
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
@@ -99,7 +101,8 @@ def _atomic_folder(out: Path, overwrite: bool):
 def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        object_mesh: str | None = None, separation: str = "none", grip: bool = True) -> dict:
+        object_mesh: str | None = None, separation: str = DEFAULT_SEPARATION,
+        grip: bool = True) -> dict:
     from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -136,7 +139,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
          min_confidence: float, progress: bool, object_mesh: str | None = None,
-         separation: str = "none", grip: bool = True) -> dict:
+         separation: str = DEFAULT_SEPARATION, grip: bool = True) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
     from estimator.camera import transform_points
     from teleop.grip import ContactPlaces, Grip
@@ -234,8 +237,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="frames under this confidence hold the robot's pose")
     p.add_argument("--object-mesh", default=None,
                    help="the mesh of a recording made with record_synthetic --object-mesh")
-    p.add_argument("--separation", default="none",
-                   help="hand-object separation before the network: none (default), grow, "
+    p.add_argument("--separation", default=DEFAULT_SEPARATION,
+                   help="hand-object separation before the network: grow (default), none, "
                         "grow-tight or grow-loose (estimator.separation)")
     p.add_argument("--no-grip", action="store_true",
                    help="no press where the human closed on the object (the hand's [grip])")

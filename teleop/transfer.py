@@ -56,6 +56,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
+from teleop.perception import DEFAULT_SEPARATION
 
 SOURCES = ("truth", "estimate")
 DEFAULT_COUNT = 48  # recordings per object split
@@ -87,7 +88,8 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
 
 
 def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
-            separation: str = "none", grasp_eval: bool = False, grip: bool = True) -> dict:
+            separation: str = DEFAULT_SEPARATION, grasp_eval: bool = False,
+            grip: bool = True) -> dict:
     """One ``teleop.run`` (no video, ``separation`` for the estimate) of ``recording``: the
     row of the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
     from teleop.recording import load_recording, recorded_object
@@ -256,7 +258,7 @@ def bench(
     out: str | Path | None = None,
     checkpoint: str | None = None,
     progress: bool = True,
-    separation: str = "none",
+    separation: str = DEFAULT_SEPARATION,
     grasp_eval: bool = False,
     grip: bool = True,
 ) -> dict:
@@ -315,7 +317,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     b.add_argument("--sources", default="truth,estimate", help="truth and/or estimate")
     b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
-    b.add_argument("--separation", default="none",
+    b.add_argument("--separation", default=DEFAULT_SEPARATION,
                    help="the estimate's hand-object separation (teleop.run --separation)")
     b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
     b.add_argument("--grasp-eval", action="store_true",

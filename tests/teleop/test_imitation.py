@@ -53,6 +53,18 @@ def made(recordings, tmp_path_factory):
 
 
 @pytest.fixture(scope="module")
+def reach_made(tmp_path_factory):
+    """A dataset of one demonstration that never lifts: a hand that reaches and withdraws."""
+    folder = tmp_path_factory.mktemp("reach")
+    rec = record(load_object("mug_001", None), seed=0, time_scale=0.3, grasp=False)
+    save_recording(rec, folder / "reach.npz")
+    root = tmp_path_factory.mktemp("minari-reach")
+    collect.collect(folder, "teleop/test-reach-v0", source="truth", root=root, progress=False,
+                    command="collect (test)")
+    return root
+
+
+@pytest.fixture(scope="module")
 def bc_run(made, tmp_path_factory):
     """Two seeds of a tiny BC run, their policies saved."""
     root, _ = made
@@ -93,7 +105,7 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
     for spec in (ds.spec.env_spec, EnvSpec.from_json(meta["eval_env_spec"])):
         assert spec.id == GRASP_ID and spec.kwargs == {
             "hand": "adroit", "objects": "procedural", "split": "train", "reward": "dense",
-            "control_hz": 30, "max_timestep": 0.006}
+            "control_hz": 30, "max_timestep": 0.006, "episode_seconds": 5.0}
     episodes = list(ds.storage.get_episode_metadata(ds.episode_indices))
     assert [e["seed"] for e in episodes] == [0, 1]
     for e, pose in zip(episodes, recordings[1], strict=True):
@@ -396,7 +408,7 @@ def _one_line_error(main, argv, capsys) -> str:
     return err
 
 
-def test_bad_inputs_give_one_line_errors(tmp_path, made, recordings, capsys):
+def test_bad_inputs_give_one_line_errors(tmp_path, made, reach_made, recordings, capsys):
     root, _ = made
     (tmp_path / "empty").mkdir()
     err = _one_line_error(collect.main, ["--recordings", str(tmp_path / "empty"), "--out",
@@ -410,8 +422,9 @@ def test_bad_inputs_give_one_line_errors(tmp_path, made, recordings, capsys):
     assert "no Minari dataset 'teleop/no-such-v0'" in err
     err = _one_line_error(bc.main, ["--dataset", "not an id", "--root", str(root)], capsys)
     assert "Minari ids look like" in err
-    # the default keeps the successful demonstrations: these two slow mug grasps are none
-    err = _one_line_error(bc.main, ["--dataset", DATASET, "--root", str(root)], capsys)
+    # the default keeps the successful demonstrations: a hand that never closes has none
+    err = _one_line_error(bc.main, ["--dataset", "teleop/test-reach-v0", "--root",
+                                    str(reach_made)], capsys)
     assert "no demonstration in the dataset succeeded" in err and "--episodes all" in err
     for bad in ("-1", "nan", "x"):
         with pytest.raises(SystemExit):

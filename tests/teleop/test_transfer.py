@@ -86,14 +86,14 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     )
     out = tmp_path / "bench"
     first = tr.bench([short_recording], out=out, progress=False)
-    assert calls == [("truth", "none"), ("estimate", "none")] and len(first["runs"]) == 2
+    assert calls == [("truth", "grow"), ("estimate", "grow")] and len(first["runs"]) == 2
     with (out / "runs.jsonl").open("a") as f:
         f.write('{"recording": "cut sh')  # a line a killed run left half written
     again = tr.bench([short_recording], out=out, progress=False)
     assert len(calls) == 2  # both reused
     assert again["sources"] == first["sources"]
-    tr.bench([short_recording], out=out, progress=False, separation="grow")
-    assert calls[2:] == [("estimate", "grow")]  # another separation: the estimate is run again
+    tr.bench([short_recording], out=out, progress=False, separation="none")
+    assert calls[2:] == [("estimate", "none")]  # another separation: the estimate is run again
     assert json.loads((out / "runs.jsonl").read_text().splitlines()[0])["source"] == "truth"
 
 
