@@ -1,7 +1,7 @@
 """How well ``teleop.run`` sees the hand: its perception scored on recordings with true joints.
 
     python -m teleop.perception_eval --json eval.json          # the default set, made on first use
-    python -m teleop.perception_eval --recordings recs rec.npz --separation grow --json eval.json
+    python -m teleop.perception_eval --recordings recs rec.npz --separation none --json eval.json
     python -m teleop.perception_eval --source truth            # the scoring itself: 0 mm
 
 Each recording is seen frame by frame by ``teleop.perception.Perception`` as ``teleop.run``
