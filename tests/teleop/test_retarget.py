@@ -48,8 +48,22 @@ def test_human_hand_retargets_to_the_identity(human):
         assert err < 0.002, f"{err * 1000:.2f} mm"
 
 
+def _pinned_wrist(name: str):
+    """The hand with the default wrist weights (10, 2): the palm held at the human's, so that
+    the fingers alone shape the pose (Adroit's TOML lightens them for grasping)."""
+    from dataclasses import replace
+
+    from teleop.hands import RetargetSettings
+
+    robot = load_robot(name)
+    defaults = RetargetSettings()
+    settings = replace(robot.config.retarget, wrist_position=defaults.wrist_position,
+                       wrist_orientation=defaults.wrist_orientation)
+    return replace(robot, config=replace(robot.config, retarget=settings))
+
+
 def test_adroit_open_fist_and_pinch_have_the_expected_joint_signs(human):
-    robot = load_robot("adroit")
+    robot = _pinned_wrist("adroit")
     r = Retargeter(robot)
     r.solve(_pose(robot, human, family_angles("open").tolist() + [0, 0]))
     open_flex = [_q(r, f"{f}J{k}") for f in ("FF", "MF", "RF", "LF") for k in (1, 2)]
@@ -67,7 +81,7 @@ def test_adroit_open_fist_and_pinch_have_the_expected_joint_signs(human):
 
 
 def test_collision_limit_keeps_a_fist_apart(human):
-    robot = load_robot("adroit")
+    robot = _pinned_wrist("adroit")
     fist = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
     guarded, free = Retargeter(robot), Retargeter(robot, collisions=False)
     guarded.solve(fist)
