@@ -48,7 +48,7 @@ from pathlib import Path
 import torch
 
 from estimator.errors import EstimatorError
-from estimator.io import atomic_write
+from estimator.io import atomic_write, load_weights_only
 from estimator.model import AugmentedAutoencoder, ModelConfig
 
 CHECKPOINT_FORMAT = 1
@@ -76,15 +76,7 @@ def save_checkpoint(path: Path, payload: dict) -> None:
 def load_checkpoint(path: str | os.PathLike) -> dict:
     """Load a checkpoint without unpickling code (``weights_only=True``); errors name the file."""
     path = Path(path)
-    if not path.is_file():
-        raise EstimatorError(f"{path}: no such checkpoint")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for bad files
-        raise EstimatorError(
-            f"{path}: not a loadable checkpoint ({type(e).__name__}: "
-            f"{str(e).splitlines()[0][:200]})"
-        ) from None
+    payload = load_weights_only(path, "checkpoint")
     if not isinstance(payload, dict) or payload.get("format_version") != CHECKPOINT_FORMAT:
         version = payload.get("format_version") if isinstance(payload, dict) else None
         raise EstimatorError(

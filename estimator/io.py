@@ -114,6 +114,23 @@ def write_section(path: str | os.PathLike, section: str, start: str, end: str | 
     atomic_write(path, lambda f: f.write(text.encode()))
 
 
+def load_weights_only(path: str | os.PathLike, what: str):
+    """``torch.load(path, weights_only=True)`` on the CPU: no code is unpickled; a missing or
+    unloadable file is an ``EstimatorError`` naming it as ``what`` (a checkpoint, a policy
+    file)."""
+    import torch
+
+    path = Path(path)
+    if not path.is_file():
+        raise EstimatorError(f"{path}: no such {what}")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises many types for bad files
+        first = (str(e).splitlines() or [""])[0][:200]
+        raise EstimatorError(f"{path}: not a loadable {what} ({type(e).__name__}: {first})"
+                             ) from None
+
+
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load an .npz fully, never unpickling; errors name the file."""
     path = Path(path)

@@ -178,10 +178,28 @@ def first_object_pose(meta: dict, source: str = "recording") -> np.ndarray | Non
         key, pose = "object.pose", entry["pose"]
     else:
         return None
-    if not (isinstance(pose, list) and len(pose) == 7 and all(map(is_finite_number, pose))):
+    if not _is_pose(pose):
         raise TeleopError(one_line(f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
                                    f"qw, qx, qy, qz), got {str(pose)[:80]}"))
     return np.asarray(pose, dtype=np.float64)
+
+
+def _is_pose(pose) -> bool:
+    return isinstance(pose, list) and len(pose) == 7 and all(map(is_finite_number, pose))
+
+
+def object_poses(meta: dict, frames: int) -> np.ndarray | None:
+    """The object's recorded pose in each of ``frames`` frames (``meta["object_poses"]``,
+    quaternions normalised), or None when the recording has none that fit: one pose per frame,
+    each 7 finite numbers with a non-zero quaternion."""
+    poses = meta.get("object_poses")
+    if not (isinstance(poses, list) and len(poses) == frames and all(map(_is_pose, poses))):
+        return None
+    poses = np.asarray(poses, dtype=np.float64)
+    norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
+    if not (norms > 1e-9).all():
+        return None
+    return np.c_[poses[:, :3], poses[:, 3:] / norms]
 
 
 def recorded_object(meta: dict, mesh: str | None = None) -> SynthObject | None:

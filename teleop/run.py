@@ -145,7 +145,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     from teleop.grip import ContactPlaces, Grip
     from teleop.hands import load_robot
     from teleop.perception import Perception
-    from teleop.recording import first_object_pose, recorded_object
+    from teleop.recording import first_object_pose, object_poses, recorded_object
     from teleop.render import RunVideo
     from teleop.retarget import Retargeter
     from teleop.sim import RobotScene
@@ -163,7 +163,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     settings = robot.config.grip
     gripper = (Grip(settings, obj, scene.joint_names, str(robot.config.source))
                if grip and obj is not None and settings.squeeze > 0 else None)
-    human_poses = _object_poses(rec.meta, rec.frames) if rec.joints is not None else None
+    human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
@@ -206,20 +206,6 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
         metrics.update(places.figures())
     return metrics
 
-
-def _object_poses(meta: dict, frames: int) -> np.ndarray | None:
-    """The recording's per-frame object poses (``meta["object_poses"]``, T x 7), or None
-    where it has none that fit."""
-    try:
-        poses = np.asarray(meta.get("object_poses"), dtype=np.float64)
-    except (TypeError, ValueError, OverflowError):
-        return None
-    if poses.shape != (frames, 7) or not np.isfinite(poses).all():
-        return None
-    norms = np.linalg.norm(poses[:, 3:], axis=1, keepdims=True)
-    if not (norms > 1e-9).all():
-        return None
-    return np.c_[poses[:, :3], poses[:, 3:] / norms]
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -189,21 +189,23 @@ def save_policy(
     return path
 
 
+def _net_of(cfg: dict):
+    """The (untrained) MLP a policy file's checked ``config`` describes."""
+    return make_net(cfg["obs_dim"], cfg["act_dim"] * cfg["chunk"], cfg["hidden"], cfg["layers"],
+                    tanh=cfg["policy"] == "absolute")
+
+
 def load_policy(path: str | os.PathLike) -> tuple[Policy, dict]:
     """The policy of a policy file and its ``env``, ``dataset``, ``training`` and ``config``;
     a one-line ``TeleopError`` naming the file and key for anything else."""
-    import torch
+    from estimator.errors import EstimatorError
+    from estimator.io import load_weights_only
 
     path = Path(path)
-    if not path.is_file():
-        raise TeleopError(f"{path}: no such policy file")
     try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # torch raises many types for bad files
-        raise TeleopError(
-            f"{path}: not a loadable policy file ({type(e).__name__}: "
-            f"{(str(e).splitlines() or [''])[0][:200]})"
-        ) from None
+        payload = load_weights_only(path, "policy file")
+    except EstimatorError as e:
+        raise TeleopError(str(e)) from None
     if not isinstance(payload, dict) or payload.get("kind") != POLICY_KIND:
         raise TeleopError(f"{path}: not a {POLICY_KIND} file (no 'kind': {POLICY_KIND!r})")
     if payload.get("format_version") != POLICY_FORMAT:
@@ -224,13 +226,7 @@ def load_policy(path: str | os.PathLike) -> tuple[Policy, dict]:
             raise TeleopError(f"{path}: 'joint_high' must exceed 'joint_low' for every joint")
         joints = JointScale(low, high)
     _check_state(path, payload.get("state"), cfg)
-    net = make_net(
-        cfg["obs_dim"],
-        cfg["act_dim"] * cfg["chunk"],
-        cfg["hidden"],
-        cfg["layers"],
-        tanh=cfg["policy"] == "absolute",
-    )
+    net = _net_of(cfg)
     net.load_state_dict(payload["state"])
     net.eval()
     env = payload.get("env")
@@ -298,13 +294,7 @@ def _check_state(path: Path, state, cfg: dict) -> None:
     if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor) for v in state.values()):
         raise TeleopError(f"{path}: 'state' must be a dict of tensors")
     with torch.device("meta"):
-        expected = make_net(
-            cfg["obs_dim"],
-            cfg["act_dim"] * cfg["chunk"],
-            cfg["hidden"],
-            cfg["layers"],
-            tanh=cfg["policy"] == "absolute",
-        ).state_dict()
+        expected = _net_of(cfg).state_dict()
     missing, extra = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
     if missing or extra:
         raise TeleopError(

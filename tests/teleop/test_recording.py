@@ -667,3 +667,14 @@ def test_archive_of_a_newer_zip_version_is_one_line(tmp_path, saved_recording):
     path.write_bytes(bytes(data))
     with pytest.raises(RecordingError, match=r"newer-zip\.npz: not a readable \.npz archive"):
         load_recording(path)
+
+
+def test_object_poses_are_read_only_when_every_frame_has_a_pose():
+    from teleop.recording import object_poses
+
+    good = [[0.0, 0.0, 0.1, 2.0, 0.0, 0.0, 0.0], [0.1, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0]]
+    got = object_poses({"object_poses": good}, 2)
+    assert got.shape == (2, 7) and np.allclose(got[:, 3], 1.0)  # quaternions normalised
+    for bad in ([good[0]], [good[0], [10**400, 0, 0, 1, 0, 0, 0]], [good[0], [True] * 7],
+                [good[0], [0.0] * 7], "x", None):
+        assert object_poses({"object_poses": bad}, 2) is None
