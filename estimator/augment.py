@@ -6,7 +6,11 @@ For a batch of clean hand clouds (camera frame, metres) and their joints:
    axis, a scale in [0.75, 1.25] about the joints' centroid and a rotation about the camera z
    axis (through that centroid) in [-pi, pi].
 1. A random object (surface points from ``ObjectLibrary.point_bank``), randomly rotated and
-   scaled, is put near a random joint (Gaussian offset, sigma 30 mm, as the authors' code).
+   scaled, is put near a random joint (Gaussian offset, sigma 30 mm, as the authors' code), or,
+   for a share ``apart_probability`` of the objects, apart from the hand: moved from a random
+   joint along a random direction until a gap drawn in ``apart_gap`` separates it from every
+   hand point. These are the hands of a reach, where the object stands in the crop but is not
+   touched yet; the network learns that a separate blob is not a finger.
 2. Hand and object points are projected into a virtual depth image and only what is nearest
    to the camera in each pixel survives (z-buffer).
 3. The survivors are the occluded cloud. They are back-projected exactly, i.e. kept at their own
@@ -47,6 +51,8 @@ class AugmentConfig:
     object_probability: share of samples that get an object (authors' code: 70%).
     object_scale: factor on the library object's own size.
     near_joint_sigma: object placement around a random joint, metres (authors: 30 mm).
+    apart_probability: share of the objects placed apart from the hand instead.
+    apart_gap: range of the gap between such an object and the nearest hand point, metres.
     pixel_size: z-buffer pixel, metres at the hand's depth.
     grid: z-buffer size in pixels (square, centred on the hand); points outside are dropped
         (80 pixels of 4 mm: the 32 cm of the crop box of ``estimator.preprocess``).
@@ -60,6 +66,8 @@ class AugmentConfig:
     object_probability: float = 0.7
     object_scale: tuple[float, float] = (0.75, 1.25)
     near_joint_sigma: float = 0.03
+    apart_probability: float = 0.4
+    apart_gap: tuple[float, float] = (0.01, 0.08)
     pixel_size: float = 0.004
     grid: int = 80
     self_tolerance: float = 0.004
@@ -67,6 +75,10 @@ class AugmentConfig:
     def __post_init__(self) -> None:
         if not 0 <= self.object_probability <= 1:
             raise EstimatorError("object_probability must lie in [0, 1]")
+        if not 0 <= self.apart_probability <= 1:
+            raise EstimatorError("apart_probability must lie in [0, 1]")
+        if not 0 <= self.apart_gap[0] <= self.apart_gap[1]:
+            raise EstimatorError(f"apart_gap must be 0 <= lo <= hi, got {self.apart_gap}")
         if self.pixel_size <= 0 or self.grid <= 2:
             raise EstimatorError("pixel_size must be positive and grid larger than 2")
 
@@ -152,18 +164,40 @@ class Augmenter:
         return apply(points), apply(joints)
 
     # -- steps 1-3 --------------------------------------------------------------------------
-    def place_objects(self, joints: torch.Tensor, generator: torch.Generator
-                      ) -> torch.Tensor:
-        """Object clouds (B, Q, 3) in the camera frame, near a random joint each."""
+    def place_objects(self, joints: torch.Tensor, generator: torch.Generator,
+                      hand: torch.Tensor | None = None) -> torch.Tensor:
+        """Object clouds (B, Q, 3) in the camera frame, near a random joint each, or apart
+        from ``hand`` (B, P, 3) for the share ``apart_probability`` (not without ``hand``)."""
         cfg = self.config
         b = joints.shape[0]
         which = torch.randint(len(self.bank), (b,), generator=generator)
-        obj = self.bank[which]  # (B, Q, 3)
-        rot = random_rotations(b, generator)
-        scale = _rand((b, 1, 1), generator, *cfg.object_scale)
+        obj = self.bank[which] @ random_rotations(b, generator).transpose(1, 2)
+        obj = obj * _rand((b, 1, 1), generator, *cfg.object_scale)  # (B, Q, 3)
         joint = joints[torch.arange(b), torch.randint(joints.shape[1], (b,), generator=generator)]
         centre = joint + cfg.near_joint_sigma * torch.randn(b, 3, generator=generator)
-        return obj @ rot.transpose(1, 2) * scale + centre[:, None]
+        if hand is not None and cfg.apart_probability > 0:
+            apart = torch.rand(b, generator=generator) < cfg.apart_probability
+            centre = torch.where(apart[:, None], self._apart(obj, joint, hand, generator), centre)
+        return obj + centre[:, None]
+
+    def _apart(self, obj: torch.Tensor, joint: torch.Tensor, hand: torch.Tensor,
+               generator: torch.Generator, reach: float = 0.3, steps: int = 16) -> torch.Tensor:
+        """Centres (B, 3): from ``joint`` along a random direction, the first of ``steps``
+        positions up to ``reach`` m where the object (a subset of its points) clears every
+        hand point (a subset) by the drawn gap; the last one if none does."""
+        b = obj.shape[0]
+        direction = torch.randn(b, 3, generator=generator)
+        direction = direction / direction.norm(dim=1, keepdim=True).clamp(min=1e-9)
+        gap = _rand((b, 1), generator, *self.config.apart_gap)
+        o = obj[:, torch.randperm(obj.shape[1], generator=generator)[:64]]
+        h = hand[:, torch.randperm(hand.shape[1], generator=generator)[:128]]
+        t = torch.linspace(0.0, reach, steps)
+        centres = joint[:, None] + t[None, :, None] * direction[:, None]  # (B, T, 3)
+        placed = (centres[:, :, None] + o[:, None]).reshape(b, -1, 3)  # (B, T * 64, 3)
+        clearance = torch.cdist(placed, h).reshape(b, steps, -1).amin(dim=2)  # (B, T)
+        ok = clearance >= gap
+        first = torch.where(ok.any(dim=1), ok.float().argmax(dim=1), steps - 1)
+        return centres[torch.arange(b), first]
 
     def occlude(self, hand: torch.Tensor, obj: torch.Tensor, reference: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -228,7 +262,7 @@ class Augmenter:
         b, p, _ = points.shape
         hand, joints = self.jitter(points, joints, generator)
         has_object = torch.rand(b, generator=generator) < self.config.object_probability
-        obj = self.place_objects(joints, generator)
+        obj = self.place_objects(joints, generator, hand)
         reference = joints.mean(dim=1)
         keep, merged = self.occlude(hand, obj, reference)
         # Samples without an object, or whose hand the object hid entirely, keep the clean hand.

@@ -62,6 +62,15 @@ class HandPose(NamedTuple):
     points: np.ndarray  # (N, 3) float32, the input cloud, camera frame
 
 
+def _confidence(points: np.ndarray, reconstruction: np.ndarray) -> float:
+    """exp(-d / CONFIDENCE_SCALE), d the mean distance from each input point to the nearest
+    reconstructed point (|a|^2 + |b|^2 - 2 a.b, one matmul)."""
+    sq = ((points ** 2).sum(1)[:, None] + (reconstruction ** 2).sum(1)[None]
+          - 2.0 * points @ reconstruction.T)
+    d = np.sqrt(np.maximum(sq.min(axis=1), 0.0))
+    return float(np.exp(-d.mean() / CONFIDENCE_SCALE))
+
+
 @dataclass
 class HandPoseEstimator:
     """A trained network and the preprocessing it was trained with."""
@@ -70,11 +79,20 @@ class HandPoseEstimator:
     points: int  # N of the input cloud
     crop: CropConfig
     checkpoint: dict
+    # Draws of the N input points per cloud, run as one batch; the joints and the confidence
+    # are their mean (a cloud's point sampling moves the joints by a few mm per draw).
+    resamples: int = 1
+
+    def __post_init__(self) -> None:
+        if isinstance(self.resamples, bool) or not isinstance(self.resamples, int) \
+                or self.resamples < 1:
+            raise EstimatorError(f"resamples must be a positive integer, got {self.resamples!r}")
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike | None = None, threads: int | None = None
-                        ) -> HandPoseEstimator:
-        """Load a checkpoint (None: the shipped one) with ``torch.load(weights_only=True)``."""
+    def from_checkpoint(cls, path: str | os.PathLike | None = None, threads: int | None = None,
+                        resamples: int = 1) -> HandPoseEstimator:
+        """Load a checkpoint (None: the shipped one) with ``torch.load(weights_only=True)``;
+        ``resamples`` draws of the input points per cloud are averaged."""
         path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
         payload = load_checkpoint(path)
         model = build_model(payload, path).eval()
@@ -84,30 +102,33 @@ class HandPoseEstimator:
                                  f"integer, got {points!r}")
         if threads:
             torch.set_num_threads(threads)
-        return cls(model, points, CropConfig(), payload)
+        return cls(model, points, CropConfig(), payload, resamples)
 
     @torch.no_grad()
     def predict_points(self, clouds: list[np.ndarray], seed: int = 0) -> list[HandPose]:
-        """Hand clouds (camera frame, metres) -> poses."""
+        """Hand clouds (camera frame, metres) -> poses (``resamples`` draws averaged; the
+        returned input cloud and reconstruction are the first draw's)."""
         rng = np.random.default_rng(seed)
-        normalized = [normalize(c, self.points, rng) for c in clouds]
+        k = self.resamples
+        normalized = [normalize(c, self.points, rng) for c in clouds for _ in range(k)]
         x = torch.from_numpy(np.stack([n.points for n in normalized]))
         out = self.model(x)
         joints = out.joints.numpy()
         recon = out.reconstruction.numpy() if out.reconstruction is not None else None
         poses = []
-        for i, n in enumerate(normalized):
-            pts_cam = n.to_camera(n.points)
+        for i in range(len(clouds)):
+            draws = range(i * k, (i + 1) * k)
+            joints_cam = np.mean([normalized[j].to_camera(joints[j]) for j in draws], axis=0)
             if recon is not None:
-                rec_cam = n.to_camera(recon[i])
-                # nearest reconstructed point per input point: |a|^2 + |b|^2 - 2 a.b, one matmul
-                sq = ((pts_cam ** 2).sum(1)[:, None] + (rec_cam ** 2).sum(1)[None]
-                      - 2.0 * pts_cam @ rec_cam.T)
-                d = np.sqrt(np.maximum(sq.min(axis=1), 0.0))
-                confidence = float(np.exp(-d.mean() / CONFIDENCE_SCALE))
+                rec = [normalized[j].to_camera(recon[j]) for j in draws]
+                confidence = float(np.mean([_confidence(normalized[j].to_camera(
+                    normalized[j].points), r) for j, r in zip(draws, rec, strict=True)]))
+                rec_cam = rec[0]
             else:
                 rec_cam, confidence = np.zeros((0, 3), np.float32), float("nan")
-            poses.append(HandPose(n.to_camera(joints[i]), rec_cam, confidence, pts_cam))
+            first = normalized[i * k]
+            poses.append(HandPose(joints_cam.astype(np.float32), rec_cam, confidence,
+                                  first.to_camera(first.points)))
         return poses
 
     def find_hand(self, depth_m: np.ndarray, intrinsics: Intrinsics,

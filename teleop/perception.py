@@ -38,6 +38,8 @@ TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 # seeded set it lifts 9 of 96 objects against 5 without, pushes 12% of them before the grasp
 # against 62%, and closes on none of 16 that the hand never grasped, against 6 (RESULTS.md).
 DEFAULT_SEPARATION = "grow"
+# Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
+DEFAULT_RESAMPLES = 1
 
 
 @dataclass(frozen=True)
@@ -77,16 +79,18 @@ class Perception:
         camera_to_world: np.ndarray,
         checkpoint: str | None = None,
         separation: str = DEFAULT_SEPARATION,
+        resamples: int = DEFAULT_RESAMPLES,
     ) -> Perception:
         """Perception with the estimator of ``checkpoint`` (None: the shipped one) and the
-        separation named ``separation`` (a key of ``estimator.infer.SEPARATIONS``)."""
+        separation named ``separation`` (a key of ``estimator.infer.SEPARATIONS``), averaging
+        ``resamples`` draws of the input points per frame."""
         from estimator.infer import HandPoseEstimator
 
         # one frame at a time: one thread is as fast, and never waits on busy cores
         return cls(
             intrinsics,
             camera_to_world,
-            HandPoseEstimator.from_checkpoint(checkpoint, threads=1),
+            HandPoseEstimator.from_checkpoint(checkpoint, threads=1, resamples=resamples),
             separation_named(separation),
         )
 
@@ -177,4 +181,12 @@ def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.
     )
 
 
-__all__ = ["TABLE_CUT", "Percept", "Perception", "cut_table", "separation_named"]
+__all__ = [
+    "DEFAULT_RESAMPLES",
+    "DEFAULT_SEPARATION",
+    "TABLE_CUT",
+    "Percept",
+    "Perception",
+    "cut_table",
+    "separation_named",
+]

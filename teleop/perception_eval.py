@@ -54,7 +54,7 @@ from tqdm import tqdm
 
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, PALM, TIPS, WRIST
 from teleop import TeleopError
-from teleop.perception import DEFAULT_SEPARATION
+from teleop.perception import DEFAULT_RESAMPLES, DEFAULT_SEPARATION
 from teleop.recording_sets import recording_files, seeded_set, set_name
 
 DEFAULT_SET = {"train": 24, "test": 24}  # recordings per object split (``seeded_set``)
@@ -193,8 +193,10 @@ def evaluate(
     source: str = "estimate",
     separation: str = DEFAULT_SEPARATION,
     progress: bool = True,
+    resamples: int = DEFAULT_RESAMPLES,
 ) -> dict:
-    """The JSON of the module docstring for recordings ``files``."""
+    """The JSON of the module docstring for recordings ``files`` (``resamples``: the
+    estimator's draws of the input points per frame, averaged)."""
     from teleop.perception import Perception, separation_named
     from teleop.recording import load_recording
 
@@ -207,7 +209,8 @@ def evaluate(
     if source == "estimate":
         from estimator.infer import HandPoseEstimator
 
-        estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1)  # as teleop.run
+        estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1,  # as teleop.run
+                                                      resamples=resamples)
     rows, pooled, seconds, separation_s = [], [], [], []
     for path in tqdm(files, desc="perception_eval", disable=not progress, dynamic_ncols=True):
         rec = load_recording(path)
@@ -242,6 +245,7 @@ def evaluate(
         recordings=len(files),
         source=source,
         separation=separation,
+        resamples=resamples,
         checkpoint=checkpoint,
         per_recording=rows,
     )
@@ -284,7 +288,7 @@ def phase_table(result: dict) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from estimator.cli import ArgumentParser
+    from estimator.cli import ArgumentParser, positive_int
     from estimator.io import atomic_write
 
     p = ArgumentParser(prog="python -m teleop.perception_eval", description=__doc__.split("\n")[0])
@@ -309,6 +313,13 @@ def main(argv: list[str] | None = None) -> int:
         help="hand-object separation before the network: grow (default), none, "
         "grow-tight or grow-loose (estimator.separation)",
     )
+    p.add_argument(
+        "--resamples",
+        type=positive_int,
+        default=DEFAULT_RESAMPLES,
+        help=f"draws of the input points per frame, averaged (default {DEFAULT_RESAMPLES}, "
+        "as teleop.run)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     args = p.parse_args(argv)
     files = (
@@ -316,7 +327,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.recordings is not None
         else seeded_set(DEFAULT_SET, progress=not args.quiet)
     )
-    result = evaluate(files, args.checkpoint, args.source, args.separation, not args.quiet)
+    result = evaluate(files, args.checkpoint, args.source, args.separation, not args.quiet,
+                      args.resamples)
     result["input"] = (
         [str(f) for f in args.recordings]
         if args.recordings is not None
@@ -337,6 +349,7 @@ def main(argv: list[str] | None = None) -> int:
         "recordings",
         "source",
         "separation",
+        "resamples",
     )
     summary = {k: result[k] for k in keys if k in result}
     summary["perception_ms_p50"] = result["perception_ms"]["p50"]

@@ -16,8 +16,17 @@ tendon coupling of real fingers, DIP = k * PIP with k drawn per hand around 2/3.
 | tripod     | thumb, index and middle tips together (a pen, a small object)    |
 | lateral    | key grip: thumb pad on the side of the curled index              |
 | hook       | MCPs straight, PIP/DIP flexed (carrying a bag), thumb free       |
+| flat       | the reaching hand: fingers straight and together, thumb adducted |
+|            | alongside the index                                              |
 
-A sample draws a family by weight; with probability ``blend_probability`` it is blended with a
+And one transition that is not a family of its own:
+
+| reach      | a hand on its way into a grasp: ``flat`` or ``open``, blended     |
+|            | towards a grasp family by a closure drawn in ``reach_closure``    |
+
+A sample is a reach with probability ``reach_probability`` (its ``family`` is the start, its
+``blend_family`` the grasp it is closing into, ``blend`` the closure). Otherwise it draws a
+family by weight; with probability ``blend_probability`` it is blended with a
 second family at a uniform ratio (so the space between families is covered too); grasp families
 get an aperture factor (object size) that scales their flexion; then Gaussian noise per joint,
 the DIP coupling, clipping to the anatomical limits, and rejection of poses whose capsules
@@ -48,13 +57,16 @@ FAMILIES: Final[dict[str, _Family]] = {
     "tripod": ((-12, 40, 0, 5), ((3, 45, 45), (-3, 45, 45), (0, 55, 60), (0, 60, 65))),
     "lateral": ((-9, -15, 60, 0), ((0, 60, 80), (0, 65, 85), (0, 70, 90), (0, 75, 95))),
     "hook": ((20, 0, 5, 5), ((0, 5, 90), (0, 5, 95), (0, 5, 95), (0, 5, 95))),
+    "flat": ((-10, -5, 3, 3), ((-5, 0, 3), (0, 0, 3), (5, 0, 3), (10, 0, 3))),
 }
 FAMILY_NAMES: Final[tuple[str, ...]] = tuple(FAMILIES)
 GRASP_FAMILIES: Final = frozenset({"power", "spherical", "pinch", "tripod", "lateral", "hook"})
 DEFAULT_WEIGHTS: Final[dict[str, float]] = {
     "relaxed": 0.12, "open": 0.12, "fist": 0.08, "point": 0.06, "power": 0.12,
     "spherical": 0.10, "pinch": 0.10, "tripod": 0.10, "lateral": 0.08, "hook": 0.06,
+    "flat": 0.08,
 }
+REACH_STARTS: Final = ("flat", "open")
 
 # Indices into the 20 finger angles.
 _THUMB: Final = slice(0, 4)
@@ -91,6 +103,9 @@ class PosePrior:
     Attributes:
         weights: family -> probability (normalised).
         blend_probability: chance that a sample blends two families.
+        reach_probability: chance that a sample is a reach (``flat`` or ``open`` closing into
+            a grasp family) instead of a family draw.
+        reach_closure: range of a reach's closure, 0 the start pose, 1 the grasp.
         finger_sigma_deg: noise on finger flexion; abduction gets half of it.
         thumb_sigma_deg: noise on the thumb joints.
         aperture_range: flexion scale of grasp families (object size).
@@ -103,6 +118,8 @@ class PosePrior:
 
     weights: tuple[tuple[str, float], ...] = tuple(DEFAULT_WEIGHTS.items())
     blend_probability: float = 0.3
+    reach_probability: float = 0.15
+    reach_closure: tuple[float, float] = (0.0, 0.7)
     finger_sigma_deg: float = 7.0
     thumb_sigma_deg: float = 6.0
     aperture_range: tuple[float, float] = (0.75, 1.15)
@@ -118,6 +135,13 @@ class PosePrior:
             raise EstimatorError(f"unknown pose families {unknown}; known: {FAMILY_NAMES}")
         if any(w < 0 for _, w in self.weights) or sum(w for _, w in self.weights) <= 0:
             raise EstimatorError("pose family weights must be >= 0 and not all zero")
+        for name in ("blend_probability", "reach_probability"):
+            if not 0 <= getattr(self, name) <= 1:
+                raise EstimatorError(f"{name} must lie in [0, 1], got {getattr(self, name)}")
+        lo, hi = self.reach_closure
+        if not 0 <= lo <= hi <= 1:
+            raise EstimatorError(
+                f"reach_closure must be 0 <= lo <= hi <= 1, got {self.reach_closure}")
 
     def _probabilities(self) -> tuple[np.ndarray, np.ndarray]:
         ids = np.array([FAMILY_NAMES.index(n) for n, _ in self.weights])
@@ -126,16 +150,11 @@ class PosePrior:
 
     def draw(self, rng: np.random.Generator) -> PoseSample:
         """One pose without the self-penetration check."""
-        ids, p = self._probabilities()
-        family = int(rng.choice(ids, p=p))
         dip_ratio = rng.uniform(*self.dip_ratio_range)
-        angles = self._family_pose(family, rng, dip_ratio)
-        blend_family, blend = -1, 0.0
-        if rng.random() < self.blend_probability:
-            blend_family = int(rng.choice(ids, p=p))
-            blend = float(rng.uniform())
-            angles = (1 - blend) * angles + blend * self._family_pose(blend_family, rng,
-                                                                      dip_ratio)
+        if rng.random() < self.reach_probability:
+            family, blend_family, blend, angles = self._reach(rng, dip_ratio)
+        else:
+            family, blend_family, blend, angles = self._family_draw(rng, dip_ratio)
         noise = rng.standard_normal(NUM_FINGER_JOINTS) * np.deg2rad(self.finger_sigma_deg)
         noise[_THUMB] *= self.thumb_sigma_deg / self.finger_sigma_deg
         for base in _FINGER_BASE:
@@ -146,6 +165,29 @@ class PosePrior:
         wrist = rng.standard_normal(2) * np.deg2rad(self.wrist_sigma_deg)
         full = np.clip(np.concatenate([angles, wrist]), JOINT_LIMITS[:, 0], JOINT_LIMITS[:, 1])
         return PoseSample(full, family, blend_family, blend, 1)
+
+    def _family_draw(self, rng: np.random.Generator, dip_ratio: float):
+        """A family by weight, blended with a second one with ``blend_probability``."""
+        ids, p = self._probabilities()
+        family = int(rng.choice(ids, p=p))
+        angles = self._family_pose(family, rng, dip_ratio)
+        blend_family, blend = -1, 0.0
+        if rng.random() < self.blend_probability:
+            blend_family = int(rng.choice(ids, p=p))
+            blend = float(rng.uniform())
+            angles = (1 - blend) * angles + blend * self._family_pose(blend_family, rng,
+                                                                      dip_ratio)
+        return family, blend_family, blend, angles
+
+    def _reach(self, rng: np.random.Generator, dip_ratio: float):
+        """A start pose (``REACH_STARTS``) blended towards a grasp family by a closure."""
+        start = FAMILY_NAMES.index(REACH_STARTS[rng.integers(len(REACH_STARTS))])
+        grasps = sorted(GRASP_FAMILIES)
+        goal = FAMILY_NAMES.index(grasps[rng.integers(len(grasps))])
+        closure = float(rng.uniform(*self.reach_closure))
+        angles = ((1 - closure) * self._family_pose(start, rng, dip_ratio)
+                  + closure * self._family_pose(goal, rng, dip_ratio))
+        return start, goal, closure, angles
 
     def _family_pose(self, family: int, rng: np.random.Generator, dip_ratio: float
                      ) -> np.ndarray:
@@ -172,4 +214,4 @@ class PosePrior:
 
 
 __all__ = ["DEFAULT_WEIGHTS", "FAMILIES", "FAMILY_NAMES", "FLEXION_JOINTS", "GRASP_FAMILIES",
-           "PosePrior", "PoseSample", "family_angles"]
+           "REACH_STARTS", "PosePrior", "PoseSample", "family_angles"]

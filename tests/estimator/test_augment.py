@@ -49,9 +49,9 @@ def test_points_come_from_the_hand_or_the_object_and_labels_say_which(batch, ban
     torch.testing.assert_close(hand, hand2)  # jitter is deterministic per generator
     # replay the augmenter's draws: jitter, who gets an object, which object where
     g3 = torch.Generator().manual_seed(0)
-    _, j3 = aug.jitter(pts, joints, g3)
+    h3, j3 = aug.jitter(pts, joints, g3)
     torch.rand(8, generator=g3)
-    placed = aug.place_objects(j3, g3)
+    placed = aug.place_objects(j3, g3, h3)
     for i in range(8):
         if not out.has_object[i]:
             continue
@@ -70,7 +70,7 @@ def test_no_surviving_hand_point_is_behind_an_object_point_in_its_pixel(batch, b
     aug = _always(bank)
     g = torch.Generator().manual_seed(3)
     hand, jj = aug.jitter(pts, joints, g)
-    obj = aug.place_objects(jj, g)
+    obj = aug.place_objects(jj, g)  # near a joint: objects overlap the hands
     keep, _ = aug.occlude(hand, obj, jj.mean(dim=1))
     cfg = aug.config
     p = hand.shape[1]
@@ -94,6 +94,22 @@ def test_no_surviving_hand_point_is_behind_an_object_point_in_its_pixel(batch, b
             if same.any():
                 assert obj_kept[k, 2] < hand[i][same, 2].min()
     assert keep[:, :p].sum() < keep[:, :p].numel() * 0.97  # objects hid part of the hands
+
+
+def test_objects_apart_leave_a_gap_and_objects_near_do_not(batch, bank):
+    pts, joints = batch
+    gaps = {}
+    for share in (0.0, 1.0):
+        aug = Augmenter(bank, FX, FY, AugmentConfig(object_probability=1.0,
+                                                    apart_probability=share))
+        g = torch.Generator().manual_seed(4)
+        hand, jj = aug.jitter(pts, joints, g)
+        obj = aug.place_objects(jj, g, hand)
+        gaps[share] = _cdist(obj, hand).amin(dim=(1, 2))
+    lo, hi = AugmentConfig().apart_gap
+    # The clearance is checked on point subsets, so the full clouds may come a little closer.
+    assert (gaps[1.0] > 0.5 * lo).all() and (gaps[1.0] < hi + 0.1).all()
+    assert gaps[0.0].median() < 0.005 < gaps[1.0].median()
 
 
 def test_joints_move_with_the_points(batch, bank):
@@ -154,4 +170,8 @@ def test_helpers():
         Augmenter(np.zeros((0, 3)), FX, FY)
     with pytest.raises(EstimatorError):
         AugmentConfig(object_probability=2.0)
+    with pytest.raises(EstimatorError, match="apart_probability"):
+        AugmentConfig(apart_probability=-0.1)
+    with pytest.raises(EstimatorError, match="apart_gap"):
+        AugmentConfig(apart_gap=(0.05, 0.01))
     assert math.isclose(AugmentConfig().translation, 0.015)

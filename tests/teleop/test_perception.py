@@ -125,3 +125,24 @@ def test_an_unknown_separation_is_refused():
     assert separation_named("none") is None
     with pytest.raises(TeleopError, match="--separation must be one of none, grow"):
         separation_named("sideways")
+
+
+def test_resampling_averages_draws_of_the_input_points(short_recording):
+    from estimator.infer import HandPoseEstimator
+
+    rec = load_recording(short_recording)
+    k = rec.intrinsics_obj()
+    one = HandPoseEstimator.from_checkpoint(threads=1)
+    four = HandPoseEstimator.from_checkpoint(threads=1, resamples=4)
+    cloud = one.find_hand(cut_table(depth_mm_to_m(rec.depth[0]), k, rec.camera_to_world), k).points
+    a, b = one.predict_points([cloud])[0], four.predict_points([cloud])[0]
+    # The first of the four draws is the single draw: its input cloud is the same points.
+    np.testing.assert_array_equal(a.points, b.points)
+    assert 0 < b.confidence <= 1
+    # The average differs from one draw, by the few mm that point sampling moves the joints.
+    shift = np.linalg.norm(a.joints - b.joints, axis=1)
+    assert 1e-5 < shift.mean() < 0.01
+    draws = [one.predict_points([cloud], seed=s)[0].joints for s in range(3)]
+    assert np.linalg.norm(draws[0] - draws[1], axis=1).mean() > 1e-5  # seeds draw differently
+    with pytest.raises(EstimatorError, match="resamples must be a positive integer"):
+        HandPoseEstimator.from_checkpoint(threads=1, resamples=0)

@@ -3,7 +3,13 @@ import pytest
 
 from estimator.errors import EstimatorError
 from estimator.synth.hand import HAND_JOINT_NAMES, JOINT_LIMITS, HandModel, HandShape
-from estimator.synth.prior import FAMILY_NAMES, PosePrior, family_angles
+from estimator.synth.prior import (
+    FAMILY_NAMES,
+    GRASP_FAMILIES,
+    REACH_STARTS,
+    PosePrior,
+    family_angles,
+)
 
 
 @pytest.fixture(scope="module")
@@ -33,6 +39,31 @@ def test_every_family_is_drawn_and_blends_happen(samples):
     assert families == set(range(len(FAMILY_NAMES)))
     blended = [s for s, _ in samples if s.blend_family >= 0]
     assert 0.15 < len(blended) / len(samples) < 0.45
+
+
+def test_reaches_close_from_a_flat_or_open_hand_into_a_grasp():
+    prior = PosePrior(reach_probability=1.0)
+    rng = np.random.default_rng(1)
+    flex = [HAND_JOINT_NAMES.index(f"{f}_pip_flex") for f in ("index", "middle", "ring")]
+    for _ in range(100):
+        s = prior.draw(rng)
+        assert FAMILY_NAMES[s.family] in REACH_STARTS
+        assert FAMILY_NAMES[s.blend_family] in GRASP_FAMILIES
+        assert prior.reach_closure[0] <= s.blend <= prior.reach_closure[1]
+        # Between its start and its grasp: the fingers flex by about the closure's share of
+        # the grasp's flexion (noise 7 deg per joint).
+        goal = family_angles(FAMILY_NAMES[s.blend_family])[flex].mean()
+        assert abs(s.angles[flex].mean() - s.blend * goal) < 0.2 + 0.15 * goal
+
+
+def test_the_flat_hand_holds_its_fingers_together():
+    hand = HandModel()
+    hand.set_pose(np.r_[family_angles("flat"), 0.0, 0.0])
+    flat = hand.keypoints()
+    hand.set_pose(np.r_[family_angles("open"), 0.0, 0.0])
+    spread = hand.keypoints()
+    gap = lambda k: np.linalg.norm(k[8] - k[20])  # noqa: E731  index tip to little tip
+    assert gap(flat) < 0.8 * gap(spread)
 
 
 def test_dip_follows_pip(samples):
@@ -82,5 +113,9 @@ def test_self_penetration_is_detected_and_rejected():
 def test_bad_prior_arguments():
     with pytest.raises(EstimatorError, match="unknown pose famil"):
         PosePrior(weights=(("jazz_hands", 1.0),))
+    with pytest.raises(EstimatorError, match="reach_probability"):
+        PosePrior(reach_probability=1.5)
+    with pytest.raises(EstimatorError, match="reach_closure"):
+        PosePrior(reach_closure=(0.8, 0.2))
     with pytest.raises(EstimatorError):
         family_angles("jazz_hands")
