@@ -177,27 +177,35 @@ class Augmenter:
         centre = joint + cfg.near_joint_sigma * torch.randn(b, 3, generator=generator)
         if hand is not None and cfg.apart_probability > 0:
             apart = torch.rand(b, generator=generator) < cfg.apart_probability
-            centre = torch.where(apart[:, None], self._apart(obj, joint, hand, generator), centre)
+            centre = self._apart(obj, joint, hand, apart, centre, generator)
         return obj + centre[:, None]
 
     def _apart(self, obj: torch.Tensor, joint: torch.Tensor, hand: torch.Tensor,
-               generator: torch.Generator, reach: float = 0.3, steps: int = 16) -> torch.Tensor:
-        """Centres (B, 3): from ``joint`` along a random direction, the first of ``steps``
-        positions up to ``reach`` m where the object (a subset of its points) clears every
-        hand point (a subset) by the drawn gap; the last one if none does."""
+               apart: torch.Tensor, centre: torch.Tensor, generator: torch.Generator,
+               reach: float = 0.3, steps: int = 16) -> torch.Tensor:
+        """``centre`` (B, 3) with the rows ``apart`` moved: from ``joint`` along a random
+        direction, the first of ``steps`` positions up to ``reach`` m where the object (a
+        subset of its points) clears every hand point (a subset) by the drawn gap; the last
+        one if none does. The draws are made for every row, so that the generator's sequence
+        does not depend on how many rows are apart."""
         b = obj.shape[0]
         direction = torch.randn(b, 3, generator=generator)
         direction = direction / direction.norm(dim=1, keepdim=True).clamp(min=1e-9)
         gap = _rand((b, 1), generator, *self.config.apart_gap)
         o = obj[:, torch.randperm(obj.shape[1], generator=generator)[:64]]
         h = hand[:, torch.randperm(hand.shape[1], generator=generator)[:128]]
+        rows = apart.nonzero(as_tuple=True)[0]
+        if len(rows) == 0:
+            return centre
         t = torch.linspace(0.0, reach, steps)
-        centres = joint[:, None] + t[None, :, None] * direction[:, None]  # (B, T, 3)
-        placed = (centres[:, :, None] + o[:, None]).reshape(b, -1, 3)  # (B, T * 64, 3)
-        clearance = torch.cdist(placed, h).reshape(b, steps, -1).amin(dim=2)  # (B, T)
-        ok = clearance >= gap
+        centres = joint[rows, None] + t[None, :, None] * direction[rows, None]  # (R, T, 3)
+        placed = (centres[:, :, None] + o[rows, None]).reshape(len(rows), -1, 3)
+        clearance = torch.cdist(placed, h[rows]).reshape(len(rows), steps, -1).amin(dim=2)
+        ok = clearance >= gap[rows]
         first = torch.where(ok.any(dim=1), ok.float().argmax(dim=1), steps - 1)
-        return centres[torch.arange(b), first]
+        centre = centre.clone()
+        centre[rows] = centres[torch.arange(len(rows)), first]
+        return centre
 
     def occlude(self, hand: torch.Tensor, obj: torch.Tensor, reference: torch.Tensor
                 ) -> tuple[torch.Tensor, torch.Tensor]:
