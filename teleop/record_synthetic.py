@@ -3,6 +3,13 @@
     python -m teleop.record_synthetic --object mug_001 --out rec.npz --seed 0
     python -m teleop.record_synthetic --object-mesh bunny.obj --out rec.npz
     python -m teleop.record_synthetic --object mug_001 --out reach.npz --no-grasp
+    python -m teleop.record_synthetic --object-mesh meshes/ --out recs/ --seeds 3
+
+Given a folder of meshes (OBJ/STL/PLY, searched recursively), each mesh is recorded into
+``--out``'s folder as ``<stem>.npz`` with the first of ``--seeds`` seeds (from ``--seed``) that
+finds a grasp, and ``coverage.json`` there lists every mesh: the seed that worked, or why none
+did (how many simulated grasps held and how many placements were tried, per seed). A rerun keeps
+the recordings it finds and tries only the rest.
 
 The world is the table's frame (top at z = 0, origin at its centre). The synthetic human hand
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
@@ -315,10 +322,62 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
                      camera_to_world=cam_to_world, meta=meta)
 
 
+def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progress: bool = True,
+                  **options) -> dict:
+    """Every mesh of ``folder`` recorded into ``out`` (module docstring); returns the coverage
+    (what ``coverage.json`` holds). ``options`` go to ``record``."""
+    import json
+
+    from tqdm import tqdm
+
+    from estimator.errors import EstimatorError
+    from estimator.io import atomic_write
+    from estimator.objects import MESH_SUFFIXES, load_object
+    from teleop.recording import save_recording
+
+    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
+    if not files:
+        raise TeleopError(f"--object-mesh {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
+    stems = [f.stem for f in files]
+    clash = sorted({s for s in stems if stems.count(s) > 1})
+    if clash:
+        raise TeleopError(f"--object-mesh {folder}: meshes share a name ({', '.join(clash)}); "
+                          "each is recorded as <name>.npz")
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for path in tqdm(files, desc="record_synthetic", disable=not progress, dynamic_ncols=True):
+        target = out / f"{path.stem}.npz"
+        row: dict = {"mesh": str(path.relative_to(folder)), "recording": target.name}
+        if target.is_file():
+            rows.append({**row, "recorded": True, "kept": True})
+            continue
+        failures = []
+        try:
+            obj = load_object(None, path)
+            for s in range(seed, seed + seeds):
+                try:
+                    save_recording(record(obj, s, **options), target)
+                    row.update(recorded=True, seed=s)
+                    break
+                except TeleopError as e:
+                    failures.append(f"seed {s}: {e}")
+        except EstimatorError as e:
+            failures.append(str(e))
+        rows.append(row if row.get("recorded") else {**row, "recorded": False,
+                                                     "failures": failures})
+    recorded = sum(r["recorded"] for r in rows)
+    coverage = {"folder": str(folder), "meshes": len(rows), "recorded": recorded,
+                "share": round(recorded / len(rows), 3), "seeds": list(range(seed, seed + seeds)),
+                "per_mesh": rows}
+    data = (json.dumps(coverage, indent=1) + "\n").encode()
+    atomic_write(out / "coverage.json", lambda f: f.write(data))
+    return coverage
+
+
 def main(argv: list[str] | None = None) -> int:
     import json
 
-    from estimator.cli import ArgumentParser
+    from estimator.cli import ArgumentParser, positive_int
     from estimator.objects import load_object
     from teleop.recording import save_recording
 
@@ -327,9 +386,13 @@ def main(argv: list[str] | None = None) -> int:
     what = p.add_mutually_exclusive_group(required=True)
     what.add_argument("--object", help="a procedural object, e.g. mug_001 (test split: "
                                        "every instance ending in 4 or 9)")
-    what.add_argument("--object-mesh", help="an OBJ/STL/PLY file, scaled to a graspable size")
-    p.add_argument("--out", required=True, help="the .npz to write")
+    what.add_argument("--object-mesh", help="an OBJ/STL/PLY file, scaled to a graspable size, "
+                                            "or a folder of them")
+    p.add_argument("--out", required=True, help="the .npz to write (a folder for a folder)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seeds", type=positive_int, default=3,
+                   help="a folder: seeds tried per mesh, from --seed (default 3)")
+    p.add_argument("--quiet", action="store_true", help="a folder: no progress bar")
     p.add_argument("--lift", type=float, default=0.15, help="metres the object is lifted")
     p.add_argument("--no-noise", action="store_true", help="perfect depth")
     p.add_argument("--no-grasp", action="store_true",
@@ -339,6 +402,13 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if not 0.1 <= args.time_scale <= 10:
         raise TeleopError("--time-scale must lie in [0.1, 10]")
+    if args.object_mesh is not None and Path(args.object_mesh).is_dir():
+        coverage = record_folder(Path(args.object_mesh), Path(args.out), args.seed, args.seeds,
+                                 not args.quiet, lift=args.lift, noise=not args.no_noise,
+                                 time_scale=args.time_scale, grasp=not args.no_grasp)
+        print(json.dumps({k: coverage[k] for k in ("meshes", "recorded", "share", "seeds")}
+                         | {"coverage": str(Path(args.out) / "coverage.json")}))
+        return 0
     obj = load_object(args.object, args.object_mesh)
     rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale,
                  grasp=not args.no_grasp)

@@ -26,3 +26,43 @@ def _set_down(obj, rest: np.ndarray):
 def test_an_object_rests_only_where_a_nudge_does_not_make_it_fall(name, expected):
     obj = load_object(name, None)
     assert [_rests(obj, *_set_down(obj, rest), seconds=3.7) for rest in REST_POSES] == expected
+
+
+def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path, monkeypatch,
+                                                                        tiny):
+    import json
+
+    import trimesh
+
+    import teleop.record_synthetic
+    from teleop import TeleopError
+    from teleop.record_synthetic import main
+
+    meshes = tmp_path / "meshes"
+    (meshes / "sub").mkdir(parents=True)
+    trimesh.creation.box((0.05, 0.07, 0.09)).export(meshes / "box.stl")
+    trimesh.creation.cylinder(0.03, 0.1).export(meshes / "sub" / "can.obj")
+    (meshes / "broken.ply").write_text("not a mesh")
+    asked = []
+
+    def record(obj, seed, *args, **kwargs):
+        asked.append((obj.name, seed))
+        if obj.name == "can" and seed < 6:
+            raise TeleopError(f"no grasp of {obj.name}: 3 of 150 simulated grasps held")
+        return tiny()
+
+    monkeypatch.setattr(teleop.record_synthetic, "record", record)
+    out = tmp_path / "recs"
+    assert main(["--object-mesh", str(meshes), "--out", str(out), "--seed", "5", "--quiet"]) == 0
+    coverage = json.loads((out / "coverage.json").read_text())
+    rows = {r["mesh"]: r for r in coverage["per_mesh"]}
+    assert (coverage["meshes"], coverage["recorded"], coverage["seeds"]) == (3, 2, [5, 6, 7])
+    assert rows["box.stl"]["seed"] == 5 and rows["sub/can.obj"]["seed"] == 6
+    assert rows["sub/can.obj"]["recorded"] and (out / "can.npz").is_file()
+    assert not rows["broken.ply"]["recorded"] and "broken.ply" in rows["broken.ply"]["failures"][0]
+    assert asked == [("box", 5), ("can", 5), ("can", 6)]
+    # A rerun keeps what it recorded and tries only the rest.
+    main(["--object-mesh", str(meshes), "--out", str(out), "--quiet"])
+    assert asked[3:] == []
+    with pytest.raises(TeleopError, match="no .obj/.stl/.ply files"):
+        main(["--object-mesh", str(tmp_path / "recs"), "--out", str(tmp_path / "x")])
