@@ -8,9 +8,12 @@ For a batch of clean hand clouds (camera frame, metres) and their joints:
 1. A random object (surface points from ``ObjectLibrary.point_bank``), randomly rotated and
    scaled, is put near a random joint (Gaussian offset, sigma 30 mm, as the authors' code), or,
    for a share ``apart_probability`` of the objects, apart from the hand: moved from a random
-   joint along a random direction until a gap drawn in ``apart_gap`` separates it from every
-   hand point. These are the hands of a reach, where the object stands in the crop but is not
-   touched yet; the network learns that a separate blob is not a finger.
+   joint along a random direction, in 2 cm steps up to 30 cm, until a gap drawn in ``apart_gap``
+   separates it (64 of its points) from every hand point (128 of them). These are the hands of
+   a reach, where the object stands in the crop but is not touched yet; the network learns that
+   a separate blob is not a finger. As for objects near a joint, points outside the z-buffer's
+   square are dropped but depth is not cut, so an object moved along the camera axis stays whole
+   (in front of the hand it hides part of it).
 2. Hand and object points are projected into a virtual depth image and only what is nearest
    to the camera in each pixel survives (z-buffer).
 3. The survivors are the occluded cloud. They are back-projected exactly, i.e. kept at their own

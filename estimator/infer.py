@@ -62,6 +62,12 @@ class HandPose(NamedTuple):
     points: np.ndarray  # (N, 3) float32, the input cloud, camera frame
 
 
+def _check_resamples(resamples) -> None:
+    if isinstance(resamples, bool) or not isinstance(resamples, int | np.integer) \
+            or resamples < 1:
+        raise EstimatorError(f"resamples must be a positive integer, got {resamples!r}")
+
+
 def _confidence(points: np.ndarray, reconstruction: np.ndarray) -> float:
     """exp(-d / CONFIDENCE_SCALE), d the mean distance from each input point to the nearest
     reconstructed point (|a|^2 + |b|^2 - 2 a.b, one matmul)."""
@@ -84,15 +90,14 @@ class HandPoseEstimator:
     resamples: int = 1
 
     def __post_init__(self) -> None:
-        if isinstance(self.resamples, bool) or not isinstance(self.resamples, int) \
-                or self.resamples < 1:
-            raise EstimatorError(f"resamples must be a positive integer, got {self.resamples!r}")
+        _check_resamples(self.resamples)
 
     @classmethod
     def from_checkpoint(cls, path: str | os.PathLike | None = None, threads: int | None = None,
                         resamples: int = 1) -> HandPoseEstimator:
         """Load a checkpoint (None: the shipped one) with ``torch.load(weights_only=True)``;
         ``resamples`` draws of the input points per cloud are averaged."""
+        _check_resamples(resamples)
         path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
         payload = load_checkpoint(path)
         model = build_model(payload, path).eval()
@@ -107,7 +112,10 @@ class HandPoseEstimator:
     @torch.no_grad()
     def predict_points(self, clouds: list[np.ndarray], seed: int = 0) -> list[HandPose]:
         """Hand clouds (camera frame, metres) -> poses (``resamples`` draws averaged; the
-        returned input cloud and reconstruction are the first draw's)."""
+        returned input cloud and reconstruction are each cloud's first draw, and for the first
+        cloud that is the draw ``resamples=1`` makes with the same ``seed``)."""
+        if not clouds:
+            return []
         rng = np.random.default_rng(seed)
         k = self.resamples
         normalized = [normalize(c, self.points, rng) for c in clouds for _ in range(k)]

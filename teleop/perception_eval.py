@@ -6,8 +6,9 @@
 
 Each recording is seen frame by frame by ``teleop.perception.Perception`` as ``teleop.run``
 sees it (the table cut, the estimator of ``--checkpoint`` with its crop tracking, the
-``--separation``, ``--resamples`` draws of the input points averaged; a new ``Perception`` per
-recording, one estimator for all), and every
+``--separation``, ``--resamples`` draws of the input points averaged, as
+``teleop.perception.DEFAULT_RESAMPLES`` in ``teleop.run``; a new ``Perception`` per recording,
+one estimator for all), and every
 estimate is scored against the recording's true joints (camera frame, metres; ``--source
 truth`` scores the true joints themselves, the check that the scoring is right). A frame
 without an estimate counts in ``frames_without_estimate`` and in no error.

@@ -325,53 +325,95 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
 def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progress: bool = True,
                   **options) -> dict:
     """Every mesh of ``folder`` recorded into ``out`` (module docstring); returns the coverage
-    (what ``coverage.json`` holds). ``options`` go to ``record``."""
+    (what ``coverage.json`` holds, rewritten after each mesh). ``options`` go to ``record``.
+
+    A mesh is named by its path in ``folder``, ``/`` as ``__`` (``ObjectLibrary.from_folder``'s
+    names). A rerun into the same ``out`` with the same seeds and options keeps each mesh's row
+    (a recording still there, or the failures, which seeded attempts would repeat); other
+    options are refused, so that one folder never mixes recordings made differently."""
     import json
 
     from tqdm import tqdm
 
-    from estimator.errors import EstimatorError
-    from estimator.io import atomic_write
-    from estimator.objects import MESH_SUFFIXES, load_object
-    from teleop.recording import save_recording
+    from estimator.io import atomic_write, ensure_writable_dir
+    from estimator.objects import MESH_SUFFIXES
 
-    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES)
+    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
+                   and p.is_file())
     if not files:
         raise TeleopError(f"--object-mesh {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
-    stems = [f.stem for f in files]
-    clash = sorted({s for s in stems if stems.count(s) > 1})
-    if clash:
-        raise TeleopError(f"--object-mesh {folder}: meshes share a name ({', '.join(clash)}); "
-                          "each is recorded as <name>.npz")
-    out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for path in tqdm(files, desc="record_synthetic", disable=not progress, dynamic_ncols=True):
-        target = out / f"{path.stem}.npz"
-        row: dict = {"mesh": str(path.relative_to(folder)), "recording": target.name}
-        if target.is_file():
-            rows.append({**row, "recorded": True, "kept": True})
-            continue
-        failures = []
+    if out.suffix == ".npz" or out.is_file():
+        raise TeleopError(f"--out {out}: a folder of meshes is recorded into a folder, not a file")
+    ensure_writable_dir(out)
+    settings = {"seeds": list(range(seed, seed + seeds)), "options": options}
+    index = out / "coverage.json"
+    before = {}
+    if index.is_file():
         try:
-            obj = load_object(None, path)
-            for s in range(seed, seed + seeds):
-                try:
-                    save_recording(record(obj, s, **options), target)
-                    row.update(recorded=True, seed=s)
-                    break
-                except TeleopError as e:
-                    failures.append(f"seed {s}: {e}")
-        except EstimatorError as e:
-            failures.append(str(e))
-        rows.append(row if row.get("recorded") else {**row, "recorded": False,
-                                                     "failures": failures})
-    recorded = sum(r["recorded"] for r in rows)
-    coverage = {"folder": str(folder), "meshes": len(rows), "recorded": recorded,
-                "share": round(recorded / len(rows), 3), "seeds": list(range(seed, seed + seeds)),
-                "per_mesh": rows}
-    data = (json.dumps(coverage, indent=1) + "\n").encode()
-    atomic_write(out / "coverage.json", lambda f: f.write(data))
-    return coverage
+            previous = json.loads(index.read_text())
+            made = {"seeds": previous["seeds"], "options": previous["options"]}
+            rows = previous["per_mesh"]
+        except (OSError, ValueError, KeyError, TypeError) as e:
+            raise TeleopError(f"{index}: not a coverage file of record_synthetic ({e}); "
+                              "use another --out") from None
+        if made != settings:
+            raise TeleopError(f"--out {out} holds recordings made with {made}, not {settings}; "
+                              "use another --out")
+        before = {r["mesh"]: r for r in rows if isinstance(r, dict) and "mesh" in r}
+    rows = []
+
+    def save() -> dict:
+        recorded = sum(r["recorded"] for r in rows)
+        coverage = {"folder": str(folder), "meshes": len(rows), "recorded": recorded,
+                    "share": round(recorded / max(len(rows), 1), 3), **settings,
+                    "per_mesh": rows}
+        data = (json.dumps(coverage, indent=1) + "\n").encode()
+        atomic_write(index, lambda f: f.write(data))
+        return coverage
+
+    for path in tqdm(files, desc="record_synthetic", disable=not progress, dynamic_ncols=True):
+        rel = path.relative_to(folder).as_posix()
+        target = out / (rel.rsplit(".", 1)[0].replace("/", "__") + ".npz")
+        old = before.get(rel)
+        if old is not None and (not old.get("recorded") or target.is_file()):
+            rows.append(old)
+            save()
+            continue
+        rows.append({"mesh": rel} | _record_mesh(path, target, settings["seeds"], options))
+        save()
+    return save()
+
+
+def _record_mesh(path: Path, target: Path, seeds: list[int], options: dict) -> dict:
+    """One mesh of ``record_folder``: its row. An error of the mesh or of one seed is one
+    line in ``failures``; any other exception too (a folder of arbitrary meshes goes on)."""
+    from estimator.errors import EstimatorError
+    from estimator.objects import load_object
+    from teleop.recording import save_recording
+
+    row: dict = {"recording": target.name, "recorded": False, "failures": []}
+    try:
+        obj = load_object(None, path)
+    except Exception as e:  # a mesh that does not load is a row, not a stop
+        row["failures"].append(_one_line(e))
+        return row
+    for s in seeds:
+        try:
+            save_recording(record(obj, s, **options), target)
+        except (TeleopError, EstimatorError) as e:
+            row["failures"].append(f"seed {s}: {_one_line(e)}")
+            continue
+        except Exception as e:  # as above, with the error's type
+            row["failures"].append(f"seed {s}: {type(e).__name__}: {_one_line(e)}")
+            continue
+        return {"recording": target.name, "recorded": True, "seed": s,
+                "failures": row["failures"]}
+    return row
+
+
+def _one_line(e: Exception) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0][:300] if text else type(e).__name__
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -390,9 +432,9 @@ def main(argv: list[str] | None = None) -> int:
                                             "or a folder of them")
     p.add_argument("--out", required=True, help="the .npz to write (a folder for a folder)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=positive_int, default=3,
-                   help="a folder: seeds tried per mesh, from --seed (default 3)")
-    p.add_argument("--quiet", action="store_true", help="a folder: no progress bar")
+    p.add_argument("--seeds", type=positive_int, default=None,
+                   help="a folder of meshes: seeds tried per mesh, from --seed (default 3)")
+    p.add_argument("--quiet", action="store_true", help="a folder of meshes: no progress bar")
     p.add_argument("--lift", type=float, default=0.15, help="metres the object is lifted")
     p.add_argument("--no-noise", action="store_true", help="perfect depth")
     p.add_argument("--no-grasp", action="store_true",
@@ -403,12 +445,15 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.1 <= args.time_scale <= 10:
         raise TeleopError("--time-scale must lie in [0.1, 10]")
     if args.object_mesh is not None and Path(args.object_mesh).is_dir():
-        coverage = record_folder(Path(args.object_mesh), Path(args.out), args.seed, args.seeds,
+        coverage = record_folder(Path(args.object_mesh), Path(args.out), args.seed,
+                                 args.seeds or 3,
                                  not args.quiet, lift=args.lift, noise=not args.no_noise,
                                  time_scale=args.time_scale, grasp=not args.no_grasp)
         print(json.dumps({k: coverage[k] for k in ("meshes", "recorded", "share", "seeds")}
                          | {"coverage": str(Path(args.out) / "coverage.json")}))
         return 0
+    if args.seeds is not None or args.quiet:
+        raise TeleopError("--seeds and --quiet are for a folder of meshes (--object-mesh DIR)")
     obj = load_object(args.object, args.object_mesh)
     rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale,
                  grasp=not args.no_grasp)

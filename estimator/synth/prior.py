@@ -7,7 +7,7 @@ tendon coupling of real fingers, DIP = k * PIP with k drawn per hand around 2/3.
 | family     | what it is                                                       |
 |------------|------------------------------------------------------------------|
 | relaxed    | the rest posture: fingers gently curled, more so towards little  |
-| open       | flat hand, fingers spread, thumb abducted                        |
+| open       | fingers straight and spread, thumb abducted                      |
 | fist       | all fingers fully flexed, thumb over the middle phalanges        |
 | point      | index extended, other fingers in a fist                          |
 | power      | cylindrical wrap (a bottle, a handle), thumb closing over        |
@@ -21,13 +21,16 @@ tendon coupling of real fingers, DIP = k * PIP with k drawn per hand around 2/3.
 
 And one transition that is not a family of its own:
 
-| reach      | a hand on its way into a grasp: ``flat`` or ``open``, blended     |
-|            | towards a grasp family by a closure drawn in ``reach_closure``    |
+| transition | what it is                                                       |
+|------------|------------------------------------------------------------------|
+| reach      | a hand on its way into a grasp: ``flat`` or ``open``, blended    |
+|            | towards a grasp family by a closure drawn in ``reach_closure``   |
 
-A sample is a reach with probability ``reach_probability`` (its ``family`` is the start, its
-``blend_family`` the grasp it is closing into, ``blend`` the closure). Otherwise it draws a
-family by weight; with probability ``blend_probability`` it is blended with a
-second family at a uniform ratio (so the space between families is covered too); grasp families
+A sample is a reach with probability ``reach_probability``: its start (``REACH_STARTS``) and its
+grasp (``GRASP_FAMILIES``) are drawn uniformly, whatever the weights, and it is stored as a blend
+(``family`` the start, ``blend_family`` the grasp it is closing into, ``blend`` the closure).
+Otherwise it draws a family by weight; with probability ``blend_probability`` it is blended with
+a second family at a uniform ratio (so the space between families is covered too); grasp families
 get an aperture factor (object size) that scales their flexion; then Gaussian noise per joint,
 the DIP coupling, clipping to the anatomical limits, and rejection of poses whose capsules
 interpenetrate more than ``max_penetration`` (checked on the actual hand shape).

@@ -108,7 +108,8 @@ def test_objects_apart_leave_a_gap_and_objects_near_do_not(batch, bank):
         gaps[share] = _cdist(obj, hand).amin(dim=(1, 2))
     lo, hi = AugmentConfig().apart_gap
     # The clearance is checked on point subsets, so the full clouds may come a little closer.
-    assert (gaps[1.0] > 0.5 * lo).all() and (gaps[1.0] < hi + 0.1).all()
+    # Steps of 2 cm: the first that clears the gap leaves at most one step more.
+    assert (gaps[1.0] > 0.5 * lo).all() and (gaps[1.0] < hi + 0.025).all()
     assert gaps[0.0].median() < 0.005 < gaps[1.0].median()
 
 

@@ -138,7 +138,7 @@ def test_resampling_averages_draws_of_the_input_points(short_recording):
     a, b = one.predict_points([cloud])[0], four.predict_points([cloud])[0]
     # The first of the four draws is the single draw: its input cloud is the same points.
     np.testing.assert_array_equal(a.points, b.points)
-    assert 0 < b.confidence <= 1
+    assert abs(b.confidence - a.confidence) < 0.2  # a mean of four draws' confidences
     # The average differs from one draw, by the few mm that point sampling moves the joints.
     shift = np.linalg.norm(a.joints - b.joints, axis=1)
     assert 1e-5 < shift.mean() < 0.01

@@ -31,6 +31,7 @@ def test_an_object_rests_only_where_a_nudge_does_not_make_it_fall(name, expected
 def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path, monkeypatch,
                                                                         tiny):
     import json
+    import re
 
     import trimesh
 
@@ -53,16 +54,29 @@ def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path
 
     monkeypatch.setattr(teleop.record_synthetic, "record", record)
     out = tmp_path / "recs"
-    assert main(["--object-mesh", str(meshes), "--out", str(out), "--seed", "5", "--quiet"]) == 0
+    args = ["--object-mesh", str(meshes), "--out", str(out), "--seed", "5", "--quiet"]
+    assert main(args) == 0
     coverage = json.loads((out / "coverage.json").read_text())
     rows = {r["mesh"]: r for r in coverage["per_mesh"]}
     assert (coverage["meshes"], coverage["recorded"], coverage["seeds"]) == (3, 2, [5, 6, 7])
     assert rows["box.stl"]["seed"] == 5 and rows["sub/can.obj"]["seed"] == 6
-    assert rows["sub/can.obj"]["recorded"] and (out / "can.npz").is_file()
+    assert rows["sub/can.obj"]["failures"] == [
+        "seed 5: no grasp of can: 3 of 150 simulated grasps held"]
+    assert (out / "sub__can.npz").is_file() and (out / "box.npz").is_file()
     assert not rows["broken.ply"]["recorded"] and "broken.ply" in rows["broken.ply"]["failures"][0]
     assert asked == [("box", 5), ("can", 5), ("can", 6)]
-    # A rerun keeps what it recorded and tries only the rest.
-    main(["--object-mesh", str(meshes), "--out", str(out), "--quiet"])
-    assert asked[3:] == []
-    with pytest.raises(TeleopError, match="no .obj/.stl/.ply files"):
-        main(["--object-mesh", str(tmp_path / "recs"), "--out", str(tmp_path / "x")])
+    # A rerun keeps every row (the recordings, the seeded failures) and records only what is
+    # missing.
+    (out / "box.npz").unlink()
+    main(args)
+    assert asked[3:] == [("box", 5)]
+    assert json.loads((out / "coverage.json").read_text())["per_mesh"] == coverage["per_mesh"]
+    with pytest.raises(TeleopError, match=r"holds recordings made with .*use another --out"):
+        main(args + ["--no-grasp"])
+    with pytest.raises(TeleopError, match=r"recorded into a folder, not a file"):
+        main(["--object-mesh", str(meshes), "--out", str(tmp_path / "r.npz")])
+    with pytest.raises(TeleopError, match=re.escape("no .obj/.stl/.ply files")):
+        main(["--object-mesh", str(out), "--out", str(tmp_path / "x")])
+    with pytest.raises(TeleopError, match="--seeds and --quiet are for a folder"):
+        main(["--object-mesh", str(meshes / "box.stl"), "--out", str(tmp_path / "b.npz"),
+              "--seeds", "2"])

@@ -64,6 +64,9 @@ def test_the_flat_hand_holds_its_fingers_together():
     spread = hand.keypoints()
     gap = lambda k: np.linalg.norm(k[8] - k[20])  # noqa: E731  index tip to little tip
     assert gap(flat) < 0.8 * gap(spread)
+    # The thumb lies alongside the index, nearer its base than the open hand's thumb.
+    thumb = lambda k: np.linalg.norm(k[4] - k[6])  # noqa: E731  thumb tip to index PIP
+    assert thumb(flat) < 0.85 * thumb(spread)
 
 
 def test_dip_follows_pip(samples):
