@@ -77,8 +77,8 @@ PRESETS: dict[str, ModelConfig] = {
     # The paper's widths (docs/paper.md), for a GPU.
     "paper": ModelConfig(),
     # Same structure, narrower, for a CPU: about 10x fewer multiply-adds per point than
-    # "paper": two cores train it at about 4 steps of batch 32 a second
-    # (`python -m estimator.bench`), so the shipped checkpoint's 43,099 steps are about three
+    # "paper": two cores train it at 2-4 steps of batch 32 a second
+    # (`python -m estimator.bench`), so the shipped checkpoint's 51,099 steps are four to seven
     # hours of two CPU cores.
     "cpu": ModelConfig(stages=((32, 1), (64, 1), (128, 1)), fusion=(128, 128),
                        head=(256, 128), latent=64, fold=(128, 128, 64),
