@@ -167,7 +167,7 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
     from estimator.synth.prior import FAMILY_NAMES
 
     sim, hand = GraspSimulator(cache_size=1), HandModel()
-    held = tried = 0
+    held = tried = under_table = fell = 0
     for _ in range(attempts):
         grasp, _ = sim.grasp(obj, HandShape(), rng)
         if not grasp.held:
@@ -194,15 +194,18 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
             hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
             start, end, radius = hand.capsules_world()
             if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
-                continue  # fingers under the table
+                under_table += 1
+                continue
             obj_quat = quat_from_matrix(world_obj_rot)
             if not _rests(obj, obj_pos, obj_quat, rest_seconds):
+                fell += 1
                 continue
             return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
                         FAMILY_NAMES[grasp.family])
     raise TeleopError(f"no grasp of {obj.name} held with the palm down and the object resting "
                       f"on the table: {held} of {attempts} simulated grasps held, {tried} "
-                      "placements of them tried; try another --seed or object")
+                      f"placements of them tried ({under_table} with fingers under the table, "
+                      f"{fell} where the object does not rest); try another --seed or object")
 
 
 def _smooth(u: float) -> float:

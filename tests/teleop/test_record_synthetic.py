@@ -80,3 +80,23 @@ def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path
     with pytest.raises(TeleopError, match="--seeds and --quiet are for a folder"):
         main(["--object-mesh", str(meshes / "box.stl"), "--out", str(tmp_path / "b.npz"),
               "--seeds", "2"])
+
+
+def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
+    import re
+
+    import trimesh
+
+    from teleop import TeleopError
+    from teleop.record_synthetic import plan_grasp
+
+    trimesh.creation.box((0.2, 0.2, 0.004)).export(tmp_path / "plate.stl")
+    with pytest.raises(TeleopError) as caught:
+        plan_grasp(load_object(None, tmp_path / "plate.stl"), np.random.default_rng(0),
+                   attempts=20)
+    counts = re.search(r"(\d+) of 20 simulated grasps held, (\d+) placements of them tried "
+                       r"\((\d+) with fingers under the table, (\d+) where the object does not "
+                       r"rest\)", str(caught.value))
+    assert counts, str(caught.value)
+    held, tried, under, fell = map(int, counts.groups())
+    assert tried == under + fell and held <= 20
