@@ -106,7 +106,7 @@ def _folder_bytes(folder: Path) -> dict[str, bytes]:
 
 def test_killed_generation_leaves_whole_shards_and_resumes_to_the_same_bytes(tmp_path):
     def command(out: Path, workers: int) -> list[str]:
-        return ["estimator.synth", "generate", "--count", "96", "--shard-size", "4",
+        return ["estimator.synth", "generate", "--count", "480", "--shard-size", "4",
                 "--points", "64", "--seed", "7", "--workers", str(workers), "--out", str(out),
                 "--quiet"]
 
@@ -116,7 +116,7 @@ def test_killed_generation_leaves_whole_shards_and_resumes_to_the_same_bytes(tmp
     _kill(proc)
 
     shards = list_shards(out)
-    assert 1 <= len(shards) < 24, "killed in the middle"
+    assert 1 <= len(shards) < 120, "killed in the middle"
     assert json.loads((out / "manifest.json").read_text())["complete"] is False
     # every visible archive is a whole shard; a killed writer's file is hidden and not an .npz
     assert sorted(p.name for p in out.glob("*.npz")) == [p.name for p in shards]
@@ -131,7 +131,7 @@ def test_killed_generation_leaves_whole_shards_and_resumes_to_the_same_bytes(tmp
 
     # the same settings (the number of workers is none of them: the bytes do not depend on it)
     printed = _run(command(out, workers=1))
-    assert f"{24 - len(shards)} shards written, {len(shards)} kept" in printed
+    assert f"{120 - len(shards)} shards written, {len(shards)} kept" in printed
     assert {name: _identity(out / name) for name in before} == before, "kept, not made again"
 
     reference = tmp_path / "uninterrupted"
