@@ -8,9 +8,9 @@ Each recording is seen frame by frame by ``teleop.perception.Perception`` as ``t
 sees it (the table cut, the estimator of ``--checkpoint`` with its crop tracking, the
 ``--separation``, ``--resamples`` draws of the input points averaged, as
 ``teleop.perception.DEFAULT_RESAMPLES`` in ``teleop.run``; a new ``Perception`` per recording,
-one estimator for all), and every
-estimate is scored against the recording's true joints (camera frame, metres; ``--source
-truth`` scores the true joints themselves, the check that the scoring is right). A frame
+one estimator for all), and every estimate is scored against the recording's true joints
+(camera frame, metres; ``--source truth`` scores the true joints themselves, the check that
+the scoring is right). A frame
 without an estimate counts in ``frames_without_estimate`` and in no error.
 
 The figures (mm), over the frames with an estimate:

@@ -6,10 +6,11 @@
     python -m teleop.record_synthetic --object-mesh meshes/ --out recs/ --seeds 3
 
 Given a folder of meshes (OBJ/STL/PLY, searched recursively), each mesh is recorded into
-``--out``'s folder as ``<stem>.npz`` with the first of ``--seeds`` seeds (from ``--seed``) that
-finds a grasp, and ``coverage.json`` there lists every mesh: the seed that worked, or why none
-did (how many simulated grasps held and how many placements were tried, per seed). A rerun keeps
-the recordings it finds and tries only the rest.
+``--out``'s folder as ``<name>.npz`` (its path in the folder, ``/`` as ``__``) with the first of
+``--seeds`` seeds (from ``--seed``) that finds a grasp, and ``coverage.json`` there lists every
+mesh: the seed that worked, or why none did (per seed: how many simulated grasps held, how many
+placements were tried and why they failed). A rerun with the same settings keeps every mesh's
+row and records only the recordings that are missing.
 
 The world is the table's frame (top at z = 0, origin at its centre). The synthetic human hand
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
@@ -339,7 +340,7 @@ def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progre
     from tqdm import tqdm
 
     from estimator.io import atomic_write, ensure_writable_dir
-    from estimator.objects import MESH_SUFFIXES
+    from estimator.objects import MESH_SUFFIXES, mesh_name
 
     files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
                    and p.is_file())
@@ -376,11 +377,10 @@ def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progre
 
     for path in tqdm(files, desc="record_synthetic", disable=not progress, dynamic_ncols=True):
         rel = path.relative_to(folder).as_posix()
-        target = out / (rel.rsplit(".", 1)[0].replace("/", "__") + ".npz")
+        target = out / f"{mesh_name(rel)}.npz"
         old = before.get(rel)
         if old is not None and (not old.get("recorded") or target.is_file()):
             rows.append(old)
-            save()
             continue
         rows.append({"mesh": rel} | _record_mesh(path, target, settings["seeds"], options))
         save()
@@ -403,14 +403,11 @@ def _record_mesh(path: Path, target: Path, seeds: list[int], options: dict) -> d
     for s in seeds:
         try:
             save_recording(record(obj, s, **options), target)
-        except (TeleopError, EstimatorError) as e:
-            row["failures"].append(f"seed {s}: {_one_line(e)}")
+        except Exception as e:  # as above; an unexpected error says its type
+            kind = "" if isinstance(e, TeleopError | EstimatorError) else f"{type(e).__name__}: "
+            row["failures"].append(f"seed {s}: {kind}{_one_line(e)}")
             continue
-        except Exception as e:  # as above, with the error's type
-            row["failures"].append(f"seed {s}: {type(e).__name__}: {_one_line(e)}")
-            continue
-        return {"recording": target.name, "recorded": True, "seed": s,
-                "failures": row["failures"]}
+        return row | {"recorded": True, "seed": s}
     return row
 
 

@@ -207,7 +207,6 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     return metrics
 
 
-
 def main(argv: list[str] | None = None) -> int:
     from estimator.cli import ArgumentParser
 

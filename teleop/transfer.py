@@ -39,9 +39,8 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 The report, per source: the success rate over the grasp recordings, per split and per object
 category, the share pushed before the grasp, the share of no-grasp recordings that stayed on
 the table (``no_grasp``), the means (tracking, contact distance, loop rate) over the grasp
-recordings, the mean tracking errors and loop rate, and one row
-per recording. Each finished run is appended to ``OUT/runs.jsonl`` (``--out``), so that an
-interrupted bench resumes where it stopped.
+recordings, and one row per recording. Each finished run is appended to ``OUT/runs.jsonl``
+(``--out``), so that an interrupted bench resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -182,12 +181,13 @@ def summarise(rows: list[dict]) -> dict:
             "pushed_before_grasp": round(sum(pushed) / len(pushed), 3) if pushed else None,
         }
 
-    def mean(key: str) -> float | None:
+    reach = [r for r in rows if r.get("intent") == "reach"]
+    rows = [r for r in rows if r.get("intent") != "reach"]
+
+    def mean(key: str) -> float | None:  # over the grasp recordings
         values = [r.get(key) for r in rows if r.get(key) is not None]
         return round(float(np.mean(values)), 2) if values else None
 
-    reach = [r for r in rows if r.get("intent") == "reach"]
-    rows = [r for r in rows if r.get("intent") != "reach"]
     no_grasp = {
         "runs": len(reach),
         "stayed_on_table": sum(r["stayed"] for r in reach),

@@ -20,6 +20,7 @@ from estimator.objects.library import (
     SPLITS,
     ObjectLibrary,
     load_object,
+    mesh_name,
     open_library,
     procedural_point_bank,
 )
@@ -65,6 +66,7 @@ __all__ = [
     "SynthObject",
     "load_mesh",
     "load_object",
+    "mesh_name",
     "mesh_parts",
     "open_library",
     "procedural_object",

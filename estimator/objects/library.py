@@ -98,7 +98,7 @@ class ObjectLibrary:
             except EstimatorError as e:
                 _log.warning("skipping mesh %s: %s", f, e)
                 continue
-            name = rel.rsplit(".", 1)[0].replace("/", "__")
+            name = mesh_name(rel)
             objects[name] = SynthObject(name, category, split, tuple(parts))
         if not objects:
             raise EstimatorError(f"--objects {folder}: none of its {len(files)} meshes is usable")
@@ -157,6 +157,12 @@ def open_library(source: str | os.PathLike) -> ObjectLibrary:
     return ObjectLibrary.from_folder(source)
 
 
+def mesh_name(rel: str) -> str:
+    """The object name of a mesh at ``rel`` (posix path inside its folder): the path without
+    its suffix, ``/`` as ``__``."""
+    return rel.rsplit(".", 1)[0].replace("/", "__")
+
+
 def load_object(name: str | None, mesh: str | os.PathLike | None = None) -> SynthObject:
     """The procedural object ``name``, or, given ``mesh``, that mesh file made into an object
     named by its stem (category ``"mesh"``, split ``"user"``, convex parts as ``from_folder``
@@ -180,4 +186,5 @@ def load_object(name: str | None, mesh: str | os.PathLike | None = None) -> Synt
     return library.get(name)
 
 
-__all__ = ["SPLITS", "ObjectLibrary", "load_object", "open_library", "procedural_point_bank"]
+__all__ = ["SPLITS", "ObjectLibrary", "load_object", "mesh_name", "open_library",
+           "procedural_point_bank"]
