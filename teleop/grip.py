@@ -98,12 +98,14 @@ class ContactPlaces:
     per frame in which two of the human's fingertips (the recording's true joints) are within
     ``engage`` of the recorded object and the robot touches the simulated one, the mean over
     those fingertips of the distance, in the object's own frame, from the surface point under
-    the fingertip to the nearest robot-object contact."""
+    the fingertip to the nearest robot-object contact; and where, in the object's frame, the
+    robot's contacts lie on average over those frames."""
 
     def __init__(self, obj, engage: float = GripSettings.engage):
         self.proximity = ObjectProximity(obj)
         self.engage = engage
         self.distances: list[float] = []  # m, per frame both touched
+        self.robot_points: list[np.ndarray] = []  # (3,) object frame, per frame both touched
         self.human_frames = 0
 
     def add(self, human_world: np.ndarray, human_object_pose: np.ndarray,
@@ -120,13 +122,17 @@ class ContactPlaces:
         robot = in_object_frame(robot_points_world, robot_object_pose)
         gaps = np.linalg.norm(human[:, None] - robot[None], axis=2).min(axis=1)
         self.distances.append(float(gaps.mean()))
+        self.robot_points.append(robot.mean(axis=0))
 
     def figures(self) -> dict:
-        """``contact_distance_mm`` (mean over the frames both touched, None without any) and
-        the frame counts."""
+        """``contact_distance_mm`` (mean over the frames both touched, None without any),
+        ``robot_contact_point_m`` (the robot's contacts' mean there, object frame) and the
+        frame counts."""
         return {
             "contact_distance_mm": round(1000 * float(np.mean(self.distances)), 1)
             if self.distances else None,
+            "robot_contact_point_m": np.mean(self.robot_points, axis=0).round(4).tolist()
+            if self.robot_points else None,
             "contact_frames": {"human": self.human_frames, "both": len(self.distances)},
         }
 

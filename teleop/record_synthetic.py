@@ -3,6 +3,7 @@
     python -m teleop.record_synthetic --object mug_001 --out rec.npz --seed 0
     python -m teleop.record_synthetic --object-mesh bunny.obj --out rec.npz
     python -m teleop.record_synthetic --object mug_001 --out reach.npz --no-grasp
+    python -m teleop.record_synthetic --object capsule_003 --out end.npz --grasp-at end
     python -m teleop.record_synthetic --object-mesh meshes/ --out recs/ --seeds 3
 
 Given a folder of meshes (OBJ/STL/PLY, searched recursively), each mesh is recorded into
@@ -16,8 +17,10 @@ The world is the table's frame (top at z = 0, origin at its centre). The synthet
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
 turned so that its palm faces down with the fingers along +y (where the robot hands of
 ``assets/hands`` reach from), and the object is set on the table in the pose that grasp implies
-(rejected when that pose would not rest or when the hand would go through the table). Then,
-at 30 Hz:
+(rejected when that pose would not rest or when the hand would go through the table). With
+``--grasp-at end`` the grasp takes a long object (its longest side at least ``ELONGATED`` times
+its next) by one of its ends (``END_REACH``, ``END_HELD``), and ``meta`` says where:
+``grasp_point``, the mean of its fingertips in the object's frame (metres). Then, at 30 Hz:
 
 =========  ====================================================================================
 approach   from 12 cm behind and 16 cm above, the hand opens and moves over the object
@@ -72,6 +75,14 @@ WANTED_PALM = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])  # fingers +y,
 MAX_PALM_OFFSET = np.deg2rad(35)
 REST_NUDGE = 0.2  # rad/s: the push a rest pose must not fall from (``_rests``)
 REST_DROP = 0.002  # m: how far its centre may sink after the push
+# A grasp of one end (``--grasp-at end``): of an object whose longest side is at least
+# ``ELONGATED`` times its next, the hand is put to the point ``END_REACH`` of the way from the
+# middle of its bounds to one end (which end: drawn per attempt), and the grasp counts when
+# its fingertips' mean lies at least ``END_HELD`` of the way out on that side (``end_side``).
+ELONGATED = 1.5
+END_REACH = 0.5
+END_HELD = 0.2
+GRASP_AT = ("middle", "end")
 REST_POSES = (np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
               np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]))  # as built, on one side, another
 
@@ -87,6 +98,7 @@ class Plan:
     object_quat: np.ndarray  # (4,)
     object_in_hand: np.ndarray  # (4, 4) palm body from object
     family: str
+    grasp_point: np.ndarray | None = None  # (3,) object frame: an end grasp's fingertips' mean
 
 
 def _rot(axis, angle: float) -> np.ndarray:
@@ -157,20 +169,50 @@ def _placements(in_hand: np.ndarray, frame: np.ndarray):
     return [(h, w) for _, h, w in sorted(found, key=lambda f: f[0])]
 
 
+def long_axis(obj) -> tuple[np.ndarray, np.ndarray, float]:
+    """The middle of ``obj``'s bounds (object frame), its longest side's unit axis and half
+    that side's length (m); a one-line error for an object not long enough to have ends
+    (``ELONGATED``)."""
+    lo = np.min([m.bounds[0] for m in obj.meshes], axis=0)
+    hi = np.max([m.bounds[1] for m in obj.meshes], axis=0)
+    extents = hi - lo
+    long, middle = np.sort(extents)[::-1][:2]
+    if long < ELONGATED * middle:
+        raise TeleopError(f"{obj.name} has no ends to grasp: its longest side is "
+                          f"{long / middle:.2f}x its next, under {ELONGATED}x")
+    axis = np.zeros(3)
+    axis[int(np.argmax(extents))] = 1.0
+    return (lo + hi) / 2, axis, float(long / 2)
+
+
+def end_side(obj, point: np.ndarray) -> float:
+    """Where along ``obj``'s long axis a point of its frame lies: -1 and 1 at its ends, 0 at
+    its middle."""
+    centre, axis, half = long_axis(obj)
+    return float((np.asarray(point) - centre) @ axis / half)
+
+
 def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
-               rest_seconds: float = 3.5) -> Plan:
+               rest_seconds: float = 3.5, at: str = "middle") -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
     table (``_rests`` for ``rest_seconds``, a recording's length and more) and whose hand
-    stays above it."""
-    from estimator.skeleton import JOINT_INDEX
+    stays above it; ``at="end"``: a grasp of one of its ends (``END_REACH``)."""
+    from estimator.skeleton import JOINT_INDEX, TIPS
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
     from estimator.synth.prior import FAMILY_NAMES
 
+    if at not in GRASP_AT:
+        raise TeleopError(f"--grasp-at must be one of {', '.join(GRASP_AT)}, not {at!r}")
+    axis = long_axis(obj) if at == "end" else None
     sim, hand = GraspSimulator(cache_size=1), HandModel()
-    held = tried = under_table = fell = 0
+    held = tried = under_table = fell = elsewhere = 0
     for _ in range(attempts):
-        grasp, _ = sim.grasp(obj, HandShape(), rng)
+        side = point = None
+        if axis is not None:
+            side = float(rng.choice([-1.0, 1.0]))
+            point = axis[0] + side * END_REACH * axis[2] * axis[1]
+        grasp, _ = sim.grasp(obj, HandShape(), rng, grasp_point=point)
         if not grasp.held:
             continue
         held += 1
@@ -182,6 +224,11 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
         mujoco.mju_quat2Mat(obj_rot, grasp.object_pose[3:])
         in_hand = np.eye(4)
         in_hand[:3, :3], in_hand[:3, 3] = obj_rot.reshape(3, 3), grasp.object_pose[:3]
+        if side is not None:  # where the fingertips took it, in the object's frame
+            point = (k[list(TIPS)].mean(axis=0) - in_hand[:3, 3]) @ in_hand[:3, :3]
+            if side * end_side(obj, point) < END_HELD:
+                elsewhere += 1
+                continue
         # The object rests upright or on a side, turned about the vertical so that the hand
         # comes as near palm-down, fingers forward as it can; each rest pose's best turn is
         # tried, nearest first, and those too far from palm-down are rejected.
@@ -202,11 +249,14 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
                 fell += 1
                 continue
             return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
-                        FAMILY_NAMES[grasp.family])
-    raise TeleopError(f"no grasp of {obj.name} held with the palm down and the object resting "
-                      f"on the table: {held} of {attempts} simulated grasps held, {tried} "
-                      f"placements of them tried ({under_table} with fingers under the table, "
-                      f"{fell} where the object does not rest); try another --seed or object")
+                        FAMILY_NAMES[grasp.family], point)
+    where = " by one end" if axis is not None else ""
+    nearer = f", {elsewhere} of them nearer its middle" if axis is not None else ""
+    raise TeleopError(f"no grasp of {obj.name}{where} held with the palm down and the object "
+                      f"resting on the table: {held} of {attempts} simulated grasps held"
+                      f"{nearer}, {tried} placements of them tried ({under_table} with fingers "
+                      f"under the table, {fell} where the object does not rest); try another "
+                      "--seed or object")
 
 
 def _smooth(u: float) -> float:
@@ -268,16 +318,16 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
 
 
 def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: float = 1.0,
-           grasp: bool = True):
-    """Render the recording (``grasp=False``: ``--no-grasp``); returns a
-    ``teleop.recording.Recording``."""
+           grasp: bool = True, at: str = "middle"):
+    """Render the recording (``grasp=False``: ``--no-grasp``; ``at``: ``--grasp-at``);
+    returns a ``teleop.recording.Recording``."""
     from estimator.synth.hand import HandModel, build_hand_spec
     from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera
     from teleop.recording import Recording
 
     rng = np.random.default_rng(seed)
     seconds = sum(duration for _, duration in (PHASES if grasp else REACH_PHASES)) * time_scale
-    plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5)
+    plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5, at=at)
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
@@ -321,6 +371,8 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
         "phases": [name for name, *_ in frames], "lift_m": lift,
         "intent": "grasp" if grasp else "reach",
     }
+    if plan.grasp_point is not None:
+        meta["grasp_point"] = plan.grasp_point.round(6).tolist()
     return Recording(depth=depth, intrinsics=CAMERA.as_array().astype(np.float64),
                      timestamps=np.arange(len(frames)) / FPS, joints=joints,
                      camera_to_world=cam_to_world, meta=meta)
@@ -441,6 +493,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="the hand reaches and withdraws open: the object must stay")
     p.add_argument("--time-scale", type=float, default=1.0,
                    help="phase durations times this (0.5: twice as fast, half the frames)")
+    p.add_argument("--grasp-at", choices=GRASP_AT, default="middle",
+                   help="end: the hand takes a long object by one of its ends")
     args = p.parse_args(argv)
     if not 0.1 <= args.time_scale <= 10:
         raise TeleopError("--time-scale must lie in [0.1, 10]")
@@ -448,7 +502,8 @@ def main(argv: list[str] | None = None) -> int:
         coverage = record_folder(Path(args.object_mesh), Path(args.out), args.seed,
                                  args.seeds or 3,
                                  not args.quiet, lift=args.lift, noise=not args.no_noise,
-                                 time_scale=args.time_scale, grasp=not args.no_grasp)
+                                 time_scale=args.time_scale, grasp=not args.no_grasp,
+                                 at=args.grasp_at)
         print(json.dumps({k: coverage[k] for k in ("meshes", "recorded", "share", "seeds")}
                          | {"coverage": str(Path(args.out) / "coverage.json")}))
         return 0
@@ -456,7 +511,7 @@ def main(argv: list[str] | None = None) -> int:
         raise TeleopError("--seeds and --quiet are for a folder of meshes (--object-mesh DIR)")
     obj = load_object(args.object, args.object_mesh)
     rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale,
-                 grasp=not args.no_grasp)
+                 grasp=not args.no_grasp, at=args.grasp_at)
     save_recording(rec, args.out)
     size = Path(args.out).stat().st_size
     print(json.dumps({"written": args.out, "frames": rec.frames, "bytes": size,

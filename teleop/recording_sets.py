@@ -30,6 +30,7 @@ from teleop import TeleopError
 SEED = 100
 SET_VERSION = 2  # raised whenever the recordings of the same seed change
 REACH = "reach"  # the kind of no-grasp recordings
+END = "end"  # the kind of grasps of one end of a long object
 
 
 def set_name(seed: int = SEED) -> str:
@@ -101,8 +102,9 @@ def _check_scorable(path: Path) -> None:
 
 def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     """The first ``count`` recordings of ``make_recordings`` for ``split`` (``REACH``: the
-    attempts of split ``all``, recorded ``--no-grasp``) and ``seed`` in ``folder``: those there
-    are reused, the others made (failed attempts noted in ``skipped.json``)."""
+    attempts of split ``all``, recorded ``--no-grasp``; ``END``: ``_end_attempts``) and ``seed``
+    in ``folder``: those there are reused, the others made (failed attempts noted in
+    ``skipped.json``)."""
     from estimator.io import write_json
     from estimator.objects import ObjectLibrary
     from teleop.cli import ERRORS
@@ -115,8 +117,10 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     skipped = json.loads(noted.read_text()) if noted.is_file() else []
     tried = {(s["object"], s["seed"]) for s in skipped}
     library, written = ObjectLibrary.procedural(), []
-    reach = split == REACH
-    for name, attempt_seed in attempts("all" if reach else split, seed, count):
+    reach, end = split == REACH, split == END
+    planned = (_end_attempts(library, seed, count) if end
+               else attempts("all" if reach else split, seed, count))
+    for name, attempt_seed in planned:
         if len(written) == count:
             break
         path = folder / f"rec_{len(written):03d}_{name}.npz"
@@ -126,7 +130,8 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
         if (name, attempt_seed) in tried:
             continue
         try:
-            rec = record(library.get(name), attempt_seed, grasp=not reach)
+            rec = record(library.get(name), attempt_seed, grasp=not reach,
+                         at="end" if end else "middle")
         except ERRORS as e:
             skipped.append({"object": name, "seed": attempt_seed, "error": str(e)})
             write_json(noted, skipped)
@@ -139,4 +144,23 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     return written
 
 
-__all__ = ["REACH", "SEED", "SET_VERSION", "recording_files", "seeded_set", "set_name"]
+def _end_attempts(library, seed: int, count: int) -> list[tuple[str, int]]:
+    """The (object, seed) attempts of the ``END`` kind: ``make_recordings``' attempts of split
+    ``all`` for ``6 * count + 10`` recordings, in order, with the objects that have no ends
+    left out (``record_synthetic.long_axis``)."""
+    from teleop.imitation.make_recordings import attempts
+    from teleop.record_synthetic import long_axis
+
+    def long(name: str) -> bool:
+        try:
+            long_axis(library.get(name))
+        except TeleopError:
+            return False
+        return True
+
+    names = {n for n, _ in attempts("all", seed, 6 * count + 10)}
+    keep = {n for n in names if long(n)}
+    return [(n, s) for n, s in attempts("all", seed, 6 * count + 10) if n in keep]
+
+
+__all__ = ["END", "REACH", "SEED", "SET_VERSION", "recording_files", "seeded_set", "set_name"]

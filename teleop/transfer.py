@@ -7,10 +7,12 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
-each are ``teleop.perception_eval``'s, and the first 16 of the set's no-grasp recordings (kind
-``reach``: the hand reaches and withdraws open). ``--quick`` takes the first 4 of each split and
-2 no-grasp ones. A recording must name a procedural object (a mesh object needs ``teleop.run
---object-mesh``); one whose meta says ``"intent": "reach"`` is a no-grasp recording.
+each are ``teleop.perception_eval``'s, the first 16 of the set's no-grasp recordings (kind
+``reach``: the hand reaches and withdraws open) and the first 16 of its grasps of one end of a
+long object (kind ``end``). ``--quick`` takes the first 4 of each split and 2 of each kind. A
+recording must name a procedural object (a mesh object needs ``teleop.run --object-mesh``);
+one whose meta says ``"intent": "reach"`` is a no-grasp recording, one with a ``grasp_point``
+a grasp of one end.
 
 Per run (``teleop.run`` without video), the figures are read from its ``metrics.json`` and
 ``trajectory.npz``:
@@ -24,6 +26,10 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
                    rested and ended on the table top (not pushed off it); ``disturbed``: it
                    moved more than ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at
                    some point; ``gripped``: the hand's grip (``teleop.grip``) pressed in it
+``held_there``     grasps of one end (``record_synthetic --grasp-at end``): lifted, with the
+                   robot's contacts, in the object's frame, on the half of the object the
+                   human's fingertips held (``human_end_side``, ``robot_end_side``: -1 and 1
+                   at the ends of its long axis, 0 at its middle)
 ``contact``        ``contact_distance_mm``: how far, on the object, the robot's contacts were
                    from the human's fingertip contacts (``teleop.grip.ContactPlaces``), mean
                    over the frames both touched; the report's mean is over the runs with any
@@ -38,9 +44,10 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 
 The report, per source: the success rate over the grasp recordings, per split and per object
 category, the share pushed before the grasp, the share of no-grasp recordings that stayed on
-the table (``no_grasp``), the means (tracking, contact distance, loop rate) over the grasp
-recordings, and one row per recording. Each finished run is appended to ``OUT/runs.jsonl``
-(``--out``), so that an interrupted bench resumes where it stopped.
+the table (``no_grasp``), the grasps of one end held there and their contact distance
+(``end_grasps``, not counted in the success rate), the means (tracking, contact distance, loop
+rate) over the grasp recordings, and one row per recording. Each finished run is appended to
+``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped.
 """
 
 from __future__ import annotations
@@ -62,6 +69,8 @@ DEFAULT_COUNT = 48  # recordings per object split
 QUICK_COUNT = 4
 REACH_COUNT = 16  # no-grasp recordings in the default set
 QUICK_REACH_COUNT = 2
+END_COUNT = 16  # grasps of one end of a long object in the default set
+QUICK_END_COUNT = 2
 STAY_RISE = 0.01  # m
 PUSH_SHIFT = 0.01  # m
 PUSH_TURN_DEG = 10.0
@@ -95,7 +104,8 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
     from teleop.run import run
 
     meta = load_recording(recording).meta
-    if recorded_object(meta) is None:
+    target = recorded_object(meta)
+    if target is None:
         raise TeleopError(
             f"{recording}: names no procedural object to grasp (a mesh object is "
             "scored with teleop.run --object-mesh)"
@@ -120,6 +130,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
     track = m["tracking_error_mm"] or {}
     reach = meta.get("intent") == "reach"
     rise = m.get("object_lift_m")
+    end = _end_row(target, meta, m) if "grasp_point" in meta and not reach else {}
     return {
         "recording": _key(recording),
         "source": source,
@@ -140,7 +151,26 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "loop_fps": m["loop_fps"],
         "grip_frames": m.get("grip_frames", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
+        **end,
         **scored,
+    }
+
+
+def _end_row(obj, meta: dict, metrics: dict) -> dict:
+    """A grasp of one end (``record_synthetic --grasp-at end``): where along the object's long
+    axis the human's fingertips and the robot's contacts were (``record_synthetic.end_side``:
+    -1 and 1 at the ends), and ``held_there``: lifted, with the robot's contacts on the
+    human's half of the object."""
+    from teleop.record_synthetic import end_side
+
+    human = end_side(obj, meta["grasp_point"])
+    point = metrics.get("robot_contact_point_m")
+    robot = None if point is None else round(end_side(obj, point), 3)
+    return {
+        "grasp_at": "end",
+        "human_end_side": round(human, 3),
+        "robot_end_side": robot,
+        "held_there": bool(metrics["grasp_success"] and robot is not None and human * robot > 0),
     }
 
 
@@ -182,7 +212,8 @@ def summarise(rows: list[dict]) -> dict:
         }
 
     reach = [r for r in rows if r.get("intent") == "reach"]
-    rows = [r for r in rows if r.get("intent") != "reach"]
+    ends = [r for r in rows if r.get("grasp_at") == "end"]
+    rows = [r for r in rows if r.get("intent") != "reach" and r.get("grasp_at") != "end"]
 
     def mean(key: str) -> float | None:  # over the grasp recordings
         values = [r.get(key) for r in rows if r.get(key) is not None]
@@ -211,9 +242,20 @@ def summarise(rows: list[dict]) -> dict:
         "penetration_p95_mm": round(float(np.percentile([r["penetration_mm"] for r in scored],
                                                         95)), 2) if scored else None,
     }
+    end_distances = [r["contact_distance_mm"] for r in ends
+                     if r.get("contact_distance_mm") is not None]
+    by_end = {
+        "runs": len(ends),
+        "success": sum(r["success"] for r in ends),
+        "held_there": sum(r["held_there"] for r in ends),
+        "held_there_rate": round(sum(r["held_there"] for r in ends) / len(ends), 3)
+        if ends else None,
+        "contact_distance_mm": round(float(np.mean(end_distances)), 2) if end_distances else None,
+    }
     return {
         **(rate(rows) if rows else {"runs": 0}),
         "no_grasp": no_grasp,
+        "end_grasps": by_end,
         "grasp_eval": grasps,
         "splits": {k: rate(v) for k, v in sorted(by["split"].items())},
         "categories": {k: rate(v) for k, v in sorted(by["category"].items())},
@@ -326,17 +368,18 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--json", action="store_true", help="print the whole report as JSON")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    from teleop.recording_sets import REACH, recording_files, seeded_set
+    from teleop.recording_sets import END, REACH, recording_files, seeded_set
 
     sources = tuple(s for s in args.sources.split(",") if s)
     _check_sources(sources)  # before any recording is made
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
     reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
+    ends = QUICK_END_COUNT if args.quick else END_COUNT
     files = (
         recording_files(args.recordings)
         if args.recordings
         else seeded_set(
-            {"train": count, "test": count, REACH: reach}, progress=not args.quiet
+            {"train": count, "test": count, REACH: reach, END: ends}, progress=not args.quiet
         )
     )
     report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
@@ -346,11 +389,12 @@ def main(argv: list[str] | None = None) -> int:
     else:
         for source, s in report["sources"].items():
             splits = ", ".join(f"{k} {v['success']}/{v['runs']}" for k, v in s["splits"].items())
-            ng = s["no_grasp"]
+            ng, end = s["no_grasp"], s["end_grasps"]
             print(
                 f"{report['hand']} {source}: {s.get('success', 0)}/{s['runs']} lifted "
                 f"({splits}); pushed before the grasp {s.get('pushed_before_grasp')}; "
-                f"no-grasp left on the table {ng['stayed_on_table']}/{ng['runs']}; tracking "
+                f"no-grasp left on the table {ng['stayed_on_table']}/{ng['runs']}; one end "
+                f"held there {end['held_there']}/{end['runs']}; tracking "
                 f"palm {s['palm_tracking_mm']} mm, fingertips {s['fingertip_tracking_mm']} mm"
             )
     return 0

@@ -8,7 +8,9 @@ A grasp:
    spherical;
 2. places the object where that family holds things (against the palm for power and spherical
    grasps, between the closed pose's thumb and finger tips for precision grasps), backing it off
-   along the palm normal until the open preshape does not touch it;
+   along the palm normal until the open preshape does not touch it; given a ``grasp_point``
+   (object frame), the object is first shifted along the palm so that this point of it lies
+   over where its origin would (a grasp of one end of a long object);
 3. closes the fingers under position control, from a preshape (the family's flexion x 0.2) to
    past the family's closed pose (flexion x 1.4), over ``close_time`` with gravity off, so that
    they stop where they meet the object, and lets the contacts settle;
@@ -134,7 +136,10 @@ class GraspSimulator:
         return scene
 
     def grasp(self, obj: SynthObject, shape: HandShape, rng: np.random.Generator,
-              family: str | None = None) -> tuple[GraspResult, _ObjectScene]:
+              family: str | None = None, grasp_point: np.ndarray | None = None,
+              ) -> tuple[GraspResult, _ObjectScene]:
+        """One grasp (module docstring); ``grasp_point``: where on the object (its own frame,
+        metres) the hand takes it, None for where the family puts it."""
         cfg = self.config
         scene = self.scene(obj)
         m, d, hand = scene.model, scene.data, scene.hand
@@ -156,6 +161,9 @@ class GraspSimulator:
         m.opt.gravity[:] = 0.0
         rotation = self._object_rotation(family, obj, rng)
         position = self._object_position(family, hand, closed, rotation, scene, shape)
+        if grasp_point is not None:  # along the palm: the family's depth stays
+            shift = rotation @ np.asarray(grasp_point, dtype=np.float64)
+            position = position - shift * [1.0, 1.0, 0.0]
         qa = scene.object_qpos
         d.qpos[qa:qa + 3], d.qpos[qa + 3:qa + 7] = position, quat_from_matrix(rotation)
         hand.set_pose(preshape)

@@ -147,6 +147,13 @@ class Retargeter:
             model.geom_conaffinity[g] |= COLLISION_BIT
         # (geoms, geoms) pairs mink keeps apart; empty without collisions
         self.collision_pairs = pairs if collisions else []
+        # The simulator's limit constraint holds a joint ``margin`` inside its range (Adroit's
+        # arm slides stop 10 mm short): the IK's limits are the range the joint can reach.
+        for j in range(model.njnt):
+            if model.jnt_limited[j] and int(model.jnt_type[j]) in SCALAR_JOINTS:
+                lo, hi = model.jnt_range[j]
+                margin = min(float(model.jnt_margin[j]), (hi - lo) / 4)
+                model.jnt_range[j] = lo + margin, hi - margin
         return model
 
     def reset(self, qpos: np.ndarray | None = None) -> None:

@@ -94,3 +94,5 @@ def test_contact_places_are_compared_in_the_objects_frame():
     figures = places.figures()
     assert figures["contact_frames"] == {"human": 2, "both": 1}
     assert figures["contact_distance_mm"] == pytest.approx(10.0, abs=0.2)
+    # the robot's contact in the object's frame: on its +x face, 1 cm up
+    assert figures["robot_contact_point_m"] == pytest.approx([half, 0.0, 0.01], abs=1e-4)

@@ -100,3 +100,16 @@ def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
     assert counts, str(caught.value)
     held, tried, under, fell = map(int, counts.groups())
     assert tried == under + fell and held <= 20
+
+
+def test_a_grasp_of_one_end_holds_the_object_there():
+    from teleop import TeleopError
+    from teleop.record_synthetic import END_HELD, end_side, plan_grasp
+
+    cylinder = load_object("cylinder_002", None)
+    end = plan_grasp(cylinder, np.random.default_rng(1), at="end")
+    assert abs(end_side(cylinder, end.grasp_point)) >= END_HELD
+    middle = plan_grasp(cylinder, np.random.default_rng(1))
+    assert middle.grasp_point is None
+    with pytest.raises(TeleopError, match="sphere_003 has no ends to grasp"):
+        plan_grasp(load_object("sphere_003", None), np.random.default_rng(0), at="end")

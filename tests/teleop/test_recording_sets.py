@@ -56,3 +56,25 @@ def test_the_no_grasp_kind_is_recorded_open_from_both_splits(tmp_path, monkeypat
     test = set(ObjectLibrary.procedural().names("test"))
     splits = {name in test for name, _ in asked}
     assert splits == {True, False}  # objects of both splits
+
+
+def test_the_end_kind_grasps_one_end_of_long_objects_only(tmp_path, monkeypatch, tiny):
+    import teleop.record_synthetic
+    from estimator.objects import ObjectLibrary
+    from teleop.record_synthetic import long_axis
+    from teleop.recording_sets import END
+
+    monkeypatch.setenv("HOME", str(tmp_path))
+    asked = []
+
+    def record(obj, seed, *args, at="middle", **kwargs):
+        asked.append((obj.name, at))
+        return tiny()
+
+    monkeypatch.setattr(teleop.record_synthetic, "record", record)
+    files = seeded_set({END: 4}, progress=False)
+    assert [f.parent.name for f in files] == [END] * 4
+    assert all(at == "end" for _, at in asked)
+    library = ObjectLibrary.procedural()
+    for name, _ in asked:
+        long_axis(library.get(name))  # each has ends: no error

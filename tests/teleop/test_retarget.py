@@ -122,6 +122,21 @@ def test_streaming_respects_limits_and_velocity():
         prev = q
 
 
+def test_the_ik_keeps_to_the_range_the_simulator_lets_a_joint_reach():
+    """Adroit's arm slides stop their 10 mm limit margin short of the range's ends in MuJoCo:
+    the IK is told the range less that margin, and the robot's own model keeps its range."""
+    robot = load_robot("adroit")
+    r = Retargeter(robot)
+    j = robot.model.joint("robot/ARTy").id
+    assert robot.model.jnt_margin[j] == pytest.approx(0.01)
+    np.testing.assert_allclose(robot.model.jnt_range[j], [0.0, 0.2])
+    np.testing.assert_allclose(r.model.jnt_range[j], [0.01, 0.19])
+    stream = pose_stream(robot, 30, seed=3)
+    for joints in stream:  # a hand 30 cm below the table pulls the arm to its lowest
+        r.step(joints - [0.0, 0.0, 0.3], 1 / 30)
+    assert r.configuration.q[robot.model.jnt_qposadr[j]] == pytest.approx(0.01, abs=1e-4)
+
+
 def test_least_squares_baseline_reaches_the_human_hand_and_keeps_the_limits(human):
     robot = load_robot("human")
     r = Retargeter(robot)
