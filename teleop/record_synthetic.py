@@ -17,10 +17,13 @@ The world is the table's frame (top at z = 0, origin at its centre). The synthet
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
 turned so that its palm faces down with the fingers along +y (where the robot hands of
 ``assets/hands`` reach from), and the object is set on the table in the pose that grasp implies
-(rejected when that pose would not rest or when the hand would go through the table). With
-``--grasp-at end`` the grasp takes a long object (its longest side at least ``ELONGATED`` times
-its next) by one of its ends (``END_REACH``, ``END_HELD``), and ``meta`` says where:
-``grasp_point``, the mean of its fingertips in the object's frame (metres). Then, at 30 Hz:
+(rejected when that pose would not rest or when the hand would go through the table). The
+search (``plan_grasp``) first tries the grasp families that suit the object's size with the
+object turned at random in the hand, then every family with the object turned as it rests on
+the table under a palm-down hand. With ``--grasp-at end`` the grasp takes a long object (its
+longest side at least ``ELONGATED`` times its next) by one of its ends (``END_REACH``,
+``END_HELD``), and ``meta`` says where: ``grasp_point``, the mean of its fingertips in the
+object's frame (metres). Then, at 30 Hz:
 
 =========  ====================================================================================
 approach   from 12 cm behind and 16 cm above, the hand opens and moves over the object
@@ -192,71 +195,107 @@ def end_side(obj, point: np.ndarray) -> float:
     return float((np.asarray(point) - centre) @ axis / half)
 
 
+# The grasp search's second round (``plan_grasp``): every family in turn, the object turned in
+# the hand as one of its rest poses would be under a palm-down hand.
+PLACED_FAMILIES = ("pinch", "tripod", "lateral", "power", "spherical")
+
+
 def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
                rest_seconds: float = 3.5, at: str = "middle") -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
     table (``_rests`` for ``rest_seconds``, a recording's length and more) and whose hand
-    stays above it; ``at="end"``: a grasp of one of its ends (``END_REACH``)."""
-    from estimator.skeleton import JOINT_INDEX, TIPS
+    stays above it; ``at="end"``: a grasp of one of its ends (``END_REACH``).
+
+    First ``attempts`` grasps of the families that suit the object's size, the object turned
+    at random in the hand (``GraspSimulator``); if none is placed, ``attempts`` more of
+    ``PLACED_FAMILIES`` in turn, the object turned in the hand as one of ``REST_POSES`` is
+    under a palm-down hand, fingers along +y, at a random turn about the vertical."""
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
-    from estimator.synth.prior import FAMILY_NAMES
 
     if at not in GRASP_AT:
         raise TeleopError(f"--grasp-at must be one of {', '.join(GRASP_AT)}, not {at!r}")
     axis = long_axis(obj) if at == "end" else None
     sim, hand = GraspSimulator(cache_size=1), HandModel()
-    held = tried = under_table = fell = elsewhere = 0
-    for _ in range(attempts):
-        side = point = None
+    counts = dict.fromkeys(("held", "tried", "under_table", "fell", "elsewhere"), 0)
+    palm_down = WANTED_PALM @ _open_palm_frame(hand).T  # world_from_palm-body, palm down
+    for k in range(2 * attempts):
+        family = rotation = side = point = None
+        if k >= attempts:  # the second round
+            family = PLACED_FAMILIES[k % len(PLACED_FAMILIES)]
+            rest = REST_POSES[(k // len(PLACED_FAMILIES)) % len(REST_POSES)]
+            rotation = palm_down.T @ _rot([0, 0, 1], rng.uniform(-np.pi, np.pi)) @ rest
         if axis is not None:
             side = float(rng.choice([-1.0, 1.0]))
             point = axis[0] + side * END_REACH * axis[2] * axis[1]
-        grasp, _ = sim.grasp(obj, HandShape(), rng, grasp_point=point)
-        if not grasp.held:
-            continue
-        held += 1
-        hand.set_pose(grasp.angles)
-        k = hand.keypoints().astype(np.float64)
-        # the palm frame (teleop.hands) of the grasp, in the palm body's frame
-        frame = palm_frame(k[0], k[JOINT_INDEX["index_mcp"]], k[JOINT_INDEX["little_mcp"]])
-        obj_rot = np.empty(9)
-        mujoco.mju_quat2Mat(obj_rot, grasp.object_pose[3:])
-        in_hand = np.eye(4)
-        in_hand[:3, :3], in_hand[:3, 3] = obj_rot.reshape(3, 3), grasp.object_pose[:3]
-        if side is not None:  # where the fingertips took it, in the object's frame
-            point = (k[list(TIPS)].mean(axis=0) - in_hand[:3, 3]) @ in_hand[:3, :3]
-            if side * end_side(obj, point) < END_HELD:
-                elsewhere += 1
-                continue
-        # The object rests upright or on a side, turned about the vertical so that the hand
-        # comes as near palm-down, fingers forward as it can; each rest pose's best turn is
-        # tried, nearest first, and those too far from palm-down are rejected.
-        placements = _placements(in_hand[:3, :3], frame)
-        xy = rng.uniform(-0.03, 0.03, 2) if placements else None  # where on the table
-        for hand_rot, world_obj_rot in placements:
-            tried += 1
-            verts = np.concatenate([m.vertices for m in obj.meshes]) @ world_obj_rot.T
-            obj_pos = np.array([xy[0], xy[1], 0.001 - verts[:, 2].min()])
-            hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
-            hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
-            start, end, radius = hand.capsules_world()
-            if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
-                under_table += 1
-                continue
-            obj_quat = quat_from_matrix(world_obj_rot)
-            if not _rests(obj, obj_pos, obj_quat, rest_seconds):
-                fell += 1
-                continue
-            return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
-                        FAMILY_NAMES[grasp.family], point)
+        grasp, _ = sim.grasp(obj, HandShape(), rng, family, point, rotation)
+        plan = _place(obj, grasp, hand, rng, rest_seconds, side, counts) if grasp.held else None
+        if plan is not None:
+            return plan
+    c = counts
     where = " by one end" if axis is not None else ""
-    nearer = f", {elsewhere} of them nearer its middle" if axis is not None else ""
+    nearer = f", {c['elsewhere']} of them nearer its middle" if axis is not None else ""
     raise TeleopError(f"no grasp of {obj.name}{where} held with the palm down and the object "
-                      f"resting on the table: {held} of {attempts} simulated grasps held"
-                      f"{nearer}, {tried} placements of them tried ({under_table} with fingers "
-                      f"under the table, {fell} where the object does not rest); try another "
-                      "--seed or object")
+                      f"resting on the table: {c['held']} of {2 * attempts} simulated grasps "
+                      f"held{nearer}, {c['tried']} placements of them tried ({c['under_table']} "
+                      f"with fingers under the table, {c['fell']} where the object does not "
+                      "rest); try another --seed or object")
+
+
+def _open_palm_frame(hand) -> np.ndarray:
+    """The palm frame (``teleop.hands.palm_frame``) of the synthetic hand at rest, in its palm
+    body's frame."""
+    from estimator.skeleton import JOINT_INDEX
+
+    hand.set_pose(np.zeros(22))
+    k = hand.keypoints().astype(np.float64)
+    return palm_frame(k[0], k[JOINT_INDEX["index_mcp"]], k[JOINT_INDEX["little_mcp"]])
+
+
+def _place(obj, grasp, hand, rng: np.random.Generator, rest_seconds: float,
+           side: float | None, counts: dict) -> Plan | None:
+    """The held ``grasp`` set down palm down on the table (``plan_grasp``), or None (why, in
+    ``counts``); ``side``: the end an end grasp must hold."""
+    from estimator.skeleton import JOINT_INDEX, TIPS
+    from estimator.synth.prior import FAMILY_NAMES
+
+    counts["held"] += 1
+    hand.set_pose(grasp.angles)
+    k = hand.keypoints().astype(np.float64)
+    # the palm frame (teleop.hands) of the grasp, in the palm body's frame
+    frame = palm_frame(k[0], k[JOINT_INDEX["index_mcp"]], k[JOINT_INDEX["little_mcp"]])
+    obj_rot = np.empty(9)
+    mujoco.mju_quat2Mat(obj_rot, grasp.object_pose[3:])
+    in_hand = np.eye(4)
+    in_hand[:3, :3], in_hand[:3, 3] = obj_rot.reshape(3, 3), grasp.object_pose[:3]
+    point = None
+    if side is not None:  # where the fingertips took it, in the object's frame
+        point = (k[list(TIPS)].mean(axis=0) - in_hand[:3, 3]) @ in_hand[:3, :3]
+        if side * end_side(obj, point) < END_HELD:
+            counts["elsewhere"] += 1
+            return None
+    # The object rests upright or on a side, turned about the vertical so that the hand comes
+    # as near palm-down, fingers forward as it can; each rest pose's best turn is tried,
+    # nearest first, and those too far from palm-down are rejected.
+    placements = _placements(in_hand[:3, :3], frame)
+    xy = rng.uniform(-0.03, 0.03, 2) if placements else None  # where on the table
+    for hand_rot, world_obj_rot in placements:
+        counts["tried"] += 1
+        verts = np.concatenate([m.vertices for m in obj.meshes]) @ world_obj_rot.T
+        obj_pos = np.array([xy[0], xy[1], 0.001 - verts[:, 2].min()])
+        hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
+        hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
+        start, end, radius = hand.capsules_world()
+        if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
+            counts["under_table"] += 1
+            continue
+        obj_quat = quat_from_matrix(world_obj_rot)
+        if not _rests(obj, obj_pos, obj_quat, rest_seconds):
+            counts["fell"] += 1
+            continue
+        return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
+                    FAMILY_NAMES[grasp.family], point)
+    return None
 
 
 def _smooth(u: float) -> float:

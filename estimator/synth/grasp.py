@@ -137,9 +137,10 @@ class GraspSimulator:
 
     def grasp(self, obj: SynthObject, shape: HandShape, rng: np.random.Generator,
               family: str | None = None, grasp_point: np.ndarray | None = None,
-              ) -> tuple[GraspResult, _ObjectScene]:
+              rotation: np.ndarray | None = None) -> tuple[GraspResult, _ObjectScene]:
         """One grasp (module docstring); ``grasp_point``: where on the object (its own frame,
-        metres) the hand takes it, None for where the family puts it."""
+        metres) the hand takes it, None for where the family puts it; ``rotation``: the
+        object's (3, 3) in the hand frame, None for the family's (``_object_rotation``)."""
         cfg = self.config
         scene = self.scene(obj)
         m, d, hand = scene.model, scene.data, scene.hand
@@ -159,7 +160,8 @@ class GraspSimulator:
 
         mujoco.mj_resetData(m, d)
         m.opt.gravity[:] = 0.0
-        rotation = self._object_rotation(family, obj, rng)
+        if rotation is None:
+            rotation = self._object_rotation(family, obj, rng)
         position = self._object_position(family, hand, closed, rotation, scene, shape)
         if grasp_point is not None:  # along the palm: the family's depth stays
             shift = rotation @ np.asarray(grasp_point, dtype=np.float64)

@@ -19,7 +19,10 @@ pinch          DexPilot-like: for each finger, the robot thumb-tip -> fingertip 
                the human's *unscaled* one, weighted fully below ``pinch_near`` and fading to
                zero at ``pinch_far``; small pinches survive scaling.
 posture        a small pull towards the model's reference pose (regularisation).
-limits         joint limits; the joint couplings of the hand's MJCF (limited fixed tendons,
+limits         joint limits, each drawn in by the joint's limit ``margin`` (MuJoCo's limit
+               constraint holds a joint that far inside its range: the IK asks only for
+               what the simulated joint reaches); the joint couplings of the hand's MJCF
+               (limited fixed tendons,
                e.g. Adroit's distal joint following the middle one: ``coupling``), so that
                the simulated hand, which enforces them, can reach the IK's pose; in
                streaming also a velocity limit (``velocity_limit``); and mink's

@@ -93,7 +93,7 @@ def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
     trimesh.creation.box((0.2, 0.2, 0.004)).export(tmp_path / "plate.stl")
     with pytest.raises(TeleopError) as caught:
         plan_grasp(load_object(None, tmp_path / "plate.stl"), np.random.default_rng(0),
-                   attempts=20)
+                   attempts=10)
     counts = re.search(r"(\d+) of 20 simulated grasps held, (\d+) placements of them tried "
                        r"\((\d+) with fingers under the table, (\d+) where the object does not "
                        r"rest\)", str(caught.value))
