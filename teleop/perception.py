@@ -35,8 +35,8 @@ if TYPE_CHECKING:
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 # The separation teleop.run, perception_eval and transfer use unless told otherwise: on the
-# seeded set it lifts 9 of 96 objects against 3 without, pushes 12% of them before the grasp
-# against 46%, and leaves all 16 that the hand never grasped on the table, against 14
+# seeded set it lifts 13 of 96 objects against 4 without, pushes 12% of them before the grasp
+# against 46%, and leaves all 16 that the hand never grasped on the table, against 12
 # (RESULTS.md).
 DEFAULT_SEPARATION = "grow"
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
