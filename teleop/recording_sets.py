@@ -151,16 +151,16 @@ def _end_attempts(library, seed: int, count: int) -> list[tuple[str, int]]:
     from teleop.imitation.make_recordings import attempts
     from teleop.record_synthetic import long_axis
 
-    def long(name: str) -> bool:
+    def has_ends(name: str) -> bool:
         try:
             long_axis(library.get(name))
         except TeleopError:
             return False
         return True
 
-    names = {n for n, _ in attempts("all", seed, 6 * count + 10)}
-    keep = {n for n in names if long(n)}
-    return [(n, s) for n, s in attempts("all", seed, 6 * count + 10) if n in keep]
+    planned = attempts("all", seed, 6 * count + 10)
+    ends = {n: has_ends(n) for n in dict.fromkeys(n for n, _ in planned)}
+    return [(n, s) for n, s in planned if ends[n]]
 
 
 __all__ = ["END", "REACH", "SEED", "SET_VERSION", "recording_files", "seeded_set", "set_name"]

@@ -130,7 +130,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
     track = m["tracking_error_mm"] or {}
     reach = meta.get("intent") == "reach"
     rise = m.get("object_lift_m")
-    end = _end_row(target, meta, m) if "grasp_point" in meta and not reach else {}
+    end = _end_row(target, meta, m, str(recording)) if "grasp_point" in meta and not reach else {}
     return {
         "recording": _key(recording),
         "source": source,
@@ -156,14 +156,19 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
     }
 
 
-def _end_row(obj, meta: dict, metrics: dict) -> dict:
+def _end_row(obj, meta: dict, metrics: dict, source: str = "recording") -> dict:
     """A grasp of one end (``record_synthetic --grasp-at end``): where along the object's long
     axis the human's fingertips and the robot's contacts were (``record_synthetic.end_side``:
     -1 and 1 at the ends), and ``held_there``: lifted, with the robot's contacts on the
     human's half of the object."""
+    from teleop import is_finite_number
     from teleop.record_synthetic import end_side
 
-    human = end_side(obj, meta["grasp_point"])
+    point = meta["grasp_point"]
+    if not isinstance(point, list) or len(point) != 3 or not all(map(is_finite_number, point)):
+        raise TeleopError(f"{source}: meta 'grasp_point' must be 3 finite numbers (metres, the "
+                          f"object's frame), not {str(point)[:60]}")
+    human = end_side(obj, point)
     point = metrics.get("robot_contact_point_m")
     robot = None if point is None else round(end_side(obj, point), 3)
     return {

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import teleop.transfer as tr
+from teleop import TeleopError
 from teleop.cli import run as run_cli
 
 
@@ -138,6 +139,8 @@ def test_grasps_of_one_end_are_scored_apart_by_where_the_robot_held():
     s = tr.summarise(rows)
     assert (s["success"], s["runs"]) == (1, 1)  # the ends apart from the success rate
     assert s["end_grasps"]["runs"] == 2 and s["end_grasps"]["held_there"] == 1
+    with pytest.raises(TeleopError, match=r"r\.npz: meta 'grasp_point' must be 3 finite"):
+        tr._end_row(cylinder, {"grasp_point": [0.0, "x"]}, {"grasp_success": True}, "r.npz")
 
 
 def test_a_recording_that_reaches_and_withdraws_open_leaves_the_object(tmp_path):
