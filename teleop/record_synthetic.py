@@ -176,8 +176,7 @@ def long_axis(obj) -> tuple[np.ndarray, np.ndarray, float]:
     """The middle of ``obj``'s bounds (object frame), its longest side's unit axis and half
     that side's length (m); a one-line error for an object not long enough to have ends
     (``ELONGATED``)."""
-    lo = np.min([m.bounds[0] for m in obj.meshes], axis=0)
-    hi = np.max([m.bounds[1] for m in obj.meshes], axis=0)
+    lo, hi = obj.bounds
     extents = hi - lo
     long, middle = np.sort(extents)[::-1][:2]
     if long < ELONGATED * middle:
@@ -215,7 +214,7 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
 
     if at not in GRASP_AT:
         raise TeleopError(f"--grasp-at must be one of {', '.join(GRASP_AT)}, not {at!r}")
-    axis = long_axis(obj) if at == "end" else None
+    ends = long_axis(obj) if at == "end" else None
     sim, hand = GraspSimulator(cache_size=1), HandModel()
     counts = dict.fromkeys(("held", "tried", "under_table", "fell", "elsewhere"), 0)
     palm_down = WANTED_PALM @ _open_palm_frame(hand).T  # world_from_palm-body, palm down
@@ -225,16 +224,17 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
             family = PLACED_FAMILIES[k % len(PLACED_FAMILIES)]
             rest = REST_POSES[(k // len(PLACED_FAMILIES)) % len(REST_POSES)]
             rotation = palm_down.T @ _rot([0, 0, 1], rng.uniform(-np.pi, np.pi)) @ rest
-        if axis is not None:
+        if ends is not None:
+            centre, direction, half = ends
             side = float(rng.choice([-1.0, 1.0]))
-            point = axis[0] + side * END_REACH * axis[2] * axis[1]
+            point = centre + side * END_REACH * half * direction
         grasp, _ = sim.grasp(obj, HandShape(), rng, family, point, rotation)
         plan = _place(obj, grasp, hand, rng, rest_seconds, side, counts) if grasp.held else None
         if plan is not None:
             return plan
     c = counts
-    where = " by one end" if axis is not None else ""
-    nearer = f", {c['elsewhere']} of them nearer its middle" if axis is not None else ""
+    where = " by one end" if ends is not None else ""
+    nearer = f", {c['elsewhere']} of them nearer its middle" if ends is not None else ""
     raise TeleopError(f"no grasp of {obj.name}{where} held with the palm down and the object "
                       f"resting on the table: {c['held']} of {2 * attempts} simulated grasps "
                       f"held{nearer}, {c['tried']} placements of them tried ({c['under_table']} "

@@ -111,6 +111,10 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
             "scored with teleop.run --object-mesh)"
         )
     obj = meta.get("object") if isinstance(meta.get("object"), dict) else {}
+    reach = meta.get("intent") == "reach"
+    # a grasp of one end: where the human held it, checked before the run
+    human_end = (_human_end_side(target, meta, str(recording))
+                 if "grasp_point" in meta and not reach else None)
     with tempfile.TemporaryDirectory(prefix="transfer-") as tmp:
         m = run(
             str(recording),
@@ -128,9 +132,8 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         scored = _grasp_scores(f"{tmp}/run", hand) if grasp_eval and m["grasp_success"] else {}
     phases = meta.get("phases") if isinstance(meta.get("phases"), list) else None
     track = m["tracking_error_mm"] or {}
-    reach = meta.get("intent") == "reach"
     rise = m.get("object_lift_m")
-    end = _end_row(target, meta, m, str(recording)) if "grasp_point" in meta and not reach else {}
+    end = _end_row(target, human_end, m) if human_end is not None else {}
     return {
         "recording": _key(recording),
         "source": source,
@@ -156,11 +159,10 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
     }
 
 
-def _end_row(obj, meta: dict, metrics: dict, source: str = "recording") -> dict:
-    """A grasp of one end (``record_synthetic --grasp-at end``): where along the object's long
-    axis the human's fingertips and the robot's contacts were (``record_synthetic.end_side``:
-    -1 and 1 at the ends), and ``held_there``: lifted, with the robot's contacts on the
-    human's half of the object."""
+def _human_end_side(obj, meta: dict, source: str = "recording") -> float:
+    """Where along the object's long axis the human's fingertips held a grasp of one end
+    (``record_synthetic --grasp-at end``, meta ``grasp_point``; ``record_synthetic.end_side``:
+    -1 and 1 at the ends); a one-line error for a malformed ``grasp_point``."""
     from teleop import is_finite_number
     from teleop.record_synthetic import end_side
 
@@ -168,7 +170,15 @@ def _end_row(obj, meta: dict, metrics: dict, source: str = "recording") -> dict:
     if not isinstance(point, list) or len(point) != 3 or not all(map(is_finite_number, point)):
         raise TeleopError(f"{source}: meta 'grasp_point' must be 3 finite numbers (metres, the "
                           f"object's frame), not {str(point)[:60]}")
-    human = end_side(obj, point)
+    return end_side(obj, point)
+
+
+def _end_row(obj, human: float, metrics: dict) -> dict:
+    """A grasp of one end, its human's side ``human`` (``_human_end_side``): where along the
+    object's long axis the robot's contacts were, and ``held_there``: lifted, with the
+    robot's contacts on the human's half of the object."""
+    from teleop.record_synthetic import end_side
+
     point = metrics.get("robot_contact_point_m")
     robot = None if point is None else round(end_side(obj, point), 3)
     return {

@@ -84,9 +84,15 @@ class SynthObject:
         return out
 
     @property
+    def bounds(self) -> np.ndarray:
+        """(2, 3) the lowest and highest corner of the box holding every part (object frame)."""
+        corners = np.array([m.bounds for m in self.meshes])
+        return np.array([corners[:, 0].min(axis=0), corners[:, 1].max(axis=0)])
+
+    @property
     def extents(self) -> np.ndarray:
-        bounds = np.array([m.bounds for m in self.meshes])
-        return bounds[:, 1].max(axis=0) - bounds[:, 0].min(axis=0)
+        lo, hi = self.bounds
+        return hi - lo
 
     @property
     def radius(self) -> float:

@@ -115,7 +115,8 @@ class Retargeter:
     # -- set-up ------------------------------------------------------------------------------
     def _ik_model(self, collisions: bool) -> mujoco.MjModel:
         """A copy of the robot's model whose finger and table geoms collide with each other
-        in a bit of their own, so that mink's collision limit sees every configured pair."""
+        in a bit of their own, so that mink's collision limit sees every configured pair, and
+        whose joint ranges are drawn in by their limit margins."""
         model = copy.copy(self.robot.model)
         fingers = []
         for finger, bodies in self.config.fingers.items():

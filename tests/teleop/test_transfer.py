@@ -123,15 +123,15 @@ def test_grasps_of_one_end_are_scored_apart_by_where_the_robot_held():
     from estimator.objects import load_object
 
     cylinder = load_object("cylinder_002", None)  # long axis z, 9.6 cm
-    meta = {"grasp_point": [0.0, 0.0, 0.025]}
-    there = tr._end_row(cylinder, meta, {"grasp_success": True,
-                                         "robot_contact_point_m": [0.0, 0.02, 0.03]})
+    human = tr._human_end_side(cylinder, {"grasp_point": [0.0, 0.0, 0.025]})
+    there = tr._end_row(cylinder, human, {"grasp_success": True,
+                                          "robot_contact_point_m": [0.0, 0.02, 0.03]})
     assert there["held_there"] and there["human_end_side"] == pytest.approx(0.52, abs=0.01)
-    other = tr._end_row(cylinder, meta, {"grasp_success": True,
-                                         "robot_contact_point_m": [0.0, 0.02, -0.01]})
+    other = tr._end_row(cylinder, human, {"grasp_success": True,
+                                          "robot_contact_point_m": [0.0, 0.02, -0.01]})
     assert not other["held_there"] and other["robot_end_side"] < 0
-    dropped = tr._end_row(cylinder, meta, {"grasp_success": False,
-                                           "robot_contact_point_m": [0.0, 0.0, 0.03]})
+    dropped = tr._end_row(cylinder, human, {"grasp_success": False,
+                                            "robot_contact_point_m": [0.0, 0.0, 0.03]})
     assert not dropped["held_there"]
     rows = [_row("train", "box", True, False),
             {**_row("train", "cylinder", True, False), **there, "recording": "e1.npz"},
@@ -140,7 +140,7 @@ def test_grasps_of_one_end_are_scored_apart_by_where_the_robot_held():
     assert (s["success"], s["runs"]) == (1, 1)  # the ends apart from the success rate
     assert s["end_grasps"]["runs"] == 2 and s["end_grasps"]["held_there"] == 1
     with pytest.raises(TeleopError, match=r"r\.npz: meta 'grasp_point' must be 3 finite"):
-        tr._end_row(cylinder, {"grasp_point": [0.0, "x"]}, {"grasp_success": True}, "r.npz")
+        tr._human_end_side(cylinder, {"grasp_point": [0.0, "x"]}, "r.npz")
 
 
 def test_a_recording_that_reaches_and_withdraws_open_leaves_the_object(tmp_path):
