@@ -17,13 +17,18 @@ The world is the table's frame (top at z = 0, origin at its centre). The synthet
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
 turned so that its palm faces down with the fingers along +y (where the robot hands of
 ``assets/hands`` reach from), and the object is set on the table in the pose that grasp implies
-(rejected when that pose would not rest or when the hand would go through the table). The
-search (``plan_grasp``) first tries the grasp families that suit the object's size with the
-object turned at random in the hand, then every family with the object turned as it rests on
-the table under a palm-down hand. With ``--grasp-at end`` the grasp takes a long object (its
-longest side at least ``ELONGATED`` times its next) by one of its ends (``END_REACH``,
-``END_HELD``), and ``meta`` says where: ``grasp_point``, the mean of its fingertips in the
-object's frame (metres). Then, at 30 Hz:
+(rejected when that pose would not rest or when the hand would go through the table). A
+grasp recording is kept only if its motion lifts the object in physics: the synthetic hand's
+own model as a robot (``assets/hands/human.toml``, its grip pressing where the fingers stop),
+driven by the recording's true joints through ``teleop.run``'s loop, must lift the object and
+still hold it at the end (``lifted_when_replayed``; ``GraspSimulator`` only holds it against
+gravity for a moment with the palm fixed, and many of the grasps it passes slip out of a hand
+that lifts them). The search (``plan_grasp``) first tries the grasp families that suit the
+object's size with the object turned at random in the hand, then every family with the object
+turned as it rests on the table under a palm-down hand. With ``--grasp-at end`` the grasp
+takes a long object (its longest side at least ``ELONGATED`` times its next) by one of its
+ends (``END_REACH``, ``END_HELD``), and ``meta`` says where: ``grasp_point``, the mean of its
+fingertips in the object's frame (metres). Then, at 30 Hz:
 
 =========  ====================================================================================
 approach   from 12 cm behind and 16 cm above, the hand opens and moves over the object
@@ -86,6 +91,7 @@ ELONGATED = 1.5
 END_REACH = 0.5
 END_HELD = 0.2
 GRASP_AT = ("middle", "end")
+REPLAY_HAND = "human"  # the hand that must lift a grasp recording's object (lifted_when_replayed)
 REST_POSES = (np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
               np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]))  # as built, on one side, another
 
@@ -200,7 +206,7 @@ PLACED_FAMILIES = ("pinch", "tripod", "lateral", "power", "spherical")
 
 
 def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
-               rest_seconds: float = 3.5, at: str = "middle") -> Plan:
+               rest_seconds: float = 3.5, at: str = "middle", accept=None) -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
     table (``_rests`` for ``rest_seconds``, a recording's length and more) and whose hand
     stays above it; ``at="end"``: a grasp of one of its ends (``END_REACH``).
@@ -208,7 +214,8 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
     First ``attempts`` grasps of the families that suit the object's size, the object turned
     at random in the hand (``GraspSimulator``); if none is placed, ``attempts`` more of
     ``PLACED_FAMILIES`` in turn, the object turned in the hand as one of ``REST_POSES`` is
-    under a palm-down hand, fingers along +y, at a random turn about the vertical."""
+    under a palm-down hand, fingers along +y, at a random turn about the vertical.
+    ``accept(plan)``: a last test of a placed grasp (``record``: ``lifted_when_replayed``)."""
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
 
@@ -216,7 +223,7 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
         raise TeleopError(f"--grasp-at must be one of {', '.join(GRASP_AT)}, not {at!r}")
     ends = long_axis(obj) if at == "end" else None
     sim, hand = GraspSimulator(cache_size=1), HandModel()
-    counts = dict.fromkeys(("held", "tried", "under_table", "fell", "elsewhere"), 0)
+    counts = dict.fromkeys(("held", "tried", "under_table", "fell", "dropped", "elsewhere"), 0)
     palm_down = WANTED_PALM @ _open_palm_frame(hand).T  # world_from_palm-body, palm down
     for k in range(2 * attempts):
         family = rotation = side = point = None
@@ -229,7 +236,8 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
             side = float(rng.choice([-1.0, 1.0]))
             point = centre + side * END_REACH * half * direction
         grasp, _ = sim.grasp(obj, HandShape(), rng, family, point, rotation)
-        plan = _place(obj, grasp, hand, rng, rest_seconds, side, counts) if grasp.held else None
+        plan = (_place(obj, grasp, hand, rng, rest_seconds, side, counts, accept)
+                if grasp.held else None)
         if plan is not None:
             return plan
     c = counts
@@ -239,7 +247,8 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
                       f"resting on the table: {c['held']} of {2 * attempts} simulated grasps "
                       f"held{nearer}, {c['tried']} placements of them tried ({c['under_table']} "
                       f"with fingers under the table, {c['fell']} where the object does not "
-                      "rest); try another --seed or object")
+                      f"rest, {c['dropped']} dropped when replayed); try another --seed or "
+                      "object")
 
 
 def _open_palm_frame(hand) -> np.ndarray:
@@ -253,9 +262,9 @@ def _open_palm_frame(hand) -> np.ndarray:
 
 
 def _place(obj, grasp, hand, rng: np.random.Generator, rest_seconds: float,
-           side: float | None, counts: dict) -> Plan | None:
+           side: float | None, counts: dict, accept=None) -> Plan | None:
     """The held ``grasp`` set down palm down on the table (``plan_grasp``), or None (why, in
-    ``counts``); ``side``: the end an end grasp must hold."""
+    ``counts``); ``side``: the end an end grasp must hold; ``accept``: ``plan_grasp``'s."""
     from estimator.skeleton import JOINT_INDEX, TIPS
     from estimator.synth.prior import FAMILY_NAMES
 
@@ -293,8 +302,12 @@ def _place(obj, grasp, hand, rng: np.random.Generator, rest_seconds: float,
         if not _rests(obj, obj_pos, obj_quat, rest_seconds):
             counts["fell"] += 1
             continue
-        return Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
+        plan = Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
                     FAMILY_NAMES[grasp.family], point)
+        if accept is not None and not accept(plan):
+            counts["dropped"] += 1
+            continue
+        return plan
     return None
 
 
@@ -366,7 +379,12 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
 
     rng = np.random.default_rng(seed)
     seconds = sum(duration for _, duration in (PHASES if grasp else REACH_PHASES)) * time_scale
-    plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5, at=at)
+
+    def replayed(plan: Plan) -> bool:
+        return lifted_when_replayed(obj, plan, trajectory(plan, lift, time_scale), seed, lift)
+
+    plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5, at=at,
+                      accept=replayed if grasp else None)
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
@@ -385,7 +403,6 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
     sensor = DepthNoise()
     depth = np.zeros((len(frames), CAMERA.height, CAMERA.width), dtype=np.uint16)
     joints = np.zeros((len(frames), 21, 3), dtype=np.float32)
-    poses = []
     obj_rot_world = hand_rot_q = None
     with DepthRenderer(m, CAMERA.width, CAMERA.height) as renderer:
         renderer.scene_option.geomgroup[:] = 1
@@ -402,19 +419,46 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
             if noise:
                 metres = sensor.apply(metres, rng)
             depth[i] = depth_m_to_mm(metres)
-            poses.append(np.r_[obj_pos, plan.object_quat].round(6).tolist())
+    return Recording(depth=depth, intrinsics=CAMERA.as_array().astype(np.float64),
+                     timestamps=np.arange(len(frames)) / FPS, joints=joints,
+                     camera_to_world=cam_to_world, meta=_meta(obj, seed, plan, frames, lift, grasp))
+
+
+def _meta(obj, seed: int, plan: Plan, frames, lift: float, grasp: bool) -> dict:
+    """The recording's ``meta`` (module docstring)."""
     meta = {
         "source": "teleop.record_synthetic", "seed": seed,
         "object": {"name": obj.name, "category": obj.category, "split": obj.split},
-        "object_poses": poses, "grasp_family": plan.family, "hand_shape": "mean",
+        "object_poses": [np.r_[o, plan.object_quat].round(6).tolist() for *_, o in frames],
+        "grasp_family": plan.family, "hand_shape": "mean",
         "phases": [name for name, *_ in frames], "lift_m": lift,
         "intent": "grasp" if grasp else "reach",
     }
     if plan.grasp_point is not None:
         meta["grasp_point"] = plan.grasp_point.round(6).tolist()
-    return Recording(depth=depth, intrinsics=CAMERA.as_array().astype(np.float64),
-                     timestamps=np.arange(len(frames)) / FPS, joints=joints,
-                     camera_to_world=cam_to_world, meta=meta)
+    return meta
+
+
+def lifted_when_replayed(obj, plan: Plan, frames, seed: int, lift: float) -> bool:
+    """Whether the recording's motion lifts its object in physics: ``REPLAY_HAND``, the
+    synthetic hand's own model as a robot (its grip pressing where its fingers stop on the
+    object), driven through ``teleop.run``'s loop by the true joints of ``frames`` (world
+    frame). ``GraspSimulator``'s test holds the object for a moment with the palm fixed in
+    space; this one lifts it as the recording does and holds it to the end."""
+    from estimator.synth.hand import HandModel
+    from teleop.recording import Recording
+    from teleop.run import lifts
+
+    hand = HandModel()
+    joints = np.zeros((len(frames), 21, 3), dtype=np.float32)
+    for i, (_, angles, pos, _) in enumerate(frames):
+        hand.set_pose(angles, pos, quat_from_matrix(plan.hand_rot))
+        joints[i] = hand.keypoints()
+    rec = Recording(depth=np.zeros((len(frames), 1, 1), dtype=np.uint16),
+                    intrinsics=CAMERA.as_array().astype(np.float64),
+                    timestamps=np.arange(len(frames)) / FPS, joints=joints,
+                    camera_to_world=np.eye(4), meta=_meta(obj, seed, plan, frames, lift, True))
+    return lifts(rec, obj, REPLAY_HAND)
 
 
 def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progress: bool = True,

@@ -28,7 +28,7 @@ from tqdm import tqdm
 from teleop import TeleopError
 
 SEED = 100
-SET_VERSION = 2  # raised whenever the recordings of the same seed change
+SET_VERSION = 3  # raised whenever the recordings of the same seed change
 REACH = "reach"  # the kind of no-grasp recordings
 END = "end"  # the kind of grasps of one end of a long object
 

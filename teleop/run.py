@@ -139,8 +139,10 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
          min_confidence: float, progress: bool, object_mesh: str | None = None,
-         separation: str = DEFAULT_SEPARATION, grip: bool = True) -> dict:
-    """The stages of the module docstring over ``rec``, into ``folder``; the metrics."""
+         separation: str = DEFAULT_SEPARATION, grip: bool = True, obj=None) -> dict:
+    """The stages of the module docstring over ``rec``, into ``folder``; the metrics. ``obj``:
+    the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
+    the recording (or ``object_mesh``) names."""
     from estimator.camera import transform_points
     from teleop.grip import ContactPlaces, Grip
     from teleop.hands import load_robot
@@ -155,7 +157,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     perception = (Perception(intr, rec.camera_to_world) if source == "truth"
                   else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint,
                                                   separation))
-    obj = recorded_object(rec.meta, object_mesh)
+    obj = obj if obj is not None else recorded_object(rec.meta, object_mesh)
     scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence)
@@ -205,6 +207,15 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     if places is not None:
         metrics.update(places.figures())
     return metrics
+
+
+def lifts(rec, obj, hand: str) -> bool:
+    """Whether ``hand`` driven by ``rec``'s true joints lifts ``obj`` (``grasp_success``):
+    the loop of ``run`` without video, keeping nothing."""
+    with tempfile.TemporaryDirectory() as folder:
+        metrics = _run(rec, Path(folder), hand, False, "truth", None, MIN_CONFIDENCE, False,
+                       obj=obj)
+    return bool(metrics["grasp_success"])
 
 
 def main(argv: list[str] | None = None) -> int:

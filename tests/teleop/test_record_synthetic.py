@@ -96,10 +96,25 @@ def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
                    attempts=10)
     counts = re.search(r"(\d+) of 20 simulated grasps held, (\d+) placements of them tried "
                        r"\((\d+) with fingers under the table, (\d+) where the object does not "
-                       r"rest\)", str(caught.value))
+                       r"rest, (\d+) dropped when replayed\)", str(caught.value))
     assert counts, str(caught.value)
-    held, tried, under, fell = map(int, counts.groups())
-    assert tried == under + fell and held <= 20
+    held, tried, under, fell, dropped = map(int, counts.groups())
+    assert tried == under + fell + dropped and held <= 20
+
+
+def test_a_grasp_is_recorded_only_if_the_human_hand_lifts_the_object_with_it():
+    from dataclasses import replace
+
+    from teleop import TeleopError
+    from teleop.record_synthetic import lifted_when_replayed, plan_grasp, trajectory
+
+    box = load_object("box_028", None)
+    plan = plan_grasp(box, np.random.default_rng(107))
+    assert lifted_when_replayed(box, plan, trajectory(plan), 107, 0.15)
+    slack = replace(plan, angles=0.2 * plan.angles)  # the fingers never close on it
+    assert not lifted_when_replayed(box, slack, trajectory(slack), 107, 0.15)
+    with pytest.raises(TeleopError, match=r"[1-9]\d* dropped when replayed"):
+        plan_grasp(box, np.random.default_rng(107), attempts=2, accept=lambda plan: False)
 
 
 def test_a_grasp_of_one_end_holds_the_object_there():
