@@ -380,11 +380,8 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
     rng = np.random.default_rng(seed)
     seconds = sum(duration for _, duration in (PHASES if grasp else REACH_PHASES)) * time_scale
 
-    def replayed(plan: Plan) -> bool:
-        return lifted_when_replayed(obj, plan, trajectory(plan, lift, time_scale), seed, lift)
-
     plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5, at=at,
-                      accept=replayed if grasp else None)
+                      accept=(lambda plan: lifted_when_replayed(obj, plan)) if grasp else None)
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
@@ -439,16 +436,19 @@ def _meta(obj, seed: int, plan: Plan, frames, lift: float, grasp: bool) -> dict:
     return meta
 
 
-def lifted_when_replayed(obj, plan: Plan, frames, seed: int, lift: float) -> bool:
-    """Whether the recording's motion lifts its object in physics: ``REPLAY_HAND``, the
-    synthetic hand's own model as a robot (its grip pressing where its fingers stop on the
-    object), driven through ``teleop.run``'s loop by the true joints of ``frames`` (world
-    frame). ``GraspSimulator``'s test holds the object for a moment with the palm fixed in
-    space; this one lifts it as the recording does and holds it to the end."""
+def lifted_when_replayed(obj, plan: Plan) -> bool:
+    """Whether ``plan``'s grasp lifts ``obj`` in physics: ``REPLAY_HAND``, the synthetic
+    hand's own model as a robot (its grip pressing where its fingers stop on the object),
+    driven through ``teleop.run``'s loop by the true joints (world frame) of the recording
+    ``trajectory`` makes of it at the standard pace and lift (a faster recording plays the
+    same grasp faster than a servoed hand follows). ``GraspSimulator``'s test holds the object
+    for a moment with the palm fixed in space; this one lifts it 15 cm and holds it to the
+    end."""
     from estimator.synth.hand import HandModel
     from teleop.recording import Recording
     from teleop.run import lifts
 
+    frames = trajectory(plan)
     hand = HandModel()
     joints = np.zeros((len(frames), 21, 3), dtype=np.float32)
     for i, (_, angles, pos, _) in enumerate(frames):
@@ -457,7 +457,7 @@ def lifted_when_replayed(obj, plan: Plan, frames, seed: int, lift: float) -> boo
     rec = Recording(depth=np.zeros((len(frames), 1, 1), dtype=np.uint16),
                     intrinsics=CAMERA.as_array().astype(np.float64),
                     timestamps=np.arange(len(frames)) / FPS, joints=joints,
-                    camera_to_world=np.eye(4), meta=_meta(obj, seed, plan, frames, lift, True))
+                    camera_to_world=np.eye(4), meta=_meta(obj, 0, plan, frames, 0.15, True))
     return lifts(rec, obj, REPLAY_HAND)
 
 

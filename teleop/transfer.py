@@ -286,6 +286,13 @@ def _key(recording: Path) -> str:
     return f"{recording.parent.name}/{recording.name}"
 
 
+def _digest(path: Path) -> str:
+    """The SHA-256 of a recording file, in hex."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
 def _done(log: Path | None) -> dict[tuple[str, str], dict]:
     """The rows ``log`` (``runs.jsonl``) holds, by (recording, source)."""
     if log is None or not log.is_file():
@@ -331,15 +338,20 @@ def bench(
         Path(out).mkdir(parents=True, exist_ok=True)
         log = Path(out) / "runs.jsonl"
     done = _done(log)
+    if log is not None and log.is_file() and not log.read_bytes().endswith(b"\n"):
+        with log.open("a") as f:  # a line a killed run cut short: the next row starts anew
+            f.write("\n")
     rows: dict[str, list[dict]] = {s: [] for s in sources}
     jobs = [(r, s) for s in sources for r in recordings]
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
             wanted = _settings(hand, source, checkpoint, separation, grip)
+            wanted["recording_sha256"] = _digest(recording)  # a remade file is run again
             if (row is None or any(row.get(k) != v for k, v in wanted.items())
                     or (grasp_eval and row["success"] and "grasp_lift" not in row)):
                 row = run_one(recording, hand, source, checkpoint, separation, grasp_eval, grip)
+                row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
                         f.write(json.dumps(row) + "\n")

@@ -106,13 +106,13 @@ def test_a_grasp_is_recorded_only_if_the_human_hand_lifts_the_object_with_it():
     from dataclasses import replace
 
     from teleop import TeleopError
-    from teleop.record_synthetic import lifted_when_replayed, plan_grasp, trajectory
+    from teleop.record_synthetic import lifted_when_replayed, plan_grasp
 
     box = load_object("box_028", None)
     plan = plan_grasp(box, np.random.default_rng(107))
-    assert lifted_when_replayed(box, plan, trajectory(plan), 107, 0.15)
+    assert lifted_when_replayed(box, plan)
     slack = replace(plan, angles=0.2 * plan.angles)  # the fingers never close on it
-    assert not lifted_when_replayed(box, slack, trajectory(slack), 107, 0.15)
+    assert not lifted_when_replayed(box, slack)
     with pytest.raises(TeleopError, match=r"[1-9]\d* dropped when replayed"):
         plan_grasp(box, np.random.default_rng(107), attempts=2, accept=lambda plan: False)
 

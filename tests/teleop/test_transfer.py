@@ -96,6 +96,14 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     tr.bench([short_recording], out=out, progress=False, separation="none")
     assert calls[2:] == [("estimate", "none")]  # another separation: the estimate is run again
     assert json.loads((out / "runs.jsonl").read_text().splitlines()[0])["source"] == "truth"
+    copy = tmp_path / short_recording.parent.name / short_recording.name  # the same key
+    copy.parent.mkdir()
+    copy.write_bytes(short_recording.read_bytes())
+    tr.bench([copy], out=out, progress=False, separation="none")
+    assert len(calls) == 3  # the same bytes: reused
+    copy.write_bytes(short_recording.read_bytes() + b"\0")  # a recording made anew
+    tr.bench([copy], out=out, progress=False, separation="none")
+    assert calls[3:] == [("truth", "none"), ("estimate", "none")]
 
 
 def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
