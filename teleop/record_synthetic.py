@@ -17,16 +17,16 @@ The world is the table's frame (top at z = 0, origin at its centre). The synthet
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
 turned so that its palm faces down with the fingers along +y (where the robot hands of
 ``assets/hands`` reach from), and the object is set on the table in the pose that grasp implies
-(rejected when that pose would not rest or when the hand would go through the table). A
-grasp recording is kept only if its motion lifts the object in physics: the synthetic hand's
-own model as a robot (``assets/hands/human.toml``, its grip pressing where the fingers stop),
-driven by the recording's true joints through ``teleop.run``'s loop, must lift the object and
-still hold it at the end (``lifted_when_replayed``; ``GraspSimulator`` only holds it against
-gravity for a moment with the palm fixed, and many of the grasps it passes slip out of a hand
-that lifts them). The search (``plan_grasp``) first tries the grasp families that suit the
-object's size with the object turned at random in the hand, then every family with the object
-turned as it rests on the table under a palm-down hand. With ``--grasp-at end`` the grasp
-takes a long object (its longest side at least ``ELONGATED`` times its next) by one of its
+(rejected when that pose would not rest or when the hand would go through the table). A grasp is
+recorded only if it lifts the object in physics: the synthetic hand's own model as a robot
+(``assets/hands/human.toml``, its grip pressing where the fingers stop), driven through
+``teleop.run``'s loop by the true joints of the grasp's recording at the standard pace and lift,
+must lift the object and still hold it at the end (``lifted_when_replayed``; ``GraspSimulator``
+only holds it against gravity for a moment with the palm fixed, and many of the grasps it passes
+slip out of a hand that lifts them). The search (``plan_grasp``) first tries the grasp families
+that suit the object's size with the object turned at random in the hand, then every family with
+the object turned as it rests on the table under a palm-down hand. With ``--grasp-at end`` the
+grasp takes a long object (its longest side at least ``ELONGATED`` times its next) by one of its
 ends (``END_REACH``, ``END_HELD``), and ``meta`` says where: ``grasp_point``, the mean of its
 fingertips in the object's frame (metres). Then, at 30 Hz:
 
@@ -379,7 +379,6 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
 
     rng = np.random.default_rng(seed)
     seconds = sum(duration for _, duration in (PHASES if grasp else REACH_PHASES)) * time_scale
-
     plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5, at=at,
                       accept=(lambda plan: lifted_when_replayed(obj, plan)) if grasp else None)
     frames = trajectory(plan, lift, time_scale, grasp)
@@ -457,7 +456,8 @@ def lifted_when_replayed(obj, plan: Plan) -> bool:
     rec = Recording(depth=np.zeros((len(frames), 1, 1), dtype=np.uint16),
                     intrinsics=CAMERA.as_array().astype(np.float64),
                     timestamps=np.arange(len(frames)) / FPS, joints=joints,
-                    camera_to_world=np.eye(4), meta=_meta(obj, 0, plan, frames, 0.15, True))
+                    camera_to_world=np.eye(4),  # joints in the world frame
+                    meta=_meta(obj, 0, plan, frames, 0.15, True))
     return lifts(rec, obj, REPLAY_HAND)
 
 
