@@ -35,10 +35,14 @@ if TYPE_CHECKING:
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 # The separation teleop.run, perception_eval and transfer use unless told otherwise: on the
-# seeded set it lifts 13 of 96 objects against 4 without, pushes 12% of them before the grasp
-# against 46%, and leaves all 16 that the hand never grasped on the table, against 12
+# seeded set's version 2 it lifts 13 of 96 objects against 4 without, pushes 12% of them before
+# the grasp against 46%, and leaves all 16 that the hand never grasped on the table, against 12
 # (RESULTS.md).
 DEFAULT_SEPARATION = "grow"
+# Below this confidence teleop.run keeps the hand's shape from the last frame at or above it
+# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 24 of 96 objects
+# against 19 without; 0.4 lifted 7 of the first 24 train-split ones, 0.3 8, none 6 (RESULTS.md).
+SHAPE_CONFIDENCE = 0.3
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
 DEFAULT_RESAMPLES = 1
 
@@ -139,6 +143,41 @@ class Perception:
         )
 
 
+class ShapeHold:
+    """Where the estimator is unsure, its position is trusted and its shape is not.
+
+    The estimate degrades most where the hand meets the object: the object joins the hand in
+    the crop, confidence falls, and the palm's orientation and the fingers' flexion go astray
+    while the palm's position stays near. For a frame whose confidence is under ``threshold``
+    the joints are those of the last frame at or over it (its shape: fingers and palm
+    orientation), moved by how far the palm (the mean of the wrist and the four finger MCPs)
+    moved since. Frames before any confident one, and given joints (no confidence), pass as
+    they are; ``threshold`` 0 turns it off. ``frames`` counts the frames whose shape was
+    held."""
+
+    def __init__(self, threshold: float = SHAPE_CONFIDENCE):
+        from estimator.skeleton import JOINT_INDEX
+
+        self.threshold = threshold
+        self._palm = [JOINT_INDEX[j] for j in ("wrist", "index_mcp", "middle_mcp", "ring_mcp",
+                                               "little_mcp")]
+        self._shape: np.ndarray | None = None  # the last confident frame's joints
+        self.frames = 0
+
+    def __call__(self, joints: np.ndarray | None, confidence: float | None) -> np.ndarray | None:
+        """``joints`` (21, 3), or the last confident shape at their palm's position."""
+        if joints is None or confidence is None or self.threshold <= 0:
+            return joints
+        if confidence >= self.threshold:
+            self._shape = joints
+            return joints
+        if self._shape is None:
+            return joints
+        self.frames += 1
+        palm = self._palm
+        return self._shape + (joints[palm].mean(axis=0) - self._shape[palm].mean(axis=0))
+
+
 def separation_named(name: str) -> Separation | None:
     """The settings of the separation called ``name`` (``estimator.infer.SEPARATIONS``)."""
     from estimator.infer import SEPARATIONS
@@ -185,9 +224,11 @@ def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.
 __all__ = [
     "DEFAULT_RESAMPLES",
     "DEFAULT_SEPARATION",
+    "SHAPE_CONFIDENCE",
     "TABLE_CUT",
     "Percept",
     "Perception",
+    "ShapeHold",
     "cut_table",
     "separation_named",
 ]

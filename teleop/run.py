@@ -14,7 +14,9 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    off) keeps only the
    crop's surfaces connected to the last estimate's palm (``estimator.separation``);
 3. **retarget**: the world joints go to ``teleop.retarget`` (a frame without a hand, or under
-   ``--min-confidence``, holds the last robot pose and counts in ``frames_held``); where two
+   ``--min-confidence``, holds the last robot pose and counts in ``frames_held``; a frame
+   under ``--shape-confidence`` keeps the hand's shape from the last frame over it, moved with
+   the palm, and counts in ``frames_shape_held``: ``teleop.perception.ShapeHold``); where two
    of the human's fingertips touch the simulated object, the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
    the retargeted pose, so that the fingers press what they touch;
@@ -70,7 +72,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
-from teleop.perception import DEFAULT_SEPARATION
+from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
@@ -102,7 +104,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
         object_mesh: str | None = None, separation: str = DEFAULT_SEPARATION,
-        grip: bool = True) -> dict:
+        grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
     from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -110,6 +112,8 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
     if not 0.0 <= min_confidence <= 1.0:  # NaN too: it would hold every frame
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
+    if not 0.0 <= shape_confidence <= 1.0:
+        raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
     separation_named(separation)  # an unknown name fails before any work
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
@@ -122,10 +126,12 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       object_mesh, separation, grip)
+                       object_mesh, separation, grip, shape_confidence=shape_confidence)
         metrics["input"] = str(input_path)
         if separation != "none":
             metrics["separation"] = separation
+        if source == "estimate":
+            metrics["shape_confidence"] = shape_confidence
         if object_mesh is not None:  # what teleop.grasp_eval needs to score this run
             metrics["object_mesh"] = mesh_identity(object_mesh)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
@@ -139,14 +145,15 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
          min_confidence: float, progress: bool, object_mesh: str | None = None,
-         separation: str = DEFAULT_SEPARATION, grip: bool = True, obj=None) -> dict:
+         separation: str = DEFAULT_SEPARATION, grip: bool = True, obj=None,
+         shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics. ``obj``:
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
     the recording (or ``object_mesh``) names."""
     from estimator.camera import transform_points
     from teleop.grip import ContactPlaces, Grip
     from teleop.hands import load_robot
-    from teleop.perception import Perception
+    from teleop.perception import Perception, ShapeHold
     from teleop.recording import first_object_pose, object_poses, recorded_object
     from teleop.render import RunVideo
     from teleop.retarget import Retargeter
@@ -167,6 +174,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
                if grip and obj is not None and settings.squeeze > 0 else None)
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
+    shape = ShapeHold(shape_confidence)
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
@@ -175,7 +183,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
             t0 = time.perf_counter()
             seen = (perception.given(rec.joints[t]) if source == "truth"
                     else perception.see(rec.depth[t]))
-            result = retargeter.step(seen.joints_world, float(dts[t]), seen.confidence)
+            joints = shape(seen.joints_world, seen.confidence)
+            result = retargeter.step(joints, float(dts[t]), seen.confidence)
             target = result.qpos[index]
             if gripper is not None:
                 press = (gripper.hold() if result.held  # a held frame keeps the last press
@@ -190,7 +199,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
                            scene.object_pose())
             followed = seen.joints_world is not None and not result.held
             log.add(t, seen, result.held, target, not stable,
-                    retargeter.fingertip_error(seen.joints_world) if followed else None,
+                    retargeter.fingertip_error(joints) if followed else None,
                     tracking_gaps(scene, retargeter))
             if film is not None:
                 t1 = time.perf_counter()
@@ -204,6 +213,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     metrics = log.metrics(hand, source, min_confidence, rec.joints,
                           obj.name if obj is not None else None)
     metrics["grip_frames"] = gripper.frames_engaged if gripper is not None else 0
+    metrics["frames_shape_held"] = shape.frames
     if places is not None:
         metrics.update(places.figures())
     return metrics
@@ -231,6 +241,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
                    help="frames under this confidence hold the robot's pose")
+    p.add_argument("--shape-confidence", type=float, default=SHAPE_CONFIDENCE,
+                   help="frames under this confidence keep the hand's shape from the last "
+                        "frame over it, moved with the palm (0: off)")
     p.add_argument("--object-mesh", default=None,
                    help="the mesh of a recording made with record_synthetic --object-mesh")
     p.add_argument("--separation", default=DEFAULT_SEPARATION,
@@ -242,7 +255,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
                   args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
-                  args.object_mesh, args.separation, not args.no_grip)
+                  args.object_mesh, args.separation, not args.no_grip,
+                  args.shape_confidence)
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

@@ -4,6 +4,7 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
     python -m teleop.transfer bench --hand adroit --json            # the default set
     python -m teleop.transfer bench --recordings DIR --sources truth --out runs/transfer
     python -m teleop.transfer bench --sources estimate --separation grow
+    python -m teleop.transfer bench --sources estimate --shape-confidence 0
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
@@ -62,7 +63,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
-from teleop.perception import DEFAULT_SEPARATION
+from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE
 
 SOURCES = ("truth", "estimate")
 DEFAULT_COUNT = 48  # recordings per object split
@@ -97,9 +98,10 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
 
 def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
             separation: str = DEFAULT_SEPARATION, grasp_eval: bool = False,
-            grip: bool = True) -> dict:
-    """One ``teleop.run`` (no video, ``separation`` for the estimate) of ``recording``: the
-    row of the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
+            grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
+    """One ``teleop.run`` (no video; ``separation`` and ``shape_confidence`` for the estimate)
+    of ``recording``: the row of the report; with ``grasp_eval``, a lifted run's grasp scored
+    by ``teleop.grasp_eval``."""
     from teleop.recording import load_recording, recorded_object
     from teleop.run import run
 
@@ -126,6 +128,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
             separation=separation if source == "estimate" else "none",
             grip=grip,
             progress=False,
+            shape_confidence=shape_confidence,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
@@ -138,7 +141,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "recording": _key(recording),
         "source": source,
         "intent": "reach" if reach else "grasp",
-        **_settings(hand, source, checkpoint, separation, grip),
+        **_settings(hand, source, checkpoint, separation, grip, shape_confidence),
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
@@ -190,12 +193,14 @@ def _end_row(obj, human: float, metrics: dict) -> dict:
 
 
 def _settings(hand: str, source: str, checkpoint: str | None, separation: str,
-              grip: bool) -> dict:
+              grip: bool, shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
     """What a row was run with: a resumed bench reruns the rows of other settings."""
+    estimate = source == "estimate"
     return {
         "hand": hand,
-        "checkpoint": checkpoint if source == "estimate" else None,
-        "separation": separation if source == "estimate" else "none",
+        "checkpoint": checkpoint if estimate else None,
+        "separation": separation if estimate else "none",
+        "shape_confidence": shape_confidence if estimate else None,
         "grip": grip,
     }
 
@@ -325,6 +330,7 @@ def bench(
     separation: str = DEFAULT_SEPARATION,
     grasp_eval: bool = False,
     grip: bool = True,
+    shape_confidence: float = SHAPE_CONFIDENCE,
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
     from teleop.perception import separation_named
@@ -346,11 +352,12 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            wanted = _settings(hand, source, checkpoint, separation, grip)
+            wanted = _settings(hand, source, checkpoint, separation, grip, shape_confidence)
             wanted["recording_sha256"] = _digest(recording)  # a remade file is run again
             if (row is None or any(row.get(k) != v for k, v in wanted.items())
                     or (grasp_eval and row["success"] and "grasp_lift" not in row)):
-                row = run_one(recording, hand, source, checkpoint, separation, grasp_eval, grip)
+                row = run_one(recording, hand, source, checkpoint, separation, grasp_eval, grip,
+                              shape_confidence)
                 row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
@@ -360,6 +367,7 @@ def bench(
     return {
         "hand": hand,
         "separation": separation,
+        "shape_confidence": shape_confidence,
         "recordings": len(recordings),
         "sources": {s: summarise(r) for s, r in rows.items()},
         "runs": [r for s in sources for r in rows[s]],
@@ -388,6 +396,8 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
     b.add_argument("--separation", default=DEFAULT_SEPARATION,
                    help="the estimate's hand-object separation (teleop.run --separation)")
+    b.add_argument("--shape-confidence", type=float, default=SHAPE_CONFIDENCE,
+                   help="the estimate's shape hold (teleop.run --shape-confidence; 0: off)")
     b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
     b.add_argument("--grasp-eval", action="store_true",
                    help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)")
@@ -410,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
-                   args.separation, args.grasp_eval, not args.no_grip)
+                   args.separation, args.grasp_eval, not args.no_grip, args.shape_confidence)
     if args.json:
         print(json.dumps(report))
     else:

@@ -8,7 +8,7 @@ import pytest
 
 from estimator.camera import depth_mm_to_m
 from estimator.errors import EstimatorError
-from teleop.perception import Perception, cut_table
+from teleop.perception import Perception, ShapeHold, cut_table
 from teleop.recording import load_recording
 
 
@@ -146,3 +146,18 @@ def test_resampling_averages_draws_of_the_input_points(short_recording):
     assert np.linalg.norm(draws[0] - draws[1], axis=1).mean() > 1e-5  # seeds draw differently
     with pytest.raises(EstimatorError, match="resamples must be a positive integer"):
         HandPoseEstimator.from_checkpoint(threads=1, resamples=0)
+
+
+def test_an_unsure_frame_keeps_the_last_sure_shape_at_its_own_palm():
+    rng = np.random.default_rng(0)
+    sure, unsure = rng.normal(0.0, 0.05, (2, 21, 3))
+    hold = ShapeHold(0.3)
+    assert hold(unsure, 0.1) is unsure  # nothing sure yet: as given
+    assert hold(sure, 0.6) is sure
+    moved = hold(unsure, 0.2)
+    palm = [0, 5, 9, 13, 17]  # the wrist and the four finger MCPs
+    assert moved[palm].mean(axis=0) == pytest.approx(unsure[palm].mean(axis=0))
+    assert moved - moved[0] == pytest.approx(sure - sure[0])  # the sure frame's shape
+    assert hold.frames == 1
+    assert hold(None, None) is None and hold(unsure, None) is unsure  # no hand; given joints
+    assert ShapeHold(0.0)(unsure, 0.01) is unsure  # off

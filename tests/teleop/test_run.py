@@ -163,6 +163,7 @@ def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
 @pytest.mark.parametrize(("flags", "message"), [
     ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
     ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
+    ({"shape_confidence": -0.1}, "--shape-confidence must be in [0, 1]"),
 ])
 def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, message):
     import re

@@ -83,7 +83,7 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
         tr,
         "run_one",
         lambda rec, hand, source, ckpt=None, sep="none", *_: calls.append((source, sep))
-        or {**row, "source": source, "separation": sep if source == "estimate" else "none"},
+        or {**row, **tr._settings("adroit", source, ckpt, sep, True), "source": source},
     )
     out = tmp_path / "bench"
     first = tr.bench([short_recording], out=out, progress=False)
