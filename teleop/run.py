@@ -45,6 +45,7 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
                     ``render_fps``, ``grip_frames`` (frames the grip pressed),
+                    ``frames_shape_held`` (estimates whose shape ``ShapeHold`` kept),
                     ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
                     ContactPlaces``: how far, on the object, the robot's contacts are from
                     the human's fingertip contacts; with true joints and per-frame object
