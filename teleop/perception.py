@@ -152,21 +152,24 @@ class ShapeHold:
     the joints are those of the last frame at or over it (its shape: fingers and palm
     orientation), moved by how far the palm (the mean of the wrist and the four finger MCPs)
     moved since. Frames before any confident one, and given joints (no confidence), pass as
-    they are; ``threshold`` 0 turns it off. ``frames`` counts the frames whose shape was
-    held."""
+    they are; a frame without a hand forgets the shape (the next one starts afresh);
+    ``threshold`` 0 turns it off. ``frames`` counts the frames whose shape was held (those under
+    ``teleop.run``'s ``--min-confidence`` too, which the retargeter holds whole)."""
 
     def __init__(self, threshold: float = SHAPE_CONFIDENCE):
-        from estimator.skeleton import JOINT_INDEX
+        from estimator.skeleton import PALM
 
         self.threshold = threshold
-        self._palm = [JOINT_INDEX[j] for j in ("wrist", "index_mcp", "middle_mcp", "ring_mcp",
-                                               "little_mcp")]
+        self._palm = list(PALM)
         self._shape: np.ndarray | None = None  # the last confident frame's joints
         self.frames = 0
 
     def __call__(self, joints: np.ndarray | None, confidence: float | None) -> np.ndarray | None:
         """``joints`` (21, 3), or the last confident shape at their palm's position."""
-        if joints is None or confidence is None or self.threshold <= 0:
+        if joints is None:
+            self._shape = None
+            return joints
+        if confidence is None or self.threshold <= 0:
             return joints
         if confidence >= self.threshold:
             self._shape = joints

@@ -243,12 +243,12 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
     c = counts
     where = " by one end" if ends is not None else ""
     nearer = f", {c['elsewhere']} of them nearer its middle" if ends is not None else ""
-    raise TeleopError(f"no grasp of {obj.name}{where} held with the palm down and the object "
-                      f"resting on the table: {c['held']} of {2 * attempts} simulated grasps "
-                      f"held{nearer}, {c['tried']} placements of them tried ({c['under_table']} "
-                      f"with fingers under the table, {c['fell']} where the object does not "
-                      f"rest, {c['dropped']} dropped when replayed); try another --seed or "
-                      "object")
+    raise TeleopError(f"no grasp of {obj.name}{where} held with the palm down, the object "
+                      f"resting on the table and the human hand lifting it: {c['held']} of "
+                      f"{2 * attempts} simulated grasps held{nearer}, {c['tried']} placements "
+                      f"of them tried ({c['under_table']} with fingers under the table, "
+                      f"{c['fell']} where the object does not rest, {c['dropped']} dropped when "
+                      "replayed); try another --seed or object")
 
 
 def _open_palm_frame(hand) -> np.ndarray:

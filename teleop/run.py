@@ -15,9 +15,12 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    crop's surfaces connected to the last estimate's palm (``estimator.separation``);
 3. **retarget**: the world joints go to ``teleop.retarget`` (a frame without a hand, or under
    ``--min-confidence``, holds the last robot pose and counts in ``frames_held``; a frame
-   under ``--shape-confidence`` keeps the hand's shape from the last frame over it, moved with
-   the palm, and counts in ``frames_shape_held``: ``teleop.perception.ShapeHold``); where two
-   of the human's fingertips touch the simulated object, the hand's grip (``teleop.grip``,
+   under ``--shape-confidence`` keeps the hand's shape from the last frame at or over it, moved
+   with the palm, and counts in ``frames_shape_held``: ``teleop.perception.ShapeHold``; where
+   two of its fingertips come near the simulated object, the estimated hand is moved, at most
+   ``--contact-snap`` metres, to put them on its surface: ``teleop.snap``); where
+   two of the human's fingertips touch the simulated object (as perceived, neither held nor
+   snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
    the retargeted pose, so that the fingers press what they touch;
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
@@ -46,10 +49,13 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
                     ``render_fps``, ``grip_frames`` (frames the grip pressed),
                     ``frames_shape_held`` (estimates whose shape ``ShapeHold`` kept),
+                    ``frames_snapped`` and ``snap_shift_mm`` (mean, max: the estimates that
+                    ``teleop.snap.ContactSnap`` moved, and how far),
                     ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
                     ContactPlaces``: how far, on the object, the robot's contacts are from
                     the human's fingertip contacts; with true joints and per-frame object
-                    poses), and the settings (``separation`` when one is on);
+                    poses), and the settings (``separation`` when one is on,
+                    ``shape_confidence`` and ``contact_snap`` for the estimate);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
 ==================  ==========================================================================
@@ -74,6 +80,7 @@ from tqdm import tqdm
 
 from teleop import TeleopError
 from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE
+from teleop.snap import MAX_SHIFT
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
@@ -105,7 +112,8 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
         min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
         object_mesh: str | None = None, separation: str = DEFAULT_SEPARATION,
-        grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
+        grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE,
+        contact_snap: float = MAX_SHIFT) -> dict:
     from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -115,6 +123,8 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
     if not 0.0 <= shape_confidence <= 1.0:
         raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
+    if not 0.0 <= contact_snap <= 0.1:
+        raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {contact_snap}")
     separation_named(separation)  # an unknown name fails before any work
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
@@ -127,12 +137,14 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       object_mesh, separation, grip, shape_confidence=shape_confidence)
+                       object_mesh, separation, grip, shape_confidence=shape_confidence,
+                       contact_snap=contact_snap)
         metrics["input"] = str(input_path)
         if separation != "none":
             metrics["separation"] = separation
         if source == "estimate":
             metrics["shape_confidence"] = shape_confidence
+            metrics["contact_snap"] = contact_snap
         if object_mesh is not None:  # what teleop.grasp_eval needs to score this run
             metrics["object_mesh"] = mesh_identity(object_mesh)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
@@ -147,7 +159,7 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
 def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
          min_confidence: float, progress: bool, object_mesh: str | None = None,
          separation: str = DEFAULT_SEPARATION, grip: bool = True, obj=None,
-         shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
+         shape_confidence: float = SHAPE_CONFIDENCE, contact_snap: float = 0.0) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics. ``obj``:
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
     the recording (or ``object_mesh``) names."""
@@ -159,6 +171,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     from teleop.render import RunVideo
     from teleop.retarget import Retargeter
     from teleop.sim import RobotScene
+    from teleop.snap import ContactSnap
     from teleop.trajectory import Trajectory, tracking_gaps
 
     intr, fps = rec.intrinsics_obj(), rec.fps or 30.0
@@ -176,6 +189,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
     shape = ShapeHold(shape_confidence)
+    snap = (ContactSnap(obj, contact_snap)
+            if contact_snap > 0 and source == "estimate" and obj is not None else None)
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
@@ -185,6 +200,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
             seen = (perception.given(rec.joints[t]) if source == "truth"
                     else perception.see(rec.depth[t]))
             joints = shape(seen.joints_world, seen.confidence)
+            if snap is not None:
+                joints = snap(joints, scene.object_pose())
             result = retargeter.step(joints, float(dts[t]), seen.confidence)
             target = result.qpos[index]
             if gripper is not None:
@@ -215,6 +232,8 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
                           obj.name if obj is not None else None)
     metrics["grip_frames"] = gripper.frames_engaged if gripper is not None else 0
     metrics["frames_shape_held"] = shape.frames
+    if snap is not None:
+        metrics.update(snap.figures())
     if places is not None:
         metrics.update(places.figures())
     return metrics
@@ -244,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="frames under this confidence hold the robot's pose")
     p.add_argument("--shape-confidence", type=float, default=SHAPE_CONFIDENCE,
                    help="frames under this confidence keep the hand's shape from the last "
-                        "frame over it, moved with the palm (0: off)")
+                        "frame at or over it, moved with the palm (0: off)")
     p.add_argument("--object-mesh", default=None,
                    help="the mesh of a recording made with record_synthetic --object-mesh")
     p.add_argument("--separation", default=DEFAULT_SEPARATION,
@@ -252,12 +271,15 @@ def main(argv: list[str] | None = None) -> int:
                         "grow-tight or grow-loose (estimator.separation)")
     p.add_argument("--no-grip", action="store_true",
                    help="no press where the human closed on the object (the hand's [grip])")
+    p.add_argument("--contact-snap", type=float, default=MAX_SHIFT, metavar="M",
+                   help="the estimated hand is moved at most M metres to put its fingertips "
+                        f"near the object on its surface (default {MAX_SHIFT}; 0: off)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
                   args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
                   args.object_mesh, args.separation, not args.no_grip,
-                  args.shape_confidence)
+                  args.shape_confidence, args.contact_snap)
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

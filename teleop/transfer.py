@@ -5,6 +5,7 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
     python -m teleop.transfer bench --recordings DIR --sources truth --out runs/transfer
     python -m teleop.transfer bench --sources estimate --separation grow
     python -m teleop.transfer bench --sources estimate --shape-confidence 0
+    python -m teleop.transfer bench --sources estimate --contact-snap 0
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
@@ -48,7 +49,9 @@ category, the share pushed before the grasp, the share of no-grasp recordings th
 the table (``no_grasp``), the grasps of one end held there and their contact distance
 (``end_grasps``, not counted in the success rate), the means (tracking, contact distance, loop
 rate) over the grasp recordings, and one row per recording. Each finished run is appended to
-``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped.
+``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped: a row is
+reused only for the same recording (``recording_sha256``, its bytes), hand, source and settings
+(checkpoint, separation, ``shape_confidence``, ``contact_snap``, grip).
 """
 
 from __future__ import annotations
@@ -64,6 +67,7 @@ from tqdm import tqdm
 
 from teleop import TeleopError
 from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE
+from teleop.snap import MAX_SHIFT
 
 SOURCES = ("truth", "estimate")
 DEFAULT_COUNT = 48  # recordings per object split
@@ -98,8 +102,10 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
 
 def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
             separation: str = DEFAULT_SEPARATION, grasp_eval: bool = False,
-            grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
-    """One ``teleop.run`` (no video; ``separation`` and ``shape_confidence`` for the estimate)
+            grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE,
+            contact_snap: float = MAX_SHIFT) -> dict:
+    """One ``teleop.run`` (no video; ``separation``, ``shape_confidence`` and ``contact_snap``
+    for the estimate)
     of ``recording``: the row of the report; with ``grasp_eval``, a lifted run's grasp scored
     by ``teleop.grasp_eval``."""
     from teleop.recording import load_recording, recorded_object
@@ -129,6 +135,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
             grip=grip,
             progress=False,
             shape_confidence=shape_confidence,
+            contact_snap=contact_snap,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
@@ -141,7 +148,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "recording": _key(recording),
         "source": source,
         "intent": "reach" if reach else "grasp",
-        **_settings(hand, source, checkpoint, separation, grip, shape_confidence),
+        **_settings(hand, source, checkpoint, separation, grip, shape_confidence, contact_snap),
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
@@ -156,6 +163,7 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
         "loop_fps": m["loop_fps"],
         "grip_frames": m.get("grip_frames", 0),
+        "frames_snapped": m.get("frames_snapped", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
         **end,
         **scored,
@@ -193,7 +201,8 @@ def _end_row(obj, human: float, metrics: dict) -> dict:
 
 
 def _settings(hand: str, source: str, checkpoint: str | None, separation: str,
-              grip: bool, shape_confidence: float = SHAPE_CONFIDENCE) -> dict:
+              grip: bool, shape_confidence: float = SHAPE_CONFIDENCE,
+              contact_snap: float = MAX_SHIFT) -> dict:
     """What a row was run with: a resumed bench reruns the rows of other settings."""
     estimate = source == "estimate"
     return {
@@ -201,6 +210,7 @@ def _settings(hand: str, source: str, checkpoint: str | None, separation: str,
         "checkpoint": checkpoint if estimate else None,
         "separation": separation if estimate else "none",
         "shape_confidence": shape_confidence if estimate else None,
+        "contact_snap": contact_snap if estimate else None,
         "grip": grip,
     }
 
@@ -331,12 +341,17 @@ def bench(
     grasp_eval: bool = False,
     grip: bool = True,
     shape_confidence: float = SHAPE_CONFIDENCE,
+    contact_snap: float = MAX_SHIFT,
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
     from teleop.perception import separation_named
 
     _check_sources(sources)
     separation_named(separation)  # an unknown name fails before any run
+    if not 0.0 <= shape_confidence <= 1.0:  # before any run, even where the truth rows are reused
+        raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
+    if not 0.0 <= contact_snap <= 0.1:
+        raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {contact_snap}")
     if not recordings:
         raise TeleopError("grasp transfer needs at least one recording")
     log = None
@@ -352,12 +367,13 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            wanted = _settings(hand, source, checkpoint, separation, grip, shape_confidence)
+            wanted = _settings(hand, source, checkpoint, separation, grip, shape_confidence,
+                               contact_snap)
             wanted["recording_sha256"] = _digest(recording)  # a remade file is run again
             if (row is None or any(row.get(k) != v for k, v in wanted.items())
                     or (grasp_eval and row["success"] and "grasp_lift" not in row)):
                 row = run_one(recording, hand, source, checkpoint, separation, grasp_eval, grip,
-                              shape_confidence)
+                              shape_confidence, contact_snap)
                 row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
@@ -368,6 +384,7 @@ def bench(
         "hand": hand,
         "separation": separation,
         "shape_confidence": shape_confidence,
+        "contact_snap": contact_snap,
         "recordings": len(recordings),
         "sources": {s: summarise(r) for s, r in rows.items()},
         "runs": [r for s in sources for r in rows[s]],
@@ -398,6 +415,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="the estimate's hand-object separation (teleop.run --separation)")
     b.add_argument("--shape-confidence", type=float, default=SHAPE_CONFIDENCE,
                    help="the estimate's shape hold (teleop.run --shape-confidence; 0: off)")
+    b.add_argument("--contact-snap", type=float, default=MAX_SHIFT, metavar="M",
+                   help="the estimate's contact snap (teleop.run --contact-snap; 0: off)")
     b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
     b.add_argument("--grasp-eval", action="store_true",
                    help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)")
@@ -420,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
-                   args.separation, args.grasp_eval, not args.no_grip, args.shape_confidence)
+                   args.separation, args.grasp_eval, not args.no_grip, args.shape_confidence,
+                   args.contact_snap)
     if args.json:
         print(json.dumps(report))
     else:

@@ -117,6 +117,22 @@ def test_a_grasp_is_recorded_only_if_the_human_hand_lifts_the_object_with_it():
         plan_grasp(box, np.random.default_rng(107), attempts=2, accept=lambda plan: False)
 
 
+def test_record_keeps_only_a_grasp_the_replay_lifts(monkeypatch):
+    import teleop.record_synthetic as synthetic
+    from teleop import TeleopError
+
+    replayed = []
+
+    def drops(obj, plan) -> bool:  # a human hand that drops every grasp
+        replayed.append(obj.name)
+        return False
+
+    monkeypatch.setattr(synthetic, "lifted_when_replayed", drops)
+    with pytest.raises(TeleopError, match=r"[1-9]\d* dropped when replayed"):
+        synthetic.record(load_object("box_028", None), seed=107, time_scale=0.3)
+    assert replayed and set(replayed) == {"box_028"}
+
+
 def test_a_grasp_of_one_end_holds_the_object_there():
     from teleop import TeleopError
     from teleop.record_synthetic import END_HELD, end_side, plan_grasp

@@ -38,7 +38,7 @@ def test_run_end_to_end_with_video(short_recording, tmp_path):
     assert (out / "video.mp4").stat().st_size > 10_000
     saved = json.loads((out / "metrics.json").read_text())
     for key in ("pose_error_mm", "fingertip_retarget_error_mm", "grasp_success", "frames",
-                "frames_held", "loop_fps", "render_fps"):
+                "frames_held", "frames_shape_held", "loop_fps", "render_fps"):
         assert key in saved
     assert saved["frames"] == metrics["frames"] == load_recording(short_recording).frames
     assert len(saved["pose_error_mm"]["per_frame"]) == saved["frames"]
@@ -47,6 +47,44 @@ def test_run_end_to_end_with_video(short_recording, tmp_path):
         assert t["joints"].shape == (saved["frames"], 21, 3)
         assert t["robot_qpos"].shape[0] == saved["frames"]
         assert np.isfinite(t["object_pose"]).all()
+
+
+def test_the_shape_hold_changes_what_the_robot_is_sent(short_recording, tmp_path):
+    def go(threshold: float):
+        out = tmp_path / f"hold{threshold}"
+        metrics = run(str(short_recording), "adroit", str(out), video=False, progress=False,
+                      shape_confidence=threshold)
+        with np.load(out / "trajectory.npz") as t:
+            return metrics, t["robot_target"], t["confidence"]
+
+    off, target_off, confidence = go(0.0)
+    threshold = float(np.median(confidence))
+    on, target_on, same = go(threshold)
+    assert off["frames_shape_held"] == 0 and on["shape_confidence"] == threshold
+    np.testing.assert_array_equal(same, confidence)  # perception does not see the robot
+    # every frame under the threshold after the first one at or over it keeps that shape ...
+    first = int(np.argmax(confidence >= threshold))
+    assert on["frames_shape_held"] == int((confidence[first:] < threshold).sum()) > 0
+    # ... and the robot is sent the held shape, not the estimate
+    assert np.abs(target_on - target_off).max() > 0.05
+
+
+def test_the_contact_snap_moves_the_estimate_near_the_object_and_only_the_estimate(
+        short_recording, tmp_path):
+    def go(name: str, **flags):
+        out = tmp_path / name
+        metrics = run(str(short_recording), "adroit", str(out), video=False, progress=False,
+                      **flags)
+        with np.load(out / "trajectory.npz") as t:
+            return metrics, t["robot_target"]
+
+    (on, target_on), (off, target_off) = go("on"), go("off", contact_snap=0.0)
+    assert on["contact_snap"] == 0.03 and off["contact_snap"] == 0.0
+    assert 0 < on["frames_snapped"] < on["frames"] and "frames_snapped" not in off
+    assert 0 < on["snap_shift_mm"]["max"] <= 30.0 + 1e-6
+    assert np.abs(target_on - target_off).max() > 0.005  # the robot was sent elsewhere
+    truth, _ = go("truth", source="truth")
+    assert "frames_snapped" not in truth  # true joints are followed as they are
 
 
 def test_truth_drives_the_robot_to_lift_the_mug(tmp_path):
@@ -164,6 +202,8 @@ def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
     ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
     ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
     ({"shape_confidence": -0.1}, "--shape-confidence must be in [0, 1]"),
+    ({"contact_snap": float("nan")}, "--contact-snap must be in [0, 0.1] m"),
+    ({"contact_snap": 0.5}, "--contact-snap must be in [0, 0.1] m"),
 ])
 def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, message):
     import re

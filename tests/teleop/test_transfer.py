@@ -79,12 +79,13 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     assert isinstance(row["success"], bool) and row["pushed"] in (True, False)
     assert row["fingertip_tracking_mm"] < 5.0 and row["loop_fps"] > 0
     calls = []
-    monkeypatch.setattr(
-        tr,
-        "run_one",
-        lambda rec, hand, source, ckpt=None, sep="none", *_: calls.append((source, sep))
-        or {**row, **tr._settings("adroit", source, ckpt, sep, True), "source": source},
-    )
+
+    def fake_run(rec, hand, source, ckpt, sep, grasp_eval, grip, shape, snap):
+        calls.append((source, sep))
+        return {**row, **tr._settings(hand, source, ckpt, sep, grip, shape, snap),
+                "source": source}
+
+    monkeypatch.setattr(tr, "run_one", fake_run)
     out = tmp_path / "bench"
     first = tr.bench([short_recording], out=out, progress=False)
     assert calls == [("truth", "grow"), ("estimate", "grow")] and len(first["runs"]) == 2
@@ -104,6 +105,8 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     copy.write_bytes(short_recording.read_bytes() + b"\0")  # a recording made anew
     tr.bench([copy], out=out, progress=False, separation="none")
     assert calls[3:] == [("truth", "none"), ("estimate", "none")]
+    tr.bench([copy], out=out, progress=False, separation="none", contact_snap=0.0)
+    assert calls[5:] == [("estimate", "none")]  # another contact snap: the estimate alone
 
 
 def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):

@@ -1,0 +1,87 @@
+"""The contact snap: where the estimated hand meets the simulated object, its fingertips are put
+on the object's surface.
+
+Where the hand meets the object the estimate is at its worst (the object joins the hand in the
+crop): its palm drifts by one to three centimetres, so a robot that follows it closes its fingers
+beside the object, or in it, though the human's were on it. The teleop loop knows the object the
+robot grasps: its simulated pose and its collision geometry (``teleop.grip.ObjectProximity``).
+
+Per frame (``ContactSnap``), where at least two of the followed fingertip keypoints lie within
+``REACH`` of the object's surface, the whole hand is translated so that those keypoints sit, on
+average, ``SKIN`` outside the surface along its normal (a fingertip keypoint lies about a
+finger's radius inside the skin), at most ``max_shift`` from where it was seen; the translation
+moves ``ALPHA`` of the way to that each frame, and back to nothing the same way when fewer than
+two keypoints are near.
+
+The human decides: the snap translates the whole hand by at most ``max_shift`` and never changes
+its shape or orientation, so a hand that stays open stays open, a grasp is made where the human's
+fingers are to within that distance, and the grip (``teleop.grip``) still engages from the
+fingertips as perceived. Nothing touches the object but the robot's fingers under their servos.
+On the first 24 train-split recordings of the seeded set, estimate-driven Adroit lifted 13 with the
+snap against 7 without; with ``SKIN`` 0 (keypoints onto the surface) 10; turning the hand too (up
+to 15 degrees, to fit three or more keypoints) 8 (RESULTS.md "Grasp transfer on the seeded set").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from estimator.skeleton import TIPS
+
+REACH = 0.04  # m: a fingertip keypoint nearer the surface than this is snapped
+SKIN = 0.008  # m: where a snapped keypoint goes, outside the surface
+ALPHA = 0.3  # of the way to the wanted translation, per frame
+MAX_SHIFT = 0.03  # m: the default most the hand is moved (teleop.run --contact-snap)
+
+
+class ContactSnap:
+    """The hand's joints moved onto the object's surface (module docstring). ``frames`` counts
+    the frames with two or more keypoints near; ``shifts`` holds each frame's translation (m)."""
+
+    def __init__(self, obj, max_shift: float = MAX_SHIFT):
+        from teleop.grip import ObjectProximity
+
+        self.proximity = ObjectProximity(obj)
+        self.max_shift = max_shift
+        self.shift = np.zeros(3)  # m, world frame
+        self.frames = 0
+        self.shifts: list[float] = []
+
+    def __call__(self, joints: np.ndarray | None, object_pose: np.ndarray) -> np.ndarray | None:
+        """``joints`` (21, 3) world, translated; None (no hand) passes and lets the snap go."""
+        if joints is None:
+            self.shift = np.zeros(3)
+            return None
+        joints = np.asarray(joints, dtype=np.float64)
+        tips = joints[list(TIPS)] + self.shift
+        dist, surface = self.proximity.nearest(tips, object_pose)
+        near = dist < REACH
+        wanted = np.zeros(3)
+        if near.sum() >= 2:
+            gap = tips[near] - surface[near]
+            # the outward normal under each keypoint: from the surface to a keypoint outside it,
+            # from a keypoint inside it to the surface
+            outward = np.sign(dist[near])[:, None] * gap
+            outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-9)
+            goal = surface[near] + SKIN * outward
+            wanted = self.shift + (goal - tips[near]).mean(axis=0)
+            norm = np.linalg.norm(wanted)
+            if norm > self.max_shift:
+                wanted *= self.max_shift / norm
+            self.frames += 1
+        self.shift = self.shift + ALPHA * (wanted - self.shift)
+        self.shifts.append(float(np.linalg.norm(self.shift)))
+        return joints + self.shift
+
+    def figures(self) -> dict:
+        """``frames_snapped`` and ``snap_shift_mm`` (the translation's mean and largest over the
+        frames, mm)."""
+        shifts = 1000 * np.array(self.shifts) if self.shifts else np.zeros(1)
+        return {
+            "frames_snapped": self.frames,
+            "snap_shift_mm": {"mean": round(float(shifts.mean()), 2),
+                              "max": round(float(shifts.max()), 2)},
+        }
+
+
+__all__ = ["ALPHA", "MAX_SHIFT", "REACH", "SKIN", "ContactSnap"]

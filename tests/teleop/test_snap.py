@@ -1,0 +1,94 @@
+"""The contact snap: an estimated hand near the simulated object is moved, never reshaped, to put
+its fingertips on the object's surface."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from estimator.objects import load_object
+from estimator.skeleton import TIPS
+from teleop.snap import MAX_SHIFT, REACH, SKIN, ContactSnap
+
+SPHERE = load_object("sphere_003", None)
+CENTRE = np.array([0.0, 0.0, 0.05])
+POSE = np.r_[CENTRE, 1.0, 0.0, 0.0, 0.0]
+THUMB, INDEX, MIDDLE = TIPS[0], TIPS[1], TIPS[2]
+
+
+def hand(tips: dict[int, tuple[np.ndarray, float]]) -> np.ndarray:
+    """A hand whose fingertips named in ``tips`` lie along a direction at a distance from the
+    sphere's surface; the other joints stay beyond ``REACH``."""
+    rng = np.random.default_rng(0)
+    joints = CENTRE + [0.0, 0.0, 0.2] + rng.normal(0.0, 0.02, (21, 3))
+    for tip, (direction, gap) in tips.items():
+        joints[tip] = CENTRE + direction / np.linalg.norm(direction) * (SPHERE.radius + gap)
+    return joints
+
+
+def surface_gap(joints: np.ndarray, tip: int) -> float:
+    return float(np.linalg.norm(joints[tip] - CENTRE) - SPHERE.radius)
+
+
+def settle(snap: ContactSnap, joints: np.ndarray, frames: int = 60) -> np.ndarray:
+    for _ in range(frames):
+        out = snap(joints, POSE)
+    return out
+
+
+def pairwise(joints: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(joints[:, None] - joints[None], axis=2)
+
+
+def test_fingertips_beside_the_object_are_moved_onto_its_surface_the_hand_unchanged():
+    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
+                 MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
+    snap = ContactSnap(SPHERE)
+    out = settle(snap, seen)
+    for tip in (INDEX, MIDDLE):
+        assert surface_gap(out, tip) == pytest.approx(SKIN, abs=1e-3)
+    np.testing.assert_allclose(pairwise(out), pairwise(seen), atol=1e-9)  # moved, not reshaped
+    shift = out - seen
+    np.testing.assert_allclose(shift, shift[0].reshape(1, 3).repeat(21, 0), atol=1e-9)  # one translation for every joint
+    assert shift[0, 0] < -0.01  # towards the sphere, along -x
+    figures = snap.figures()
+    assert figures["frames_snapped"] == 60
+    assert figures["snap_shift_mm"]["max"] == pytest.approx(1000 * np.linalg.norm(shift[0]),
+                                                            abs=0.01)
+
+
+def test_the_hand_moves_at_most_max_shift():
+    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), REACH - 0.001),
+                 MIDDLE: (np.array([1.0, -0.1, 0.0]), REACH - 0.001)})
+    out = settle(ContactSnap(SPHERE), seen)
+    assert np.linalg.norm(out[0] - seen[0]) == pytest.approx(MAX_SHIFT, abs=1e-4)
+    # short of where it would go (SKIN off the surface): the cap held it back
+    assert surface_gap(out, INDEX) == pytest.approx(REACH - 0.001 - MAX_SHIFT, abs=5e-4)
+
+
+def test_a_hand_away_from_the_object_or_near_it_with_one_fingertip_is_left_as_seen():
+    far = hand({INDEX: (np.array([1.0, 0.0, 0.0]), REACH + 0.01)})
+    one = hand({INDEX: (np.array([1.0, 0.0, 0.0]), 0.01)})
+    for seen in (far, one):
+        snap = ContactSnap(SPHERE)
+        np.testing.assert_array_equal(settle(snap, seen), seen)
+        assert snap.frames == 0
+
+
+def test_a_grasp_around_the_object_is_neither_opened_nor_closed():
+    # thumb and index 1 cm inside opposite sides: the snap has nothing to move
+    seen = hand({THUMB: (np.array([1.0, 0.0, 0.0]), -0.01),
+                 INDEX: (np.array([-1.0, 0.0, 0.0]), -0.01)})
+    out = settle(ContactSnap(SPHERE), seen)
+    assert np.linalg.norm(out[0] - seen[0]) < 1e-3
+    assert surface_gap(out, THUMB) == pytest.approx(-0.01, abs=1e-3)
+
+
+def test_a_frame_without_a_hand_lets_the_snap_go():
+    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
+                 MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
+    snap = ContactSnap(SPHERE)
+    settle(snap, seen)
+    assert snap(None, POSE) is None
+    far = hand({INDEX: (np.array([1.0, 0.0, 0.0]), REACH + 0.01)})
+    np.testing.assert_array_equal(snap(far, POSE), far)  # no shift carried over the gap
