@@ -189,7 +189,7 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
     shape = ShapeHold(shape_confidence)
-    snap = (ContactSnap(obj, contact_snap)
+    snap = (ContactSnap(obj, float(scene.object_start[2]), contact_snap)
             if contact_snap > 0 and source == "estimate" and obj is not None else None)
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None

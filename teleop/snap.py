@@ -11,15 +11,21 @@ Per frame (``ContactSnap``), where at least two of the followed fingertip keypoi
 average, ``SKIN`` outside the surface along its normal (a fingertip keypoint lies about a
 finger's radius inside the skin), at most ``max_shift`` from where it was seen; the translation
 moves ``ALPHA`` of the way to that each frame, and back to nothing the same way when fewer than
-two keypoints are near.
+two keypoints are near. Once the object is ``RAISED`` above where it rested, the translation is
+held as it is: the robot carries the object as the human's hand moves, and the snap does not
+chase an object that sags in the robot's grip (following it, the hand lowered what it held: on
+the first 24 train-split recordings the 13 objects lifted rose 11.4-16.5 cm, against 12.7-16.8
+with the translation held, the same 13 lifted).
 
 The human decides: the snap translates the whole hand by at most ``max_shift`` and never changes
 its shape or orientation, so a hand that stays open stays open, a grasp is made where the human's
 fingers are to within that distance, and the grip (``teleop.grip``) still engages from the
 fingertips as perceived. Nothing touches the object but the robot's fingers under their servos.
 On the first 24 train-split recordings of the seeded set, estimate-driven Adroit lifted 13 with the
-snap against 7 without; with ``SKIN`` 0 (keypoints onto the surface) 10; turning the hand too (up
-to 15 degrees, to fit three or more keypoints) 8 (RESULTS.md "Grasp transfer on the seeded set").
+snap against 7 without; with ``SKIN`` 0 (keypoints onto the surface) 10, 12 mm 12; at most 5 cm
+10; turning the hand too (up to 15 degrees, to fit three or more keypoints) 8; flat (no vertical
+translation) 8; ``REACH`` 2.5 cm 5; only while the grip presses 6, or held from when it engages
+11 (RESULTS.md "Grasp transfer on the seeded set").
 """
 
 from __future__ import annotations
@@ -32,16 +38,19 @@ REACH = 0.04  # m: a fingertip keypoint nearer the surface than this is snapped
 SKIN = 0.008  # m: where a snapped keypoint goes, outside the surface
 ALPHA = 0.3  # of the way to the wanted translation, per frame
 MAX_SHIFT = 0.03  # m: the default most the hand is moved (teleop.run --contact-snap)
+RAISED = 0.01  # m above its rest: the object is carried, the translation held
 
 
 class ContactSnap:
     """The hand's joints moved onto the object's surface (module docstring). ``frames`` counts
     the frames with two or more keypoints near; ``shifts`` holds each frame's translation (m)."""
 
-    def __init__(self, obj, max_shift: float = MAX_SHIFT):
+    def __init__(self, obj, rest_height: float, max_shift: float = MAX_SHIFT):
+        """``rest_height``: the object's centre height (m, world z) where it rests."""
         from teleop.grip import ObjectProximity
 
         self.proximity = ObjectProximity(obj)
+        self.rest_height = rest_height
         self.max_shift = max_shift
         self.shift = np.zeros(3)  # m, world frame
         self.frames = 0
@@ -53,6 +62,9 @@ class ContactSnap:
             self.shift = np.zeros(3)
             return None
         joints = np.asarray(joints, dtype=np.float64)
+        if object_pose[2] - self.rest_height > RAISED:  # carried: the hand's place on it is set
+            self.shifts.append(float(np.linalg.norm(self.shift)))
+            return joints + self.shift
         tips = joints[list(TIPS)] + self.shift
         dist, surface = self.proximity.nearest(tips, object_pose)
         near = dist < REACH
@@ -84,4 +96,4 @@ class ContactSnap:
         }
 
 
-__all__ = ["ALPHA", "MAX_SHIFT", "REACH", "SKIN", "ContactSnap"]
+__all__ = ["ALPHA", "MAX_SHIFT", "RAISED", "REACH", "SKIN", "ContactSnap"]

@@ -42,6 +42,9 @@ def _parser() -> ArgumentParser:
     gen.add_argument("--no-noise", action="store_true", help="exact depth, no sensor model")
     gen.add_argument("--egocentric", type=float, default=0.5,
                      help="share of egocentric views, the rest third person (default 0.5)")
+    gen.add_argument("--reach-probability", type=float, default=None,
+                     help="share of reaching hands in the pose prior (flat or open, part-way "
+                          "into a grasp; default 0.15, estimator.synth.prior)")
     gen.add_argument("--quiet", action="store_true", help="no progress bar")
 
     prev = sub.add_parser("preview", help="a PNG grid of rendered depth with the joints drawn")
@@ -103,12 +106,15 @@ def _export_hand(args) -> int:
 
 def _generate(args) -> int:
     from estimator.synth.generate import generate
+    from estimator.synth.prior import PosePrior
     from estimator.synth.sampler import GenerateConfig
 
+    prior = (PosePrior() if args.reach_probability is None
+             else PosePrior(reach_probability=args.reach_probability))
     config = GenerateConfig(kind=args.kind, count=args.count, seed=args.seed,
                             shard_size=args.shard_size, points=args.points,
                             noise=not args.no_noise, egocentric_probability=args.egocentric,
-                            objects=args.objects, split=args.split)
+                            objects=args.objects, split=args.split, prior=prior)
     result = generate(config, args.out, workers=args.workers, progress=not args.quiet)
     print(f"{config.count} {config.kind} samples in {result.out} ({result.shards_written} shards "
           f"written, {result.shards_kept} kept; {result.samples_per_s:.0f} samples/s)")

@@ -8,7 +8,7 @@ import pytest
 
 from estimator.objects import load_object
 from estimator.skeleton import TIPS
-from teleop.snap import MAX_SHIFT, REACH, SKIN, ContactSnap
+from teleop.snap import MAX_SHIFT, RAISED, REACH, SKIN, ContactSnap
 
 SPHERE = load_object("sphere_003", None)
 CENTRE = np.array([0.0, 0.0, 0.05])
@@ -43,13 +43,14 @@ def pairwise(joints: np.ndarray) -> np.ndarray:
 def test_fingertips_beside_the_object_are_moved_onto_its_surface_the_hand_unchanged():
     seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
                  MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
-    snap = ContactSnap(SPHERE)
+    snap = ContactSnap(SPHERE, CENTRE[2])
     out = settle(snap, seen)
     for tip in (INDEX, MIDDLE):
         assert surface_gap(out, tip) == pytest.approx(SKIN, abs=1e-3)
     np.testing.assert_allclose(pairwise(out), pairwise(seen), atol=1e-9)  # moved, not reshaped
     shift = out - seen
-    np.testing.assert_allclose(shift, shift[0].reshape(1, 3).repeat(21, 0), atol=1e-9)  # one translation for every joint
+    # one translation for every joint
+    np.testing.assert_allclose(shift, np.repeat(shift[:1], 21, axis=0), atol=1e-9)
     assert shift[0, 0] < -0.01  # towards the sphere, along -x
     figures = snap.figures()
     assert figures["frames_snapped"] == 60
@@ -60,7 +61,7 @@ def test_fingertips_beside_the_object_are_moved_onto_its_surface_the_hand_unchan
 def test_the_hand_moves_at_most_max_shift():
     seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), REACH - 0.001),
                  MIDDLE: (np.array([1.0, -0.1, 0.0]), REACH - 0.001)})
-    out = settle(ContactSnap(SPHERE), seen)
+    out = settle(ContactSnap(SPHERE, CENTRE[2]), seen)
     assert np.linalg.norm(out[0] - seen[0]) == pytest.approx(MAX_SHIFT, abs=1e-4)
     # short of where it would go (SKIN off the surface): the cap held it back
     assert surface_gap(out, INDEX) == pytest.approx(REACH - 0.001 - MAX_SHIFT, abs=5e-4)
@@ -70,7 +71,7 @@ def test_a_hand_away_from_the_object_or_near_it_with_one_fingertip_is_left_as_se
     far = hand({INDEX: (np.array([1.0, 0.0, 0.0]), REACH + 0.01)})
     one = hand({INDEX: (np.array([1.0, 0.0, 0.0]), 0.01)})
     for seen in (far, one):
-        snap = ContactSnap(SPHERE)
+        snap = ContactSnap(SPHERE, CENTRE[2])
         np.testing.assert_array_equal(settle(snap, seen), seen)
         assert snap.frames == 0
 
@@ -79,7 +80,7 @@ def test_a_grasp_around_the_object_is_neither_opened_nor_closed():
     # thumb and index 1 cm inside opposite sides: the snap has nothing to move
     seen = hand({THUMB: (np.array([1.0, 0.0, 0.0]), -0.01),
                  INDEX: (np.array([-1.0, 0.0, 0.0]), -0.01)})
-    out = settle(ContactSnap(SPHERE), seen)
+    out = settle(ContactSnap(SPHERE, CENTRE[2]), seen)
     assert np.linalg.norm(out[0] - seen[0]) < 1e-3
     assert surface_gap(out, THUMB) == pytest.approx(-0.01, abs=1e-3)
 
@@ -87,8 +88,20 @@ def test_a_grasp_around_the_object_is_neither_opened_nor_closed():
 def test_a_frame_without_a_hand_lets_the_snap_go():
     seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
                  MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
-    snap = ContactSnap(SPHERE)
+    snap = ContactSnap(SPHERE, CENTRE[2])
     settle(snap, seen)
     assert snap(None, POSE) is None
     far = hand({INDEX: (np.array([1.0, 0.0, 0.0]), REACH + 0.01)})
     np.testing.assert_array_equal(snap(far, POSE), far)  # no shift carried over the gap
+
+
+def test_once_the_object_is_carried_the_hand_keeps_its_place_on_it():
+    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
+                 MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
+    snap = ContactSnap(SPHERE, CENTRE[2])
+    held = settle(snap, seen) - seen
+    # raised off its rest and slid 1 cm in the robot's hand: the snap does not chase it
+    carried = POSE + [-0.01, 0.0, RAISED + 0.005, 0, 0, 0, 0]
+    for _ in range(30):
+        out = snap(seen, carried)
+    np.testing.assert_allclose(out - seen, held, atol=1e-12)
