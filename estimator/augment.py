@@ -103,11 +103,20 @@ def random_rotations(n: int, generator: torch.Generator) -> torch.Tensor:
     q = torch.randn(n, 4, generator=generator)
     q = q / q.norm(dim=1, keepdim=True)
     w, x, y, z = q.unbind(1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-    ], dim=1).reshape(n, 3, 3)
+    return torch.stack(
+        [
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
+        ],
+        dim=1,
+    ).reshape(n, 3, 3)
 
 
 def sample_rows(mask: torch.Tensor, n: int, generator: torch.Generator) -> torch.Tensor:
@@ -138,8 +147,13 @@ class Augmenter:
         config: the augmentation parameters.
     """
 
-    def __init__(self, object_points: np.ndarray | torch.Tensor, fx: float, fy: float,
-                 config: AugmentConfig = AugmentConfig()):
+    def __init__(
+        self,
+        object_points: np.ndarray | torch.Tensor,
+        fx: float,
+        fy: float,
+        config: AugmentConfig = AugmentConfig(),
+    ):
         bank = torch.from_numpy(np.array(object_points, dtype=np.float32))  # a private copy
         if bank.ndim != 3 or bank.shape[-1] != 3 or len(bank) == 0:
             raise EstimatorError(f"object points must be (K, Q, 3), got {tuple(bank.shape)}")
@@ -148,8 +162,9 @@ class Augmenter:
         self.config = config
 
     # -- step 0 -----------------------------------------------------------------------------
-    def jitter(self, points: torch.Tensor, joints: torch.Tensor, generator: torch.Generator
-               ) -> tuple[torch.Tensor, torch.Tensor]:
+    def jitter(
+        self, points: torch.Tensor, joints: torch.Tensor, generator: torch.Generator
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Translation, scale about the centroid and rotation about the camera z axis."""
         cfg = self.config
         b = points.shape[0]
@@ -167,8 +182,9 @@ class Augmenter:
         return apply(points), apply(joints)
 
     # -- steps 1-3 --------------------------------------------------------------------------
-    def place_objects(self, joints: torch.Tensor, generator: torch.Generator,
-                      hand: torch.Tensor | None = None) -> torch.Tensor:
+    def place_objects(
+        self, joints: torch.Tensor, generator: torch.Generator, hand: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """Object clouds (B, Q, 3) in the camera frame, near a random joint each, or apart
         from ``hand`` (B, P, 3) for the share ``apart_probability`` (not without ``hand``)."""
         cfg = self.config
@@ -183,9 +199,17 @@ class Augmenter:
             centre = self._apart(obj, joint, hand, apart, centre, generator)
         return obj + centre[:, None]
 
-    def _apart(self, obj: torch.Tensor, joint: torch.Tensor, hand: torch.Tensor,
-               apart: torch.Tensor, centre: torch.Tensor, generator: torch.Generator,
-               reach: float = 0.3, steps: int = 16) -> torch.Tensor:
+    def _apart(
+        self,
+        obj: torch.Tensor,
+        joint: torch.Tensor,
+        hand: torch.Tensor,
+        apart: torch.Tensor,
+        centre: torch.Tensor,
+        generator: torch.Generator,
+        reach: float = 0.3,
+        steps: int = 16,
+    ) -> torch.Tensor:
         """``centre`` (B, 3) with the rows ``apart`` moved: from ``joint`` along a random
         direction, the first of ``steps`` positions up to ``reach`` m where the object (a
         subset of its points) clears every hand point (a subset) by the drawn gap; the last
@@ -210,8 +234,9 @@ class Augmenter:
         centre[rows] = centres[torch.arange(len(rows)), first]
         return centre
 
-    def occlude(self, hand: torch.Tensor, obj: torch.Tensor, reference: torch.Tensor
-                ) -> tuple[torch.Tensor, torch.Tensor]:
+    def occlude(
+        self, hand: torch.Tensor, obj: torch.Tensor, reference: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """Z-buffer hand (B, P, 3) against object (B, Q, 3).
 
         Returns the survivors' mask over the concatenated points (B, P + Q) and the
@@ -261,15 +286,23 @@ class Augmenter:
         obj_ok = is_obj & (zs < hand_splat) & (zs <= obj_near + cfg.self_tolerance)
         return (hand_ok | obj_ok) & inside, pts
 
-    def __call__(self, points: torch.Tensor, joints: torch.Tensor, n: int,
-                 generator: torch.Generator, clean_points: int | None = None) -> Augmented:
+    def __call__(
+        self,
+        points: torch.Tensor,
+        joints: torch.Tensor,
+        n: int,
+        generator: torch.Generator,
+        clean_points: int | None = None,
+    ) -> Augmented:
         """Augment a batch: clean hand points (B, P, 3) and joints (B, 21, 3) -> ``Augmented``
         with ``n`` points per input cloud and ``clean_points`` (default ``n``) per clean one."""
         points = torch.as_tensor(points, dtype=torch.float32)
         joints = torch.as_tensor(joints, dtype=torch.float32)
         if points.ndim != 3 or points.shape[-1] != 3 or joints.shape[-2:] != (21, 3):
-            raise EstimatorError(f"expected points (B, P, 3) and joints (B, 21, 3), got "
-                                 f"{tuple(points.shape)} and {tuple(joints.shape)}")
+            raise EstimatorError(
+                f"expected points (B, P, 3) and joints (B, 21, 3), got "
+                f"{tuple(points.shape)} and {tuple(joints.shape)}"
+            )
         b, p, _ = points.shape
         hand, joints = self.jitter(points, joints, generator)
         has_object = torch.rand(b, generator=generator) < self.config.object_probability
@@ -279,9 +312,17 @@ class Augmenter:
         # Samples without an object, or whose hand the object hid entirely, keep the clean hand.
         hand_left = keep[:, :p].sum(dim=1)
         use_object = has_object & (hand_left >= 32)
-        keep = torch.where(use_object[:, None], keep,
-                           torch.cat([torch.ones(b, p, dtype=torch.bool),
-                                      torch.zeros(b, obj.shape[1], dtype=torch.bool)], 1))
+        keep = torch.where(
+            use_object[:, None],
+            keep,
+            torch.cat(
+                [
+                    torch.ones(b, p, dtype=torch.bool),
+                    torch.zeros(b, obj.shape[1], dtype=torch.bool),
+                ],
+                1,
+            ),
+        )
         idx = sample_rows(keep, n, generator)
         out = merged.gather(1, idx[..., None].expand(-1, -1, 3))
         is_object = idx >= p
@@ -306,8 +347,11 @@ def _clean_batch(count: int, seed: int) -> tuple[np.ndarray, np.ndarray, object]
     config = GenerateConfig(count=count, seed=seed)
     with Sampler(config) as sampler:
         samples = [sampler.sample(sample_rng(seed, 0, i)) for i in range(count)]
-    return (np.stack([s["points"] for s in samples]), np.stack([s["joints"] for s in samples]),
-            config.camera)
+    return (
+        np.stack([s["points"] for s in samples]),
+        np.stack([s["joints"] for s in samples]),
+        config.camera,
+    )
 
 
 def _augmenter(camera, split: str = "train") -> Augmenter:
@@ -346,8 +390,11 @@ def write_preview(out: str, seed: int = 0, count: int = 6, size: int = 240) -> s
             return base[None] * (1.0 - 0.6 * t[:, None])
 
         left = draw_cloud(clean, shade(clean, skin), camera, box, size)
-        colours = np.where(result.is_object[i].numpy()[:, None], shade(occl, np.array(
-            [90, 150, 255])), shade(occl, skin))
+        colours = np.where(
+            result.is_object[i].numpy()[:, None],
+            shade(occl, np.array([90, 150, 255])),
+            shade(occl, skin),
+        )
         right = draw_cloud(occl, colours, camera, box, size)
         rows.append(np.concatenate([left, np.full((size, 4, 3), 80, np.uint8), right], axis=1))
     picture = np.concatenate(rows, axis=0)
@@ -363,14 +410,17 @@ def main(argv: list[str] | None = None) -> int:
 
     from estimator.cli import ArgumentParser, positive_int
 
-    parser = ArgumentParser(prog="python -m estimator.augment",
-                            description="The paper's object augmentation: bench and preview.")
+    parser = ArgumentParser(
+        prog="python -m estimator.augment",
+        description="The paper's object augmentation: bench and preview.",
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=ArgumentParser)
     bench = sub.add_parser("bench", help="augmented samples per second")
     bench.add_argument("--json", action="store_true", help="print one JSON object")
     bench.add_argument("--batch", type=positive_int, default=256)
-    bench.add_argument("--points", type=positive_int, default=TRAIN_POINTS["paper"],
-                       help="N per cloud")
+    bench.add_argument(
+        "--points", type=positive_int, default=TRAIN_POINTS["paper"], help="N per cloud"
+    )
     bench.add_argument("--seconds", type=float, default=3.0)
     bench.add_argument("--seed", type=int, default=0)
     prev = sub.add_parser("preview", help="clean vs augmented clouds side by side")
@@ -391,9 +441,13 @@ def main(argv: list[str] | None = None) -> int:
         aug(p, j, args.points, g)
         n += args.batch
     rate = n / (time.perf_counter() - start)
-    report = {"augment_samples_per_s": round(rate, 1), "batch": args.batch,
-              "points": args.points, "torch_threads": torch.get_num_threads(),
-              "cpu_count": os.cpu_count()}
+    report = {
+        "augment_samples_per_s": round(rate, 1),
+        "batch": args.batch,
+        "points": args.points,
+        "torch_threads": torch.get_num_threads(),
+        "cpu_count": os.cpu_count(),
+    }
     print(json.dumps(report) if args.json else "\n".join(f"{k}: {v}" for k, v in report.items()))
     return 0
 

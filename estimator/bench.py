@@ -43,9 +43,11 @@ def _infer(name: str, points: int, repeats: int) -> dict:
             t = time.perf_counter()
             model(x)
             times.append((time.perf_counter() - t) * 1000)
-    return {"infer_ms_p50": round(float(np.percentile(times, 50)), 2),
-            "infer_ms_p95": round(float(np.percentile(times, 95)), 2),
-            "parameters": count_parameters(model)}
+    return {
+        "infer_ms_p50": round(float(np.percentile(times, 50)), 2),
+        "infer_ms_p95": round(float(np.percentile(times, 95)), 2),
+        "parameters": count_parameters(model),
+    }
 
 
 def _train(name: str, batch: int, seconds: float) -> dict:
@@ -58,8 +60,9 @@ def _train(name: str, batch: int, seconds: float) -> dict:
     clean = torch.randn(batch, cfg.grid**2, 3) * 0.5
 
     def step() -> None:
-        losses = total_loss(model(x, generator=g), joints, clean, emd_subset=EMD_SUBSET[name],
-                            generator=g)
+        losses = total_loss(
+            model(x, generator=g), joints, clean, emd_subset=EMD_SUBSET[name], generator=g
+        )
         opt.zero_grad()
         losses.total.backward()
         opt.step()
@@ -69,8 +72,11 @@ def _train(name: str, batch: int, seconds: float) -> dict:
     while time.perf_counter() - start < seconds or n == 0:
         step()
         n += batch
-    return {"train_samples_per_s": round(n / (time.perf_counter() - start), 1),
-            "train_points": TRAIN_POINTS[name], "batch": batch}
+    return {
+        "train_samples_per_s": round(n / (time.perf_counter() - start), 1),
+        "train_points": TRAIN_POINTS[name],
+        "batch": batch,
+    }
 
 
 def _emd_error() -> dict:
@@ -84,8 +90,9 @@ def _emd_error() -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = ArgumentParser(prog="python -m estimator.bench", description=__doc__.split("\n")[0])
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--points", type=positive_int, default=TEST_POINTS["paper"],
-                        help="inference N")
+    parser.add_argument(
+        "--points", type=positive_int, default=TEST_POINTS["paper"], help="inference N"
+    )
     parser.add_argument("--repeats", type=positive_int, default=100)
     parser.add_argument("--seconds", type=float, default=5.0, help="per training measurement")
     parser.add_argument("--batch", type=positive_int, default=32)
@@ -93,12 +100,16 @@ def main(argv: list[str] | None = None) -> int:
     torch.manual_seed(0)
     report: dict = {"torch_threads": torch.get_num_threads(), "cpu_count": os.cpu_count()}
     for name in ("cpu", "paper"):
-        report[name] = {**_infer(name, args.points, args.repeats),
-                        **_train(name, args.batch, args.seconds)}
-    report["paper_over_cpu_infer"] = round(report["paper"]["infer_ms_p50"]
-                                           / report["cpu"]["infer_ms_p50"], 2)
-    report["cpu_over_paper_train"] = round(report["cpu"]["train_samples_per_s"]
-                                           / report["paper"]["train_samples_per_s"], 2)
+        report[name] = {
+            **_infer(name, args.points, args.repeats),
+            **_train(name, args.batch, args.seconds),
+        }
+    report["paper_over_cpu_infer"] = round(
+        report["paper"]["infer_ms_p50"] / report["cpu"]["infer_ms_p50"], 2
+    )
+    report["cpu_over_paper_train"] = round(
+        report["cpu"]["train_samples_per_s"] / report["paper"]["train_samples_per_s"], 2
+    )
     report["emd_subset64_vs_exact_256"] = _emd_error()
     print(json.dumps(report) if args.json else json.dumps(report, indent=2))
     return 0

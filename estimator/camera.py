@@ -99,8 +99,9 @@ class Intrinsics:
         rays = self.pixel_rays(u, v)
         return (rays * z[:, None]).astype(np.float32)
 
-    def window(self, u0: float, v0: float, size_u: float, size_v: float,
-               out_width: int, out_height: int) -> Intrinsics:
+    def window(
+        self, u0: float, v0: float, size_u: float, size_v: float, out_width: int, out_height: int
+    ) -> Intrinsics:
         """Intrinsics of a virtual camera that sees the window of this image whose top-left
         pixel *edge* is at (u0 - 1/2, v0 - 1/2) and whose extent is ``size_u`` x ``size_v``
         pixels, resampled to ``out_width`` x ``out_height``.
@@ -126,12 +127,14 @@ class Intrinsics:
         return {
             "resolution": np.array([self.width, self.height]),
             "sensorsize": np.array([self.width, self.height], dtype=np.float64),
-            "intrinsic": np.array([
-                self.fx,
-                self.fy,
-                self.width / 2 - self.cx - 0.5,
-                self.height / 2 - self.cy - 0.5,
-            ]),
+            "intrinsic": np.array(
+                [
+                    self.fx,
+                    self.fy,
+                    self.width / 2 - self.cx - 0.5,
+                    self.height / 2 - self.cy - 0.5,
+                ]
+            ),
         }
 
     def apply_to_mujoco(self, model, camera_id: int) -> None:
@@ -160,8 +163,9 @@ def depth_m_to_mm(depth_m: np.ndarray) -> np.ndarray:
     """float metres (0 or non-finite = no reading) -> uint16 millimetres, rounded to the nearest
     (half to even) after scaling in the input's precision (float32 stays float32)."""
     d = np.asarray(depth_m)
-    d = np.nan_to_num(d.astype(np.result_type(d.dtype, np.float32)), nan=0.0, posinf=0.0,
-                      neginf=0.0)
+    d = np.nan_to_num(
+        d.astype(np.result_type(d.dtype, np.float32)), nan=0.0, posinf=0.0, neginf=0.0
+    )
     mm = np.rint(d * 1000.0)
     return np.clip(mm, 0, np.iinfo(np.uint16).max).astype(np.uint16)
 

@@ -16,8 +16,11 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see --help)\n")
 
 
-def run(main: Callable[[list[str] | None], int | None], argv: list[str] | None = None,
-        errors: tuple[type[Exception], ...] = (EstimatorError,)) -> int:
+def run(
+    main: Callable[[list[str] | None], int | None],
+    argv: list[str] | None = None,
+    errors: tuple[type[Exception], ...] = (EstimatorError,),
+) -> int:
     """Run ``main``; one of ``errors`` (by default ``EstimatorError``) becomes one line on
     stderr and exit status 1, Ctrl-C exit status 130 (whatever was finished is kept by the
     commands themselves)."""

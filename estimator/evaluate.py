@@ -52,12 +52,15 @@ def score(pred: np.ndarray, true: np.ndarray, confidence: np.ndarray | None = No
     out = {
         "frames": len(err),
         "mean_joint_error_mm": round(float(np.nanmean(err)), 3),
-        "per_joint_error_mm": [None if not annotated[:, j].any()
-                               else round(float(np.nanmean(err[:, j])), 3) for j in range(21)],
+        "per_joint_error_mm": [
+            None if not annotated[:, j].any() else round(float(np.nanmean(err[:, j])), 3)
+            for j in range(21)
+        ],
         "fingertip_error_mm": round(float(np.nanmean(err[:, list(TIPS)])), 3),
         "correct_frame_proportion": {
             "thresholds_mm": THRESHOLDS_MM.tolist(),
-            "proportion": [round(float((worst <= t).mean()), 4) for t in THRESHOLDS_MM]},
+            "proportion": [round(float((worst <= t).mean()), 4) for t in THRESHOLDS_MM],
+        },
     }
     if confidence is not None:
         from scipy.stats import spearmanr
@@ -68,20 +71,23 @@ def score(pred: np.ndarray, true: np.ndarray, confidence: np.ndarray | None = No
         if ok.sum() > 3:
             q = np.quantile(c[ok], [0.25, 0.75])
             out["confidence_spearman"] = round(float(spearmanr(c[ok], per_frame[ok])[0]), 3)
-            out["error_mm_least_confident_quarter"] = round(float(per_frame[ok][c[ok] <= q[0]]
-                                                                  .mean()), 2)
-            out["error_mm_most_confident_quarter"] = round(float(per_frame[ok][c[ok] >= q[1]]
-                                                                 .mean()), 2)
+            out["error_mm_least_confident_quarter"] = round(
+                float(per_frame[ok][c[ok] <= q[0]].mean()), 2
+            )
+            out["error_mm_most_confident_quarter"] = round(
+                float(per_frame[ok][c[ok] >= q[1]].mean()), 2
+            )
     return out
 
 
-def predict_pool(estimator, points: np.ndarray, batch: int = 256, progress: bool = True,
-                 desc: str = "evaluate"):
+def predict_pool(
+    estimator, points: np.ndarray, batch: int = 256, progress: bool = True, desc: str = "evaluate"
+):
     """Joints (F, 21, 3), confidences (F,) and the first cloud each for ``points`` (F, P, 3)."""
     joints, conf = [], []
     bar = tqdm(total=len(points), desc=desc, disable=not progress, dynamic_ncols=True)
     for start in range(0, len(points), batch):
-        poses = estimator.predict_points(list(points[start:start + batch]))
+        poses = estimator.predict_points(list(points[start : start + batch]))
         joints += [p.joints for p in poses]
         conf += [p.confidence for p in poses]
         bar.update(len(poses))
@@ -115,9 +121,11 @@ def _set_names(data: list[str]) -> list[str]:
     names = [longer(f) if names.count(n) > 1 else n for f, n in zip(data, names, strict=True)]
     for i, name in enumerate(names):
         if name in names[:i]:
-            raise EstimatorError(f"--data {data[names.index(name)]} and --data {data[i]} would "
-                                 f"both be named {name!r} in the results: evaluate them "
-                                 "separately")
+            raise EstimatorError(
+                f"--data {data[names.index(name)]} and --data {data[i]} would "
+                f"both be named {name!r} in the results: evaluate them "
+                "separately"
+            )
     return names
 
 
@@ -131,24 +139,38 @@ def _load(folder: str, name: str, limit: int | None, progress: bool = True) -> l
     sets = []
     for kind, pool in sorted(pools.items()):
         n = len(pool) if limit is None else min(limit, len(pool))
-        sets.append((name if len(pools) == 1 else f"{name}-{kind}", kind,
-                     pool.points[:n].numpy(), pool.joints[:n].numpy(), (pool.fx, pool.fy)))
+        sets.append(
+            (
+                name if len(pools) == 1 else f"{name}-{kind}",
+                kind,
+                pool.points[:n].numpy(),
+                pool.joints[:n].numpy(),
+                (pool.fx, pool.fy),
+            )
+        )
     return sets
 
 
-def evaluate(checkpoints: list[str | None], data: list[str], limit: int | None = None,
-             progress: bool = True) -> tuple[dict, dict]:
+def evaluate(
+    checkpoints: list[str | None], data: list[str], limit: int | None = None, progress: bool = True
+) -> tuple[dict, dict]:
     """Results by model, then set (``_set_names``); and what the plots need. ``progress``:
     the progress bars, of prediction and of a real dataset's conversion."""
     from estimator.infer import HandPoseEstimator
 
     results, raw = {}, {}
-    sets = [entry for folder, name in zip(data, _set_names(list(data)), strict=True)
-            for entry in _load(folder, name, limit, progress)]
+    sets = [
+        entry
+        for folder, name in zip(data, _set_names(list(data)), strict=True)
+        for entry in _load(folder, name, limit, progress)
+    ]
     for ckpt in checkpoints:
         est = HandPoseEstimator.from_checkpoint(ckpt)
-        label = "shipped" if ckpt is None else (
-            Path(ckpt).parent.name if Path(ckpt).stem == "checkpoint" else Path(ckpt).stem)
+        label = (
+            "shipped"
+            if ckpt is None
+            else (Path(ckpt).parent.name if Path(ckpt).stem == "checkpoint" else Path(ckpt).stem)
+        )
         results[label], raw[label] = {}, {}
         for name, kind, points, joints, focal in sets:
             pred, conf = predict_pool(est, points, progress=progress, desc=f"{label}:{name}")
@@ -190,8 +212,7 @@ def plot(results: dict, raw: dict, folder: str | Path, gallery: bool = True) -> 
     for k, (m, n, r) in enumerate(entries):
         values = [np.nan if v is None else v for v in r["per_joint_error_mm"]]
         ax.bar(x + k * width, values + [r["mean_joint_error_mm"]], width, label=f"{m} / {n}")
-    ax.set_xticks(x + 0.4 - width / 2, [*JOINT_NAMES, "mean"], rotation=60, ha="right",
-                  fontsize=7)
+    ax.set_xticks(x + 0.4 - width / 2, [*JOINT_NAMES, "mean"], rotation=60, ha="right", fontsize=7)
     ax.set_ylabel("mean error (mm)")
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -218,6 +239,7 @@ def plot(results: dict, raw: dict, folder: str | Path, gallery: bool = True) -> 
 
 def _draw(ax, points: np.ndarray, true: np.ndarray, pred: np.ndarray) -> None:
     """Points and skeletons seen by the camera: x right, y down (image axes)."""
+
     def uv(p):
         return p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
 
@@ -238,26 +260,54 @@ def main(argv: list[str] | None = None) -> int:
     from estimator.io import write_json
 
     p = ArgumentParser(prog="python -m estimator.evaluate", description=__doc__.split("\n")[0])
-    p.add_argument("--checkpoint", action="append", default=None,
-                   help="a checkpoint (repeat to compare; default the shipped one)")
-    p.add_argument("--data", action="append", required=True,
-                   help="a shard folder, or a real dataset as NAME:ROOT (repeat)")
+    p.add_argument(
+        "--checkpoint",
+        action="append",
+        default=None,
+        help="a checkpoint (repeat to compare; default the shipped one)",
+    )
+    p.add_argument(
+        "--data",
+        action="append",
+        required=True,
+        help="a shard folder, or a real dataset as NAME:ROOT (repeat)",
+    )
     p.add_argument("--json", default=None, help="write the results here")
     p.add_argument("--plots", default=None, help="folder for the figures")
     p.add_argument("--limit", type=positive_int, default=None, help="frames per set at most")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress bars (prediction, a real dataset's conversion)")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bars (prediction, a real dataset's conversion)",
+    )
     args = p.parse_args(argv)
     results, raw = evaluate(args.checkpoint or [None], args.data, args.limit, not args.quiet)
-    out = {"results": results, "command": " ".join(["python -m estimator.evaluate",
-                                                    *(argv if argv is not None else sys.argv[1:])])}
+    out = {
+        "results": results,
+        "command": " ".join(
+            ["python -m estimator.evaluate", *(argv if argv is not None else sys.argv[1:])]
+        ),
+    }
     if args.plots:
         out["plots"] = plot(results, raw, args.plots)
     if args.json:
         write_json(args.json, out)
-    summary = {m: {n: {k: r[k] for k in ("frames", "mean_joint_error_mm", "fingertip_error_mm",
-                                          "confidence_spearman") if k in r}
-                   for n, r in sets.items()} for m, sets in results.items()}
+    summary = {
+        m: {
+            n: {
+                k: r[k]
+                for k in (
+                    "frames",
+                    "mean_joint_error_mm",
+                    "fingertip_error_mm",
+                    "confidence_spearman",
+                )
+                if k in r
+            }
+            for n, r in sets.items()
+        }
+        for m, sets in results.items()
+    }
     print(json.dumps(summary))
     return 0
 

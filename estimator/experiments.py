@@ -36,33 +36,54 @@ from estimator.errors import EstimatorError
 
 PAPER = {  # mean joint error (mm) on SynthHands clean / interacting
     "table1": {"A": (9.67, 19.13), "B": (9.63, 14.16), "C": (10.69, 14.35), "D": (12.52, 15.99)},
-    "table2": {"ours": (9.63, 14.16), "baseline 1 (no augmentation)": (15.44, 20.78),
-               "baseline 2 (no reconstruction)": (19.60, 23.46)},
+    "table2": {
+        "ours": (9.63, 14.16),
+        "baseline 1 (no augmentation)": (15.44, 20.78),
+        "baseline 2 (no reconstruction)": (19.60, 23.46),
+    },
     "recon": {},
 }
-TITLES = {"table1": "Table I: training datasets A-D",
-          "table2": "Table II: ablation on Dataset B",
-          "recon": "Extra ablation: a clean reconstruction target for interacting samples"}
+TITLES = {
+    "table1": "Table I: training datasets A-D",
+    "table2": "Table II: ablation on Dataset B",
+    "recon": "Extra ablation: a clean reconstruction target for interacting samples",
+}
 
 
 def rows(experiment: str) -> dict[str, dict]:
     """TrainConfig overrides per row."""
     if experiment == "table1":
-        return {k: {"interacting_ratio": r} for k, r in zip("ABCD", (0.0, 0.25, 0.5, 0.75),
-                                                            strict=True)}
+        return {
+            k: {"interacting_ratio": r} for k, r in zip("ABCD", (0.0, 0.25, 0.5, 0.75), strict=True)
+        }
     if experiment == "table2":
-        return {"ours": {}, "baseline 1 (no augmentation)": {"augment": False},
-                "baseline 2 (no reconstruction)": {"reconstruct": False}}
+        return {
+            "ours": {},
+            "baseline 1 (no augmentation)": {"augment": False},
+            "baseline 2 (no reconstruction)": {"reconstruct": False},
+        }
     if experiment == "recon":
-        return {"with clean target (ours)": {},
-                "without (pose and KL only)": {"interacting_reconstruction": False}}
+        return {
+            "with clean target (ours)": {},
+            "without (pose and KL only)": {"interacting_reconstruction": False},
+        }
     raise EstimatorError(f"unknown experiment {experiment!r}; known: table1, table2, recon")
 
 
-def run_experiment(experiment: str, data: list[str], tests: list[str], out: str | Path,
-                   preset: str = "cpu", budget_steps: int = 1500, batch: int = 32,
-                   seed: int = 0, device: str = "cpu", limit: int | None = None,
-                   progress: bool = True, plots: str | Path | None = None) -> dict:
+def run_experiment(
+    experiment: str,
+    data: list[str],
+    tests: list[str],
+    out: str | Path,
+    preset: str = "cpu",
+    budget_steps: int = 1500,
+    batch: int = 32,
+    seed: int = 0,
+    device: str = "cpu",
+    limit: int | None = None,
+    progress: bool = True,
+    plots: str | Path | None = None,
+) -> dict:
     """Mean joint error (mm) by row, then test set. With ``plots``, the rows' correct-frame
     curves and per-joint errors (``estimator.evaluate.plot``) are drawn there, all rows on one
     figure each."""
@@ -75,11 +96,18 @@ def run_experiment(experiment: str, data: list[str], tests: list[str], out: str 
     model.preset(preset)  # validates the name
     out = Path(out)
     is_paper = preset == "paper"
-    base = TrainConfig(preset=preset, steps=budget_steps, batch=batch, seed=seed,
-                       train_points=model.TRAIN_POINTS[preset],
-                       test_points=model.TEST_POINTS[preset],
-                       lr_start=1e-2 if is_paper else 3e-3,
-                       emd_subset=None if is_paper else 64, data=tuple(data), val=())
+    base = TrainConfig(
+        preset=preset,
+        steps=budget_steps,
+        batch=batch,
+        seed=seed,
+        train_points=model.TRAIN_POINTS[preset],
+        test_points=model.TEST_POINTS[preset],
+        lr_start=1e-2 if is_paper else 3e-3,
+        emd_subset=None if is_paper else 64,
+        data=tuple(data),
+        val=(),
+    )
     results, scores, raw = {}, {}, {}
     for label, overrides in table.items():
         folder = out / experiment / re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
@@ -101,29 +129,50 @@ def _sizes(folders: list[str]) -> dict[str, int]:
     return {f: sum(len(p) for p in load_pools([f]).values()) for f in folders}
 
 
-def write_results(path: Path, experiment: str, results: dict, command: str, budget: str,
-                  sizes: dict[str, int], plots: Path | None = None) -> None:
+def write_results(
+    path: Path,
+    experiment: str,
+    results: dict,
+    command: str,
+    budget: str,
+    sizes: dict[str, int],
+    plots: Path | None = None,
+) -> None:
     """Replace (or add) the experiment's section of ``RESULTS.md`` (linking the plots in
     ``plots``, if given, relative to it)."""
     tests = list(next(iter(results.values())))
     head = f"## {TITLES[experiment]}"
-    lines = [head, "",
-             f"Date {datetime.datetime.now(datetime.UTC).isoformat(timespec='minutes')}; "
-             f"budget {budget}; data "
-             f"{', '.join(f'`{k}` ({v} samples)' for k, v in sizes.items())}.",
-             "", "```", command, "```", "",
-             "| row | " + " | ".join(f"{t} (mm)" for t in tests) + " | paper clean / interacting |",
-             "|---|" + "---|" * len(tests) + "---|"]
+    lines = [
+        head,
+        "",
+        f"Date {datetime.datetime.now(datetime.UTC).isoformat(timespec='minutes')}; "
+        f"budget {budget}; data "
+        f"{', '.join(f'`{k}` ({v} samples)' for k, v in sizes.items())}.",
+        "",
+        "```",
+        command,
+        "```",
+        "",
+        "| row | " + " | ".join(f"{t} (mm)" for t in tests) + " | paper clean / interacting |",
+        "|---|" + "---|" * len(tests) + "---|",
+    ]
     for label, r in results.items():
         paper = PAPER[experiment].get(label)
-        lines.append(f"| {label} | " + " | ".join(f"{r[t]:.2f}" for t in tests) + " | "
-                     + (f"{paper[0]:.2f} / {paper[1]:.2f}" if paper else "—") + " |")
+        lines.append(
+            f"| {label} | "
+            + " | ".join(f"{r[t]:.2f}" for t in tests)
+            + " | "
+            + (f"{paper[0]:.2f} / {paper[1]:.2f}" if paper else "—")
+            + " |"
+        )
     if plots is not None:
         rel = Path(os.path.relpath(plots, path.resolve().parent))
-        lines += ["", f"![{TITLES[experiment]}: correct-frame proportion]"
-                      f"({(rel / 'correct_frames.png').as_posix()})",
-                  f"![{TITLES[experiment]}: per-joint error]"
-                  f"({(rel / 'per_joint_error.png').as_posix()})"]
+        lines += [
+            "",
+            f"![{TITLES[experiment]}: correct-frame proportion]"
+            f"({(rel / 'correct_frames.png').as_posix()})",
+            f"![{TITLES[experiment]}: per-joint error]({(rel / 'per_joint_error.png').as_posix()})",
+        ]
     from estimator.io import write_section
 
     write_section(path, "\n".join(lines) + "\n", head)
@@ -144,25 +193,54 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="cpu")
     p.add_argument("--limit", type=positive_int, default=None, help="test frames per set")
     p.add_argument("--results", default="RESULTS.md")
-    p.add_argument("--plots", default=None,
-                   help="folder for the figures (default assets/results/EXPERIMENT beside "
-                        "--results; '' for none)")
+    p.add_argument(
+        "--plots",
+        default=None,
+        help="folder for the figures (default assets/results/EXPERIMENT beside "
+        "--results; '' for none)",
+    )
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     rows(args.experiment)  # validates the name
-    plots = (Path(args.results).resolve().parent / "assets" / "results" / args.experiment
-             if args.plots is None else Path(args.plots) if args.plots else None)
-    results = run_experiment(args.experiment, args.data, args.test, args.out, args.preset,
-                             args.budget_steps, args.batch, args.seed, args.device, args.limit,
-                             not args.quiet, plots)
-    command = " ".join(["python -m estimator.experiments",
-                        *(argv if argv is not None else sys.argv[1:])])
-    budget = (f"{args.budget_steps} steps of batch {args.batch}, preset {args.preset}, "
-              f"{os.cpu_count()} CPU cores" if args.device == "cpu"
-              else f"{args.budget_steps} steps of batch {args.batch}, preset {args.preset}, "
-              f"{args.device}")
-    write_results(Path(args.results), args.experiment, results, command, budget,
-                  _sizes(args.data + args.test), plots)
+    plots = (
+        Path(args.results).resolve().parent / "assets" / "results" / args.experiment
+        if args.plots is None
+        else Path(args.plots)
+        if args.plots
+        else None
+    )
+    results = run_experiment(
+        args.experiment,
+        args.data,
+        args.test,
+        args.out,
+        args.preset,
+        args.budget_steps,
+        args.batch,
+        args.seed,
+        args.device,
+        args.limit,
+        not args.quiet,
+        plots,
+    )
+    command = " ".join(
+        ["python -m estimator.experiments", *(argv if argv is not None else sys.argv[1:])]
+    )
+    budget = (
+        f"{args.budget_steps} steps of batch {args.batch}, preset {args.preset}, "
+        f"{os.cpu_count()} CPU cores"
+        if args.device == "cpu"
+        else f"{args.budget_steps} steps of batch {args.batch}, preset {args.preset}, {args.device}"
+    )
+    write_results(
+        Path(args.results),
+        args.experiment,
+        results,
+        command,
+        budget,
+        _sizes(args.data + args.test),
+        plots,
+    )
     print(json.dumps(results))
     return 0
 

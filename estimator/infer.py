@@ -63,16 +63,18 @@ class HandPose(NamedTuple):
 
 
 def _check_resamples(resamples) -> None:
-    if isinstance(resamples, bool) or not isinstance(resamples, int | np.integer) \
-            or resamples < 1:
+    if isinstance(resamples, bool) or not isinstance(resamples, int | np.integer) or resamples < 1:
         raise EstimatorError(f"resamples must be a positive integer, got {resamples!r}")
 
 
 def _confidence(points: np.ndarray, reconstruction: np.ndarray) -> float:
     """exp(-d / CONFIDENCE_SCALE), d the mean distance from each input point to the nearest
     reconstructed point (|a|^2 + |b|^2 - 2 a.b, one matmul)."""
-    sq = ((points ** 2).sum(1)[:, None] + (reconstruction ** 2).sum(1)[None]
-          - 2.0 * points @ reconstruction.T)
+    sq = (
+        (points**2).sum(1)[:, None]
+        + (reconstruction**2).sum(1)[None]
+        - 2.0 * points @ reconstruction.T
+    )
     d = np.sqrt(np.maximum(sq.min(axis=1), 0.0))
     return float(np.exp(-d.mean() / CONFIDENCE_SCALE))
 
@@ -93,8 +95,9 @@ class HandPoseEstimator:
         _check_resamples(self.resamples)
 
     @classmethod
-    def from_checkpoint(cls, path: str | os.PathLike | None = None, threads: int | None = None,
-                        resamples: int = 1) -> HandPoseEstimator:
+    def from_checkpoint(
+        cls, path: str | os.PathLike | None = None, threads: int | None = None, resamples: int = 1
+    ) -> HandPoseEstimator:
         """Load a checkpoint (None: the shipped one) with ``torch.load(weights_only=True)``;
         ``resamples`` draws of the input points per cloud are averaged."""
         _check_resamples(resamples)
@@ -103,8 +106,9 @@ class HandPoseEstimator:
         model = build_model(payload, path).eval()
         points = payload["train_config"].get("test_points", TEST_POINTS["paper"])
         if isinstance(points, bool) or not isinstance(points, int) or points < 1:
-            raise EstimatorError(f"{path}: train_config: 'test_points' must be a positive "
-                                 f"integer, got {points!r}")
+            raise EstimatorError(
+                f"{path}: train_config: 'test_points' must be a positive integer, got {points!r}"
+            )
         if threads:
             torch.set_num_threads(threads)
         return cls(model, points, CropConfig(), payload, resamples)
@@ -129,18 +133,31 @@ class HandPoseEstimator:
             joints_cam = np.mean([normalized[j].to_camera(joints[j]) for j in draws], axis=0)
             if recon is not None:
                 rec = [normalized[j].to_camera(recon[j]) for j in draws]
-                confidence = float(np.mean([_confidence(normalized[j].to_camera(
-                    normalized[j].points), r) for j, r in zip(draws, rec, strict=True)]))
+                confidence = float(
+                    np.mean(
+                        [
+                            _confidence(normalized[j].to_camera(normalized[j].points), r)
+                            for j, r in zip(draws, rec, strict=True)
+                        ]
+                    )
+                )
                 rec_cam = rec[0]
             else:
                 rec_cam, confidence = np.zeros((0, 3), np.float32), float("nan")
             first = normalized[i * k]
-            poses.append(HandPose(joints_cam.astype(np.float32), rec_cam, confidence,
-                                  first.to_camera(first.points)))
+            poses.append(
+                HandPose(
+                    joints_cam.astype(np.float32),
+                    rec_cam,
+                    confidence,
+                    first.to_camera(first.points),
+                )
+            )
         return poses
 
-    def find_hand(self, depth_m: np.ndarray, intrinsics: Intrinsics,
-                  center: np.ndarray | None = None) -> HandPoints:
+    def find_hand(
+        self, depth_m: np.ndarray, intrinsics: Intrinsics, center: np.ndarray | None = None
+    ) -> HandPoints:
         """The hand's crop of one depth frame (H, W) metres (0 = no reading): the box around
         ``center``, else around the nearest blob (``estimator.preprocess.hand_points``).
 
@@ -148,23 +165,26 @@ class HandPoseEstimator:
         """
         return hand_points(np.asarray(depth_m, dtype=np.float32), intrinsics, center, self.crop)
 
-    def predict(self, depth_m: np.ndarray, intrinsics: Intrinsics,
-                center: np.ndarray | None = None) -> HandPose:
+    def predict(
+        self, depth_m: np.ndarray, intrinsics: Intrinsics, center: np.ndarray | None = None
+    ) -> HandPose:
         """One depth frame (H, W) metres (0 = no reading) -> the hand's pose.
 
         Raises ``EstimatorError`` when no hand is in view.
         """
         return self.predict_points([self.find_hand(depth_m, intrinsics, center).points])[0]
 
-    def predict_batch(self, depths: np.ndarray, intrinsics: Intrinsics,
-                      centers: np.ndarray | None = None) -> list[HandPose | None]:
+    def predict_batch(
+        self, depths: np.ndarray, intrinsics: Intrinsics, centers: np.ndarray | None = None
+    ) -> list[HandPose | None]:
         """Many frames (T, H, W); frames without a hand give None."""
         clouds, where = [], []
         for t, depth in enumerate(depths):
             try:
                 c = None if centers is None else centers[t]
-                clouds.append(hand_points(np.asarray(depth, np.float32), intrinsics, c,
-                                          self.crop).points)
+                clouds.append(
+                    hand_points(np.asarray(depth, np.float32), intrinsics, c, self.crop).points
+                )
                 where.append(t)
             except EstimatorError:
                 continue
@@ -174,8 +194,9 @@ class HandPoseEstimator:
         return out
 
 
-def infer_frames(estimator: HandPoseEstimator, frames, batch: int = 16,
-                 progress: bool = True) -> dict[str, np.ndarray]:
+def infer_frames(
+    estimator: HandPoseEstimator, frames, batch: int = 16, progress: bool = True
+) -> dict[str, np.ndarray]:
     """The joints of every frame of ``frames`` (``estimator.frames.Frames``), ``batch`` at a
     time: ``joints`` (T, 21, 3), ``confidence`` (T,) (NaN where no hand) and ``found`` (T,)."""
     from tqdm import tqdm
@@ -183,10 +204,9 @@ def infer_frames(estimator: HandPoseEstimator, frames, batch: int = 16,
     n = len(frames)
     joints = np.full((n, 21, 3), np.nan, np.float32)
     confidence = np.full(n, np.nan, np.float32)
-    with tqdm(total=n, desc="infer", unit="frame", disable=not progress,
-              dynamic_ncols=True) as bar:
+    with tqdm(total=n, desc="infer", unit="frame", disable=not progress, dynamic_ncols=True) as bar:
         for start in range(0, n, batch):
-            depth = frames.depth[start:start + batch].astype(np.float32) / 1000.0
+            depth = frames.depth[start : start + batch].astype(np.float32) / 1000.0
             for t, pose in enumerate(estimator.predict_batch(depth, frames.intrinsics)):
                 if pose is not None:
                     joints[start + t], confidence[start + t] = pose.joints, pose.confidence
@@ -198,8 +218,9 @@ def _write_output(out: Path, source: str, frames, result: dict[str, np.ndarray])
     from estimator.io import write_json, write_npz
     from estimator.skeleton import JOINT_NAMES
 
-    intrinsics = np.array([frames.intrinsics.fx, frames.intrinsics.fy, frames.intrinsics.cx,
-                           frames.intrinsics.cy])
+    intrinsics = np.array(
+        [frames.intrinsics.fx, frames.intrinsics.fy, frames.intrinsics.cx, frames.intrinsics.cy]
+    )
     if out.suffix == ".npz":
         arrays = {**result, "intrinsics": intrinsics}
         if frames.timestamps is not None:
@@ -207,14 +228,22 @@ def _write_output(out: Path, source: str, frames, result: dict[str, np.ndarray])
         write_npz(out, arrays, compress=True)
         return
     found = result["found"]
-    doc = {"input": source, "frames": len(frames), "joint_names": list(JOINT_NAMES),
-           "units": "metres, camera frame",
-           "joints": [np.round(j, 6).tolist() if f else None
-                      for j, f in zip(result["joints"], found, strict=True)],
-           "confidence": [round(float(c), 6) if f else None
-                          for c, f in zip(result["confidence"], found, strict=True)],
-           "intrinsics": intrinsics.tolist(),
-           "timestamps": None if frames.timestamps is None else frames.timestamps.tolist()}
+    doc = {
+        "input": source,
+        "frames": len(frames),
+        "joint_names": list(JOINT_NAMES),
+        "units": "metres, camera frame",
+        "joints": [
+            np.round(j, 6).tolist() if f else None
+            for j, f in zip(result["joints"], found, strict=True)
+        ],
+        "confidence": [
+            round(float(c), 6) if f else None
+            for c, f in zip(result["confidence"], found, strict=True)
+        ],
+        "intrinsics": intrinsics.tolist(),
+        "timestamps": None if frames.timestamps is None else frames.timestamps.tolist(),
+    }
     if frames.names is not None:
         doc["files"] = frames.names
     write_json(out, doc)
@@ -227,15 +256,27 @@ def main(argv: list[str] | None = None) -> int:
     from estimator.frames import read_frames
     from estimator.io import ensure_writable_dir
 
-    p = ArgumentParser(prog="python -m estimator.infer",
-                       description="Hand joints of every depth frame of a recording or a folder "
-                                   "of 16-bit depth PNGs, by the shipped (or a given) checkpoint.")
-    p.add_argument("input", metavar="INPUT",
-                   help="a recording .npz or a folder of depth PNGs with intrinsics.json")
-    p.add_argument("--out", required=True, metavar="FILE",
-                   help="joints.npz or joints.json (written atomically)")
-    p.add_argument("--checkpoint", default=None,
-                   help=f"estimator checkpoint (default: the shipped {SHIPPED_CHECKPOINT})")
+    p = ArgumentParser(
+        prog="python -m estimator.infer",
+        description="Hand joints of every depth frame of a recording or a folder "
+        "of 16-bit depth PNGs, by the shipped (or a given) checkpoint.",
+    )
+    p.add_argument(
+        "input",
+        metavar="INPUT",
+        help="a recording .npz or a folder of depth PNGs with intrinsics.json",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="FILE",
+        help="joints.npz or joints.json (written atomically)",
+    )
+    p.add_argument(
+        "--checkpoint",
+        default=None,
+        help=f"estimator checkpoint (default: the shipped {SHIPPED_CHECKPOINT})",
+    )
     p.add_argument("--batch", type=positive_int, default=16, help="frames per network call")
     p.add_argument("--threads", type=positive_int, default=None, help="torch CPU threads")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -250,9 +291,18 @@ def main(argv: list[str] | None = None) -> int:
     result = infer_frames(estimator, frames, args.batch, not args.quiet)
     seconds = time.perf_counter() - start
     _write_output(out, args.input, frames, result)
-    print(json.dumps({"input": args.input, "out": str(out), "frames": len(frames),
-                      "found": int(result["found"].sum()), "seconds": round(seconds, 2),
-                      "frames_per_s": round(len(frames) / max(seconds, 1e-9), 1)}))
+    print(
+        json.dumps(
+            {
+                "input": args.input,
+                "out": str(out),
+                "frames": len(frames),
+                "found": int(result["found"].sum()),
+                "seconds": round(seconds, 2),
+                "frames_per_s": round(len(frames) / max(seconds, 1e-9), 1),
+            }
+        )
+    )
     return 0
 
 

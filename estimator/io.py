@@ -60,8 +60,9 @@ def remove_temporaries(path: str | os.PathLike) -> None:
         tmp.unlink(missing_ok=True)
 
 
-def write_npz(path: str | os.PathLike, arrays: Mapping[str, np.ndarray], *,
-              compress: bool = False) -> None:
+def write_npz(
+    path: str | os.PathLike, arrays: Mapping[str, np.ndarray], *, compress: bool = False
+) -> None:
     """Atomically write ``arrays`` as an .npz with reproducible bytes: uncompressed, or
     deflate-compressed when ``compress``."""
     compression = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
@@ -85,8 +86,13 @@ def write_json(path: str | os.PathLike, obj) -> None:
     atomic_write(Path(path), lambda f: f.write(data))
 
 
-def write_section(path: str | os.PathLike, section: str, start: str, end: str | None = None,
-                  new_file: str = "# Results\n") -> None:
+def write_section(
+    path: str | os.PathLike,
+    section: str,
+    start: str,
+    end: str | None = None,
+    new_file: str = "# Results\n",
+) -> None:
     """Atomically put ``section`` into the markdown file ``path`` in place of its old one.
 
     The old section begins at the line ``start`` and runs to the line ``end`` (included) or,
@@ -100,12 +106,12 @@ def write_section(path: str | os.PathLike, section: str, start: str, end: str | 
     if found is None:
         head, rest = (text.rstrip("\n") + "\n\n" if text.strip() else ""), ""
     else:
-        head = text[:found.start()]
+        head = text[: found.start()]
         if end is None:
-            after = re.search(r"^## ", text[found.end():], re.M)
+            after = re.search(r"^## ", text[found.end() :], re.M)
             stop = len(text) if after is None else found.end() + after.start()
         else:
-            after = re.search(rf"^{re.escape(end)}$\n?", text[found.end():], re.M)
+            after = re.search(rf"^{re.escape(end)}$\n?", text[found.end() :], re.M)
             if after is None:
                 raise EstimatorError(f"{path}: {start!r} without {end!r} after it")
             stop = found.end() + after.end()
@@ -127,8 +133,9 @@ def load_weights_only(path: str | os.PathLike, what: str):
         return torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:  # torch raises many types for bad files
         first = (str(e).splitlines() or [""])[0][:200]
-        raise EstimatorError(f"{path}: not a loadable {what} ({type(e).__name__}: {first})"
-                             ) from None
+        raise EstimatorError(
+            f"{path}: not a loadable {what} ({type(e).__name__}: {first})"
+        ) from None
 
 
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
@@ -162,5 +169,12 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
     return path
 
 
-__all__ = ["atomic_write", "ensure_writable_dir", "read_npz", "remove_temporaries", "write_json",
-           "write_npz", "write_section"]
+__all__ = [
+    "atomic_write",
+    "ensure_writable_dir",
+    "read_npz",
+    "remove_temporaries",
+    "write_json",
+    "write_npz",
+    "write_section",
+]

@@ -40,12 +40,17 @@ def assignment(pred: torch.Tensor, target: torch.Tensor) -> np.ndarray:
     return np.stack([linear_sum_assignment(c)[1] for c in cost])
 
 
-def emd(pred: torch.Tensor, target: torch.Tensor, subset: int | None = None,
-        generator: torch.Generator | None = None) -> torch.Tensor:
+def emd(
+    pred: torch.Tensor,
+    target: torch.Tensor,
+    subset: int | None = None,
+    generator: torch.Generator | None = None,
+) -> torch.Tensor:
     """Eq. 3 per cloud, (B,): exact on all points, or exact on random subsets of ``subset``."""
     if pred.shape != target.shape:
-        raise ValueError(f"EMD needs clouds of one size, got {tuple(pred.shape)} and "
-                         f"{tuple(target.shape)}")
+        raise ValueError(
+            f"EMD needs clouds of one size, got {tuple(pred.shape)} and {tuple(target.shape)}"
+        )
     b, m, _ = pred.shape
     if subset is not None and subset < m:
         pi = torch.rand(b, m, generator=generator).argsort(dim=1)[:, :subset].to(pred.device)
@@ -57,8 +62,9 @@ def emd(pred: torch.Tensor, target: torch.Tensor, subset: int | None = None,
     return (pred - matched).norm(dim=-1).mean(dim=1)
 
 
-def emd_subset_error(pred: torch.Tensor, target: torch.Tensor, subset: int, repeats: int = 4,
-                     seed: int = 0) -> dict[str, float]:
+def emd_subset_error(
+    pred: torch.Tensor, target: torch.Tensor, subset: int, repeats: int = 4, seed: int = 0
+) -> dict[str, float]:
     """How far subset EMD is from the exact full EMD on these clouds: mean relative error and
     the correlation across clouds."""
     g = torch.Generator().manual_seed(seed)
@@ -66,8 +72,12 @@ def emd_subset_error(pred: torch.Tensor, target: torch.Tensor, subset: int, repe
     approx = torch.stack([emd(pred, target, subset, g) for _ in range(repeats)]).double().mean(0)
     rel = ((approx - exact) / exact.clamp(min=1e-9)).abs().mean().item()
     corr = float(np.corrcoef(exact.numpy(), approx.numpy())[0, 1]) if len(exact) > 1 else 1.0
-    return {"relative_error": rel, "correlation": corr, "exact_mean": exact.mean().item(),
-            "subset_mean": approx.mean().item()}
+    return {
+        "relative_error": rel,
+        "correlation": corr,
+        "exact_mean": exact.mean().item(),
+        "subset_mean": approx.mean().item(),
+    }
 
 
 def pose_loss(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -88,9 +98,15 @@ class Losses(NamedTuple):
     kl: torch.Tensor
 
 
-def total_loss(outputs, joints: torch.Tensor, clean: torch.Tensor | None,
-               recon_weight: torch.Tensor | None = None, emd_subset: int | None = None,
-               kl_weight: float = KL_WEIGHT, generator: torch.Generator | None = None) -> Losses:
+def total_loss(
+    outputs,
+    joints: torch.Tensor,
+    clean: torch.Tensor | None,
+    recon_weight: torch.Tensor | None = None,
+    emd_subset: int | None = None,
+    kl_weight: float = KL_WEIGHT,
+    generator: torch.Generator | None = None,
+) -> Losses:
     """Eq. 6 averaged over the batch. ``recon_weight`` (B,) switches the reconstruction terms
     off for samples without a clean target (0) and on for the rest (1)."""
     pose = pose_loss(outputs.joints, joints).mean()
@@ -101,13 +117,25 @@ def total_loss(outputs, joints: torch.Tensor, clean: torch.Tensor | None,
     if not torch.isfinite(outputs.reconstruction).all():  # no assignment for NaN: report it
         nan = pose.new_full((), float("nan"))
         return Losses(nan, nan, nan, pose, kl)
-    w = (torch.ones(len(joints), device=joints.device) if recon_weight is None
-         else recon_weight.to(joints.device))
+    w = (
+        torch.ones(len(joints), device=joints.device)
+        if recon_weight is None
+        else recon_weight.to(joints.device)
+    )
     denom = w.sum().clamp(min=1.0)
     cd = (chamfer(outputs.reconstruction, clean) * w).sum() / denom
     em = (emd(outputs.reconstruction, clean, emd_subset, generator) * w).sum() / denom
     return Losses(cd + em + pose + kl_weight * kl, cd, em, pose, kl)
 
 
-__all__ = ["KL_WEIGHT", "Losses", "assignment", "chamfer", "emd", "emd_subset_error",
-           "kl_loss", "pose_loss", "total_loss"]
+__all__ = [
+    "KL_WEIGHT",
+    "Losses",
+    "assignment",
+    "chamfer",
+    "emd",
+    "emd_subset_error",
+    "kl_loss",
+    "pose_loss",
+    "total_loss",
+]

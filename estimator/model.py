@@ -49,27 +49,36 @@ class ModelConfig:
     grid: int = 25
 
     def to_dict(self) -> dict:
-        return {k: [list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple)
-                else v for k, v in asdict(self).items()}
+        return {
+            k: [list(x) if isinstance(x, tuple) else x for x in v] if isinstance(v, tuple) else v
+            for k, v in asdict(self).items()
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> ModelConfig:
         try:
             cfg = cls(
                 stages=tuple(tuple(int(a) for a in s) for s in d["stages"]),
-                fusion=tuple(int(a) for a in d["fusion"]), head=tuple(int(a) for a in d["head"]),
-                latent=int(d["latent"]), fold=tuple(int(a) for a in d["fold"]),
-                pose=tuple(int(a) for a in d["pose"]), grid=int(d["grid"]),
+                fusion=tuple(int(a) for a in d["fusion"]),
+                head=tuple(int(a) for a in d["head"]),
+                latent=int(d["latent"]),
+                fold=tuple(int(a) for a in d["fold"]),
+                pose=tuple(int(a) for a in d["pose"]),
+                grid=int(d["grid"]),
             )
         except (KeyError, TypeError, ValueError) as e:
             raise EstimatorError(f"malformed model config ({type(e).__name__}: {e})") from None
-        stages_ok = bool(cfg.stages) and all(len(s) == 2 and s[0] >= 1 and s[1] >= 0
-                                             for s in cfg.stages)
+        stages_ok = bool(cfg.stages) and all(
+            len(s) == 2 and s[0] >= 1 and s[1] >= 0 for s in cfg.stages
+        )
         widths = [*cfg.fusion, *cfg.head, *cfg.fold, *cfg.pose]
-        if not (stages_ok and cfg.fusion and min(widths) >= 1 and cfg.latent >= 1
-                and cfg.grid >= 2):
-            raise EstimatorError(f"malformed model config (stages are (width >= 1, modules >= "
-                                 f"0), widths and latent >= 1, grid >= 2): {cfg}")
+        if not (
+            stages_ok and cfg.fusion and min(widths) >= 1 and cfg.latent >= 1 and cfg.grid >= 2
+        ):
+            raise EstimatorError(
+                f"malformed model config (stages are (width >= 1, modules >= "
+                f"0), widths and latent >= 1, grid >= 2): {cfg}"
+            )
         return cfg
 
 
@@ -80,9 +89,15 @@ PRESETS: dict[str, ModelConfig] = {
     # "paper": two cores train it at 2-4 steps of batch 32 a second
     # (`python -m estimator.bench`), so the shipped checkpoint's 51,099 steps are four to seven
     # hours of two CPU cores.
-    "cpu": ModelConfig(stages=((32, 1), (64, 1), (128, 1)), fusion=(128, 128),
-                       head=(256, 128), latent=64, fold=(128, 128, 64),
-                       pose=(256, 256, 128, 128), grid=16),
+    "cpu": ModelConfig(
+        stages=((32, 1), (64, 1), (128, 1)),
+        fusion=(128, 128),
+        head=(256, 128),
+        latent=64,
+        fold=(128, 128, 64),
+        pose=(256, 256, 128, 128),
+        grid=16,
+    ),
 }
 
 # N, the points of the input cloud each preset is trained and scored with: "paper" has the
@@ -166,7 +181,7 @@ class Encoder(nn.Module):
         # Start with a small sigma (softplus(-5) = 0.007): sampled noise then does not drown
         # the latent before the decoders have learned anything from it.
         with torch.no_grad():
-            self.head[-1].bias[cfg.latent:] = -5.0
+            self.head[-1].bias[cfg.latent :] = -5.0
 
     def forward(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         b, n, _ = points.shape
@@ -176,7 +191,7 @@ class Encoder(nn.Module):
         v = self.value(flat).reshape(b, n, -1)
         fused = (g * v).sum(dim=1) / g.sum(dim=1).clamp(min=1e-6)  # eq. 1, (B, F)
         out = self.head(fused)
-        mu, raw = out[:, : self.latent], out[:, self.latent:]
+        mu, raw = out[:, : self.latent], out[:, self.latent :]
         sigma = nn.functional.softplus(raw) + 1e-7
         return mu, sigma
 

@@ -80,8 +80,12 @@ def find_hand_center(points: np.ndarray, config: CropConfig = CropConfig()) -> n
     return center.astype(np.float64)
 
 
-def hand_points(depth_m: np.ndarray, intrinsics: Intrinsics, center: np.ndarray | None = None,
-                config: CropConfig = CropConfig()) -> HandPoints:
+def hand_points(
+    depth_m: np.ndarray,
+    intrinsics: Intrinsics,
+    center: np.ndarray | None = None,
+    config: CropConfig = CropConfig(),
+) -> HandPoints:
     """Back-project a depth frame (metres, 0 = no reading) and cut the hand out of it.
 
     Raises:
@@ -138,8 +142,9 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     v = torch.linalg.cross(d, z)
     c = (d * z).sum(dim=1)
     zero = torch.zeros_like(c)
-    vx = torch.stack([zero, -v[:, 2], v[:, 1], v[:, 2], zero, -v[:, 0], -v[:, 1], v[:, 0], zero],
-                     dim=1).reshape(-1, 3, 3)
+    vx = torch.stack(
+        [zero, -v[:, 2], v[:, 1], v[:, 2], zero, -v[:, 0], -v[:, 1], v[:, 0], zero], dim=1
+    ).reshape(-1, 3, 3)
     eye = torch.eye(3, dtype=p.dtype).expand_as(vx)
     to_axis = eye + vx + vx @ vx / (1.0 + c).clamp(min=1e-12)[:, None, None]
     q = (p - centroid[:, None]) @ to_axis.transpose(1, 2)
@@ -153,8 +158,12 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centroid.to(points.dtype), (roll @ to_axis).to(points.dtype)
 
 
-def normalize(points: np.ndarray, n: int | None = None, rng: np.random.Generator | None = None,
-              canonical: bool = True) -> NormalizedCloud:
+def normalize(
+    points: np.ndarray,
+    n: int | None = None,
+    rng: np.random.Generator | None = None,
+    canonical: bool = True,
+) -> NormalizedCloud:
     """Sample ``n`` points (all when None), centre, canonicalise and scale them."""
     points = np.asarray(points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] != 3:

@@ -21,8 +21,9 @@ def _root(name: str) -> Path:
     installed = _PACKAGE / "_data" / name
     if installed.is_dir():
         return installed
-    raise EstimatorError(f"cannot find the project's {name}/ folder (looked in {checkout} and "
-                         f"{installed})")
+    raise EstimatorError(
+        f"cannot find the project's {name}/ folder (looked in {checkout} and {installed})"
+    )
 
 
 def asset_path(*parts: str) -> Path:

@@ -24,22 +24,16 @@ _SEGMENTS: Final = {"thumb": ("cmc", "mcp", "ip", "tip")}
 _FINGER_SEGMENTS: Final = ("mcp", "pip", "dip", "tip")
 
 JOINT_NAMES: Final[tuple[str, ...]] = ("wrist",) + tuple(
-    f"{finger}_{seg}"
-    for finger in FINGERS
-    for seg in _SEGMENTS.get(finger, _FINGER_SEGMENTS)
+    f"{finger}_{seg}" for finger in FINGERS for seg in _SEGMENTS.get(finger, _FINGER_SEGMENTS)
 )
 
 # parent[j] is the joint one step towards the wrist; the wrist has parent -1.
 PARENTS: Final[tuple[int, ...]] = (-1,) + tuple(
-    WRIST if k == 0 else chain[k - 1]
-    for chain in FINGER_CHAINS.values()
-    for k in range(4)
+    WRIST if k == 0 else chain[k - 1] for chain in FINGER_CHAINS.values() for k in range(4)
 )
 
 # (parent, child) pairs, one per bone: 20 bones.
-BONES: Final[tuple[tuple[int, int], ...]] = tuple(
-    (p, c) for c, p in enumerate(PARENTS) if p >= 0
-)
+BONES: Final[tuple[tuple[int, int], ...]] = tuple((p, c) for c, p in enumerate(PARENTS) if p >= 0)
 
 TIPS: Final[tuple[int, ...]] = tuple(chain[-1] for chain in FINGER_CHAINS.values())
 

@@ -108,8 +108,7 @@ class TrainConfig:
         the defaults. An unknown key or a value of the wrong type or range is an
         ``EstimatorError`` naming ``source`` and the key."""
         if not isinstance(d, dict):
-            raise EstimatorError(f"{source}: train_config must be a dict, got "
-                                 f"{type(d).__name__}")
+            raise EstimatorError(f"{source}: train_config must be a dict, got {type(d).__name__}")
         unknown = sorted(str(k) for k in d if k not in _CONFIG_CHECKS)
         if unknown:
             raise EstimatorError(f"{source}: train_config: unknown key {unknown[0]!r}")
@@ -117,15 +116,19 @@ class TrainConfig:
         for key, value in d.items():
             check, wanted = _CONFIG_CHECKS[key]
             if not check(value):
-                raise EstimatorError(f"{source}: train_config: {key!r} must be {wanted}, got "
-                                     f"{repr(value)[:80]}")
+                raise EstimatorError(
+                    f"{source}: train_config: {key!r} must be {wanted}, got {repr(value)[:80]}"
+                )
             values[key] = tuple(value) if key in ("data", "val") else value
         return cls(**values)
 
     def architecture(self) -> dict:
         """What must match on resume."""
-        return {"preset": self.preset, "reconstruct": self.reconstruct,
-                "train_points": self.train_points}
+        return {
+            "preset": self.preset,
+            "reconstruct": self.reconstruct,
+            "train_points": self.train_points,
+        }
 
 
 def _integer(low: int | None = None):
@@ -137,6 +140,7 @@ def _number(low: float, high: float = math.inf, open_low: bool = False):
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             return False
         return (v > low if open_low else v >= low) and v <= high
+
     return check
 
 
@@ -189,16 +193,22 @@ def normalize_batch(points: torch.Tensor, *others: torch.Tensor | None):
 class BatchMaker:
     """Draws, augments and normalises training batches; all randomness from one generator."""
 
-    def __init__(self, pools: dict[str, Pool], config: TrainConfig, grid_points: int,
-                 object_bank: np.ndarray | None):
+    def __init__(
+        self,
+        pools: dict[str, Pool],
+        config: TrainConfig,
+        grid_points: int,
+        object_bank: np.ndarray | None,
+    ):
         self.config = config
         self.clean = pools.get("clean")
         self.inter = pools.get("interacting")
         if self.clean is None and self.inter is None:
             raise EstimatorError("no training samples")
         if config.interacting_ratio > 0 and self.inter is None:
-            raise EstimatorError(f"interacting_ratio {config.interacting_ratio} needs "
-                                 "interacting shards in --data")
+            raise EstimatorError(
+                f"interacting_ratio {config.interacting_ratio} needs interacting shards in --data"
+            )
         if config.interacting_ratio < 1 and self.clean is None:
             raise EstimatorError("clean samples are needed unless interacting_ratio is 1")
         self.grid_points = grid_points
@@ -214,8 +224,13 @@ class BatchMaker:
         inputs, joints, cleans, weights = [], [], [], []
         if n_clean:
             idx = torch.randint(len(self.clean), (n_clean,), generator=g)
-            out = self.augmenter(self.clean.points[idx], self.clean.joints[idx],
-                                 cfg.train_points, g, clean_points=self.grid_points)
+            out = self.augmenter(
+                self.clean.points[idx],
+                self.clean.joints[idx],
+                cfg.train_points,
+                g,
+                clean_points=self.grid_points,
+            )
             inputs.append(out.points)
             joints.append(out.joints)
             cleans.append(out.clean)
@@ -226,15 +241,18 @@ class BatchMaker:
             c = self.inter.clean[idx]
             # The same pre-object jitter as clean samples (translation, scale, z rotation).
             both, j = self.augmenter.jitter(torch.cat([p, c], dim=1), j, g)
-            p, c = both[:, : p.shape[1]], both[:, p.shape[1]:]
+            p, c = both[:, : p.shape[1]], both[:, p.shape[1] :]
             start = torch.randint(p.shape[1], (n_inter, 1), generator=g)
             take = (start + torch.arange(cfg.train_points)) % p.shape[1]
             inputs.append(p.gather(1, take[..., None].expand(-1, -1, 3)))
             take_c = (start + torch.arange(self.grid_points)) % c.shape[1]
             cleans.append(c.gather(1, take_c[..., None].expand(-1, -1, 3)))
             joints.append(j)
-            weights.append(self.inter.clean_weight[idx] if cfg.interacting_reconstruction
-                           else torch.zeros(n_inter))
+            weights.append(
+                self.inter.clean_weight[idx]
+                if cfg.interacting_reconstruction
+                else torch.zeros(n_inter)
+            )
         x, j, c = normalize_batch(torch.cat(inputs), torch.cat(joints), torch.cat(cleans))
         return x, j, c, torch.cat(weights)
 
@@ -244,16 +262,22 @@ class BatchMaker:
 
 
 @torch.no_grad()
-def evaluate_pool(model: AugmentedAutoencoder, pool: Pool, points: int, batch: int = 256,
-                  limit: int | None = None, seed: int = 0) -> dict[str, float]:
+def evaluate_pool(
+    model: AugmentedAutoencoder,
+    pool: Pool,
+    points: int,
+    batch: int = 256,
+    limit: int | None = None,
+    seed: int = 0,
+) -> dict[str, float]:
     """Mean joint and fingertip error (mm) of ``model`` on a pool's samples, camera frame."""
     model.eval()
     g = torch.Generator().manual_seed(seed)
     n = len(pool) if limit is None else min(limit, len(pool))
     errors = []
     for start in range(0, n, batch):
-        p = pool.points[start:start + batch]
-        j = pool.joints[start:start + batch]
+        p = pool.points[start : start + batch]
+        j = pool.joints[start : start + batch]
         pick = torch.rand(p.shape[:2], generator=g).argsort(dim=1)[:, :points]
         p = p.gather(1, pick[..., None].expand(-1, -1, 3))
         centroid, rot = canonical_frames(p)
@@ -262,8 +286,11 @@ def evaluate_pool(model: AugmentedAutoencoder, pool: Pool, points: int, batch: i
         pred = model(x.to(device)).joints.cpu() / UNITS_PER_METRE @ rot + centroid[:, None]
         errors.append((pred - j).norm(dim=-1))
     err = torch.cat(errors) * 1000.0  # (n, 21) mm
-    return {"mean_joint_error_mm": err.mean().item(),
-            "fingertip_error_mm": err[:, list(TIPS)].mean().item(), "frames": n}
+    return {
+        "mean_joint_error_mm": err.mean().item(),
+        "fingertip_error_mm": err[:, list(TIPS)].mean().item(),
+        "frames": n,
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -338,17 +365,23 @@ class _Run:
         payload = load_checkpoint(self.path)
         saved = TrainConfig.from_dict(payload["train_config"], str(self.path))
         if saved.architecture() != self.cfg.architecture():
-            raise EstimatorError(f"{self.path} was trained with {saved.architecture()}, "
-                                 f"not {self.cfg.architecture()}")
+            raise EstimatorError(
+                f"{self.path} was trained with {saved.architecture()}, "
+                f"not {self.cfg.architecture()}"
+            )
         self.cfg = saved
         check_weights(self.path, self.model_cfg, saved.reconstruct, payload["model_state"])
         gens = payload.get("generator_states")
         if not isinstance(gens, list):
-            raise EstimatorError(f"{self.path}: generator_states must be a list (one state per "
-                                 f"process), got {type(gens).__name__}")
+            raise EstimatorError(
+                f"{self.path}: generator_states must be a list (one state per "
+                f"process), got {type(gens).__name__}"
+            )
         if len(gens) != self.world:
-            raise EstimatorError(f"{self.path} was trained by {len(gens)} processes; resume it "
-                                 f"with as many, not {self.world}")
+            raise EstimatorError(
+                f"{self.path} was trained by {len(gens)} processes; resume it "
+                f"with as many, not {self.world}"
+            )
         try:
             self.model.load_state_dict(payload["model_state"])
             self.optimizer.load_state_dict(payload["optimizer_state"])
@@ -359,17 +392,22 @@ class _Run:
             self.g_model.set_state(payload["model_generator_states"][self.rank])
         except (KeyError, IndexError, TypeError, ValueError, RuntimeError) as e:
             detail = str(e).splitlines()[0][:200] if str(e) else ""
-            raise EstimatorError(f"{self.path}: cannot resume from it ({type(e).__name__}: "
-                                 f"{detail})") from None
+            raise EstimatorError(
+                f"{self.path}: cannot resume from it ({type(e).__name__}: {detail})"
+            ) from None
 
     def warm_start(self, source: str) -> None:
         """Load the weights (only) of checkpoint ``source``, of the same architecture."""
         cfg = self.cfg
         start = load_checkpoint(source)
-        if start["train_config"].get("reconstruct", True) != cfg.reconstruct or \
-                start["model_config"] != self.model_cfg.to_dict():
-            raise EstimatorError(f"--init {source}: its architecture differs from preset "
-                                 f"{cfg.preset!r} (reconstruct={cfg.reconstruct})")
+        if (
+            start["train_config"].get("reconstruct", True) != cfg.reconstruct
+            or start["model_config"] != self.model_cfg.to_dict()
+        ):
+            raise EstimatorError(
+                f"--init {source}: its architecture differs from preset "
+                f"{cfg.preset!r} (reconstruct={cfg.reconstruct})"
+            )
         check_weights(source, self.model_cfg, cfg.reconstruct, start["model_state"])
         self.model.load_state_dict(start["model_state"])
 
@@ -413,8 +451,9 @@ def _prepare_out(out: Path, rank: int, world: int, resume: bool) -> Path:
             ensure_writable_dir(out)
             remove_temporaries(ckpt_path)  # of a save that was killed
             if ckpt_path.exists() and not resume:
-                raise EstimatorError(f"{ckpt_path} exists: pass --resume to continue it, or "
-                                     "use another --out")
+                raise EstimatorError(
+                    f"{ckpt_path} exists: pass --resume to continue it, or use another --out"
+                )
         except EstimatorError as e:
             problem = str(e)
     problem = _from_rank0(world, problem)
@@ -441,11 +480,13 @@ def _parallel(model: AugmentedAutoencoder, world: int, device: str) -> torch.nn.
     from torch.nn.parallel import DistributedDataParallel
 
     return DistributedDataParallel(
-        model, device_ids=[device] if str(device).startswith("cuda") else None)
+        model, device_ids=[device] if str(device).startswith("cuda") else None
+    )
 
 
-def _data(cfg: TrainConfig, model_cfg: ModelConfig, progress: bool = True
-          ) -> tuple[BatchMaker, dict[str, Pool]]:
+def _data(
+    cfg: TrainConfig, model_cfg: ModelConfig, progress: bool = True
+) -> tuple[BatchMaker, dict[str, Pool]]:
     """The batch maker over ``cfg.data`` (with the procedural objects' point bank when
     augmenting) and the held-out pools of ``cfg.val``; ``progress``: the progress bar of a real
     dataset's conversion."""
@@ -460,8 +501,9 @@ def _data(cfg: TrainConfig, model_cfg: ModelConfig, progress: bool = True
     return maker, val_pools
 
 
-def _step(run: _Run, net: torch.nn.Module, maker: BatchMaker, batch: int, device: str
-          ) -> tuple[float, Losses]:
+def _step(
+    run: _Run, net: torch.nn.Module, maker: BatchMaker, batch: int, device: str
+) -> tuple[float, Losses]:
     """One optimiser step on a batch of ``batch`` samples: (learning rate, losses). A
     non-finite loss on any process raises before the weights change."""
     cfg = run.cfg
@@ -471,13 +513,15 @@ def _step(run: _Run, net: torch.nn.Module, maker: BatchMaker, batch: int, device
         group["lr"] = lr
     x, j, c, w = maker(batch, run.g)
     outputs = net(x.to(device), generator=run.g_model)
-    losses = total_loss(outputs, j.to(device), c.to(device), w, cfg.emd_subset, cfg.kl_weight,
-                        run.g)
+    losses = total_loss(
+        outputs, j.to(device), c.to(device), w, cfg.emd_subset, cfg.kl_weight, run.g
+    )
     if _any_rank(run.world, not bool(torch.isfinite(losses.total)), device):
         raise EstimatorError(
             f"non-finite loss at step {run.step} (pose {losses.pose.item():.4g}, chamfer "
             f"{losses.chamfer.item():.4g}, emd {losses.emd.item():.4g}); the last good "
-            f"checkpoint is kept in {run.path}")
+            f"checkpoint is kept in {run.path}"
+        )
     run.optimizer.zero_grad(set_to_none=True)
     losses.total.backward()
     run.optimizer.step()
@@ -490,13 +534,27 @@ def _log(run: _Run, bar: tqdm, lr: float, losses: Losses) -> None:
     # pose loss is 0.5 sum of squares in dm^2 over 63 coordinates: as mm RMS per joint
     rms_mm = math.sqrt(2 * losses.pose.item() / 21) * 100.0
     if run.step % 25 == 0 or run.step == run.cfg.steps:
-        run.history.append({"step": run.step, "seconds": round(run.elapsed, 1), "lr": lr,
-                            "total": losses.total.item(), "pose": losses.pose.item(),
-                            "chamfer": losses.chamfer.item(), "emd": losses.emd.item(),
-                            "kl": losses.kl.item()})
-    bar.set_postfix(pose=f"{losses.pose.item():.3f}", cd=f"{losses.chamfer.item():.3f}",
-                    emd=f"{losses.emd.item():.3f}", kl=f"{losses.kl.item():.1f}",
-                    rms=f"{rms_mm:.1f}mm", lr=f"{lr:.1e}", refresh=False)
+        run.history.append(
+            {
+                "step": run.step,
+                "seconds": round(run.elapsed, 1),
+                "lr": lr,
+                "total": losses.total.item(),
+                "pose": losses.pose.item(),
+                "chamfer": losses.chamfer.item(),
+                "emd": losses.emd.item(),
+                "kl": losses.kl.item(),
+            }
+        )
+    bar.set_postfix(
+        pose=f"{losses.pose.item():.3f}",
+        cd=f"{losses.chamfer.item():.3f}",
+        emd=f"{losses.emd.item():.3f}",
+        kl=f"{losses.kl.item():.1f}",
+        rms=f"{rms_mm:.1f}mm",
+        lr=f"{lr:.1e}",
+        refresh=False,
+    )
     bar.update(1)
 
 
@@ -505,19 +563,33 @@ def _save(run: _Run, val_pools: dict[str, Pool]) -> None:
     payload = run.payload()
     if run.rank == 0:
         if run.step == run.cfg.steps and val_pools:
-            payload["metrics"] = {kind: evaluate_pool(run.model, pool, run.cfg.test_points)
-                                  for kind, pool in val_pools.items()}
+            payload["metrics"] = {
+                kind: evaluate_pool(run.model, pool, run.cfg.test_points)
+                for kind, pool in val_pools.items()
+            }
         save_checkpoint(run.path, payload)
 
 
-def _loop(run: _Run, net: torch.nn.Module, maker: BatchMaker, val_pools: dict[str, Pool],
-          device: str, progress: bool, stop_after_steps: int | None,
-          stop_after_minutes: float | None) -> None:
+def _loop(
+    run: _Run,
+    net: torch.nn.Module,
+    maker: BatchMaker,
+    val_pools: dict[str, Pool],
+    device: str,
+    progress: bool,
+    stop_after_steps: int | None,
+    stop_after_minutes: float | None,
+) -> None:
     """Step until the run's last step, or until this process is told to stop, saving every
     ``checkpoint_minutes``, at a stop and at the end."""
     cfg = run.cfg
-    bar = tqdm(total=cfg.steps, initial=run.step, disable=not progress or run.rank != 0,
-               dynamic_ncols=True, desc=f"train {cfg.preset}")
+    bar = tqdm(
+        total=cfg.steps,
+        initial=run.step,
+        disable=not progress or run.rank != 0,
+        dynamic_ncols=True,
+        desc=f"train {cfg.preset}",
+    )
     last_save = time.monotonic()
     per_rank = cfg.batch // run.world
     started = time.monotonic() - run.elapsed
@@ -528,12 +600,20 @@ def _loop(run: _Run, net: torch.nn.Module, maker: BatchMaker, val_pools: dict[st
             run.elapsed = time.monotonic() - started
             _log(run, bar, lr, losses)
             # Clocks differ between processes: they save and stop when any of them says so.
-            due = _any_rank(run.world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60,
-                            device)
-            stopping = _any_rank(run.world, (
-                (stop_after_steps is not None and run.step - first_step >= stop_after_steps)
-                or (stop_after_minutes is not None
-                    and time.monotonic() - process_start > stop_after_minutes * 60)), device)
+            due = _any_rank(
+                run.world, time.monotonic() - last_save > cfg.checkpoint_minutes * 60, device
+            )
+            stopping = _any_rank(
+                run.world,
+                (
+                    (stop_after_steps is not None and run.step - first_step >= stop_after_steps)
+                    or (
+                        stop_after_minutes is not None
+                        and time.monotonic() - process_start > stop_after_minutes * 60
+                    )
+                ),
+                device,
+            )
             if due or stopping or run.step == cfg.steps:
                 _save(run, val_pools)
                 last_save = time.monotonic()
@@ -543,9 +623,15 @@ def _loop(run: _Run, net: torch.nn.Module, maker: BatchMaker, val_pools: dict[st
         bar.close()
 
 
-def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device: str = "cpu",
-          progress: bool = True, stop_after_steps: int | None = None,
-          stop_after_minutes: float | None = None) -> dict:
+def train(
+    cfg: TrainConfig,
+    out: str | os.PathLike,
+    resume: bool = False,
+    device: str = "cpu",
+    progress: bool = True,
+    stop_after_steps: int | None = None,
+    stop_after_minutes: float | None = None,
+) -> dict:
     """Train (or resume) into folder ``out``; returns the final metrics.
 
     ``stop_after_steps`` / ``stop_after_minutes`` end this process early with a checkpoint, so
@@ -555,8 +641,10 @@ def train(cfg: TrainConfig, out: str | os.PathLike, resume: bool = False, device
     rank, world, device = _distributed(device)
     ckpt_path = _prepare_out(Path(out), rank, world, resume)
     if cfg.batch % world or cfg.batch // world < 2:
-        raise EstimatorError(f"batch {cfg.batch} must split into at least 2 samples for each "
-                             f"of {world} processes (batch norm needs 2)")
+        raise EstimatorError(
+            f"batch {cfg.batch} must split into at least 2 samples for each "
+            f"of {world} processes (batch norm needs 2)"
+        )
     run = _Run.start(cfg, ckpt_path, rank, world, device)
     if resume:
         run.resume()
@@ -579,57 +667,96 @@ def main(argv: list[str] | None = None) -> int:
     p = ArgumentParser(prog="python -m estimator.train", description=__doc__.split("\n")[0])
     d = TrainConfig()
     p.add_argument("--preset", default=d.preset, help="cpu (default) or paper")
-    p.add_argument("--data", action="append", required=True,
-                   help="a folder of shards (repeat for several)")
-    p.add_argument("--val", action="append", default=[],
-                   help="held-out shards scored at the end (repeat)")
+    p.add_argument(
+        "--data", action="append", required=True, help="a folder of shards (repeat for several)"
+    )
+    p.add_argument(
+        "--val", action="append", default=[], help="held-out shards scored at the end (repeat)"
+    )
     p.add_argument("--out", required=True, help="run folder (checkpoint.pt goes there)")
     p.add_argument("--steps", type=positive_int, default=d.steps)
     p.add_argument("--batch", type=positive_int, default=d.batch)
-    p.add_argument("--points", type=positive_int, default=None,
-                   help=f"input points in training (default {TRAIN_POINTS['cpu']} for cpu, "
-                        f"{TRAIN_POINTS['paper']} for paper)")
-    p.add_argument("--interacting-ratio", type=float, default=d.interacting_ratio,
-                   help="share of interacting samples per batch (Table I B = 0.25)")
+    p.add_argument(
+        "--points",
+        type=positive_int,
+        default=None,
+        help=f"input points in training (default {TRAIN_POINTS['cpu']} for cpu, "
+        f"{TRAIN_POINTS['paper']} for paper)",
+    )
+    p.add_argument(
+        "--interacting-ratio",
+        type=float,
+        default=d.interacting_ratio,
+        help="share of interacting samples per batch (Table I B = 0.25)",
+    )
     p.add_argument("--no-augment", action="store_true", help="Baseline 1: no objects")
     p.add_argument("--no-reconstruction", action="store_true", help="Baseline 2: no FoldingNet")
-    p.add_argument("--no-interacting-reconstruction", action="store_true",
-                   help="interacting samples train pose and KL only")
+    p.add_argument(
+        "--no-interacting-reconstruction",
+        action="store_true",
+        help="interacting samples train pose and KL only",
+    )
     p.add_argument("--lr-start", type=float, default=None)
     p.add_argument("--lr-end", type=float, default=d.lr_end)
     p.add_argument("--seed", type=int, default=d.seed)
-    p.add_argument("--checkpoint-minutes", type=float, default=d.checkpoint_minutes,
-                   help=f"minutes between checkpoints (default {d.checkpoint_minutes:g}; 0: "
-                        "every step)")
+    p.add_argument(
+        "--checkpoint-minutes",
+        type=float,
+        default=d.checkpoint_minutes,
+        help=f"minutes between checkpoints (default {d.checkpoint_minutes:g}; 0: every step)",
+    )
     p.add_argument("--device", default="cpu", help="cpu or cuda")
     p.add_argument("--resume", action="store_true", help="continue the run in --out")
-    p.add_argument("--init", default=None,
-                   help="warm start from this checkpoint's weights (new schedule from step 0)")
-    p.add_argument("--stop-after-minutes", type=float, default=None,
-                   help="save and stop after this long (finish later with --resume)")
-    p.add_argument("--quiet", action="store_true",
-                   help="no progress bars (training, a real dataset's conversion)")
+    p.add_argument(
+        "--init",
+        default=None,
+        help="warm start from this checkpoint's weights (new schedule from step 0)",
+    )
+    p.add_argument(
+        "--stop-after-minutes",
+        type=float,
+        default=None,
+        help="save and stop after this long (finish later with --resume)",
+    )
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="no progress bars (training, a real dataset's conversion)",
+    )
     args = p.parse_args(argv)
     if not 0.0 <= args.interacting_ratio <= 1.0:
         raise EstimatorError("--interacting-ratio must lie in [0, 1]")
     preset(args.preset)  # validates the name
     is_paper = args.preset == "paper"
     cfg = TrainConfig(
-        preset=args.preset, steps=args.steps, batch=args.batch,
+        preset=args.preset,
+        steps=args.steps,
+        batch=args.batch,
         train_points=args.points or TRAIN_POINTS[args.preset],
         test_points=TEST_POINTS[args.preset],
-        interacting_ratio=args.interacting_ratio, augment=not args.no_augment,
+        interacting_ratio=args.interacting_ratio,
+        augment=not args.no_augment,
         reconstruct=not args.no_reconstruction,
         interacting_reconstruction=not args.no_interacting_reconstruction,
-        lr_start=args.lr_start or (1e-2 if is_paper else d.lr_start), lr_end=args.lr_end,
-        emd_subset=None if is_paper else d.emd_subset, seed=args.seed,
-        checkpoint_minutes=args.checkpoint_minutes, init=args.init, data=tuple(args.data),
-        val=tuple(args.val))
-    metrics = train(cfg, args.out, resume=args.resume, device=args.device,
-                    progress=not args.quiet, stop_after_minutes=args.stop_after_minutes)
+        lr_start=args.lr_start or (1e-2 if is_paper else d.lr_start),
+        lr_end=args.lr_end,
+        emd_subset=None if is_paper else d.emd_subset,
+        seed=args.seed,
+        checkpoint_minutes=args.checkpoint_minutes,
+        init=args.init,
+        data=tuple(args.data),
+        val=tuple(args.val),
+    )
+    metrics = train(
+        cfg,
+        args.out,
+        resume=args.resume,
+        device=args.device,
+        progress=not args.quiet,
+        stop_after_minutes=args.stop_after_minutes,
+    )
     if int(os.environ.get("RANK", 0)) == 0:
-        print(json.dumps({"checkpoint": str(Path(args.out) / CHECKPOINT_NAME),
-                          "metrics": metrics}))
+        print(json.dumps({"checkpoint": str(Path(args.out) / CHECKPOINT_NAME), "metrics": metrics}))
     return 0
 
 
@@ -637,5 +764,3 @@ if __name__ == "__main__":
     from estimator.cli import run
 
     sys.exit(run(main))
-
-

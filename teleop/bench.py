@@ -139,10 +139,18 @@ BENCHES = (
             Spec("fingertip_error_mm_converged", f"fingertip error converged, {MINK}", "mm"),
             Spec("joint_limit_violations", f"joint-limit violations, {MINK}", "count", 0, "<="),
             Spec("self_collisions", f"finger/table collisions, {MINK}", "count", 0, "<="),
-            Spec("coupling_broken_frames", f"frames breaking a joint coupling, {MINK}", "count",
-                 0, "<="),
-            Spec("scipy_baseline.coupling_broken_frames",
-                 f"frames breaking a joint coupling, {SCIPY}", "count"),
+            Spec(
+                "coupling_broken_frames",
+                f"frames breaking a joint coupling, {MINK}",
+                "count",
+                0,
+                "<=",
+            ),
+            Spec(
+                "scipy_baseline.coupling_broken_frames",
+                f"frames breaking a joint coupling, {SCIPY}",
+                "count",
+            ),
             Spec("scipy_baseline.retarget_ms_p50", f"retargeting p50, {SCIPY}", "ms"),
             Spec("scipy_baseline.retarget_ms_p95", f"retargeting p95, {SCIPY}", "ms"),
             Spec("scipy_baseline.fingertip_error_mm", f"fingertip error streamed, {SCIPY}", "mm"),
@@ -179,12 +187,19 @@ BENCHES = (
         "teleop.transfer bench --hand adroit --quick --json --quiet",
         f"teleop.transfer bench --hand adroit --recordings {DEMO} --json --quiet",
         (
-            Spec("sources.truth.success_rate", "grasp transfer, truth-driven, 8 recordings",
-                 "share"),
-            Spec("sources.estimate.success_rate",
-                 "grasp transfer, estimate-driven, 8 recordings", "share"),
-            Spec("sources.truth.pushed_before_grasp", "objects pushed before the grasp, truth",
-                 "share"),
+            Spec(
+                "sources.truth.success_rate", "grasp transfer, truth-driven, 8 recordings", "share"
+            ),
+            Spec(
+                "sources.estimate.success_rate",
+                "grasp transfer, estimate-driven, 8 recordings",
+                "share",
+            ),
+            Spec(
+                "sources.truth.pushed_before_grasp",
+                "objects pushed before the grasp, truth",
+                "share",
+            ),
         ),
     ),
 )

@@ -66,8 +66,14 @@ SETTLE = 0.2  # s
 LIFT = 0.10  # m
 MAX_SHIFT = 0.02  # m
 MAX_TURN_DEG = 15.0
-DIRECTIONS = {"+x": (1, 0, 0), "-x": (-1, 0, 0), "+y": (0, 1, 0), "-y": (0, -1, 0),
-              "+z": (0, 0, 1), "-z": (0, 0, -1)}
+DIRECTIONS = {
+    "+x": (1, 0, 0),
+    "-x": (-1, 0, 0),
+    "+y": (0, 1, 0),
+    "-y": (0, -1, 0),
+    "+z": (0, 0, 1),
+    "-z": (0, 0, -1),
+}
 
 
 @dataclass(frozen=True)
@@ -95,8 +101,12 @@ def _file_hand(source: str | Path, hand, override: str | None) -> str:
     if override is not None:
         return override
     if not isinstance(hand, str) or hand not in hand_names():
-        raise TeleopError(one_line(f"{source}: hand {str(hand)[:80]!r} is not a shipped hand "
-                                   f"({', '.join(hand_names())}); name its TOML file with --hand"))
+        raise TeleopError(
+            one_line(
+                f"{source}: hand {str(hand)[:80]!r} is not a shipped hand "
+                f"({', '.join(hand_names())}); name its TOML file with --hand"
+            )
+        )
     return hand
 
 
@@ -105,13 +115,18 @@ def _run_mesh(folder: Path, recorded, override: str | None) -> str | None:
     which must still hold the content the run was made with."""
     if recorded is None and override is None:
         return None
-    if not (isinstance(recorded, dict) and isinstance(recorded.get("path"), str)
-            and isinstance(recorded.get("sha256"), str)):
+    if not (
+        isinstance(recorded, dict)
+        and isinstance(recorded.get("path"), str)
+        and isinstance(recorded.get("sha256"), str)
+    ):
         if recorded is not None:
-            raise TeleopError(f"{folder / 'metrics.json'}: object_mesh must hold a path and a "
-                              "sha256")
-        raise TeleopError(f"{folder}: --object-mesh: the run grasped a procedural object, not "
-                          "a mesh")
+            raise TeleopError(
+                f"{folder / 'metrics.json'}: object_mesh must hold a path and a sha256"
+            )
+        raise TeleopError(
+            f"{folder}: --object-mesh: the run grasped a procedural object, not a mesh"
+        )
     from teleop.recording import mesh_identity
 
     path = Path(override if override is not None else recorded["path"])
@@ -123,8 +138,12 @@ def _run_mesh(folder: Path, recorded, override: str | None) -> str | None:
     except OSError as e:
         raise TeleopError(one_line(f"{folder}: cannot read the object mesh {path} ({e})")) from None
     if digest != recorded["sha256"]:
-        raise TeleopError(one_line(f"{folder}: {path} is not the mesh the run grasped (its "
-                                   "SHA-256 differs from the one the run recorded)"))
+        raise TeleopError(
+            one_line(
+                f"{folder}: {path} is not the mesh the run grasped (its "
+                "SHA-256 differs from the one the run recorded)"
+            )
+        )
     return str(path)
 
 
@@ -138,22 +157,26 @@ def _check_grasp_arrays(source: str | Path, data: dict, frames: int | None = Non
     if names.ndim != 1 or names.dtype.kind != "U":
         raise TeleopError(f"{source}: robot_joint_names must be a 1-d array of strings")
     g = len(qpos) if frames is None else frames
-    shapes = {"object_pose": (g, 7), "robot_qpos": (g, len(names)),
-              "robot_target": (g, len(names))}
+    shapes = {"object_pose": (g, 7), "robot_qpos": (g, len(names)), "robot_target": (g, len(names))}
     for key, shape in shapes.items():
         value = data.get(key)
         if value is None:
             continue
         if value.shape != shape or value.dtype.kind != "f":
-            raise TeleopError(f"{source}: {key} must be floats of shape {shape}, got "
-                              f"{value.dtype} {value.shape}")
+            raise TeleopError(
+                f"{source}: {key} must be floats of shape {shape}, got {value.dtype} {value.shape}"
+            )
     if not np.isfinite(data["robot_qpos"]).all():
         raise TeleopError(f"{source}: robot_qpos: non-finite values")
     return g
 
 
-def grasp_from_run(folder: str | Path, frame: int | None = None,
-                   hand: str | None = None, object_mesh: str | None = None) -> Grasp:
+def grasp_from_run(
+    folder: str | Path,
+    frame: int | None = None,
+    hand: str | None = None,
+    object_mesh: str | None = None,
+) -> Grasp:
     """The grasp of a ``teleop.run`` folder (module docstring); ``hand`` replaces the run's,
     ``object_mesh`` is the file of a mesh object moved since the run."""
     folder = Path(folder)
@@ -178,14 +201,21 @@ def grasp_from_run(folder: str | Path, frame: int | None = None,
     if not 0 <= frame < len(contacts):
         raise TeleopError(f"{folder}: --frame {frame} outside 0..{len(contacts) - 1}")
     mesh = _run_mesh(folder, metrics.get("object_mesh"), object_mesh)
-    return Grasp(_file_hand(folder / "metrics.json", metrics.get("hand"), hand),
-                 str(metrics["object"]), traj["object_pose"][frame],
-                 tuple(str(n) for n in traj["robot_joint_names"]), traj["robot_qpos"][frame],
-                 traj.get("robot_target", traj["robot_qpos"])[frame], f"{folder}#{frame}", mesh)
+    return Grasp(
+        _file_hand(folder / "metrics.json", metrics.get("hand"), hand),
+        str(metrics["object"]),
+        traj["object_pose"][frame],
+        tuple(str(n) for n in traj["robot_joint_names"]),
+        traj["robot_qpos"][frame],
+        traj.get("robot_target", traj["robot_qpos"])[frame],
+        f"{folder}#{frame}",
+        mesh,
+    )
 
 
-def grasps_from_dataset(dataset_id: str, root: str | None = None,
-                        hand: str | None = None) -> list[Grasp]:
+def grasps_from_dataset(
+    dataset_id: str, root: str | None = None, hand: str | None = None
+) -> list[Grasp]:
     """One grasp per episode of a Minari dataset of ``teleop/GraspImitation-v0``: the step with
     the most fingers on the object (the latest of ties), its joints from the observation and its
     commanded targets from the action; ``hand`` replaces the dataset's."""
@@ -208,16 +238,25 @@ def grasps_from_dataset(dataset_id: str, root: str | None = None,
         fingers = np.asarray(episode.infos["fingers_in_contact"])
         k = int(len(fingers) - 1 - np.argmax(fingers[::-1]))  # infos[k] follows actions[k - 1]
         obs = episode.observations[k]
-        palm_p, palm_q = obs[2 * n:2 * n + 3], obs[2 * n + 3:2 * n + 7]
+        palm_p, palm_q = obs[2 * n : 2 * n + 3], obs[2 * n + 3 : 2 * n + 7]
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, palm_q.astype(np.float64))
-        obj_p = palm_p + rot.reshape(3, 3) @ obs[2 * n + 7:2 * n + 10]
-        pose = np.r_[obj_p, obs[2 * n + 10:2 * n + 14]].astype(np.float64)
+        obj_p = palm_p + rot.reshape(3, 3) @ obs[2 * n + 7 : 2 * n + 10]
+        pose = np.r_[obj_p, obs[2 * n + 10 : 2 * n + 14]].astype(np.float64)
         action = episode.actions[max(0, k - 1)]
         obj = np.asarray(episode.infos["object"])[k]
         obj = obj.decode() if isinstance(obj, bytes) else str(obj)  # HDF5 keeps bytes
-        out.append(Grasp(hand, obj, pose, names, obs[:n].astype(np.float64),
-                         env.action_to_targets(action), f"{dataset_id}#{episode.id}@{k}"))
+        out.append(
+            Grasp(
+                hand,
+                obj,
+                pose,
+                names,
+                obs[:n].astype(np.float64),
+                env.action_to_targets(action),
+                f"{dataset_id}#{episode.id}@{k}",
+            )
+        )
     env.close()
     return out
 
@@ -240,17 +279,34 @@ def load_grasps(path: str | Path, hand: str | None = None) -> list[Grasp]:
     hand = _file_hand(path, str(data["hand"]), hand)
     names = tuple(str(n) for n in data["robot_joint_names"])
     target = data.get("robot_target", data["robot_qpos"])
-    return [Grasp(hand, str(data["object"][i]), data["object_pose"][i], names,
-                  data["robot_qpos"][i], target[i], f"{path}#{i}") for i in range(g)]
+    return [
+        Grasp(
+            hand,
+            str(data["object"][i]),
+            data["object_pose"][i],
+            names,
+            data["robot_qpos"][i],
+            target[i],
+            f"{path}#{i}",
+        )
+        for i in range(g)
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
 # Ferrari-Canny.
 
 
-def contact_wrenches(points: np.ndarray, normals: np.ndarray, mu: np.ndarray, centre: np.ndarray,
-                     radius: float, torsion: np.ndarray | None = None,
-                     edges: int = CONE_EDGES, rotation: np.ndarray | None = None) -> np.ndarray:
+def contact_wrenches(
+    points: np.ndarray,
+    normals: np.ndarray,
+    mu: np.ndarray,
+    centre: np.ndarray,
+    radius: float,
+    torsion: np.ndarray | None = None,
+    edges: int = CONE_EDGES,
+    rotation: np.ndarray | None = None,
+) -> np.ndarray:
     """Primitive wrenches (k, 6) of unit normal force at each contact: the friction cone's
     edges, forces and torques about ``centre`` divided by ``radius``; with ``torsion``
     (coefficients, m) each edge also twists by +-torsion about the normal. ``normals``
@@ -308,8 +364,10 @@ class _Setup:
         names = self.scene.joint_names
         missing = [n for n in grasp.joint_names if n not in names]
         if missing or len(grasp.joint_names) != len(names):
-            raise TeleopError(f"{grasp.source}: joints {missing or grasp.joint_names} do not "
-                              f"match hand {grasp.hand}'s actuated joints")
+            raise TeleopError(
+                f"{grasp.source}: joints {missing or grasp.joint_names} do not "
+                f"match hand {grasp.hand}'s actuated joints"
+            )
         order = [grasp.joint_names.index(n) for n in names]
         self.qpos, self.target = grasp.qpos[order], grasp.target[order]
         m = self.scene.model
@@ -327,7 +385,7 @@ class _Setup:
         mujoco.mj_resetData(m, d)
         d.qpos[s.actuated_qpos] = self.qpos
         a = s.object_qpos
-        d.qpos[a:a + 7] = pose
+        d.qpos[a : a + 7] = pose
         m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)
         s.set_targets(self.target)
         mujoco.mj_forward(m, d)
@@ -340,9 +398,15 @@ class _Setup:
         out = []
         for _, c, robot, sign in self.scene.robot_object_contacts():
             body = m.body(m.geom_bodyid[robot]).name
-            out.append((np.array(c.pos), sign * np.array(c.frame[:3]), float(c.friction[0]),
-                        min(float(c.friction[2]), MAX_TORSION) if c.dim >= 4 else 0.0,
-                        self.finger_of.get(body, "palm")))
+            out.append(
+                (
+                    np.array(c.pos),
+                    sign * np.array(c.frame[:3]),
+                    float(c.friction[0]),
+                    min(float(c.friction[2]), MAX_TORSION) if c.dim >= 4 else 0.0,
+                    self.finger_of.get(body, "palm"),
+                )
+            )
         return out
 
 
@@ -379,14 +443,21 @@ def _lift_targets(setup: _Setup) -> np.ndarray:
     cfg = mink.Configuration(robot_model, s.data.qpos.copy())
     task = mink.FrameTask(PREFIX + PALM_SITE, "site", position_cost=10.0, orientation_cost=2.0)
     start = cfg.get_transform_frame_to_world(PREFIX + PALM_SITE, "site")
-    target = mink.SE3.from_rotation_and_translation(start.rotation(),
-                                                    start.translation() + [0, 0, LIFT])
+    target = mink.SE3.from_rotation_and_translation(
+        start.rotation(), start.translation() + [0, 0, LIFT]
+    )
     task.set_target(target)
     posture = mink.PostureTask(robot_model, cost=0.05)
     posture.set_target(s.data.qpos.copy())
     for _ in range(60):
-        v = mink.solve_ik(cfg, [task, posture], 0.05, "daqp", damping=1e-2,
-                          limits=[mink.ConfigurationLimit(robot_model)])
+        v = mink.solve_ik(
+            cfg,
+            [task, posture],
+            0.05,
+            "daqp",
+            damping=1e-2,
+            limits=[mink.ConfigurationLimit(robot_model)],
+        )
         cfg.integrate_inplace(v, 0.05)
     q = cfg.q[s.actuated_qpos]
     # the fingers keep squeezing as commanded
@@ -412,10 +483,15 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     com = s.data.xipos[s.object].copy()
     q1 = 0.0
     if contacts:
-        w = contact_wrenches(np.array([c[0] for c in contacts]), np.array([c[1] for c in contacts]),
-                             np.array([c[2] for c in contacts]), com, setup.radius,
-                             np.array([c[3] for c in contacts]),
-                             rotation=s.data.xmat[s.object].reshape(3, 3))
+        w = contact_wrenches(
+            np.array([c[0] for c in contacts]),
+            np.array([c[1] for c in contacts]),
+            np.array([c[2] for c in contacts]),
+            com,
+            setup.radius,
+            np.array([c[3] for c in contacts]),
+            rotation=s.data.xmat[s.object].reshape(3, 3),
+        )
         q1 = ferrari_canny(w)
 
     def restore(gravity: bool) -> None:
@@ -450,8 +526,7 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
         if why is not None:
             diverged[name] = why
         shift, turn = _moved(before, s.object_pose())
-        ok = bool(why is None and np.isfinite(shift) and shift < MAX_SHIFT
-                  and turn < MAX_TURN_DEG)
+        ok = bool(why is None and np.isfinite(shift) and shift < MAX_SHIFT and turn < MAX_TURN_DEG)
         outcomes[name] = {"held": ok, "shift_m": round(shift, 4), "turn_deg": round(turn, 2)}
     s.model.opt.gravity[:] = (0, 0, -9.81)
     if "settle" in diverged:  # every test started from a state MuJoCo reset: none counts
@@ -459,13 +534,22 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
         for o in outcomes.values():
             o["held"] = False
     return {
-        "source": grasp.source, "hand": grasp.hand, "object": grasp.object,
-        "object_mass_kg": round(setup.mass, 4), "penetration_m": round(penetration, 5),
-        "contacts": len(contacts), "contacts_per_finger": per_finger, "q1": round(q1, 5),
+        "source": grasp.source,
+        "hand": grasp.hand,
+        "object": grasp.object,
+        "object_mass_kg": round(setup.mass, 4),
+        "penetration_m": round(penetration, 5),
+        "contacts": len(contacts),
+        "contacts_per_finger": per_finger,
+        "q1": round(q1, 5),
         "lift": {"success": lift_ok, "rise_m": round(rise, 4)},
-        "disturbance": {"k": k, "duration_s": duration, "force_n": round(force, 3),
-                        "success": all(o["held"] for o in outcomes.values()),
-                        "directions": outcomes},
+        "disturbance": {
+            "k": k,
+            "duration_s": duration,
+            "force_n": round(force, 3),
+            "success": all(o["held"] for o in outcomes.values()),
+            "directions": outcomes,
+        },
         "diverged": diverged,
     }
 
@@ -485,12 +569,18 @@ def summarise(results: list[dict]) -> dict:
         o["lift"] += int(r["lift"]["success"])
         o["disturbance"] += int(r["disturbance"]["success"])
     return {
-        "grasps": len(results), "lift_success_rate": rate("lift"),
+        "grasps": len(results),
+        "lift_success_rate": rate("lift"),
         "disturbance_success_rate": rate("disturbance"),
-        "q1": {"mean": round(float(q1.mean()), 5), "median": round(float(np.median(q1)), 5),
-               "positive_fraction": round(float((q1 > 0).mean()), 3)},
-        "penetration_m": {"mean": round(float(np.mean([r["penetration_m"] for r in results])), 5),
-                          "max": round(float(np.max([r["penetration_m"] for r in results])), 5)},
+        "q1": {
+            "mean": round(float(q1.mean()), 5),
+            "median": round(float(np.median(q1)), 5),
+            "positive_fraction": round(float((q1 > 0).mean()), 3),
+        },
+        "penetration_m": {
+            "mean": round(float(np.mean([r["penetration_m"] for r in results])), 5),
+            "max": round(float(np.max([r["penetration_m"] for r in results])), 5),
+        },
         "per_object": per_object,
         "diverged_grasps": sum(1 for r in results if r.get("diverged")),
     }
@@ -508,8 +598,12 @@ def plot(summary: dict, results: list[dict], folder: str | Path) -> list[str]:
     fig, ax = plt.subplots(figsize=(max(4, 0.8 * len(names) + 2), 3.2))
     x = np.arange(len(names))
     for off, key in ((-0.2, "lift"), (0.2, "disturbance")):
-        ax.bar(x + off, [summary["per_object"][n][key] / summary["per_object"][n]["grasps"]
-                         for n in names], 0.4, label=key)
+        ax.bar(
+            x + off,
+            [summary["per_object"][n][key] / summary["per_object"][n]["grasps"] for n in names],
+            0.4,
+            label=key,
+        )
     ax.set_xticks(x, names, rotation=30, ha="right")
     ax.set_ylim(0, 1)
     ax.set_ylabel("success rate")
@@ -540,12 +634,18 @@ def main(argv: list[str] | None = None) -> int:
     src.add_argument("--dataset", help="a Minari dataset of teleop/GraspImitation-v0 episodes")
     p.add_argument("--root", default=None, help="with --dataset: the Minari datasets folder")
     p.add_argument("--frame", type=int, default=None, help="with --run: this frame's grasp")
-    p.add_argument("--object-mesh", default=None,
-                   help="with --run: the mesh file of a run made with --object-mesh, when it "
-                        "moved since (its content must be the same)")
-    p.add_argument("--hand", default=None,
-                   help="evaluate with this hand (a name or a TOML file) instead of the one the "
-                        "run or grasps file names (which must be a shipped hand)")
+    p.add_argument(
+        "--object-mesh",
+        default=None,
+        help="with --run: the mesh file of a run made with --object-mesh, when it "
+        "moved since (its content must be the same)",
+    )
+    p.add_argument(
+        "--hand",
+        default=None,
+        help="evaluate with this hand (a name or a TOML file) instead of the one the "
+        "run or grasps file names (which must be a shipped hand)",
+    )
     p.add_argument("--k", type=float, default=10.0, help="disturbance force in m g (anchor 10)")
     p.add_argument("--duration", type=float, default=2.0, help="seconds per direction")
     p.add_argument("--json", default=None, help="write the results here")
@@ -558,8 +658,9 @@ def main(argv: list[str] | None = None) -> int:
         grasps = grasps_from_dataset(args.dataset, args.root, args.hand)
     else:
         grasps = load_grasps(args.grasps, args.hand)
-    results = [evaluate(g, args.k, args.duration)
-               for g in tqdm(grasps, desc="grasps", disable=args.quiet)]
+    results = [
+        evaluate(g, args.k, args.duration) for g in tqdm(grasps, desc="grasps", disable=args.quiet)
+    ]
     out = {"summary": summarise(results), "grasps": results}
     if args.plots:
         out["plots"] = plot(out["summary"], results, args.plots)

@@ -108,8 +108,13 @@ class ContactPlaces:
         self.robot_points: list[np.ndarray] = []  # (3,) object frame, per frame both touched
         self.human_frames = 0
 
-    def add(self, human_world: np.ndarray, human_object_pose: np.ndarray,
-            robot_points_world: np.ndarray, robot_object_pose: np.ndarray) -> None:
+    def add(
+        self,
+        human_world: np.ndarray,
+        human_object_pose: np.ndarray,
+        robot_points_world: np.ndarray,
+        robot_object_pose: np.ndarray,
+    ) -> None:
         tips = np.asarray(human_world, dtype=np.float64)[list(TIPS)]
         dist, surface = self.proximity.nearest(tips, human_object_pose)
         touching = dist < self.engage
@@ -130,9 +135,11 @@ class ContactPlaces:
         frame counts."""
         return {
             "contact_distance_mm": round(1000 * float(np.mean(self.distances)), 1)
-            if self.distances else None,
+            if self.distances
+            else None,
             "robot_contact_point_m": np.mean(self.robot_points, axis=0).round(4).tolist()
-            if self.robot_points else None,
+            if self.robot_points
+            else None,
             "contact_frames": {"human": self.human_frames, "both": len(self.distances)},
         }
 

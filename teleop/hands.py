@@ -161,8 +161,11 @@ def _inside(where: Path, base: Path, rel: str, key: str) -> Path:
         raise _fail(where, f"{key} must be a non-empty string")
     path = _resolved(where, base, rel, key)
     if not path.is_relative_to(base.resolve()):
-        raise _fail(where, f"{key} = {rel!r} leaves {base}; configs may only name files "
-                           "inside their own folder or package")
+        raise _fail(
+            where,
+            f"{key} = {rel!r} leaves {base}; configs may only name files "
+            "inside their own folder or package",
+        )
     try:
         is_file = path.is_file()
     except OSError:
@@ -196,11 +199,19 @@ def _check_mjcf_files(where: Path, mjcf: Path, base: Path) -> None:
             parsed[xml] = list(ElementTree.parse(xml).getroot().iter())
         except (ElementTree.ParseError, OSError) as e:
             raise _fail(where, f"model.file: {xml} is not readable XML ({e})") from None
-        pending += [_mjcf_file(where, folder, e.get("file"), xml, base) for e in parsed[xml]
-                    if e.tag == "include" and e.get("file") is not None]
+        pending += [
+            _mjcf_file(where, folder, e.get("file"), xml, base)
+            for e in parsed[xml]
+            if e.tag == "include" and e.get("file") is not None
+        ]
     elements = [(xml, e) for xml, found in parsed.items() for e in found]
-    dirs = [(xml, e.get(a)) for xml, e in elements if e.tag == "compiler" for a in _MJCF_DIRS
-            if e.get(a) is not None]
+    dirs = [
+        (xml, e.get(a))
+        for xml, e in elements
+        if e.tag == "compiler"
+        for a in _MJCF_DIRS
+        if e.get(a) is not None
+    ]
     for xml, d in dirs:
         _mjcf_file(where, folder, d, xml, base)
     starts = [folder, *(folder / d for _, d in dirs)]
@@ -214,8 +225,11 @@ def _check_mjcf_files(where: Path, mjcf: Path, base: Path) -> None:
 def _mjcf_file(where: Path, start: Path, rel: str, xml: Path, base: Path) -> Path:
     path = _resolved(where, start, rel, f"model.file: {xml.name}: {rel!r}")
     if not path.is_relative_to(base.resolve()):
-        raise _fail(where, f"model.file: {xml.name} names {rel!r} outside {base}; an MJCF may "
-                           "only name files inside its hand's folder or package")
+        raise _fail(
+            where,
+            f"model.file: {xml.name} names {rel!r} outside {base}; an MJCF may "
+            "only name files inside its hand's folder or package",
+        )
     return path
 
 
@@ -225,8 +239,10 @@ def load_hand(name: str | Path) -> HandConfig:
     if path.suffix != ".toml":
         path = hands_dir() / f"{name}.toml"
         if not path.is_file():
-            raise TeleopError(f"unknown hand {name!r}; known: {', '.join(hand_names())}, or "
-                              "give a path to a .toml file")
+            raise TeleopError(
+                f"unknown hand {name!r}; known: {', '.join(hand_names())}, or "
+                "give a path to a .toml file"
+            )
     if not path.is_file():
         raise TeleopError(f"{path}: no such hand config")
     try:
@@ -240,8 +256,17 @@ def load_hand(name: str | Path) -> HandConfig:
     return _parse(path, raw)
 
 
-_TOP_KEYS = {"name", "description", "model", "sites", "keypoints", "retarget", "collision",
-             "sim", "grip"}
+_TOP_KEYS = {
+    "name",
+    "description",
+    "model",
+    "sites",
+    "keypoints",
+    "retarget",
+    "collision",
+    "sim",
+    "grip",
+}
 _MODEL_KEYS = {"package", "file", "root", "palm", "base", "pos", "euler"}
 _COLLISION_KEYS = {"fingers", "table", "margin"}
 
@@ -277,11 +302,21 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     sim = _parse_sim(where, _table(where, raw, "sim", required=False))
     grip = _parse_grip(where, _table(where, raw, "grip", required=False))
     return HandConfig(
-        name=str(raw.get("name", where.stem)), source=where, mjcf=mjcf, root=model["root"],
+        name=str(raw.get("name", where.stem)),
+        source=where,
+        mjcf=mjcf,
+        root=model["root"],
         mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
         mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
-        palm=model["palm"], floating_base=floating, sites=sites, keypoints=keypoints,
-        retarget=settings, **collision, **sim, grip=grip)
+        palm=model["palm"],
+        floating_base=floating,
+        sites=sites,
+        keypoints=keypoints,
+        retarget=settings,
+        **collision,
+        **sim,
+        grip=grip,
+    )
 
 
 def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
@@ -293,8 +328,11 @@ def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
         package = model["package"]
         # A dotted name would import its parent package: only top-level names are looked up.
         if not isinstance(package, str) or not package.isidentifier():
-            raise _fail(where, f"model.package must be the name of an installed top-level "
-                               f"package, got {package!r}")
+            raise _fail(
+                where,
+                f"model.package must be the name of an installed top-level "
+                f"package, got {package!r}",
+            )
         spec = importlib.util.find_spec(package)
         if spec is None or spec.origin is None:
             raise _fail(where, f"model.package {package!r} is not installed")
@@ -306,7 +344,7 @@ def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
             raise _fail(where, f"model.{key} must be a body name")
     base = model.get("base", "model")
     if base not in ("model", "floating"):
-        raise _fail(where, f"model.base must be \"model\" or \"floating\", got {base!r}")
+        raise _fail(where, f'model.base must be "model" or "floating", got {base!r}')
     return mjcf, base == "floating"
 
 
@@ -314,9 +352,12 @@ def _parse_sites(where: Path, table: dict) -> dict[str, tuple[str, tuple[float, 
     """``[sites]``: site name -> (body, pos)."""
     sites = {}
     for name, entry in table.items():
-        if (not isinstance(entry, dict) or not isinstance(entry.get("body"), str)
-                or set(entry) - {"body", "pos"}):
-            raise _fail(where, f"sites.{name} must be {{body = \"...\", pos = [x, y, z]}}")
+        if (
+            not isinstance(entry, dict)
+            or not isinstance(entry.get("body"), str)
+            or set(entry) - {"body", "pos"}
+        ):
+            raise _fail(where, f'sites.{name} must be {{body = "...", pos = [x, y, z]}}')
         sites[name] = (entry["body"], _vec(where, f"sites.{name}.pos", entry.get("pos", [0, 0, 0])))
     return sites
 
@@ -326,15 +367,18 @@ def _parse_keypoints(where: Path, table: dict) -> dict[int, str]:
     keypoints = {}
     for joint, site in table.items():
         if joint not in JOINT_INDEX:
-            raise _fail(where, f"keypoints.{joint}: not a joint name; known: "
-                               f"{', '.join(JOINT_NAMES)}")
+            raise _fail(
+                where, f"keypoints.{joint}: not a joint name; known: {', '.join(JOINT_NAMES)}"
+            )
         if not isinstance(site, str):
             raise _fail(where, f"keypoints.{joint} must be a site name")
         keypoints[JOINT_INDEX[joint]] = site
     missing = [j for j in FRAME_JOINTS if JOINT_INDEX[j] not in keypoints]
     if missing:
-        raise _fail(where, f"keypoints lacks {missing}: the palm frame needs wrist, index_mcp "
-                           "and little_mcp")
+        raise _fail(
+            where,
+            f"keypoints lacks {missing}: the palm frame needs wrist, index_mcp and little_mcp",
+        )
     return keypoints
 
 
@@ -345,32 +389,41 @@ def _parse_retarget(where: Path, table: dict, keypoints: dict[int, str]) -> Reta
     scale = rt.pop("scale", "auto")
     if scale == "auto":
         if any(JOINT_INDEX[j] not in keypoints for j in SCALE_CHAIN):
-            raise _fail(where, f"retarget.scale = \"auto\" needs keypoints {list(SCALE_CHAIN)}")
+            raise _fail(where, f'retarget.scale = "auto" needs keypoints {list(SCALE_CHAIN)}')
         scale = None
     elif not is_finite_number(scale) or not 0.1 <= scale <= 10:
-        raise _fail(where, f"retarget.scale must be \"auto\" or a number in [0.1, 10], "
-                           f"got {scale!r}")
+        raise _fail(where, f'retarget.scale must be "auto" or a number in [0.1, 10], got {scale!r}')
     tip_scale = rt.pop("tip_scale", 1.0)
     if tip_scale == "scale":
         tip_scale = None
     elif not is_finite_number(tip_scale) or not 0.1 <= tip_scale <= 10:
-        raise _fail(where, f"retarget.tip_scale must be \"scale\" or a number in [0.1, 10], "
-                           f"got {tip_scale!r}")
+        raise _fail(
+            where, f'retarget.tip_scale must be "scale" or a number in [0.1, 10], got {tip_scale!r}'
+        )
     known = set(RetargetSettings.__dataclass_fields__) - {"scale", "tip_scale"}
     bad = sorted(set(rt) - known)
     if bad:
         raise _fail(where, f"unknown retarget keys {bad}; known: {sorted(known)}")
     iterations = rt.pop("iterations", RetargetSettings.iterations)
-    if not isinstance(iterations, int) or isinstance(iterations, bool) or not (
-            1 <= iterations <= MAX_ITERATIONS):
-        raise _fail(where, f"retarget.iterations must be an integer from 1 to {MAX_ITERATIONS}, "
-                           f"got {iterations!r}")
+    if (
+        not isinstance(iterations, int)
+        or isinstance(iterations, bool)
+        or not (1 <= iterations <= MAX_ITERATIONS)
+    ):
+        raise _fail(
+            where,
+            f"retarget.iterations must be an integer from 1 to {MAX_ITERATIONS}, "
+            f"got {iterations!r}",
+        )
     for key, value in rt.items():
         if not is_finite_number(value) or value < 0:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
-    return RetargetSettings(scale=None if scale is None else float(scale),
-                            tip_scale=None if tip_scale is None else float(tip_scale),
-                            iterations=iterations, **{k: float(v) for k, v in rt.items()})
+    return RetargetSettings(
+        scale=None if scale is None else float(scale),
+        tip_scale=None if tip_scale is None else float(tip_scale),
+        iterations=iterations,
+        **{k: float(v) for k, v in rt.items()},
+    )
 
 
 def _parse_collision(where: Path, col: dict) -> dict:
@@ -399,10 +452,13 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
     the robot scene is built (``teleop.grip``)."""
     _known_keys(where, grip, "grip", set(GripSettings.__dataclass_fields__))
     close = grip.get("close", {})
-    if not isinstance(close, dict) or not all(v in (1, -1) and not isinstance(v, bool)
-                                              for v in close.values()):
-        raise _fail(where, "grip.close must be a table of joint = 1 or -1 (the direction "
-                           "that closes the joint)")
+    if not isinstance(close, dict) or not all(
+        v in (1, -1) and not isinstance(v, bool) for v in close.values()
+    ):
+        raise _fail(
+            where,
+            "grip.close must be a table of joint = 1 or -1 (the direction that closes the joint)",
+        )
     values = {}
     for key in ("squeeze", "engage", "release", "ramp"):
         value = grip.get(key, getattr(GripSettings, key))
@@ -424,8 +480,10 @@ def _parse_sim(where: Path, sim: dict) -> dict:
     for key, value in (("finger_kp", finger_kp), ("arm_kp_scale", arm_kp_scale)):
         if value is not None and (not is_finite_number(value) or value <= 0):
             raise _fail(where, f"sim.{key} must be a number > 0, got {value!r}")
-    return {"finger_kp": None if finger_kp is None else float(finger_kp),
-            "arm_kp_scale": float(arm_kp_scale)}
+    return {
+        "finger_kp": None if finger_kp is None else float(finger_kp),
+        "arm_kp_scale": float(arm_kp_scale),
+    }
 
 
 # ---------------------------------------------------------------------------------------------
@@ -438,8 +496,7 @@ def _euler_quat(euler) -> np.ndarray:
     return quat
 
 
-def palm_frame(wrist: np.ndarray, index_mcp: np.ndarray, little_mcp: np.ndarray
-               ) -> np.ndarray:
+def palm_frame(wrist: np.ndarray, index_mcp: np.ndarray, little_mcp: np.ndarray) -> np.ndarray:
     """Rotation (..., 3, 3) whose columns are the palm frame's axes (module docstring)."""
     a, b = index_mcp - wrist, little_mcp - wrist
     x = a + b
@@ -489,8 +546,7 @@ def attach_hand(scene: mujoco.MjSpec, config: HandConfig) -> None:
     for name, (body_name, pos) in config.sites.items():
         body = child.body(body_name)
         if body is None:
-            raise _fail(config.source, f"sites.{name}: no body {body_name!r} in "
-                                       f"{config.mjcf.name}")
+            raise _fail(config.source, f"sites.{name}: no body {body_name!r} in {config.mjcf.name}")
         body.add_site(name=name, pos=pos, size=[0.004, 0, 0], group=4)
     pose = {"pos": list(config.mount_pos), "quat": list(_euler_quat(config.mount_euler))}
     if config.floating_base:
@@ -515,20 +571,37 @@ BASE_KP = (2000.0, 200.0)  # position servo gains of its slides (N/m) and hinges
 def _floating_base(scene: mujoco.MjSpec, pose: dict) -> mujoco.MjsBody:
     """An actuated 6-DoF base body (``robot/base``) at ``pose``, for a hand without an arm."""
     base = scene.worldbody.add_body(name=PREFIX + "base", **pose)
-    base.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.01, 0, 0], contype=0,
-                  conaffinity=0, group=5, mass=1.0)
-    joints = [(mujoco.mjtJoint.mjJNT_SLIDE, f"base_{a}", k, BASE_REACH, BASE_KP[0])
-              for k, a in enumerate("xyz")]
-    joints += [(mujoco.mjtJoint.mjJNT_HINGE, f"base_r{a}", k, math.pi, BASE_KP[1])
-               for k, a in enumerate("xyz")]
+    base.add_geom(
+        type=mujoco.mjtGeom.mjGEOM_SPHERE,
+        size=[0.01, 0, 0],
+        contype=0,
+        conaffinity=0,
+        group=5,
+        mass=1.0,
+    )
+    joints = [
+        (mujoco.mjtJoint.mjJNT_SLIDE, f"base_{a}", k, BASE_REACH, BASE_KP[0])
+        for k, a in enumerate("xyz")
+    ]
+    joints += [
+        (mujoco.mjtJoint.mjJNT_HINGE, f"base_r{a}", k, math.pi, BASE_KP[1])
+        for k, a in enumerate("xyz")
+    ]
     unit = 180.0 / math.pi if scene.compiler.degree else 1.0  # hinge ranges in scene units
     for kind, name, k, lim, kp in joints:
         r = lim * unit if kind == mujoco.mjtJoint.mjJNT_HINGE else lim
-        base.add_joint(name=PREFIX + name, type=kind, axis=np.eye(3)[k], range=[-r, r],
-                       limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=0.2 * kp,
-                       armature=0.01)
-        act = scene.add_actuator(name=PREFIX + name + "_act", target=PREFIX + name,
-                                 trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        base.add_joint(
+            name=PREFIX + name,
+            type=kind,
+            axis=np.eye(3)[k],
+            range=[-r, r],
+            limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            damping=0.2 * kp,
+            armature=0.01,
+        )
+        act = scene.add_actuator(
+            name=PREFIX + name + "_act", target=PREFIX + name, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
         act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
         act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
         act.gainprm[0], act.biasprm[1] = kp, -kp
@@ -554,8 +627,10 @@ def build_scene_spec(config: HandConfig, scene: str = "table.xml") -> mujoco.MjS
     model = _compile(spec, config)
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    ids = [_site(model, config, config.keypoints[JOINT_INDEX[j]], f"keypoints.{j}")
-           for j in FRAME_JOINTS]
+    ids = [
+        _site(model, config, config.keypoints[JOINT_INDEX[j]], f"keypoints.{j}")
+        for j in FRAME_JOINTS
+    ]
     p = data.site_xpos[ids]
     rot = palm_frame(p[0], p[1], p[2])
     palm = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, PREFIX + config.palm)
@@ -564,9 +639,13 @@ def build_scene_spec(config: HandConfig, scene: str = "table.xml") -> mujoco.MjS
     body_rot = data.xmat[palm].reshape(3, 3)
     local_pos = body_rot.T @ (p[0] - data.xpos[palm])
     local_rot = body_rot.T @ rot
-    spec.body(PREFIX + config.palm).add_site(name=PREFIX + PALM_SITE, pos=local_pos,
-                                             quat=quat_from_matrix(local_rot),
-                                             size=[0.006, 0, 0], group=4)
+    spec.body(PREFIX + config.palm).add_site(
+        name=PREFIX + PALM_SITE,
+        pos=local_pos,
+        quat=quat_from_matrix(local_rot),
+        size=[0.006, 0, 0],
+        group=4,
+    )
     return spec
 
 
@@ -574,8 +653,9 @@ def _compile(spec: mujoco.MjSpec, config: HandConfig) -> mujoco.MjModel:
     try:
         return spec.compile()
     except Exception as e:
-        raise _fail(config.source, f"the hand does not compile into the scene "
-                                   f"({str(e).splitlines()[0]})") from None
+        raise _fail(
+            config.source, f"the hand does not compile into the scene ({str(e).splitlines()[0]})"
+        ) from None
 
 
 def _site(model: mujoco.MjModel, config: HandConfig, name: str, key: str) -> int:
@@ -589,25 +669,29 @@ def robot_from_spec(config: HandConfig, spec: mujoco.MjSpec) -> RobotHand:
     """Compile ``spec`` (made by ``build_scene_spec``, maybe with more added) into a hand."""
     model = _compile(spec, config)
     _check_grip_joints(model, config)
-    sites = {j: _site(model, config, s, f"keypoints.{JOINT_NAMES[j]}")
-             for j, s in config.keypoints.items()}
+    sites = {
+        j: _site(model, config, s, f"keypoints.{JOINT_NAMES[j]}")
+        for j, s in config.keypoints.items()
+    }
     data = mujoco.MjData(model)
     mujoco.mj_kinematics(model, data)
-    chain = [data.site_xpos[sites[JOINT_INDEX[j]]] for j in SCALE_CHAIN
-             if JOINT_INDEX[j] in sites]
+    chain = [data.site_xpos[sites[JOINT_INDEX[j]]] for j in SCALE_CHAIN if JOINT_INDEX[j] in sites]
     length = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain)))
-    return RobotHand(config, model, sites, _site(model, config, PALM_SITE, "palm frame"),
-                     length)
+    return RobotHand(config, model, sites, _site(model, config, PALM_SITE, "palm frame"), length)
 
 
 def _check_grip_joints(model: mujoco.MjModel, config: HandConfig) -> None:
     """``[grip] close`` names only joints that a position servo of the hand drives."""
-    driven = {model.joint(int(model.actuator_trnid[a, 0])).name.removeprefix(PREFIX)
-              for a in range(model.nu) if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT}
+    driven = {
+        model.joint(int(model.actuator_trnid[a, 0])).name.removeprefix(PREFIX)
+        for a in range(model.nu)
+        if model.actuator_trntype[a] == mujoco.mjtTrn.mjTRN_JOINT
+    }
     unknown = sorted(set(config.grip.close) - driven)
     if unknown:
-        raise _fail(config.source, f"grip.close: {unknown[:4]} are not joints the hand's servos "
-                                   "drive")
+        raise _fail(
+            config.source, f"grip.close: {unknown[:4]} are not joints the hand's servos drive"
+        )
 
 
 @lru_cache(maxsize=8)

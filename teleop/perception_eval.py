@@ -211,8 +211,11 @@ def evaluate(
     if source == "estimate":
         from estimator.infer import HandPoseEstimator
 
-        estimator = HandPoseEstimator.from_checkpoint(checkpoint, threads=1,  # as teleop.run
-                                                      resamples=resamples)
+        estimator = HandPoseEstimator.from_checkpoint(
+            checkpoint,
+            threads=1,  # as teleop.run
+            resamples=resamples,
+        )
     rows, pooled, seconds, separation_s = [], [], [], []
     for path in tqdm(files, desc="perception_eval", disable=not progress, dynamic_ncols=True):
         rec = load_recording(path)
@@ -329,8 +332,9 @@ def main(argv: list[str] | None = None) -> int:
         if args.recordings is not None
         else seeded_set(DEFAULT_SET, progress=not args.quiet)
     )
-    result = evaluate(files, args.checkpoint, args.source, args.separation, not args.quiet,
-                      args.resamples)
+    result = evaluate(
+        files, args.checkpoint, args.source, args.separation, not args.quiet, args.resamples
+    )
     result["input"] = (
         [str(f) for f in args.recordings]
         if args.recordings is not None

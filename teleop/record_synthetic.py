@@ -71,13 +71,19 @@ from teleop import TeleopError
 from teleop.hands import palm_frame
 
 FPS = 30.0
-CAMERA = Intrinsics(fx=SYNTHHANDS.fx / 2, fy=SYNTHHANDS.fy / 2, cx=159.5, cy=119.5,
-                    width=320, height=240)
+CAMERA = Intrinsics(
+    fx=SYNTHHANDS.fx / 2, fy=SYNTHHANDS.fy / 2, cx=159.5, cy=119.5, width=320, height=240
+)
 # Camera position relative to the grasp's palm centre, and the point it looks at (world).
 CAMERA_OFFSET = np.array([0.05, -0.36, 0.40])
 PHASES = (("approach", 0.8), ("descend", 0.5), ("close", 0.6), ("lift", 0.9), ("hold", 0.4))
-REACH_PHASES = (("approach", 0.8), ("descend", 0.5), ("hover", 0.6), ("withdraw", 0.9),
-                ("hold", 0.4))  # --no-grasp
+REACH_PHASES = (
+    ("approach", 0.8),
+    ("descend", 0.5),
+    ("hover", 0.6),
+    ("withdraw", 0.9),
+    ("hold", 0.4),
+)  # --no-grasp
 TABLE_HALF = (0.45, 0.45, 0.025)
 WANTED_PALM = np.column_stack([[0, 1, 0], [1, 0, 0], [0, 0, -1]])  # fingers +y, palm down
 MAX_PALM_OFFSET = np.deg2rad(35)
@@ -92,8 +98,11 @@ END_REACH = 0.5
 END_HELD = 0.2
 GRASP_AT = ("middle", "end")
 REPLAY_HAND = "human"  # the hand that must lift a grasp recording's object (lifted_when_replayed)
-REST_POSES = (np.eye(3), np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
-              np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]))  # as built, on one side, another
+REST_POSES = (
+    np.eye(3),
+    np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
+    np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
+)  # as built, on one side, another
 
 
 @dataclass(frozen=True)
@@ -142,7 +151,7 @@ def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
     steps = int(seconds / model.opt.timestep)
     for nudge in ((0.0, 0.0), (REST_NUDGE, 0.0), (0.0, REST_NUDGE)):
         mujoco.mj_resetData(model, data)
-        data.qvel[dof + 3:dof + 5] = nudge
+        data.qvel[dof + 3 : dof + 5] = nudge
         mujoco.mj_forward(model, data)
         start = data.xipos[obj_id].copy(), data.xquat[obj_id].copy()
         lowest = start[0][2]
@@ -186,8 +195,10 @@ def long_axis(obj) -> tuple[np.ndarray, np.ndarray, float]:
     extents = hi - lo
     long, middle = np.sort(extents)[::-1][:2]
     if long < ELONGATED * middle:
-        raise TeleopError(f"{obj.name} has no ends to grasp: its longest side is "
-                          f"{long / middle:.2f}x its next, under {ELONGATED}x")
+        raise TeleopError(
+            f"{obj.name} has no ends to grasp: its longest side is "
+            f"{long / middle:.2f}x its next, under {ELONGATED}x"
+        )
     axis = np.zeros(3)
     axis[int(np.argmax(extents))] = 1.0
     return (lo + hi) / 2, axis, float(long / 2)
@@ -205,8 +216,14 @@ def end_side(obj, point: np.ndarray) -> float:
 PLACED_FAMILIES = ("pinch", "tripod", "lateral", "power", "spherical")
 
 
-def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
-               rest_seconds: float = 3.5, at: str = "middle", accept=None) -> Plan:
+def plan_grasp(
+    obj,
+    rng: np.random.Generator,
+    attempts: int = 150,
+    rest_seconds: float = 3.5,
+    at: str = "middle",
+    accept=None,
+) -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
     table (``_rests`` for ``rest_seconds``, a recording's length and more) and whose hand
     stays above it; ``at="end"``: a grasp of one of its ends (``END_REACH``).
@@ -236,19 +253,24 @@ def plan_grasp(obj, rng: np.random.Generator, attempts: int = 150,
             side = float(rng.choice([-1.0, 1.0]))
             point = centre + side * END_REACH * half * direction
         grasp, _ = sim.grasp(obj, HandShape(), rng, family, point, rotation)
-        plan = (_place(obj, grasp, hand, rng, rest_seconds, side, counts, accept)
-                if grasp.held else None)
+        plan = (
+            _place(obj, grasp, hand, rng, rest_seconds, side, counts, accept)
+            if grasp.held
+            else None
+        )
         if plan is not None:
             return plan
     c = counts
     where = " by one end" if ends is not None else ""
     nearer = f", {c['elsewhere']} of them nearer its middle" if ends is not None else ""
-    raise TeleopError(f"no grasp of {obj.name}{where} held with the palm down, the object "
-                      f"resting on the table and the human hand lifting it: {c['held']} of "
-                      f"{2 * attempts} simulated grasps held{nearer}, {c['tried']} placements "
-                      f"of them tried ({c['under_table']} with fingers under the table, "
-                      f"{c['fell']} where the object does not rest, {c['dropped']} dropped when "
-                      "replayed); try another --seed or object")
+    raise TeleopError(
+        f"no grasp of {obj.name}{where} held with the palm down, the object "
+        f"resting on the table and the human hand lifting it: {c['held']} of "
+        f"{2 * attempts} simulated grasps held{nearer}, {c['tried']} placements "
+        f"of them tried ({c['under_table']} with fingers under the table, "
+        f"{c['fell']} where the object does not rest, {c['dropped']} dropped when "
+        "replayed); try another --seed or object"
+    )
 
 
 def _open_palm_frame(hand) -> np.ndarray:
@@ -261,8 +283,16 @@ def _open_palm_frame(hand) -> np.ndarray:
     return palm_frame(k[0], k[JOINT_INDEX["index_mcp"]], k[JOINT_INDEX["little_mcp"]])
 
 
-def _place(obj, grasp, hand, rng: np.random.Generator, rest_seconds: float,
-           side: float | None, counts: dict, accept=None) -> Plan | None:
+def _place(
+    obj,
+    grasp,
+    hand,
+    rng: np.random.Generator,
+    rest_seconds: float,
+    side: float | None,
+    counts: dict,
+    accept=None,
+) -> Plan | None:
     """The held ``grasp`` set down palm down on the table (``plan_grasp``), or None (why, in
     ``counts``); ``side``: the end an end grasp must hold; ``accept``: ``plan_grasp``'s."""
     from estimator.skeleton import JOINT_INDEX, TIPS
@@ -302,8 +332,16 @@ def _place(obj, grasp, hand, rng: np.random.Generator, rest_seconds: float,
         if not _rests(obj, obj_pos, obj_quat, rest_seconds):
             counts["fell"] += 1
             continue
-        plan = Plan(grasp.angles.copy(), hand_rot, hand_pos, obj_pos, obj_quat, in_hand,
-                    FAMILY_NAMES[grasp.family], point)
+        plan = Plan(
+            grasp.angles.copy(),
+            hand_rot,
+            hand_pos,
+            obj_pos,
+            obj_quat,
+            in_hand,
+            FAMILY_NAMES[grasp.family],
+            point,
+        )
         if accept is not None and not accept(plan):
             counts["dropped"] += 1
             continue
@@ -324,8 +362,9 @@ def trajectory(plan: Plan, lift: float = 0.15, time_scale: float = 1.0, grasp: b
     up = np.array([0.0, 0.0, 1.0])
     above = plan.hand_pos + 0.06 * up
     start = plan.hand_pos + np.array([0.0, -0.12, 0.16])
-    phases = [(name, duration * time_scale) for name, duration in
-              (PHASES if grasp else REACH_PHASES)]
+    phases = [
+        (name, duration * time_scale) for name, duration in (PHASES if grasp else REACH_PHASES)
+    ]
     t_total = sum(d for _, d in phases)
     frames = []
     for i in range(round(t_total * FPS)):
@@ -369,8 +408,15 @@ def look_at(eye: np.ndarray, target: np.ndarray) -> np.ndarray:
     return pose
 
 
-def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: float = 1.0,
-           grasp: bool = True, at: str = "middle"):
+def record(
+    obj,
+    seed: int,
+    lift: float = 0.15,
+    noise: bool = True,
+    time_scale: float = 1.0,
+    grasp: bool = True,
+    at: str = "middle",
+):
     """Render the recording (``grasp=False``: ``--no-grasp``; ``at``: ``--grasp-at``);
     returns a ``teleop.recording.Recording``."""
     from estimator.synth.hand import HandModel, build_hand_spec
@@ -379,8 +425,13 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
 
     rng = np.random.default_rng(seed)
     seconds = sum(duration for _, duration in (PHASES if grasp else REACH_PHASES)) * time_scale
-    plan = plan_grasp(obj, rng, rest_seconds=seconds + 0.5, at=at,
-                      accept=(lambda plan: lifted_when_replayed(obj, plan)) if grasp else None)
+    plan = plan_grasp(
+        obj,
+        rng,
+        rest_seconds=seconds + 0.5,
+        at=at,
+        accept=(lambda plan: lifted_when_replayed(obj, plan)) if grasp else None,
+    )
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])
     cam_to_world = look_at(centre + CAMERA_OFFSET, centre + np.array([0.0, 0.0, 0.05]))
@@ -389,9 +440,15 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
 
     spec = build_hand_spec()
     add_depth_camera(spec, CAMERA)
-    spec.worldbody.add_geom(name="table", type=mujoco.mjtGeom.mjGEOM_BOX, size=list(TABLE_HALF),
-                            pos=(r_cw @ [0, 0, -TABLE_HALF[2]] + t_cw).tolist(),
-                            quat=quat_from_matrix(r_cw).tolist(), contype=0, conaffinity=0)
+    spec.worldbody.add_geom(
+        name="table",
+        type=mujoco.mjtGeom.mjGEOM_BOX,
+        size=list(TABLE_HALF),
+        pos=(r_cw @ [0, 0, -TABLE_HALF[2]] + t_cw).tolist(),
+        quat=quat_from_matrix(r_cw).tolist(),
+        contype=0,
+        conaffinity=0,
+    )
     obj.add_to_spec(spec, "object", mocap=True, collide=False, group=0)
     hand = HandModel(spec=spec)
     m, d = hand.model, hand.data
@@ -415,19 +472,27 @@ def record(obj, seed: int, lift: float = 0.15, noise: bool = True, time_scale: f
             if noise:
                 metres = sensor.apply(metres, rng)
             depth[i] = depth_m_to_mm(metres)
-    return Recording(depth=depth, intrinsics=CAMERA.as_array().astype(np.float64),
-                     timestamps=np.arange(len(frames)) / FPS, joints=joints,
-                     camera_to_world=cam_to_world, meta=_meta(obj, seed, plan, frames, lift, grasp))
+    return Recording(
+        depth=depth,
+        intrinsics=CAMERA.as_array().astype(np.float64),
+        timestamps=np.arange(len(frames)) / FPS,
+        joints=joints,
+        camera_to_world=cam_to_world,
+        meta=_meta(obj, seed, plan, frames, lift, grasp),
+    )
 
 
 def _meta(obj, seed: int, plan: Plan, frames, lift: float, grasp: bool) -> dict:
     """The recording's ``meta`` (module docstring)."""
     meta = {
-        "source": "teleop.record_synthetic", "seed": seed,
+        "source": "teleop.record_synthetic",
+        "seed": seed,
         "object": {"name": obj.name, "category": obj.category, "split": obj.split},
         "object_poses": [np.r_[o, plan.object_quat].round(6).tolist() for *_, o in frames],
-        "grasp_family": plan.family, "hand_shape": "mean",
-        "phases": [name for name, *_ in frames], "lift_m": lift,
+        "grasp_family": plan.family,
+        "hand_shape": "mean",
+        "phases": [name for name, *_ in frames],
+        "lift_m": lift,
         "intent": "grasp" if grasp else "reach",
     }
     if plan.grasp_point is not None:
@@ -453,16 +518,20 @@ def lifted_when_replayed(obj, plan: Plan) -> bool:
     for i, (_, angles, pos, _) in enumerate(frames):
         hand.set_pose(angles, pos, quat_from_matrix(plan.hand_rot))
         joints[i] = hand.keypoints()
-    rec = Recording(depth=np.zeros((len(frames), 1, 1), dtype=np.uint16),
-                    intrinsics=CAMERA.as_array().astype(np.float64),
-                    timestamps=np.arange(len(frames)) / FPS, joints=joints,
-                    camera_to_world=np.eye(4),  # joints in the world frame
-                    meta=_meta(obj, 0, plan, frames, 0.15, True))
+    rec = Recording(
+        depth=np.zeros((len(frames), 1, 1), dtype=np.uint16),
+        intrinsics=CAMERA.as_array().astype(np.float64),
+        timestamps=np.arange(len(frames)) / FPS,
+        joints=joints,
+        camera_to_world=np.eye(4),  # joints in the world frame
+        meta=_meta(obj, 0, plan, frames, 0.15, True),
+    )
     return lifts(rec, obj, REPLAY_HAND)
 
 
-def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progress: bool = True,
-                  **options) -> dict:
+def record_folder(
+    folder: Path, out: Path, seed: int = 0, seeds: int = 3, progress: bool = True, **options
+) -> dict:
     """Every mesh of ``folder`` recorded into ``out`` (module docstring); returns the coverage
     (what ``coverage.json`` holds, rewritten after each mesh). ``options`` go to ``record``.
 
@@ -477,8 +546,9 @@ def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progre
     from estimator.io import atomic_write, ensure_writable_dir
     from estimator.objects import MESH_SUFFIXES, mesh_name
 
-    files = sorted(p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES
-                   and p.is_file())
+    files = sorted(
+        p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES and p.is_file()
+    )
     if not files:
         raise TeleopError(f"--object-mesh {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
     if out.suffix == ".npz" or out.is_file():
@@ -493,19 +563,26 @@ def record_folder(folder: Path, out: Path, seed: int = 0, seeds: int = 3, progre
             made = {"seeds": previous["seeds"], "options": previous["options"]}
             rows = previous["per_mesh"]
         except (OSError, ValueError, KeyError, TypeError) as e:
-            raise TeleopError(f"{index}: not a coverage file of record_synthetic ({e}); "
-                              "use another --out") from None
+            raise TeleopError(
+                f"{index}: not a coverage file of record_synthetic ({e}); use another --out"
+            ) from None
         if made != settings:
-            raise TeleopError(f"--out {out} holds recordings made with {made}, not {settings}; "
-                              "use another --out")
+            raise TeleopError(
+                f"--out {out} holds recordings made with {made}, not {settings}; use another --out"
+            )
         before = {r["mesh"]: r for r in rows if isinstance(r, dict) and "mesh" in r}
     rows = []
 
     def save() -> dict:
         recorded = sum(r["recorded"] for r in rows)
-        coverage = {"folder": str(folder), "meshes": len(rows), "recorded": recorded,
-                    "share": round(recorded / max(len(rows), 1), 3), **settings,
-                    "per_mesh": rows}
+        coverage = {
+            "folder": str(folder),
+            "meshes": len(rows),
+            "recorded": recorded,
+            "share": round(recorded / max(len(rows), 1), 3),
+            **settings,
+            "per_mesh": rows,
+        }
         data = (json.dumps(coverage, indent=1) + "\n").encode()
         atomic_write(index, lambda f: f.write(data))
         return coverage
@@ -558,48 +635,92 @@ def main(argv: list[str] | None = None) -> int:
     from estimator.objects import load_object
     from teleop.recording import save_recording
 
-    p = ArgumentParser(prog="python -m teleop.record_synthetic",
-                       description=__doc__.split("\n")[0])
+    p = ArgumentParser(prog="python -m teleop.record_synthetic", description=__doc__.split("\n")[0])
     what = p.add_mutually_exclusive_group(required=True)
-    what.add_argument("--object", help="a procedural object, e.g. mug_001 (test split: "
-                                       "every instance ending in 4 or 9)")
-    what.add_argument("--object-mesh", help="an OBJ/STL/PLY file, scaled to a graspable size, "
-                                            "or a folder of them")
+    what.add_argument(
+        "--object",
+        help="a procedural object, e.g. mug_001 (test split: every instance ending in 4 or 9)",
+    )
+    what.add_argument(
+        "--object-mesh", help="an OBJ/STL/PLY file, scaled to a graspable size, or a folder of them"
+    )
     p.add_argument("--out", required=True, help="the .npz to write (a folder for a folder)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--seeds", type=positive_int, default=None,
-                   help="a folder of meshes: seeds tried per mesh, from --seed (default 3)")
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=None,
+        help="a folder of meshes: seeds tried per mesh, from --seed (default 3)",
+    )
     p.add_argument("--quiet", action="store_true", help="a folder of meshes: no progress bar")
     p.add_argument("--lift", type=float, default=0.15, help="metres the object is lifted")
     p.add_argument("--no-noise", action="store_true", help="perfect depth")
-    p.add_argument("--no-grasp", action="store_true",
-                   help="the hand reaches and withdraws open: the object must stay")
-    p.add_argument("--time-scale", type=float, default=1.0,
-                   help="phase durations times this (0.5: twice as fast, half the frames)")
-    p.add_argument("--grasp-at", choices=GRASP_AT, default="middle",
-                   help="end: the hand takes a long object by one of its ends")
+    p.add_argument(
+        "--no-grasp",
+        action="store_true",
+        help="the hand reaches and withdraws open: the object must stay",
+    )
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        help="phase durations times this (0.5: twice as fast, half the frames)",
+    )
+    p.add_argument(
+        "--grasp-at",
+        choices=GRASP_AT,
+        default="middle",
+        help="end: the hand takes a long object by one of its ends",
+    )
     args = p.parse_args(argv)
     if not 0.1 <= args.time_scale <= 10:
         raise TeleopError("--time-scale must lie in [0.1, 10]")
     if args.object_mesh is not None and Path(args.object_mesh).is_dir():
-        coverage = record_folder(Path(args.object_mesh), Path(args.out), args.seed,
-                                 args.seeds or 3,
-                                 not args.quiet, lift=args.lift, noise=not args.no_noise,
-                                 time_scale=args.time_scale, grasp=not args.no_grasp,
-                                 at=args.grasp_at)
-        print(json.dumps({k: coverage[k] for k in ("meshes", "recorded", "share", "seeds")}
-                         | {"coverage": str(Path(args.out) / "coverage.json")}))
+        coverage = record_folder(
+            Path(args.object_mesh),
+            Path(args.out),
+            args.seed,
+            args.seeds or 3,
+            not args.quiet,
+            lift=args.lift,
+            noise=not args.no_noise,
+            time_scale=args.time_scale,
+            grasp=not args.no_grasp,
+            at=args.grasp_at,
+        )
+        print(
+            json.dumps(
+                {k: coverage[k] for k in ("meshes", "recorded", "share", "seeds")}
+                | {"coverage": str(Path(args.out) / "coverage.json")}
+            )
+        )
         return 0
     if args.seeds is not None or args.quiet:
         raise TeleopError("--seeds and --quiet are for a folder of meshes (--object-mesh DIR)")
     obj = load_object(args.object, args.object_mesh)
-    rec = record(obj, args.seed, args.lift, noise=not args.no_noise, time_scale=args.time_scale,
-                 grasp=not args.no_grasp, at=args.grasp_at)
+    rec = record(
+        obj,
+        args.seed,
+        args.lift,
+        noise=not args.no_noise,
+        time_scale=args.time_scale,
+        grasp=not args.no_grasp,
+        at=args.grasp_at,
+    )
     save_recording(rec, args.out)
     size = Path(args.out).stat().st_size
-    print(json.dumps({"written": args.out, "frames": rec.frames, "bytes": size,
-                      "object": obj.name, "grasp_family": rec.meta["grasp_family"],
-                      "intent": rec.meta["intent"]}))
+    print(
+        json.dumps(
+            {
+                "written": args.out,
+                "frames": rec.frames,
+                "bytes": size,
+                "object": obj.name,
+                "grasp_family": rec.meta["grasp_family"],
+                "intent": rec.meta["intent"],
+            }
+        )
+    )
     return 0
 
 

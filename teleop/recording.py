@@ -179,8 +179,12 @@ def first_object_pose(meta: dict, source: str = "recording") -> np.ndarray | Non
     else:
         return None
     if not _is_pose(pose):
-        raise TeleopError(one_line(f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
-                                   f"qw, qx, qy, qz), got {str(pose)[:80]}"))
+        raise TeleopError(
+            one_line(
+                f"{source}: meta: {key} must be 7 finite numbers (x, y, z, "
+                f"qw, qx, qy, qz), got {str(pose)[:80]}"
+            )
+        )
     return np.asarray(pose, dtype=np.float64)
 
 
@@ -276,8 +280,12 @@ def _check_intrinsics(intrinsics, width: int, height: int, source: str) -> None:
             _fail(source, "intrinsics", f"{name} must be > 0, got {values[name]}")
     for name, size, side in (("cx", width, "width"), ("cy", height, "height")):
         if not -0.5 <= values[name] <= size - 0.5:
-            _fail(source, "intrinsics", f"{name} = {values[name]} lies outside the image "
-                                        f"(-0.5 to {size - 0.5} for {side} {size})")
+            _fail(
+                source,
+                "intrinsics",
+                f"{name} = {values[name]} lies outside the image "
+                f"(-0.5 to {size - 0.5} for {side} {size})",
+            )
 
 
 def _check_timestamps(timestamps, frames: int, source: str) -> None:
@@ -286,8 +294,11 @@ def _check_timestamps(timestamps, frames: int, source: str) -> None:
     bad = np.flatnonzero(np.diff(timestamps) <= 0)
     if bad.size:
         i = bad[0] + 1
-        _fail(source, "timestamps", f"not strictly increasing at frame {i} "
-                                    f"({timestamps[i]} after {timestamps[i - 1]})")
+        _fail(
+            source,
+            "timestamps",
+            f"not strictly increasing at frame {i} ({timestamps[i]} after {timestamps[i - 1]})",
+        )
 
 
 def _check_rigid(transform, source: str) -> None:
@@ -314,8 +325,9 @@ def _meta_json(meta, source: str) -> str:
     except (TypeError, ValueError) as e:
         _fail(source, "meta", f"not JSON-serialisable ({e})")
     if json.loads(text) != meta:
-        _fail(source, "meta", "does not read back equal from JSON (keys must be str, sequences "
-                              "lists)")
+        _fail(
+            source, "meta", "does not read back equal from JSON (keys must be str, sequences lists)"
+        )
     return text
 
 
@@ -375,35 +387,62 @@ def _check_sizes(f, source: str, max_bytes: int) -> None:
                     elif version == (2, 0):
                         shape, _, dtype = np.lib.format.read_array_header_2_0(member)
                     else:
-                        _fail(source, key, f".npy format version {version[0]}.{version[1]} is "
-                                           "not read (1.0 or 2.0)")
-            except (OSError, EOFError, ValueError, NotImplementedError, zipfile.BadZipFile,
-                    zlib.error) as e:
+                        _fail(
+                            source,
+                            key,
+                            f".npy format version {version[0]}.{version[1]} is "
+                            "not read (1.0 or 2.0)",
+                        )
+            except (
+                OSError,
+                EOFError,
+                ValueError,
+                NotImplementedError,
+                zipfile.BadZipFile,
+                zlib.error,
+            ) as e:
                 _fail(source, key, f"cannot be read ({e})")
             nbytes = math.prod(shape) * dtype.itemsize
             total += nbytes
             if total > max_bytes:
-                _fail(source, key, f"{dtype} of shape {shape} would take {_size(nbytes)} "
-                                   f"decompressed ({_size(total)} with the keys before it): over "
-                                   f"the cap of {_size(max_bytes)} for a recording")
+                _fail(
+                    source,
+                    key,
+                    f"{dtype} of shape {shape} would take {_size(nbytes)} "
+                    f"decompressed ({_size(total)} with the keys before it): over "
+                    f"the cap of {_size(max_bytes)} for a recording",
+                )
 
 
 def _read_member(z, key: str, source: str):
     try:
         return z[key]
-    except (OSError, EOFError, ValueError, MemoryError, NotImplementedError, zipfile.BadZipFile,
-            zlib.error) as e:
+    except (
+        OSError,
+        EOFError,
+        ValueError,
+        MemoryError,
+        NotImplementedError,
+        zipfile.BadZipFile,
+        zlib.error,
+    ) as e:
         # Object arrays land here: np.load refuses to unpickle them with ValueError.
         _fail(source, key, f"cannot be read ({e})")
 
 
 def _check_format_version(value, source: str) -> None:
-    if not (isinstance(value, np.ndarray) and value.shape == ()
-            and np.issubdtype(value.dtype, np.integer)):
+    if not (
+        isinstance(value, np.ndarray)
+        and value.shape == ()
+        and np.issubdtype(value.dtype, np.integer)
+    ):
         _fail(source, "format_version", f"expected a 0-d integer, got {_describe(value)}")
     if int(value) != FORMAT_VERSION:
-        _fail(source, "format_version",
-              f"unsupported version {int(value)} (this reader knows {FORMAT_VERSION})")
+        _fail(
+            source,
+            "format_version",
+            f"unsupported version {int(value)} (this reader knows {FORMAT_VERSION})",
+        )
 
 
 def _parse_meta(value, source: str) -> dict:
@@ -431,21 +470,26 @@ def _load_png_folder(folder: Path, max_bytes: int) -> Recording:
         raise RecordingError(f"{folder}: no *.png depth frames")
     first = _read_png(pngs[0])
     if first.nbytes * len(pngs) > max_bytes:
-        raise RecordingError(f"{folder}: {len(pngs)} frames of {first.shape[1]}x{first.shape[0]} "
-                             f"would take {_size(first.nbytes * len(pngs))}: over the cap of "
-                             f"{_size(max_bytes)} for a recording")
+        raise RecordingError(
+            f"{folder}: {len(pngs)} frames of {first.shape[1]}x{first.shape[0]} "
+            f"would take {_size(first.nbytes * len(pngs))}: over the cap of "
+            f"{_size(max_bytes)} for a recording"
+        )
     frames = [first]
     for png in pngs[1:]:
         frame = _read_png(png)
         if frame.shape != first.shape:
-            raise RecordingError(f"{png}: size {frame.shape[1]}x{frame.shape[0]} (W x H) differs "
-                                 f"from {first.shape[1]}x{first.shape[0]} of {pngs[0].name}")
+            raise RecordingError(
+                f"{png}: size {frame.shape[1]}x{frame.shape[0]} (W x H) differs "
+                f"from {first.shape[1]}x{first.shape[0]} of {pngs[0].name}"
+            )
         frames.append(frame)
     times = folder / "timestamps.txt"
     if times.exists():
         if "fps" in spec:
-            raise RecordingError(f"{folder}: both timestamps.txt and fps in intrinsics.json; "
-                                 "give one")
+            raise RecordingError(
+                f"{folder}: both timestamps.txt and fps in intrinsics.json; give one"
+            )
         timestamps = _read_timestamps(times, len(pngs))
     else:
         timestamps = np.arange(len(pngs), dtype=np.float64) / spec.get("fps", DEFAULT_FPS)
@@ -483,8 +527,9 @@ def _read_intrinsics_json(path: Path) -> dict[str, float]:
         try:
             numbers[key] = float(value)
         except OverflowError:  # an integer of hundreds of digits
-            raise RecordingError(f"{path}: {key}: an integer of {len(str(value))} digits is out "
-                                 "of range") from None
+            raise RecordingError(
+                f"{path}: {key}: an integer of {len(str(value))} digits is out of range"
+            ) from None
     if "fps" in numbers and not (np.isfinite(numbers["fps"]) and numbers["fps"] > 0):
         raise RecordingError(f"{path}: fps: expected a positive number, got {numbers['fps']}")
     return numbers
@@ -494,8 +539,9 @@ def _read_png(path: Path) -> np.ndarray:
     try:
         with Image.open(path) as img:
             if img.mode != "I;16":
-                raise RecordingError(f"{path}: not a 16-bit depth PNG (Pillow mode {img.mode}, "
-                                     "expected I;16)")
+                raise RecordingError(
+                    f"{path}: not a 16-bit depth PNG (Pillow mode {img.mode}, expected I;16)"
+                )
             return np.array(img, dtype=np.uint16)
     except (OSError, SyntaxError, ValueError, Image.DecompressionBombError) as e:
         raise RecordingError(f"{path}: not a readable PNG ({e})") from None
@@ -530,19 +576,31 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     rec = load_recording(args.path)
     fps = rec.fps
-    print(json.dumps({
-        "path": args.path,
-        "frames": rec.frames,
-        "height": rec.depth.shape[1],
-        "width": rec.depth.shape[2],
-        "fps": None if fps is None else round(fps, 3),
-        "keys": rec.present_keys(),
-    }))
+    print(
+        json.dumps(
+            {
+                "path": args.path,
+                "frames": rec.frames,
+                "height": rec.depth.shape[1],
+                "width": rec.depth.shape[2],
+                "fps": None if fps is None else round(fps, 3),
+                "keys": rec.present_keys(),
+            }
+        )
+    )
     return 0
 
 
-__all__ = ["FORMAT_VERSION", "MAX_RECORDING_BYTES", "Recording", "RecordingError",
-           "first_object_pose", "load_recording", "recorded_object", "save_recording"]
+__all__ = [
+    "FORMAT_VERSION",
+    "MAX_RECORDING_BYTES",
+    "Recording",
+    "RecordingError",
+    "first_object_pose",
+    "load_recording",
+    "recorded_object",
+    "save_recording",
+]
 
 
 if __name__ == "__main__":

@@ -118,8 +118,11 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     tried = {(s["object"], s["seed"]) for s in skipped}
     library, written = ObjectLibrary.procedural(), []
     reach, end = split == REACH, split == END
-    planned = (_end_attempts(library, seed, count) if end
-               else attempts("all" if reach else split, seed, count))
+    planned = (
+        _end_attempts(library, seed, count)
+        if end
+        else attempts("all" if reach else split, seed, count)
+    )
     for name, attempt_seed in planned:
         if len(written) == count:
             break
@@ -130,8 +133,9 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
         if (name, attempt_seed) in tried:
             continue
         try:
-            rec = record(library.get(name), attempt_seed, grasp=not reach,
-                         at="end" if end else "middle")
+            rec = record(
+                library.get(name), attempt_seed, grasp=not reach, at="end" if end else "middle"
+            )
         except ERRORS as e:
             skipped.append({"object": name, "seed": attempt_seed, "error": str(e)})
             write_json(noted, skipped)

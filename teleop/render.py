@@ -18,12 +18,19 @@ from PIL import Image, ImageDraw
 from estimator.camera import Intrinsics, depth_mm_to_m
 from estimator.skeleton import BONES, finger_of
 
-FINGER_COLOURS = {"thumb": (230, 80, 60), "index": (240, 180, 40), "middle": (90, 200, 90),
-                  "ring": (60, 160, 230), "little": (170, 100, 220), None: (250, 250, 250)}
+FINGER_COLOURS = {
+    "thumb": (230, 80, 60),
+    "index": (240, 180, 40),
+    "middle": (90, 200, 90),
+    "ring": (60, 160, 230),
+    "little": (170, 100, 220),
+    None: (250, 250, 250),
+}
 
 
-def shade_depth(depth_m: np.ndarray, near: float | None = None, far: float | None = None
-                ) -> np.ndarray:
+def shade_depth(
+    depth_m: np.ndarray, near: float | None = None, far: float | None = None
+) -> np.ndarray:
     """Grey shading of metric depth (nearer is brighter), (H, W, 3) uint8; black = no reading."""
     valid = depth_m > 0
     out = np.zeros((*depth_m.shape, 3), dtype=np.uint8)
@@ -36,8 +43,9 @@ def shade_depth(depth_m: np.ndarray, near: float | None = None, far: float | Non
     return out
 
 
-def draw_skeleton(image: np.ndarray, joints_cam: np.ndarray, intrinsics: Intrinsics,
-                  width: int = 2) -> np.ndarray:
+def draw_skeleton(
+    image: np.ndarray, joints_cam: np.ndarray, intrinsics: Intrinsics, width: int = 2
+) -> np.ndarray:
     """Bones of ``joints_cam`` (21, 3) projected onto ``image``, coloured per finger."""
     pil = Image.fromarray(image)
     draw = ImageDraw.Draw(pil)
@@ -50,8 +58,13 @@ def draw_skeleton(image: np.ndarray, joints_cam: np.ndarray, intrinsics: Intrins
     return np.asarray(pil)
 
 
-def cloud_panel(points_cam: np.ndarray, intrinsics: Intrinsics, background: np.ndarray | None
-                = None, colour=(90, 220, 255), radius: int = 1) -> np.ndarray:
+def cloud_panel(
+    points_cam: np.ndarray,
+    intrinsics: Intrinsics,
+    background: np.ndarray | None = None,
+    colour=(90, 220, 255),
+    radius: int = 1,
+) -> np.ndarray:
     """Camera-frame points drawn as dots on ``background`` (default black)."""
     h, w = intrinsics.height, intrinsics.width
     image = np.zeros((h, w, 3), np.uint8) if background is None else background.copy()
@@ -71,8 +84,9 @@ def label(image: np.ndarray, text: str) -> np.ndarray:
     return np.asarray(pil)
 
 
-def add_skeleton(scene: mujoco.MjvScene, joints_world: np.ndarray, radius: float = 0.004,
-                 alpha: float = 0.9) -> None:
+def add_skeleton(
+    scene: mujoco.MjvScene, joints_world: np.ndarray, radius: float = 0.004, alpha: float = 0.9
+) -> None:
     """Bones of ``joints_world`` (21, 3) as capsules in a MuJoCo scene (after
     ``update_scene``), coloured per finger."""
     joints = np.asarray(joints_world, dtype=np.float64)
@@ -81,14 +95,16 @@ def add_skeleton(scene: mujoco.MjvScene, joints_world: np.ndarray, radius: float
             return
         g = scene.geoms[scene.ngeom]
         rgba = np.r_[np.array(FINGER_COLOURS[finger_of(b)]) / 255.0, alpha].astype(np.float32)
-        mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3),
-                            np.eye(3).ravel(), rgba)
+        mujoco.mjv_initGeom(
+            g, mujoco.mjtGeom.mjGEOM_CAPSULE, np.zeros(3), np.zeros(3), np.eye(3).ravel(), rgba
+        )
         mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, radius, joints[a], joints[b])
         scene.ngeom += 1
 
 
-def look_at_camera(lookat: np.ndarray, distance: float = 0.45, azimuth: float = 135.0,
-                   elevation: float = -30.0) -> mujoco.MjvCamera:
+def look_at_camera(
+    lookat: np.ndarray, distance: float = 0.45, azimuth: float = 135.0, elevation: float = -30.0
+) -> mujoco.MjvCamera:
     """A free camera looking at a world point."""
     cam = mujoco.MjvCamera()
     cam.type = mujoco.mjtCamera.mjCAMERA_FREE
@@ -100,8 +116,14 @@ def look_at_camera(lookat: np.ndarray, distance: float = 0.45, azimuth: float = 
 class SceneCamera:
     """RGB frames of a model from one of its cameras (close it, or use ``with``)."""
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int,
-                 camera: str | mujoco.MjvCamera = "front", transparent: bool = False):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int,
+        height: int,
+        camera: str | mujoco.MjvCamera = "front",
+        transparent: bool = False,
+    ):
         self.camera = camera
         self._renderer = mujoco.Renderer(model, height=height, width=width)
         self.option = mujoco.MjvOption()
@@ -133,15 +155,24 @@ class VideoWriter:
         import imageio_ffmpeg
 
         self._gen = imageio_ffmpeg.write_frames(
-            str(path), (width, height), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
-            macro_block_size=2, quality=7, ffmpeg_log_level="error")
+            str(path),
+            (width, height),
+            fps=fps,
+            codec="libx264",
+            pix_fmt_out="yuv420p",
+            macro_block_size=2,
+            quality=7,
+            ffmpeg_log_level="error",
+        )
         self._gen.send(None)
         self.size = (width, height)
 
     def append(self, frame: np.ndarray) -> None:
         if frame.shape[1::-1] != self.size:
-            raise ValueError(f"frame is {frame.shape[1]}x{frame.shape[0]}, video is "
-                             f"{self.size[0]}x{self.size[1]}")
+            raise ValueError(
+                f"frame is {frame.shape[1]}x{frame.shape[0]}, video is "
+                f"{self.size[0]}x{self.size[1]}"
+            )
         self._gen.send(np.ascontiguousarray(frame))
 
     def close(self) -> None:
@@ -158,14 +189,22 @@ class RunVideo:
     estimated skeleton | the reconstructed clean hand over the input cloud (or the true joints)
     | the robot, seen by the scene's camera; ``close`` finishes the file."""
 
-    def __init__(self, path: str | Path, fps: float, model: mujoco.MjModel,
-                 intrinsics: Intrinsics, hand: str):
+    def __init__(
+        self, path: str | Path, fps: float, model: mujoco.MjModel, intrinsics: Intrinsics, hand: str
+    ):
         self.intrinsics, self.hand = intrinsics, hand
         self._writer = VideoWriter(path, fps, 3 * PANEL[0], PANEL[1])
         self._camera = SceneCamera(model, *PANEL)
 
-    def add(self, depth_mm: np.ndarray, seen, time_s: float, held: bool, data: mujoco.MjData,
-            contacts: int) -> None:
+    def add(
+        self,
+        depth_mm: np.ndarray,
+        seen,
+        time_s: float,
+        held: bool,
+        data: mujoco.MjData,
+        contacts: int,
+    ) -> None:
         """One frame: the recorded depth (H, W) uint16 mm, what perception made of it (a
         ``teleop.perception.Percept``), whether the robot held its pose, the scene's state."""
         intr, joints, pose = self.intrinsics, seen.joints_cam, seen.pose
@@ -179,11 +218,11 @@ class RunVideo:
         elif joints is not None:
             middle = draw_skeleton(middle, joints, intr)
         right = self._camera.render(data)
-        panels = [label(_fit(left), f"depth + estimate  t={time_s:.2f}s"
-                        + ("  HELD" if held else "")),
-                  label(_fit(middle), "reconstructed clean hand" if pose is not None
-                        else "true joints"),
-                  label(right, f"{self.hand}  contacts {contacts}")]
+        panels = [
+            label(_fit(left), f"depth + estimate  t={time_s:.2f}s" + ("  HELD" if held else "")),
+            label(_fit(middle), "reconstructed clean hand" if pose is not None else "true joints"),
+            label(right, f"{self.hand}  contacts {contacts}"),
+        ]
         self._writer.append(np.concatenate(panels, axis=1))
 
     def close(self) -> None:
@@ -198,5 +237,15 @@ def _fit(image: np.ndarray) -> np.ndarray:
     return np.asarray(Image.fromarray(image).resize(PANEL))
 
 
-__all__ = ["PANEL", "RunVideo", "SceneCamera", "VideoWriter", "add_skeleton", "cloud_panel",
-           "draw_skeleton", "label", "look_at_camera", "shade_depth"]
+__all__ = [
+    "PANEL",
+    "RunVideo",
+    "SceneCamera",
+    "VideoWriter",
+    "add_skeleton",
+    "cloud_panel",
+    "draw_skeleton",
+    "label",
+    "look_at_camera",
+    "shade_depth",
+]

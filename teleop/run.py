@@ -108,12 +108,22 @@ def _atomic_folder(out: Path, overwrite: bool):
     return tmp, commit
 
 
-def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bool = True,
-        source: str = "estimate", overwrite: bool = False, checkpoint: str | None = None,
-        min_confidence: float = MIN_CONFIDENCE, progress: bool = True,
-        object_mesh: str | None = None, separation: str = DEFAULT_SEPARATION,
-        grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE,
-        contact_snap: float = MAX_SHIFT) -> dict:
+def run(
+    input_path: str,
+    hand: str = "adroit",
+    out: str | None = None,
+    video: bool = True,
+    source: str = "estimate",
+    overwrite: bool = False,
+    checkpoint: str | None = None,
+    min_confidence: float = MIN_CONFIDENCE,
+    progress: bool = True,
+    object_mesh: str | None = None,
+    separation: str = DEFAULT_SEPARATION,
+    grip: bool = True,
+    shape_confidence: float = SHAPE_CONFIDENCE,
+    contact_snap: float = MAX_SHIFT,
+) -> dict:
     from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -128,17 +138,31 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     separation_named(separation)  # an unknown name fails before any work
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
-        raise TeleopError(f"{input_path}: camera_to_world is missing: the robot needs the hand "
-                          "in the table's frame")
+        raise TeleopError(
+            f"{input_path}: camera_to_world is missing: the robot needs the hand "
+            "in the table's frame"
+        )
     if source == "truth" and rec.joints is None:
         raise TeleopError(f"{input_path}: --source truth needs the recording's joints")
     first_object_pose(rec.meta, input_path)  # a malformed object pose fails before any work
     out_dir = Path(out) if out else Path("runs") / Path(input_path).stem
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
-        metrics = _run(rec, tmp, hand, video, source, checkpoint, min_confidence, progress,
-                       object_mesh, separation, grip, shape_confidence=shape_confidence,
-                       contact_snap=contact_snap)
+        metrics = _run(
+            rec,
+            tmp,
+            hand,
+            video,
+            source,
+            checkpoint,
+            min_confidence,
+            progress,
+            object_mesh,
+            separation,
+            grip,
+            shape_confidence=shape_confidence,
+            contact_snap=contact_snap,
+        )
         metrics["input"] = str(input_path)
         if separation != "none":
             metrics["separation"] = separation
@@ -156,10 +180,22 @@ def run(input_path: str, hand: str = "adroit", out: str | None = None, video: bo
     return metrics
 
 
-def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str | None,
-         min_confidence: float, progress: bool, object_mesh: str | None = None,
-         separation: str = DEFAULT_SEPARATION, grip: bool = True, obj=None,
-         shape_confidence: float = SHAPE_CONFIDENCE, contact_snap: float = 0.0) -> dict:
+def _run(
+    rec,
+    folder: Path,
+    hand: str,
+    video: bool,
+    source: str,
+    checkpoint: str | None,
+    min_confidence: float,
+    progress: bool,
+    object_mesh: str | None = None,
+    separation: str = DEFAULT_SEPARATION,
+    grip: bool = True,
+    obj=None,
+    shape_confidence: float = SHAPE_CONFIDENCE,
+    contact_snap: float = 0.0,
+) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics. ``obj``:
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
     the recording (or ``object_mesh``) names."""
@@ -175,61 +211,90 @@ def _run(rec, folder: Path, hand: str, video: bool, source: str, checkpoint: str
     from teleop.trajectory import Trajectory, tracking_gaps
 
     intr, fps = rec.intrinsics_obj(), rec.fps or 30.0
-    perception = (Perception(intr, rec.camera_to_world) if source == "truth"
-                  else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint,
-                                                  separation))
+    perception = (
+        Perception(intr, rec.camera_to_world)
+        if source == "truth"
+        else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint, separation)
+    )
     obj = obj if obj is not None else recorded_object(rec.meta, object_mesh)
     scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
     robot = load_robot(hand)
     retargeter = Retargeter(robot, min_confidence=min_confidence)
     index = scene.qpos_index(robot.model)  # the retargeter's qpos -> the scene's joint order
     settings = robot.config.grip
-    gripper = (Grip(settings, obj, scene.joint_names, str(robot.config.source))
-               if grip and obj is not None and settings.squeeze > 0 else None)
+    gripper = (
+        Grip(settings, obj, scene.joint_names, str(robot.config.source))
+        if grip and obj is not None and settings.squeeze > 0
+        else None
+    )
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
     shape = ShapeHold(shape_confidence)
-    snap = (ContactSnap(obj, float(scene.object_start[2]), contact_snap)
-            if contact_snap > 0 and source == "estimate" and obj is not None else None)
+    snap = (
+        ContactSnap(obj, float(scene.object_start[2]), contact_snap)
+        if contact_snap > 0 and source == "estimate" and obj is not None
+        else None
+    )
     log = Trajectory(rec.frames, scene)
     film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
     try:
         for t in tqdm(range(rec.frames), desc="teleop", disable=not progress, dynamic_ncols=True):
             t0 = time.perf_counter()
-            seen = (perception.given(rec.joints[t]) if source == "truth"
-                    else perception.see(rec.depth[t]))
+            seen = (
+                perception.given(rec.joints[t])
+                if source == "truth"
+                else perception.see(rec.depth[t])
+            )
             joints = shape(seen.joints_world, seen.confidence)
             if snap is not None:
                 joints = snap(joints, scene.object_pose())
             result = retargeter.step(joints, float(dts[t]), seen.confidence)
             target = result.qpos[index]
             if gripper is not None:
-                press = (gripper.hold() if result.held  # a held frame keeps the last press
-                         else gripper.offsets(seen.joints_world, scene.object_pose(),
-                                              float(dts[t])))
+                press = (
+                    gripper.hold()
+                    if result.held  # a held frame keeps the last press
+                    else gripper.offsets(seen.joints_world, scene.object_pose(), float(dts[t]))
+                )
                 target = target + press
             stable = scene.step(target, float(dts[t]))
             log.loop_s += time.perf_counter() - t0
             if places is not None:  # measured outside the loop's time
-                places.add(transform_points(rec.camera_to_world, rec.joints[t]), human_poses[t],
-                           np.array([c.pos for _, c, _, _ in scene.robot_object_contacts()]),
-                           scene.object_pose())
+                places.add(
+                    transform_points(rec.camera_to_world, rec.joints[t]),
+                    human_poses[t],
+                    np.array([c.pos for _, c, _, _ in scene.robot_object_contacts()]),
+                    scene.object_pose(),
+                )
             followed = seen.joints_world is not None and not result.held
-            log.add(t, seen, result.held, target, not stable,
-                    retargeter.fingertip_error(joints) if followed else None,
-                    tracking_gaps(scene, retargeter))
+            log.add(
+                t,
+                seen,
+                result.held,
+                target,
+                not stable,
+                retargeter.fingertip_error(joints) if followed else None,
+                tracking_gaps(scene, retargeter),
+            )
             if film is not None:
                 t1 = time.perf_counter()
-                film.add(rec.depth[t], seen, rec.timestamps[t], result.held, scene.data,
-                         int(log.contacts[t]))
+                film.add(
+                    rec.depth[t],
+                    seen,
+                    rec.timestamps[t],
+                    result.held,
+                    scene.data,
+                    int(log.contacts[t]),
+                )
                 log.render_s += time.perf_counter() - t1
     finally:
         if film is not None:
             film.close()
     log.save(folder / "trajectory.npz", rec.timestamps)
-    metrics = log.metrics(hand, source, min_confidence, rec.joints,
-                          obj.name if obj is not None else None)
+    metrics = log.metrics(
+        hand, source, min_confidence, rec.joints, obj.name if obj is not None else None
+    )
     metrics["grip_frames"] = gripper.frames_engaged if gripper is not None else 0
     metrics["frames_shape_held"] = shape.frames
     if snap is not None:
@@ -243,8 +308,9 @@ def lifts(rec, obj, hand: str) -> bool:
     """Whether ``hand`` driven by ``rec``'s true joints lifts ``obj`` (``grasp_success``):
     the loop of ``run`` without video, keeping nothing."""
     with tempfile.TemporaryDirectory() as folder:
-        metrics = _run(rec, Path(folder), hand, False, "truth", None, MIN_CONFIDENCE, False,
-                       obj=obj)
+        metrics = _run(
+            rec, Path(folder), hand, False, "truth", None, MIN_CONFIDENCE, False, obj=obj
+        )
     return bool(metrics["grasp_success"])
 
 
@@ -259,27 +325,61 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--source", default="estimate", help="estimate (default) or truth")
     p.add_argument("--overwrite", action="store_true", help="replace an existing run folder")
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
-    p.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE,
-                   help="frames under this confidence hold the robot's pose")
-    p.add_argument("--shape-confidence", type=float, default=SHAPE_CONFIDENCE,
-                   help="frames under this confidence keep the hand's shape from the last "
-                        "frame at or over it, moved with the palm (0: off)")
-    p.add_argument("--object-mesh", default=None,
-                   help="the mesh of a recording made with record_synthetic --object-mesh")
-    p.add_argument("--separation", default=DEFAULT_SEPARATION,
-                   help="hand-object separation before the network: grow (default), none, "
-                        "grow-tight or grow-loose (estimator.separation)")
-    p.add_argument("--no-grip", action="store_true",
-                   help="no press where the human closed on the object (the hand's [grip])")
-    p.add_argument("--contact-snap", type=float, default=MAX_SHIFT, metavar="M",
-                   help="the estimated hand is moved at most M metres to put its fingertips "
-                        f"near the object on its surface (default {MAX_SHIFT}; 0: off)")
+    p.add_argument(
+        "--min-confidence",
+        type=float,
+        default=MIN_CONFIDENCE,
+        help="frames under this confidence hold the robot's pose",
+    )
+    p.add_argument(
+        "--shape-confidence",
+        type=float,
+        default=SHAPE_CONFIDENCE,
+        help="frames under this confidence keep the hand's shape from the last "
+        "frame at or over it, moved with the palm (0: off)",
+    )
+    p.add_argument(
+        "--object-mesh",
+        default=None,
+        help="the mesh of a recording made with record_synthetic --object-mesh",
+    )
+    p.add_argument(
+        "--separation",
+        default=DEFAULT_SEPARATION,
+        help="hand-object separation before the network: grow (default), none, "
+        "grow-tight or grow-loose (estimator.separation)",
+    )
+    p.add_argument(
+        "--no-grip",
+        action="store_true",
+        help="no press where the human closed on the object (the hand's [grip])",
+    )
+    p.add_argument(
+        "--contact-snap",
+        type=float,
+        default=MAX_SHIFT,
+        metavar="M",
+        help="the estimated hand is moved at most M metres to put its fingertips "
+        f"near the object on its surface (default {MAX_SHIFT}; 0: off)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    metrics = run(args.input, args.hand, args.out, not args.no_video, args.source,
-                  args.overwrite, args.checkpoint, args.min_confidence, not args.quiet,
-                  args.object_mesh, args.separation, not args.no_grip,
-                  args.shape_confidence, args.contact_snap)
+    metrics = run(
+        args.input,
+        args.hand,
+        args.out,
+        not args.no_video,
+        args.source,
+        args.overwrite,
+        args.checkpoint,
+        args.min_confidence,
+        not args.quiet,
+        args.object_mesh,
+        args.separation,
+        not args.no_grip,
+        args.shape_confidence,
+        args.contact_snap,
+    )
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:
         summary["pose_error_mm"] = metrics["pose_error_mm"]["mean"]

@@ -40,8 +40,11 @@ OBJECT_COLLISION = 0b111  # collides with the table and with every robot's geoms
 MAX_OBJECT_SPEED = 5.0  # m/s
 MAX_JOINT_SPEED = 1000.0  # rad/s or m/s, any degree of freedom; full-range random actions reach 50
 # The warnings with which mj_step resets an unstable simulation to the model's defaults.
-UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-            mujoco.mjtWarning.mjWARN_BADQACC)
+UNSTABLE = (
+    mujoco.mjtWarning.mjWARN_BADQPOS,
+    mujoco.mjtWarning.mjWARN_BADQVEL,
+    mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 def clear_instability(data: mujoco.MjData) -> None:
@@ -71,8 +74,14 @@ class Contacts:
 class RobotScene:
     """See the module docstring."""
 
-    def __init__(self, hand: str | HandConfig, obj=None, object_pose: np.ndarray | None = None,
-                 settle: float = 0.3, spec: mujoco.MjSpec | None = None):
+    def __init__(
+        self,
+        hand: str | HandConfig,
+        obj=None,
+        object_pose: np.ndarray | None = None,
+        settle: float = 0.3,
+        spec: mujoco.MjSpec | None = None,
+    ):
         """``hand``: a name, a TOML path or a loaded ``HandConfig``; ``spec``: the hand's
         ``build_scene_spec(config)``, to build on (it is changed; pass a copy): a caller that
         builds many scenes of one hand parses and compiles the hand once."""
@@ -105,10 +114,14 @@ class RobotScene:
             if m.actuator_trntype[a] != mujoco.mjtTrn.mjTRN_JOINT:
                 continue
             j = int(m.actuator_trnid[a, 0])
-            if (m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_AFFINE
-                    or m.actuator_gainprm[a, 0] <= 0):
-                raise TeleopError(f"{config.source}: actuator {m.actuator(a).name} is not an "
-                                  "affine position servo; teleop drives joints by position")
+            if (
+                m.actuator_biastype[a] != mujoco.mjtBias.mjBIAS_AFFINE
+                or m.actuator_gainprm[a, 0] <= 0
+            ):
+                raise TeleopError(
+                    f"{config.source}: actuator {m.actuator(a).name} is not an "
+                    "affine position servo; teleop drives joints by position"
+                )
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
         self._stiffen(config.finger_kp, config.arm_kp_scale)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
@@ -167,7 +180,7 @@ class RobotScene:
         mujoco.mj_resetData(m, d)
         if object_pose is not None and self.object_qpos is not None:
             a = self.object_qpos
-            d.qpos[a:a + 7] = object_pose
+            d.qpos[a : a + 7] = object_pose
         self.set_targets(d.qpos[[q for _, q, _ in self.actuated]])
         mujoco.mj_forward(m, d)
         if settle > 0:
@@ -228,7 +241,7 @@ class RobotScene:
         if speed > MAX_JOINT_SPEED:
             return f"a degree of freedom at {speed:.3g} rad/s or m/s"
         if self.object_qpos is not None:
-            speed = math.hypot(*d.qvel[self._object_dof:self._object_dof + 3])
+            speed = math.hypot(*d.qvel[self._object_dof : self._object_dof + 3])
             if speed > self.max_object_speed:
                 return f"the object flung at {speed:.3g} m/s"
         return None

@@ -91,8 +91,10 @@ class ContactSnap:
         shifts = 1000 * np.array(self.shifts) if self.shifts else np.zeros(1)
         return {
             "frames_snapped": self.frames,
-            "snap_shift_mm": {"mean": round(float(shifts.mean()), 2),
-                              "max": round(float(shifts.max()), 2)},
+            "snap_shift_mm": {
+                "mean": round(float(shifts.mean()), 2),
+                "max": round(float(shifts.max()), 2),
+            },
         }
 
 

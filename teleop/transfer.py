@@ -100,10 +100,17 @@ def pushed_before_grasp(object_pose: np.ndarray, phases: list[str] | None) -> bo
     return moved(object_pose[: phases.index("close")])
 
 
-def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = None,
-            separation: str = DEFAULT_SEPARATION, grasp_eval: bool = False,
-            grip: bool = True, shape_confidence: float = SHAPE_CONFIDENCE,
-            contact_snap: float = MAX_SHIFT) -> dict:
+def run_one(
+    recording: Path,
+    hand: str,
+    source: str,
+    checkpoint: str | None = None,
+    separation: str = DEFAULT_SEPARATION,
+    grasp_eval: bool = False,
+    grip: bool = True,
+    shape_confidence: float = SHAPE_CONFIDENCE,
+    contact_snap: float = MAX_SHIFT,
+) -> dict:
     """One ``teleop.run`` (no video; ``separation``, ``shape_confidence`` and ``contact_snap``
     for the estimate)
     of ``recording``: the row of the report; with ``grasp_eval``, a lifted run's grasp scored
@@ -121,8 +128,11 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
     obj = meta.get("object") if isinstance(meta.get("object"), dict) else {}
     reach = meta.get("intent") == "reach"
     # a grasp of one end: where the human held it, checked before the run
-    human_end = (_human_end_side(target, meta, str(recording))
-                 if "grasp_point" in meta and not reach else None)
+    human_end = (
+        _human_end_side(target, meta, str(recording))
+        if "grasp_point" in meta and not reach
+        else None
+    )
     with tempfile.TemporaryDirectory(prefix="transfer-") as tmp:
         m = run(
             str(recording),
@@ -157,7 +167,8 @@ def run_one(recording: Path, hand: str, source: str, checkpoint: str | None = No
         "pushed": None if reach else pushed_before_grasp(object_pose, phases),
         # never lifted, and still on the table top (z = 0) at the end, not pushed off it
         "stayed": bool(rise is not None and rise < STAY_RISE and object_pose[-1, 2] > 0)
-        if reach else None,
+        if reach
+        else None,
         "disturbed": moved(object_pose) if reach else None,
         "palm_tracking_mm": track.get("palm", {}).get("mean"),
         "fingertip_tracking_mm": track.get("fingertips_in_palm", {}).get("mean"),
@@ -179,8 +190,10 @@ def _human_end_side(obj, meta: dict, source: str = "recording") -> float:
 
     point = meta["grasp_point"]
     if not isinstance(point, list) or len(point) != 3 or not all(map(is_finite_number, point)):
-        raise TeleopError(f"{source}: meta 'grasp_point' must be 3 finite numbers (metres, the "
-                          f"object's frame), not {str(point)[:60]}")
+        raise TeleopError(
+            f"{source}: meta 'grasp_point' must be 3 finite numbers (metres, the "
+            f"object's frame), not {str(point)[:60]}"
+        )
     return end_side(obj, point)
 
 
@@ -200,9 +213,15 @@ def _end_row(obj, human: float, metrics: dict) -> dict:
     }
 
 
-def _settings(hand: str, source: str, checkpoint: str | None, separation: str,
-              grip: bool, shape_confidence: float = SHAPE_CONFIDENCE,
-              contact_snap: float = MAX_SHIFT) -> dict:
+def _settings(
+    hand: str,
+    source: str,
+    checkpoint: str | None,
+    separation: str,
+    grip: bool,
+    shape_confidence: float = SHAPE_CONFIDENCE,
+    contact_snap: float = MAX_SHIFT,
+) -> dict:
     """What a row was run with: a resumed bench reruns the rows of other settings."""
     estimate = source == "estimate"
     return {
@@ -269,17 +288,22 @@ def summarise(rows: list[dict]) -> dict:
         "scored": len(scored),
         "lift_passed": sum(r["grasp_lift"] for r in scored),
         "disturbance_4_of_6": sum(r["disturbance_held"] >= 4 for r in scored),
-        "penetration_p95_mm": round(float(np.percentile([r["penetration_mm"] for r in scored],
-                                                        95)), 2) if scored else None,
+        "penetration_p95_mm": round(
+            float(np.percentile([r["penetration_mm"] for r in scored], 95)), 2
+        )
+        if scored
+        else None,
     }
-    end_distances = [r["contact_distance_mm"] for r in ends
-                     if r.get("contact_distance_mm") is not None]
+    end_distances = [
+        r["contact_distance_mm"] for r in ends if r.get("contact_distance_mm") is not None
+    ]
     by_end = {
         "runs": len(ends),
         "success": sum(r["success"] for r in ends),
         "held_there": sum(r["held_there"] for r in ends),
         "held_there_rate": round(sum(r["held_there"] for r in ends) / len(ends), 3)
-        if ends else None,
+        if ends
+        else None,
         "contact_distance_mm": round(float(np.mean(end_distances)), 2) if end_distances else None,
     }
     return {
@@ -367,13 +391,26 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            wanted = _settings(hand, source, checkpoint, separation, grip, shape_confidence,
-                               contact_snap)
+            wanted = _settings(
+                hand, source, checkpoint, separation, grip, shape_confidence, contact_snap
+            )
             wanted["recording_sha256"] = _digest(recording)  # a remade file is run again
-            if (row is None or any(row.get(k) != v for k, v in wanted.items())
-                    or (grasp_eval and row["success"] and "grasp_lift" not in row)):
-                row = run_one(recording, hand, source, checkpoint, separation, grasp_eval, grip,
-                              shape_confidence, contact_snap)
+            if (
+                row is None
+                or any(row.get(k) != v for k, v in wanted.items())
+                or (grasp_eval and row["success"] and "grasp_lift" not in row)
+            ):
+                row = run_one(
+                    recording,
+                    hand,
+                    source,
+                    checkpoint,
+                    separation,
+                    grasp_eval,
+                    grip,
+                    shape_confidence,
+                    contact_snap,
+                )
                 row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
@@ -411,15 +448,30 @@ def main(argv: list[str] | None = None) -> int:
     )
     b.add_argument("--sources", default="truth,estimate", help="truth and/or estimate")
     b.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
-    b.add_argument("--separation", default=DEFAULT_SEPARATION,
-                   help="the estimate's hand-object separation (teleop.run --separation)")
-    b.add_argument("--shape-confidence", type=float, default=SHAPE_CONFIDENCE,
-                   help="the estimate's shape hold (teleop.run --shape-confidence; 0: off)")
-    b.add_argument("--contact-snap", type=float, default=MAX_SHIFT, metavar="M",
-                   help="the estimate's contact snap (teleop.run --contact-snap; 0: off)")
+    b.add_argument(
+        "--separation",
+        default=DEFAULT_SEPARATION,
+        help="the estimate's hand-object separation (teleop.run --separation)",
+    )
+    b.add_argument(
+        "--shape-confidence",
+        type=float,
+        default=SHAPE_CONFIDENCE,
+        help="the estimate's shape hold (teleop.run --shape-confidence; 0: off)",
+    )
+    b.add_argument(
+        "--contact-snap",
+        type=float,
+        default=MAX_SHIFT,
+        metavar="M",
+        help="the estimate's contact snap (teleop.run --contact-snap; 0: off)",
+    )
     b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
-    b.add_argument("--grasp-eval", action="store_true",
-                   help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)")
+    b.add_argument(
+        "--grasp-eval",
+        action="store_true",
+        help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)",
+    )
     b.add_argument("--out", default=None, help="a folder for runs.jsonl (resumable)")
     b.add_argument("--json", action="store_true", help="print the whole report as JSON")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -438,9 +490,19 @@ def main(argv: list[str] | None = None) -> int:
             {"train": count, "test": count, REACH: reach, END: ends}, progress=not args.quiet
         )
     )
-    report = bench(files, args.hand, sources, args.out, args.checkpoint, not args.quiet,
-                   args.separation, args.grasp_eval, not args.no_grip, args.shape_confidence,
-                   args.contact_snap)
+    report = bench(
+        files,
+        args.hand,
+        sources,
+        args.out,
+        args.checkpoint,
+        not args.quiet,
+        args.separation,
+        args.grasp_eval,
+        not args.no_grip,
+        args.shape_confidence,
+        args.contact_snap,
+    )
     if args.json:
         print(json.dumps(report))
     else:

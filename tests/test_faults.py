@@ -37,15 +37,17 @@ WAIT = 120.0  # s, the longest any one wait may take on a loaded machine
 
 def _run(args: list[str]) -> str:
     """Run a command that must succeed; its stdout."""
-    proc = subprocess.run([sys.executable, "-m", *args], env=ENV, capture_output=True,
-                          text=True, timeout=300)
+    proc = subprocess.run(
+        [sys.executable, "-m", *args], env=ENV, capture_output=True, text=True, timeout=300
+    )
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc.stdout
 
 
 def _start(args: list[str], stderr=subprocess.DEVNULL) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", *args], env=ENV,
-                            stdout=subprocess.DEVNULL, stderr=stderr)
+    return subprocess.Popen(
+        [sys.executable, "-m", *args], env=ENV, stdout=subprocess.DEVNULL, stderr=stderr
+    )
 
 
 def _wait_until(condition, what: str, proc: subprocess.Popen | None = None) -> None:
@@ -90,8 +92,10 @@ def _kill(proc: subprocess.Popen) -> None:
     orphans = _descendants(proc.pid)
     os.kill(proc.pid, signal.SIGKILL)
     assert proc.wait(WAIT) == -signal.SIGKILL
-    _wait_until(lambda: not any(_alive(p) for p in orphans),
-                f"end of the killed command's children {sorted(orphans)}")
+    _wait_until(
+        lambda: not any(_alive(p) for p in orphans),
+        f"end of the killed command's children {sorted(orphans)}",
+    )
 
 
 def _identity(path: Path) -> tuple[int, int]:
@@ -106,9 +110,23 @@ def _folder_bytes(folder: Path) -> dict[str, bytes]:
 
 def test_killed_generation_leaves_whole_shards_and_resumes_to_the_same_bytes(tmp_path):
     def command(out: Path, workers: int) -> list[str]:
-        return ["estimator.synth", "generate", "--count", "480", "--shard-size", "4",
-                "--points", "64", "--seed", "7", "--workers", str(workers), "--out", str(out),
-                "--quiet"]
+        return [
+            "estimator.synth",
+            "generate",
+            "--count",
+            "480",
+            "--shard-size",
+            "4",
+            "--points",
+            "64",
+            "--seed",
+            "7",
+            "--workers",
+            str(workers),
+            "--out",
+            str(out),
+            "--quiet",
+        ]
 
     out = tmp_path / "killed"
     proc = _start(command(out, workers=2))  # two pool workers, as on these 2 cores by default
@@ -145,9 +163,25 @@ def test_killed_training_keeps_a_loadable_checkpoint_and_resumes_to_the_same_wei
 
     def command(out: Path) -> list[str]:
         # --checkpoint-minutes 0: a checkpoint every step, so that one exists before the kill
-        return ["estimator.train", "--data", str(data), "--out", str(out), "--steps", "40",
-                "--batch", "4", "--points", "64", "--interacting-ratio", "0", "--no-augment",
-                "--checkpoint-minutes", "0", "--quiet"]
+        return [
+            "estimator.train",
+            "--data",
+            str(data),
+            "--out",
+            str(out),
+            "--steps",
+            "40",
+            "--batch",
+            "4",
+            "--points",
+            "64",
+            "--interacting-ratio",
+            "0",
+            "--no-augment",
+            "--checkpoint-minutes",
+            "0",
+            "--quiet",
+        ]
 
     run = tmp_path / "killed"
     proc = _start(command(run))
@@ -184,8 +218,9 @@ def test_killed_teleop_run_leaves_no_run_folder_and_a_rerun_succeeds(tmp_path):
         return int(counts[-1]) if counts else 0
 
     with log.open("w") as err:  # the progress bar goes there
-        proc = _start(["teleop.run", "--input", str(demo), "--out", str(out), "--source",
-                       "truth"], stderr=err)
+        proc = _start(
+            ["teleop.run", "--input", str(demo), "--out", str(out), "--source", "truth"], stderr=err
+        )
         _wait_until(lambda: frames_done() >= 2, "frames simulated", proc)
         _kill(proc)
     assert frames_done() < 96, "killed in the middle"
@@ -194,8 +229,19 @@ def test_killed_teleop_run_leaves_no_run_folder_and_a_rerun_succeeds(tmp_path):
     left = [p.name for p in runs.iterdir()]
     assert left and all(re.fullmatch(r"\.demo\..+\.tmp", name) for name in left), left
 
-    _run(["teleop.run", "--input", str(demo), "--out", str(out), "--source", "truth",
-          "--no-video", "--quiet"])
+    _run(
+        [
+            "teleop.run",
+            "--input",
+            str(demo),
+            "--out",
+            str(out),
+            "--source",
+            "truth",
+            "--no-video",
+            "--quiet",
+        ]
+    )
     assert [p.name for p in runs.iterdir()] == ["demo"], "the killed run's folder is swept"
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "trajectory.npz"]
     assert json.loads((out / "metrics.json").read_text())["frames"] == 96

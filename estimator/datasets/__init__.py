@@ -93,8 +93,9 @@ def _content_hash(root: Path) -> str:
             with os.scandir(folder) as it:
                 entries = sorted(it, key=lambda e: e.name)
         except OSError as e:
-            raise EstimatorError(f"{folder}: cannot list the dataset folder "
-                                 f"({e.strerror or e})") from None
+            raise EstimatorError(
+                f"{folder}: cannot list the dataset folder ({e.strerror or e})"
+            ) from None
         for entry in entries:
             name = f"{rel}{entry.name}"
             try:
@@ -102,8 +103,11 @@ def _content_hash(root: Path) -> str:
                     walk(Path(entry.path), name + "/")
                 elif entry.is_file():
                     st = entry.stat()
-                    digest.update(f"{name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode(
-                        "utf-8", "surrogateescape"))
+                    digest.update(
+                        f"{name}\0{st.st_size}\0{st.st_mtime_ns}\n".encode(
+                            "utf-8", "surrogateescape"
+                        )
+                    )
             except OSError:  # a dangling link or a file removed meanwhile: not content
                 continue
 
@@ -133,8 +137,9 @@ def resolve(spec: str | os.PathLike, progress: bool = True) -> str:
         return str(target)
     tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
     shutil.rmtree(tmp, ignore_errors=True)
-    reader = (EgoDexter(root_path, unannotated="nan") if name == "egodexter"
-              else READERS[name](root_path))
+    reader = (
+        EgoDexter(root_path, unannotated="nan") if name == "egodexter" else READERS[name](root_path)
+    )
     try:
         convert(reader, tmp, progress=progress)
         if target.exists() and not (target / MANIFEST).exists():

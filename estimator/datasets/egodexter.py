@@ -68,8 +68,10 @@ def parse_tips_line(line: str, where: str) -> np.ndarray | None:
     if values.size < 15:
         return None
     if values.size > 15:
-        raise EstimatorError(f"{where}: expected five 'x, y, z;' fingertips (15 numbers), "
-                             f"found {values.size} numbers")
+        raise EstimatorError(
+            f"{where}: expected five 'x, y, z;' fingertips (15 numbers), "
+            f"found {values.size} numbers"
+        )
     tips = values.reshape(5, 3)
     joints = np.full((21, 3), np.nan, dtype=np.float32)
     present = ~np.all(tips == 0, axis=1)  # -0 == 0 too
@@ -96,9 +98,15 @@ class EgoDexter(Reader):
 
     dataset = "egodexter"
 
-    def __init__(self, root: str | os.PathLike, sequences: tuple[str, ...] | None = None,
-                 mirror: bool = True, unannotated: str = "skip",
-                 intrinsics: Intrinsics = SYNTHHANDS, depth_scale: float = MM):
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        sequences: tuple[str, ...] | None = None,
+        mirror: bool = True,
+        unannotated: str = "skip",
+        intrinsics: Intrinsics = SYNTHHANDS,
+        depth_scale: float = MM,
+    ):
         if unannotated not in ("skip", "nan"):
             raise EstimatorError(f"unannotated must be 'skip' or 'nan', got {unannotated!r}")
         self.root = Path(root)
@@ -122,8 +130,9 @@ class EgoDexter(Reader):
                     self._items.append((path, joints))
             if orphans:
                 missing = [data / seq / "depth" / f"image_{i:05d}_depth.png" for i in orphans]
-                self.notes += (left_out(missing, self.root, "an annotated frame without its "
-                                        "depth image"),)
+                self.notes += (
+                    left_out(missing, self.root, "an annotated frame without its depth image"),
+                )
 
     def _present(self, data: Path, sequences: tuple[str, ...] | None) -> tuple[str, ...]:
         """The sequences to read: all of ``sequences`` (each must exist), or by default the
@@ -133,31 +142,41 @@ class EgoDexter(Reader):
             raise EstimatorError("no EgoDexter sequences chosen")
         for seq in wanted if sequences is not None else ():
             if not (data / seq / "depth").is_dir():
-                raise EstimatorError(f"{data / seq / 'depth'}: no such EgoDexter depth folder "
-                                     f"(sequences: {', '.join(ALL_SEQUENCES)})")
+                raise EstimatorError(
+                    f"{data / seq / 'depth'}: no such EgoDexter depth folder "
+                    f"(sequences: {', '.join(ALL_SEQUENCES)})"
+                )
         found = tuple(s for s in wanted if (data / s / "depth").is_dir())
         if not found:
-            raise EstimatorError(f"{data}: holds none of the EgoDexter sequences "
-                                 f"{', '.join(wanted)} (folders with a depth/ folder)")
+            raise EstimatorError(
+                f"{data}: holds none of the EgoDexter sequences "
+                f"{', '.join(wanted)} (folders with a depth/ folder)"
+            )
         if len(found) < len(wanted):
             lost = [s for s in wanted if s not in found]
-            self.notes = (f"a partial copy: sequences {', '.join(found)} found, "
-                          f"{', '.join(lost)} not found",)
+            self.notes = (
+                f"a partial copy: sequences {', '.join(found)} found, {', '.join(lost)} not found",
+            )
         return found
 
     @staticmethod
-    def _read_annotation(path: Path, depth: dict[int, Path]
-                         ) -> tuple[list[np.ndarray | None], list[int]]:
+    def _read_annotation(
+        path: Path, depth: dict[int, Path]
+    ) -> tuple[list[np.ndarray | None], list[int]]:
         """The labels of the annotation file's lines (line i + 1 for the frame of index i), and
         the indices of annotated lines that have no depth image."""
         lines = read_text(path, "annotation file").splitlines()
         last = max(depth, default=-1)
         for n in range(last + 1, len(lines)):
             if lines[n].strip():
-                after = (f"the last depth image ({depth[last].name})" if depth
-                         else "the depth images (there are none)")
-                raise EstimatorError(f"{path}:{n + 1}: an annotation line for frame {n}, "
-                                     f"beyond {after}")
+                after = (
+                    f"the last depth image ({depth[last].name})"
+                    if depth
+                    else "the depth images (there are none)"
+                )
+                raise EstimatorError(
+                    f"{path}:{n + 1}: an annotation line for frame {n}, beyond {after}"
+                )
         labels = [parse_tips_line(line, f"{path}:{n}") for n, line in enumerate(lines, 1)]
         orphans = [i for i, joints in enumerate(labels) if joints is not None and i not in depth]
         return labels, orphans
@@ -166,16 +185,24 @@ class EgoDexter(Reader):
         return len(self._items)
 
     def options(self) -> dict:
-        return {"sequences": list(self.sequences), "mirror": self.mirror,
-                "unannotated": self.unannotated, "depth_scale": self.depth_scale}
+        return {
+            "sequences": list(self.sequences),
+            "mirror": self.mirror,
+            "unannotated": self.unannotated,
+            "depth_scale": self.depth_scale,
+        }
 
     def frames(self) -> Iterator[Frame]:
         shape = (self.intrinsics.height, self.intrinsics.width)
         nan = np.full((21, 3), np.nan, dtype=np.float32)
         for path, joints in self._items:
-            frame = Frame(read_depth_png(path, self.depth_scale, shape), self.intrinsics,
-                          nan.copy() if joints is None else joints.copy(),
-                          path.relative_to(self.root).as_posix(), "interacting")
+            frame = Frame(
+                read_depth_png(path, self.depth_scale, shape),
+                self.intrinsics,
+                nan.copy() if joints is None else joints.copy(),
+                path.relative_to(self.root).as_posix(),
+                "interacting",
+            )
             yield mirror_frame(frame) if self.mirror else frame
 
 
@@ -186,11 +213,12 @@ def _depth_images(folder: Path) -> dict[int, Path]:
         if m := _DEPTH_RE.match(path.name):
             index = int(m.group(1))
             if index in found:
-                raise EstimatorError(f"{folder}: two depth images of frame {index}: "
-                                     f"{found[index].name} and {path.name}")
+                raise EstimatorError(
+                    f"{folder}: two depth images of frame {index}: "
+                    f"{found[index].name} and {path.name}"
+                )
             found[index] = path
     return found
 
 
-__all__ = ["ALL_SEQUENCES", "ANNOTATION_3D", "EGODEXTER_SEQUENCES", "EgoDexter",
-           "parse_tips_line"]
+__all__ = ["ALL_SEQUENCES", "ANNOTATION_3D", "EGODEXTER_SEQUENCES", "EgoDexter", "parse_tips_line"]

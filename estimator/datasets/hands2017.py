@@ -33,10 +33,32 @@ from estimator.camera import Intrinsics
 from estimator.datasets.frames import MM, Frame, Reader, parse_numbers, read_depth_png
 from estimator.errors import EstimatorError
 
-HANDS2017: Final = Intrinsics(fx=475.065948, fy=475.065857, cx=315.944855, cy=245.287079,
-                              width=640, height=480)
-HANDS2017_TO_PROJECT: Final = (0, 1, 6, 7, 8, 2, 9, 10, 11, 3, 12, 13, 14, 4, 15, 16, 17, 5,
-                               18, 19, 20)
+HANDS2017: Final = Intrinsics(
+    fx=475.065948, fy=475.065857, cx=315.944855, cy=245.287079, width=640, height=480
+)
+HANDS2017_TO_PROJECT: Final = (
+    0,
+    1,
+    6,
+    7,
+    8,
+    2,
+    9,
+    10,
+    11,
+    3,
+    12,
+    13,
+    14,
+    4,
+    15,
+    16,
+    17,
+    5,
+    18,
+    19,
+    20,
+)
 SPLITS: Final = ("training",)
 ANNOTATION: Final = {"training": "Training_Annotation.txt"}
 
@@ -44,13 +66,19 @@ ANNOTATION: Final = {"training": "Training_Annotation.txt"}
 def parse_annotation_line(line: str, where: str) -> tuple[str, np.ndarray]:
     """One annotation line -> (image name, (21, 3) float32 metres in the project's order)."""
     tokens = line.split()
-    if (not tokens or not tokens[0].lower().endswith(".png") or "/" in tokens[0]
-            or "\\" in tokens[0]):
+    if (
+        not tokens
+        or not tokens[0].lower().endswith(".png")
+        or "/" in tokens[0]
+        or "\\" in tokens[0]
+    ):
         raise EstimatorError(f"{where}: expected an image file name (*.png) then 63 numbers")
     values = parse_numbers(tokens[1:], where)
     if values.size != 63:
-        raise EstimatorError(f"{where}: expected 63 numbers (21 joints x, y, z in mm) after "
-                             f"the image name, found {values.size}")
+        raise EstimatorError(
+            f"{where}: expected 63 numbers (21 joints x, y, z in mm) after "
+            f"the image name, found {values.size}"
+        )
     joints = values.reshape(21, 3)[list(HANDS2017_TO_PROJECT)] * MM
     return tokens[0], joints.astype(np.float32)
 
@@ -68,11 +96,17 @@ class Hands2017(Reader):
 
     dataset = "hands2017"
 
-    def __init__(self, root: str | os.PathLike, split: str = "training",
-                 intrinsics: Intrinsics = HANDS2017, depth_scale: float = MM):
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        split: str = "training",
+        intrinsics: Intrinsics = HANDS2017,
+        depth_scale: float = MM,
+    ):
         if split not in SPLITS:
-            raise EstimatorError(f"unknown Hands2017 split {split!r}; only "
-                                 f"{', '.join(SPLITS)} has joint annotations")
+            raise EstimatorError(
+                f"unknown Hands2017 split {split!r}; only {', '.join(SPLITS)} has joint annotations"
+            )
         self.root = Path(root)
         self.split = split
         self.intrinsics = intrinsics
@@ -110,8 +144,10 @@ class Hands2017(Reader):
             name = line.split(None, 1)[0]
             if name in seen:
                 first = next(m for m, other in self._lines() if other.split(None, 1)[0] == name)
-                raise EstimatorError(f"{self.annotation}:{n}: {name} is annotated again (first "
-                                     f"on line {first}); keep one of the two lines")
+                raise EstimatorError(
+                    f"{self.annotation}:{n}: {name} is annotated again (first "
+                    f"on line {first}); keep one of the two lines"
+                )
             seen.add(name)
             count += 1
         return count
@@ -125,8 +161,13 @@ class Hands2017(Reader):
         for n, line in self._lines():
             name, joints = parse_annotation_line(line, f"{self.annotation}:{n}")
             path = self.images / name
-            yield Frame(read_depth_png(path, self.depth_scale, shape), self.intrinsics, joints,
-                        path.relative_to(self.root).as_posix(), "clean")
+            yield Frame(
+                read_depth_png(path, self.depth_scale, shape),
+                self.intrinsics,
+                joints,
+                path.relative_to(self.root).as_posix(),
+                "clean",
+            )
 
 
 __all__ = ["HANDS2017", "HANDS2017_TO_PROJECT", "Hands2017", "parse_annotation_line"]

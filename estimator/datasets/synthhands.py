@@ -41,8 +41,7 @@ from estimator.datasets.frames import (
 )
 from estimator.errors import EstimatorError
 
-SYNTHHANDS_SUBSETS: Final = ("male_noobject", "male_object", "female_noobject",
-                             "female_object")
+SYNTHHANDS_SUBSETS: Final = ("male_noobject", "male_object", "female_noobject", "female_object")
 _DEPTH_RE: Final = re.compile(r"^(\d{8})_depth\.png$")
 _JOINTS_RE: Final = re.compile(r"^(\d{8})_joint_pos\.txt$")
 _JOINTS_SUFFIX: Final = "_joint_pos.txt"
@@ -51,19 +50,24 @@ _JOINTS_SUFFIX: Final = "_joint_pos.txt"
 def read_joint_pos(path: str | os.PathLike) -> np.ndarray:
     """A ``*_joint_pos.txt`` file -> (21, 3) float32 metres, project order."""
     path = Path(path)
-    lines = [(n, line) for n, line in enumerate(read_text(path, "joint file").splitlines(), 1)
-             if line.strip()]
+    lines = [
+        (n, line)
+        for n, line in enumerate(read_text(path, "joint file").splitlines(), 1)
+        if line.strip()
+    ]
     if not lines:
         raise EstimatorError(f"{path}:1: empty joint file, expected 63 comma-separated numbers")
     if len(lines) > 1:
-        raise EstimatorError(f"{path}:{lines[1][0]}: expected one line of 63 numbers, found "
-                             f"{len(lines)} lines")
+        raise EstimatorError(
+            f"{path}:{lines[1][0]}: expected one line of 63 numbers, found {len(lines)} lines"
+        )
     n, line = lines[0]
     tokens = [t for t in re.split(r"[,\s]+", line) if t]
     values = parse_numbers(tokens, f"{path}:{n}")
     if values.size != 63:
-        raise EstimatorError(f"{path}:{n}: expected 63 numbers (21 joints x, y, z in mm), "
-                             f"found {values.size}")
+        raise EstimatorError(
+            f"{path}:{n}: expected 63 numbers (21 joints x, y, z in mm), found {values.size}"
+        )
     return (values.reshape(21, 3) * MM).astype(np.float32)
 
 
@@ -81,8 +85,13 @@ class SynthHands(Reader):
 
     dataset = "synthhands"
 
-    def __init__(self, root: str | os.PathLike, subsets: tuple[str, ...] | None = None,
-                 intrinsics: Intrinsics = SYNTHHANDS, depth_scale: float = MM):
+    def __init__(
+        self,
+        root: str | os.PathLike,
+        subsets: tuple[str, ...] | None = None,
+        intrinsics: Intrinsics = SYNTHHANDS,
+        depth_scale: float = MM,
+    ):
         self.root = Path(root)
         self.intrinsics = intrinsics
         self.depth_scale = float(depth_scale)
@@ -94,8 +103,9 @@ class SynthHands(Reader):
         subsets = tuple(SYNTHHANDS_SUBSETS if subsets is None else subsets)
         for s in subsets:
             if s not in SYNTHHANDS_SUBSETS:
-                raise EstimatorError(f"unknown SynthHands subset {s!r}; known: "
-                                     f"{', '.join(SYNTHHANDS_SUBSETS)}")
+                raise EstimatorError(
+                    f"unknown SynthHands subset {s!r}; known: {', '.join(SYNTHHANDS_SUBSETS)}"
+                )
         present = []
         for s in subsets:
             if (self.root / s).is_dir():
@@ -103,8 +113,9 @@ class SynthHands(Reader):
             elif explicit:
                 raise EstimatorError(f"{self.root / s}: no such SynthHands subset folder")
         if not present:
-            raise EstimatorError(f"{self.root}: holds none of the SynthHands subsets "
-                                 f"{', '.join(SYNTHHANDS_SUBSETS)}")
+            raise EstimatorError(
+                f"{self.root}: holds none of the SynthHands subsets {', '.join(SYNTHHANDS_SUBSETS)}"
+            )
         self.subsets = tuple(present)
         self._items: list[tuple[Path, Path, str]] = []  # depth, joints, kind
         depth_only: list[Path] = []
@@ -118,14 +129,18 @@ class SynthHands(Reader):
                 depth_only += [part / f"{i}_depth.png" for i in sorted(indices - joints)]
                 joints_only += [part / f"{i}{_JOINTS_SUFFIX}" for i in sorted(joints - indices)]
                 for idx in sorted(indices & joints, key=int):
-                    self._items.append((part / f"{idx}_depth.png",
-                                        part / f"{idx}{_JOINTS_SUFFIX}", kind))
+                    self._items.append(
+                        (part / f"{idx}_depth.png", part / f"{idx}{_JOINTS_SUFFIX}", kind)
+                    )
         self.unpaired = len(depth_only) + len(joints_only)
         self.notes = tuple(
             left_out(paths, self.root, what)
-            for paths, what in ((depth_only, "a depth image without its joint file"),
-                                (joints_only, "a joint file without its depth image"))
-            if paths)
+            for paths, what in (
+                (depth_only, "a depth image without its joint file"),
+                (joints_only, "a joint file without its depth image"),
+            )
+            if paths
+        )
 
     def __len__(self) -> int:
         return len(self._items)
@@ -136,10 +151,13 @@ class SynthHands(Reader):
     def frames(self) -> Iterator[Frame]:
         shape = (self.intrinsics.height, self.intrinsics.width)
         for depth_path, joint_path, kind in self._items:
-            yield Frame(read_depth_png(depth_path, self.depth_scale, shape), self.intrinsics,
-                        read_joint_pos(joint_path),
-                        depth_path.relative_to(self.root).as_posix()[: -len("_depth.png")],
-                        kind)
+            yield Frame(
+                read_depth_png(depth_path, self.depth_scale, shape),
+                self.intrinsics,
+                read_joint_pos(joint_path),
+                depth_path.relative_to(self.root).as_posix()[: -len("_depth.png")],
+                kind,
+            )
 
 
 __all__ = ["SYNTHHANDS_SUBSETS", "SynthHands", "read_joint_pos"]

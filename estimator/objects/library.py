@@ -186,5 +186,11 @@ def load_object(name: str | None, mesh: str | os.PathLike | None = None) -> Synt
     return library.get(name)
 
 
-__all__ = ["SPLITS", "ObjectLibrary", "load_object", "mesh_name", "open_library",
-           "procedural_point_bank"]
+__all__ = [
+    "SPLITS",
+    "ObjectLibrary",
+    "load_object",
+    "mesh_name",
+    "open_library",
+    "procedural_point_bank",
+]

@@ -57,8 +57,11 @@ def _init_worker(config: GenerateConfig, out: Path) -> None:
     try:
         _WORKER = make_sampler(config)
     except Exception as e:  # reported by the first task instead of a pool respawning forever
-        _WORKER_ERROR = e if isinstance(e, EstimatorError) else EstimatorError(
-            f"worker start-up failed: {type(e).__name__}: {e}")
+        _WORKER_ERROR = (
+            e
+            if isinstance(e, EstimatorError)
+            else EstimatorError(f"worker start-up failed: {type(e).__name__}: {e}")
+        )
 
 
 def _work(shard: int) -> tuple[int, int]:
@@ -80,9 +83,11 @@ def _shard_is_complete(path: Path, config: GenerateConfig, shard: int) -> bool:
         z = read_npz(path)
     except EstimatorError:
         return False
-    return (int(z.get("format_version", -1)) == SHARD_FORMAT_VERSION
-            and int(z.get("seed", -1)) == config.seed
-            and len(z.get("points", ())) == config.shard_count(shard))
+    return (
+        int(z.get("format_version", -1)) == SHARD_FORMAT_VERSION
+        and int(z.get("seed", -1)) == config.seed
+        and len(z.get("points", ())) == config.shard_count(shard)
+    )
 
 
 @dataclass
@@ -98,8 +103,9 @@ class GenerateResult:
         return self.samples / self.seconds if self.seconds > 0 else float("nan")
 
 
-def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
-             progress: bool = True) -> GenerateResult:
+def generate(
+    config: GenerateConfig, out: str | os.PathLike, workers: int = 1, progress: bool = True
+) -> GenerateResult:
     """Make (or finish) the dataset of ``config`` in folder ``out``.
 
     An existing manifest must describe the same config: then the shards already complete are
@@ -111,8 +117,9 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
     _remove_temporaries(out)
     manifest_path = out / MANIFEST
     # Compared as JSON reads it back (tuples become lists).
-    wanted = json.loads(json.dumps({"format_version": SHARD_FORMAT_VERSION,
-                                    "config": config.to_json()}))
+    wanted = json.loads(
+        json.dumps({"format_version": SHARD_FORMAT_VERSION, "config": config.to_json()})
+    )
     if manifest_path.exists():
         try:
             existing = json.loads(manifest_path.read_text())
@@ -127,14 +134,24 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
             )
     write_json(manifest_path, {**wanted, "complete": False})
 
-    pending = [k for k in range(config.num_shards)
-               if not _shard_is_complete(out / shard_name(config.kind, k), config, k)]
+    pending = [
+        k
+        for k in range(config.num_shards)
+        if not _shard_is_complete(out / shard_name(config.kind, k), config, k)
+    ]
     kept = config.num_shards - len(pending)
-    done_samples = sum(config.shard_count(k) for k in range(config.num_shards)
-                       if k not in set(pending))
+    done_samples = sum(
+        config.shard_count(k) for k in range(config.num_shards) if k not in set(pending)
+    )
     start = time.perf_counter()
-    bar = tqdm(total=config.count, initial=done_samples, unit="sample", disable=not progress,
-               desc=f"{config.kind} -> {out}", dynamic_ncols=True)
+    bar = tqdm(
+        total=config.count,
+        initial=done_samples,
+        unit="sample",
+        disable=not progress,
+        desc=f"{config.kind} -> {out}",
+        dynamic_ncols=True,
+    )
     made = 0
     try:
         if workers == 1 or len(pending) <= 1:
@@ -146,8 +163,9 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
                     bar.update(len(arrays["points"]))
         else:
             ctx = mp.get_context("spawn")  # a fresh GL context per worker
-            with ctx.Pool(min(workers, len(pending)), initializer=_init_worker,
-                          initargs=(config, out)) as pool:
+            with ctx.Pool(
+                min(workers, len(pending)), initializer=_init_worker, initargs=(config, out)
+            ) as pool:
                 try:
                     for _, n in pool.imap_unordered(_work, pending):
                         made += n
@@ -159,11 +177,15 @@ def generate(config: GenerateConfig, out: str | os.PathLike, workers: int = 1,
         bar.close()
         _remove_temporaries(out)
     seconds = time.perf_counter() - start
-    write_json(manifest_path, {
-        **wanted, "complete": True,
-        "shards": [shard_name(config.kind, k) for k in range(config.num_shards)],
-        "samples": config.count,
-    })
+    write_json(
+        manifest_path,
+        {
+            **wanted,
+            "complete": True,
+            "shards": [shard_name(config.kind, k) for k in range(config.num_shards)],
+            "samples": config.count,
+        },
+    )
     return GenerateResult(out, len(pending), kept, made, seconds)
 
 

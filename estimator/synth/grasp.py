@@ -47,8 +47,10 @@ from estimator.synth.render import add_depth_camera
 
 # Thumb CMC abduction, CMC flexion, MCP, IP of the preshape: abducted and extended.
 THUMB_OPEN = np.deg2rad([35.0, -15.0, 0.0, 0.0])
-THUMB_CLOSE = {"power": np.deg2rad([-5.0, 55.0, 40.0, 30.0]),
-               "spherical": np.deg2rad([10.0, 55.0, 25.0, 25.0])}
+THUMB_CLOSE = {
+    "power": np.deg2rad([-5.0, 55.0, 40.0, 30.0]),
+    "spherical": np.deg2rad([10.0, 55.0, 25.0, 25.0]),
+}
 LARGE_FAMILIES = ("power", "spherical")
 MEDIUM_FAMILIES = ("power", "tripod", "spherical")
 SMALL_FAMILIES = ("pinch", "tripod", "lateral")
@@ -114,9 +116,12 @@ class _ObjectScene:
         self.object_dof = int(m.jnt_dofadr[jid])
         self.object_geoms = np.nonzero(m.geom_bodyid == self.object_body)[0]
         # Actuators in the order of the hand's joints (HAND_JOINT_NAMES).
-        self.actuator_of_joint = np.array([
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}_act")
-            for n in HAND_JOINT_NAMES])
+        self.actuator_of_joint = np.array(
+            [
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{n}_act")
+                for n in HAND_JOINT_NAMES
+            ]
+        )
         self.object_vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
 
 
@@ -135,9 +140,15 @@ class GraspSimulator:
             self._scenes.popitem(last=False)
         return scene
 
-    def grasp(self, obj: SynthObject, shape: HandShape, rng: np.random.Generator,
-              family: str | None = None, grasp_point: np.ndarray | None = None,
-              rotation: np.ndarray | None = None) -> tuple[GraspResult, _ObjectScene]:
+    def grasp(
+        self,
+        obj: SynthObject,
+        shape: HandShape,
+        rng: np.random.Generator,
+        family: str | None = None,
+        grasp_point: np.ndarray | None = None,
+        rotation: np.ndarray | None = None,
+    ) -> tuple[GraspResult, _ObjectScene]:
         """One grasp (module docstring); ``grasp_point``: where on the object (its own frame,
         metres) the hand takes it, None for where the family puts it; ``rotation``: the
         object's (3, 3) in the hand frame, None for the family's (``_object_rotation``)."""
@@ -167,7 +178,7 @@ class GraspSimulator:
             shift = rotation @ np.asarray(grasp_point, dtype=np.float64)
             position = position - shift * [1.0, 1.0, 0.0]
         qa = scene.object_qpos
-        d.qpos[qa:qa + 3], d.qpos[qa + 3:qa + 7] = position, quat_from_matrix(rotation)
+        d.qpos[qa : qa + 3], d.qpos[qa + 3 : qa + 7] = position, quat_from_matrix(rotation)
         hand.set_pose(preshape)
         # Back off along the palm normal until the preshaped hand does not touch the object.
         for _ in range(16):
@@ -205,7 +216,7 @@ class GraspSimulator:
         slip = float(np.linalg.norm(d.xpos[scene.object_body] - before))
         contacts = self._hand_contacts(scene)
         angles = d.qpos[hand.qpos_adr].copy()
-        pose = d.qpos[qa:qa + 7].copy()
+        pose = d.qpos[qa : qa + 7].copy()
         reason = ""
         if not np.all(np.isfinite(d.qpos)):
             reason = "simulation diverged"
@@ -213,8 +224,9 @@ class GraspSimulator:
             reason = f"object slipped {slip * 1000:.0f} mm"
         elif deepest > cfg.max_penetration:
             reason = f"penetration {deepest * 1000:.1f} mm"
-        return GraspResult(not reason, FAMILY_NAMES.index(family), angles, pose, deepest, slip,
-                           contacts, reason), scene
+        return GraspResult(
+            not reason, FAMILY_NAMES.index(family), angles, pose, deepest, slip, contacts, reason
+        ), scene
 
     # -- helpers ------------------------------------------------------------------------------
     @staticmethod
@@ -237,8 +249,14 @@ class GraspSimulator:
         return mat.reshape(3, 3)
 
     @staticmethod
-    def _object_position(family: str, hand: HandModel, closed: np.ndarray, rotation: np.ndarray,
-                         scene: _ObjectScene, shape: HandShape) -> np.ndarray:
+    def _object_position(
+        family: str,
+        hand: HandModel,
+        closed: np.ndarray,
+        rotation: np.ndarray,
+        scene: _ObjectScene,
+        shape: HandShape,
+    ) -> np.ndarray:
         verts = scene.object_vertices @ rotation.T
         if family in ("power", "spherical"):
             palm = PALM_CENTRE * shape.scale
@@ -280,8 +298,16 @@ class GraspSimulator:
     def _fail(self, family: str, scene: _ObjectScene, reason: str) -> GraspResult:
         d = scene.data
         qa = scene.object_qpos
-        return GraspResult(False, FAMILY_NAMES.index(family), d.qpos[scene.hand.qpos_adr].copy(),
-                           d.qpos[qa:qa + 7].copy(), 0.0, float("nan"), 0, reason)
+        return GraspResult(
+            False,
+            FAMILY_NAMES.index(family),
+            d.qpos[scene.hand.qpos_adr].copy(),
+            d.qpos[qa : qa + 7].copy(),
+            0.0,
+            float("nan"),
+            0,
+            reason,
+        )
 
 
 __all__ = ["GraspConfig", "GraspResult", "GraspSimulator", "choose_family"]

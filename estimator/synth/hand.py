@@ -94,16 +94,36 @@ _X, _NZ, _Z = (1.0, 0.0, 0.0), (0.0, 0.0, -1.0), (0.0, 0.0, 1.0)
 
 _FINGER_JOINT_SPECS: Final = {
     # thumb: CMC abduction (swing about the thumb's palmar axis) and flexion, MCP, IP
-    "thumb": (("cmc_abd", _NZ, _deg(-25, 45)), ("cmc_flex", _X, _deg(-20, 60)),
-              ("mcp_flex", _X, _deg(-10, 65)), ("ip_flex", _X, _deg(-15, 85))),
-    "index": (("mcp_abd", _NZ, _deg(-20, 20)), ("mcp_flex", _X, _deg(-25, 90)),
-              ("pip_flex", _X, _deg(-5, 110)), ("dip_flex", _X, _deg(-5, 85))),
-    "middle": (("mcp_abd", _NZ, _deg(-15, 15)), ("mcp_flex", _X, _deg(-25, 90)),
-               ("pip_flex", _X, _deg(-5, 110)), ("dip_flex", _X, _deg(-5, 85))),
-    "ring": (("mcp_abd", _NZ, _deg(-15, 15)), ("mcp_flex", _X, _deg(-25, 90)),
-             ("pip_flex", _X, _deg(-5, 110)), ("dip_flex", _X, _deg(-5, 85))),
-    "little": (("mcp_abd", _NZ, _deg(-20, 25)), ("mcp_flex", _X, _deg(-25, 95)),
-               ("pip_flex", _X, _deg(-5, 110)), ("dip_flex", _X, _deg(-5, 85))),
+    "thumb": (
+        ("cmc_abd", _NZ, _deg(-25, 45)),
+        ("cmc_flex", _X, _deg(-20, 60)),
+        ("mcp_flex", _X, _deg(-10, 65)),
+        ("ip_flex", _X, _deg(-15, 85)),
+    ),
+    "index": (
+        ("mcp_abd", _NZ, _deg(-20, 20)),
+        ("mcp_flex", _X, _deg(-25, 90)),
+        ("pip_flex", _X, _deg(-5, 110)),
+        ("dip_flex", _X, _deg(-5, 85)),
+    ),
+    "middle": (
+        ("mcp_abd", _NZ, _deg(-15, 15)),
+        ("mcp_flex", _X, _deg(-25, 90)),
+        ("pip_flex", _X, _deg(-5, 110)),
+        ("dip_flex", _X, _deg(-5, 85)),
+    ),
+    "ring": (
+        ("mcp_abd", _NZ, _deg(-15, 15)),
+        ("mcp_flex", _X, _deg(-25, 90)),
+        ("pip_flex", _X, _deg(-5, 110)),
+        ("dip_flex", _X, _deg(-5, 85)),
+    ),
+    "little": (
+        ("mcp_abd", _NZ, _deg(-20, 25)),
+        ("mcp_flex", _X, _deg(-25, 95)),
+        ("pip_flex", _X, _deg(-5, 110)),
+        ("dip_flex", _X, _deg(-5, 85)),
+    ),
 }
 _WRIST_JOINT_SPECS: Final = (("wrist_flex", _X, _deg(-50, 50)), ("wrist_dev", _NZ, _deg(-25, 15)))
 
@@ -144,8 +164,10 @@ class HandShape:
     finger_length: tuple[float, ...] = (1.0,) * 5
     finger_thickness: tuple[float, ...] = (1.0,) * 5
 
-    NAMES = ("scale", "palm_width") + tuple(f"length_{f}" for f in FINGERS) + tuple(
-        f"thickness_{f}" for f in FINGERS
+    NAMES = (
+        ("scale", "palm_width")
+        + tuple(f"length_{f}" for f in FINGERS)
+        + tuple(f"thickness_{f}" for f in FINGERS)
     )
 
     def __post_init__(self) -> None:
@@ -170,8 +192,9 @@ class HandShape:
         return cls(v[0], v[1], tuple(v[2:7]), tuple(v[7:12]))
 
     @classmethod
-    def sample(cls, rng: np.random.Generator, scale_range: tuple[float, float] = (0.8, 1.2)
-               ) -> HandShape:
+    def sample(
+        cls, rng: np.random.Generator, scale_range: tuple[float, float] = (0.8, 1.2)
+    ) -> HandShape:
         """A random adult hand: uniform overall scale, then correlated per-finger variation
         of a few percent (fingers of one hand are long or short together)."""
         scale = rng.uniform(*scale_range)
@@ -181,8 +204,7 @@ class HandShape:
         thick = np.clip(1.0 + common_thick + rng.normal(0.0, 0.03, 5), 0.82, 1.18)
         # Thick fingers sit on a wide palm: the knuckle spacing follows the finger thickness.
         palm_width = np.clip(thick[1:].max() * rng.normal(1.0, 0.02), 0.82, 1.22)
-        return cls(float(scale), float(palm_width), tuple(lengths.tolist()),
-                   tuple(thick.tolist()))
+        return cls(float(scale), float(palm_width), tuple(lengths.tolist()), tuple(thick.tolist()))
 
 
 # --------------------------------------------------------------------------------------------
@@ -231,8 +253,9 @@ def _frame_from_axes(distal, towards_palmar) -> np.ndarray:
 
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     # np.cross costs ~30 us on 3-vectors; this is what a shape change is made of.
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    return np.array(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
 
 
 def hand_geometry(shape: HandShape) -> HandGeometry:
@@ -248,17 +271,29 @@ def hand_geometry(shape: HandShape) -> HandGeometry:
     for finger in ("index", "middle", "ring", "little"):
         base = np.asarray(_METACARPAL_BASE[finger]) * width * s
         mcp = np.asarray(_MCP_POS[finger]) * width * s
-        geo.capsules.append(Capsule(f"palm_{finger}_metacarpal", "palm", base, mcp,
-                                    _METACARPAL_RADIUS * s))
-    for cap_name, (a, b, r) in (("palm_heel", _PALM_HEEL), ("palm_distal", _PALM_DISTAL),
-                                ("palm_thenar", _THENAR)):
-        geo.capsules.append(Capsule(cap_name, "palm", np.asarray(a) * width * s,
-                                    np.asarray(b) * width * s, r * s))
+        geo.capsules.append(
+            Capsule(f"palm_{finger}_metacarpal", "palm", base, mcp, _METACARPAL_RADIUS * s)
+        )
+    for cap_name, (a, b, r) in (
+        ("palm_heel", _PALM_HEEL),
+        ("palm_distal", _PALM_DISTAL),
+        ("palm_thenar", _THENAR),
+    ):
+        geo.capsules.append(
+            Capsule(cap_name, "palm", np.asarray(a) * width * s, np.asarray(b) * width * s, r * s)
+        )
 
     geo.bodies.append(BodyFrame("forearm", "palm", zero, eye))
     length, radius = _FOREARM
-    geo.capsules.append(Capsule("forearm", "forearm", np.array([0.0, -0.2 * radius, 0.0]) * s,
-                                np.array([0.0, -length, 0.0]) * s, radius * s))
+    geo.capsules.append(
+        Capsule(
+            "forearm",
+            "forearm",
+            np.array([0.0, -0.2 * radius, 0.0]) * s,
+            np.array([0.0, -length, 0.0]) * s,
+            radius * s,
+        )
+    )
 
     for i, finger in enumerate(FINGERS):
         lengths = np.asarray(_PHALANX_LENGTH[finger]) * s * shape.finger_length[i]
@@ -273,13 +308,15 @@ def hand_geometry(shape: HandShape) -> HandGeometry:
         parent = "palm"
         for k in range(3):
             body = f"{finger}_{k}"
-            geo.bodies.append(BodyFrame(body, parent, pos, quat_from_matrix(rot) if k == 0
-                                        else eye))
+            geo.bodies.append(
+                BodyFrame(body, parent, pos, quat_from_matrix(rot) if k == 0 else eye)
+            )
             geo.sites[JOINT_NAMES[chain[k]]] = (body, zero.copy())
             r = radii[k]
             end_len = lengths[k] - r if k == 2 else lengths[k]
-            geo.capsules.append(Capsule(f"{finger}_{k}", body, zero.copy(),
-                                        np.array([0.0, end_len, 0.0]), r))
+            geo.capsules.append(
+                Capsule(f"{finger}_{k}", body, zero.copy(), np.array([0.0, end_len, 0.0]), r)
+            )
             pos, parent = np.array([0.0, lengths[k], 0.0]), body
         geo.sites[JOINT_NAMES[chain[3]]] = (f"{finger}_2", np.array([0.0, lengths[2], 0.0]))
     return geo
@@ -310,8 +347,12 @@ class HandPhysics:
     solref: tuple[float, float] = (0.004, 1.0)  # stiff skin contacts: millimetre penetration
 
 
-def build_hand_spec(shape: HandShape | None = None, physics: HandPhysics | None = None,
-                    free_wrist: bool = True, name: str = "human_hand") -> mujoco.MjSpec:
+def build_hand_spec(
+    shape: HandShape | None = None,
+    physics: HandPhysics | None = None,
+    free_wrist: bool = True,
+    name: str = "human_hand",
+) -> mujoco.MjSpec:
     """An ``MjSpec`` of the hand: free wrist (optional), 22 hinge joints with anatomical
     limits, one position actuator per hinge, capsule geoms and one site per keypoint."""
     shape = shape or HandShape()
@@ -346,19 +387,29 @@ def build_hand_spec(shape: HandShape | None = None, physics: HandPhysics | None 
     for cap in geo.capsules:
         pos, quat, half = _capsule_pose(cap)
         bodies[cap.body].add_geom(
-            name=cap.name, type=mujoco.mjtGeom.mjGEOM_CAPSULE, pos=pos, quat=quat,
-            size=[cap.radius, half, 0.0], density=physics.density,
-            friction=list(physics.friction), condim=4, solref=list(physics.solref),
-            contype=HAND_CONTYPE, conaffinity=HAND_CONAFFINITY, rgba=[0.86, 0.67, 0.55, 1.0],
+            name=cap.name,
+            type=mujoco.mjtGeom.mjGEOM_CAPSULE,
+            pos=pos,
+            quat=quat,
+            size=[cap.radius, half, 0.0],
+            density=physics.density,
+            friction=list(physics.friction),
+            condim=4,
+            solref=list(physics.solref),
+            contype=HAND_CONTYPE,
+            conaffinity=HAND_CONAFFINITY,
+            rgba=[0.86, 0.67, 0.55, 1.0],
         )
     for site_name, (body_name, pos) in geo.sites.items():
-        bodies[body_name].add_site(name=site_name, pos=pos, size=[0.004, 0, 0],
-                                   rgba=[0.1, 0.3, 0.9, 1.0], group=4)
+        bodies[body_name].add_site(
+            name=site_name, pos=pos, size=[0.004, 0, 0], rgba=[0.1, 0.3, 0.9, 1.0], group=4
+        )
 
     for jname in HAND_JOINT_NAMES:
         lo, hi = JOINT_LIMITS[HAND_JOINT_NAMES.index(jname)]
-        act = spec.add_actuator(name=f"{jname}_act", target=jname,
-                                trntype=mujoco.mjtTrn.mjTRN_JOINT)
+        act = spec.add_actuator(
+            name=f"{jname}_act", target=jname, trntype=mujoco.mjtTrn.mjTRN_JOINT
+        )
         act.gaintype = mujoco.mjtGain.mjGAIN_FIXED
         act.biastype = mujoco.mjtBias.mjBIAS_AFFINE
         act.gainprm[0] = physics.kp
@@ -369,9 +420,15 @@ def build_hand_spec(shape: HandShape | None = None, physics: HandPhysics | None 
 
 
 def _add_hinge(body, name: str, axis, limits, physics: HandPhysics) -> None:
-    body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis, range=limits,
-                   limited=mujoco.mjtLimited.mjLIMITED_TRUE, damping=physics.damping,
-                   armature=physics.armature)
+    body.add_joint(
+        name=name,
+        type=mujoco.mjtJoint.mjJNT_HINGE,
+        axis=axis,
+        range=limits,
+        limited=mujoco.mjtLimited.mjLIMITED_TRUE,
+        damping=physics.damping,
+        armature=physics.armature,
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -392,19 +449,28 @@ class HandModel:
         self.model = self.spec.compile()
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._body_ids = {b.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b.name)
-                          for b in hand_geometry(self.shape).bodies if b.name != "world"}
-        self.site_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n)
-                                  for n in JOINT_NAMES])
+        self._body_ids = {
+            b.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, b.name)
+            for b in hand_geometry(self.shape).bodies
+            if b.name != "world"
+        }
+        self.site_ids = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_SITE, n) for n in JOINT_NAMES]
+        )
         if np.any(self.site_ids < 0):
             raise EstimatorError("hand model lacks a keypoint site")
-        self.qpos_adr = np.array([m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
-                                  for n in HAND_JOINT_NAMES])
+        self.qpos_adr = np.array(
+            [
+                m.jnt_qposadr[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n)]
+                for n in HAND_JOINT_NAMES
+            ]
+        )
         free = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "wrist_free")
         self.free_adr = int(m.jnt_qposadr[free]) if free >= 0 else None
         self._geom_names = [c.name for c in hand_geometry(self.shape).capsules]
-        self.geom_ids = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n)
-                                  for n in self._geom_names])
+        self.geom_ids = np.array(
+            [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, n) for n in self._geom_names]
+        )
         self._pairs = self._penetration_pairs()
         # The compiler marks frames that coincide with their body's (inertial) frame so that
         # kinematics copies instead of composing; reshaping moves them apart, so turn it off.
@@ -434,8 +500,12 @@ class HandModel:
         self.shape = shape
 
     # -- pose ------------------------------------------------------------------------------
-    def set_pose(self, angles: np.ndarray, wrist_pos: np.ndarray | None = None,
-                 wrist_quat: np.ndarray | None = None) -> None:
+    def set_pose(
+        self,
+        angles: np.ndarray,
+        wrist_pos: np.ndarray | None = None,
+        wrist_quat: np.ndarray | None = None,
+    ) -> None:
         """Set joint angles (22,) (or the 20 finger angles, wrist joints then 0), the palm's
         world position (3,) and orientation quaternion (4,) w, x, y, z; run kinematics."""
         angles = np.asarray(angles, dtype=np.float64)
@@ -443,8 +513,8 @@ class HandModel:
         q[self.qpos_adr] = 0.0  # only the hand's joints: other bodies keep their state
         if self.free_adr is not None:
             a = self.free_adr
-            q[a:a + 3] = np.zeros(3) if wrist_pos is None else wrist_pos
-            q[a + 3:a + 7] = (1.0, 0.0, 0.0, 0.0) if wrist_quat is None else wrist_quat
+            q[a : a + 3] = np.zeros(3) if wrist_pos is None else wrist_pos
+            q[a + 3 : a + 7] = (1.0, 0.0, 0.0, 0.0) if wrist_quat is None else wrist_quat
         q[self.qpos_adr[: angles.shape[0]]] = angles
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)  # camera poses, for rendering
@@ -487,8 +557,7 @@ class HandModel:
         return float(max(0.0, depth.max()))
 
 
-def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray
-                      ) -> np.ndarray:
+def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> np.ndarray:
     """Closest distance between segments [p0, p1] and [q0, q1], vectorised over (K, 3).
 
     Solves for the closest parameters on both segments with clamping (the standard method of
@@ -505,8 +574,11 @@ def segment_distances(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.nda
     s = np.where(denom > eps, np.clip((b * f - c * e) / np.maximum(denom, eps), 0.0, 1.0), 0.0)
     t = (b * s + f) / np.maximum(e, eps)
     t_clamped = np.clip(t, 0.0, 1.0)
-    s = np.where(t < 0.0, np.clip(-c / np.maximum(a, eps), 0.0, 1.0),
-                 np.where(t > 1.0, np.clip((b - c) / np.maximum(a, eps), 0.0, 1.0), s))
+    s = np.where(
+        t < 0.0,
+        np.clip(-c / np.maximum(a, eps), 0.0, 1.0),
+        np.where(t > 1.0, np.clip((b - c) / np.maximum(a, eps), 0.0, 1.0), s),
+    )
     cp = p0 + d1 * s[:, None]
     cq = q0 + d2 * t_clamped[:, None]
     return np.linalg.norm(cp - cq, axis=1)

@@ -53,13 +53,13 @@ class InteractingSampler(ShardMaker):
         self.library = open_library(config.objects)
         self.names = self.library.names(config.split)
         if not self.names:
-            raise EstimatorError(f"the {self.library.source} library has no {config.split} "
-                                 "objects")
+            raise EstimatorError(f"the {self.library.source} library has no {config.split} objects")
         spec = build_hand_spec()
         add_depth_camera(spec, self.camera)
         for i, name in enumerate(self.names):
-            self.library.get(name).add_to_spec(spec, f"obj{i}", mocap=True, group=HIDDEN_GROUP,
-                                               collide=False)
+            self.library.get(name).add_to_spec(
+                spec, f"obj{i}", mocap=True, group=HIDDEN_GROUP, collide=False
+            )
         self.hand = HandModel(spec=spec)
         m = self.hand.model
         self._object_geoms = []
@@ -150,8 +150,9 @@ class InteractingSampler(ShardMaker):
                 "crop_center": center.astype(np.float32),
                 "shape": shape.as_array(),
                 "angles": grasp.angles.astype(np.float32),
-                "wrist_pose": np.concatenate([translation, quat_from_matrix(rotation)]
-                                             ).astype(np.float32),
+                "wrist_pose": np.concatenate([translation, quat_from_matrix(rotation)]).astype(
+                    np.float32
+                ),
                 "family": np.int8(grasp.family),
                 "blend_family": np.int8(-1),
                 "blend": np.float32(0.0),
@@ -161,8 +162,10 @@ class InteractingSampler(ShardMaker):
                 "penetration": np.float32(grasp.penetration),
                 "contacts": np.int16(grasp.contacts),
             }
-        raise EstimatorError(f"no held grasp in {self.MAX_ATTEMPTS} attempts on the "
-                             f"{self.config.split} objects of {self.library.source}")
+        raise EstimatorError(
+            f"no held grasp in {self.MAX_ATTEMPTS} attempts on the "
+            f"{self.config.split} objects of {self.library.source}"
+        )
 
     def close(self) -> None:
         self.renderer.close()

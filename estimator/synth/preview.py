@@ -22,8 +22,12 @@ from estimator.synth.sampler import GenerateConfig, Sampler, sample_rng
 from estimator.synth.views import ViewKind
 
 FINGER_COLOURS = {
-    "thumb": (230, 60, 60), "index": (250, 160, 40), "middle": (70, 200, 90),
-    "ring": (60, 140, 240), "little": (170, 90, 220), None: (255, 255, 255),
+    "thumb": (230, 60, 60),
+    "index": (250, 160, 40),
+    "middle": (70, 200, 90),
+    "ring": (60, 140, 240),
+    "little": (170, 90, 220),
+    None: (255, 255, 255),
 }
 CELL = 240
 
@@ -71,8 +75,9 @@ def _cell(depth: np.ndarray, joints_uv: np.ndarray, fx: float, label: str) -> np
     return np.asarray(crop)
 
 
-def write_preview(out: str | os.PathLike, seed: int = 0, columns: int = 6, rows: int = 4,
-                  noise: bool = True) -> Path:
+def write_preview(
+    out: str | os.PathLike, seed: int = 0, columns: int = 6, rows: int = 4, noise: bool = True
+) -> Path:
     """Render a rows x columns grid (rows alternate egocentric / third person) to ``out``."""
     out = Path(out)
     try:
@@ -81,9 +86,10 @@ def write_preview(out: str | os.PathLike, seed: int = 0, columns: int = 6, rows:
         raise EstimatorError(f"cannot write preview to {out}: {e.strerror or e}") from None
     config = GenerateConfig(count=1, seed=seed, noise=noise)
     grid = []
-    with Sampler(config) as sampler, DepthRenderer(
-        sampler.hand.model, sampler.camera.width, sampler.camera.height
-    ) as full:
+    with (
+        Sampler(config) as sampler,
+        DepthRenderer(sampler.hand.model, sampler.camera.width, sampler.camera.height) as full,
+    ):
         for r in range(rows):
             kind = ViewKind.EGOCENTRIC if r % 2 == 0 else ViewKind.THIRD_PERSON
             row = []
@@ -95,11 +101,14 @@ def write_preview(out: str | os.PathLike, seed: int = 0, columns: int = 6, rows:
                 depth = full.render(sampler.hand.data, sampler.camera)
                 if sampler.noise is not None:
                     depth = sampler.noise.apply(depth, rng)
-                label = (f"{FAMILY_NAMES[placed.pose.family]} "
-                         f"{'ego' if kind == ViewKind.EGOCENTRIC else '3rd'} "
-                         f"{np.linalg.norm(placed.view.palm_centre):.2f} m")
-                row.append(_cell(depth, sampler.camera.project(placed.joints),
-                                 sampler.camera.fx, label))
+                label = (
+                    f"{FAMILY_NAMES[placed.pose.family]} "
+                    f"{'ego' if kind == ViewKind.EGOCENTRIC else '3rd'} "
+                    f"{np.linalg.norm(placed.view.palm_centre):.2f} m"
+                )
+                row.append(
+                    _cell(depth, sampler.camera.project(placed.joints), sampler.camera.fx, label)
+                )
             grid.append(np.concatenate(row, axis=1))
     picture = np.concatenate(grid, axis=0)
     tmp = out.with_name(f".{out.name}.tmp.png")
@@ -108,8 +117,14 @@ def write_preview(out: str | os.PathLike, seed: int = 0, columns: int = 6, rows:
     return out
 
 
-def draw_cloud(points: np.ndarray, colours: np.ndarray, camera, box, size: int,
-               joints: np.ndarray | None = None) -> np.ndarray:
+def draw_cloud(
+    points: np.ndarray,
+    colours: np.ndarray,
+    camera,
+    box,
+    size: int,
+    joints: np.ndarray | None = None,
+) -> np.ndarray:
     """Points (camera frame) drawn as discs through ``camera`` into a ``size`` square showing
     ``box`` = ((u0, v0), side) of the image, far points first; optionally the skeleton."""
     image = Image.new("RGB", (size, size))
@@ -130,8 +145,9 @@ def draw_cloud(points: np.ndarray, colours: np.ndarray, camera, box, size: int,
     return np.asarray(image)
 
 
-def write_interacting_preview(out: str | os.PathLike, seed: int = 0, count: int = 8,
-                              size: int = 220) -> Path:
+def write_interacting_preview(
+    out: str | os.PathLike, seed: int = 0, count: int = 8, size: int = 220
+) -> Path:
     """Interacting samples: the input cloud (hand skin-coloured, object blue, with the true
     skeleton) beside the clean hand from the same view."""
     from estimator.synth.generate import make_sampler
@@ -150,14 +166,20 @@ def write_interacting_preview(out: str | os.PathLike, seed: int = 0, count: int 
             skin, blue = np.array([235, 190, 160]), np.array([90, 150, 255])
             colours = np.where(s["is_object"][:, None], blue, skin)
             left = draw_cloud(s["points"], colours, sampler.camera, box, size, s["joints"])
-            right = draw_cloud(s["clean_points"], np.tile(skin, (len(s["clean_points"]), 1)),
-                               sampler.camera, box, size)
+            right = draw_cloud(
+                s["clean_points"],
+                np.tile(skin, (len(s["clean_points"]), 1)),
+                sampler.camera,
+                box,
+                size,
+            )
             name = str(sampler.names[s["object_id"]])
             pair = Image.fromarray(np.concatenate([left, right], axis=1))
-            ImageDraw.Draw(pair).text((4, 3), f"{FAMILY_NAMES[s['family']]} {name}",
-                                      fill=(255, 255, 120))
+            ImageDraw.Draw(pair).text(
+                (4, 3), f"{FAMILY_NAMES[s['family']]} {name}", fill=(255, 255, 120)
+            )
             cells.append(np.asarray(pair))
-    rows = [np.concatenate(cells[k:k + 2], axis=1) for k in range(0, len(cells) - 1, 2)]
+    rows = [np.concatenate(cells[k : k + 2], axis=1) for k in range(0, len(cells) - 1, 2)]
     Image.fromarray(np.concatenate(rows, axis=0)).save(out)
     return out
 

@@ -65,8 +65,16 @@ FAMILIES: Final[dict[str, _Family]] = {
 FAMILY_NAMES: Final[tuple[str, ...]] = tuple(FAMILIES)
 GRASP_FAMILIES: Final = frozenset({"power", "spherical", "pinch", "tripod", "lateral", "hook"})
 DEFAULT_WEIGHTS: Final[dict[str, float]] = {
-    "relaxed": 0.12, "open": 0.12, "fist": 0.08, "point": 0.06, "power": 0.12,
-    "spherical": 0.10, "pinch": 0.10, "tripod": 0.10, "lateral": 0.08, "hook": 0.06,
+    "relaxed": 0.12,
+    "open": 0.12,
+    "fist": 0.08,
+    "point": 0.06,
+    "power": 0.12,
+    "spherical": 0.10,
+    "pinch": 0.10,
+    "tripod": 0.10,
+    "lateral": 0.08,
+    "hook": 0.06,
     "flat": 0.08,
 }
 REACH_STARTS: Final = ("flat", "open")
@@ -87,7 +95,7 @@ def family_angles(name: str, dip_ratio: float = 2.0 / 3.0) -> np.ndarray:
     out = np.zeros(NUM_FINGER_JOINTS)
     out[_THUMB] = thumb
     for base, (abd, mcp, pip) in zip(_FINGER_BASE, fingers, strict=True):
-        out[base:base + 4] = (abd, mcp, pip, dip_ratio * pip)
+        out[base : base + 4] = (abd, mcp, pip, dip_ratio * pip)
     return np.deg2rad(out)
 
 
@@ -144,7 +152,8 @@ class PosePrior:
         lo, hi = self.reach_closure
         if not 0 <= lo <= hi <= 1:
             raise EstimatorError(
-                f"reach_closure must be 0 <= lo <= hi <= 1, got {self.reach_closure}")
+                f"reach_closure must be 0 <= lo <= hi <= 1, got {self.reach_closure}"
+            )
 
     def _probabilities(self) -> tuple[np.ndarray, np.ndarray]:
         ids = np.array([FAMILY_NAMES.index(n) for n, _ in self.weights])
@@ -178,8 +187,7 @@ class PosePrior:
         if rng.random() < self.blend_probability:
             blend_family = int(rng.choice(ids, p=p))
             blend = float(rng.uniform())
-            angles = (1 - blend) * angles + blend * self._family_pose(blend_family, rng,
-                                                                      dip_ratio)
+            angles = (1 - blend) * angles + blend * self._family_pose(blend_family, rng, dip_ratio)
         return family, blend_family, blend, angles
 
     def _reach(self, rng: np.random.Generator, dip_ratio: float):
@@ -188,12 +196,12 @@ class PosePrior:
         grasps = sorted(GRASP_FAMILIES)
         goal = FAMILY_NAMES.index(grasps[rng.integers(len(grasps))])
         closure = float(rng.uniform(*self.reach_closure))
-        angles = ((1 - closure) * self._family_pose(start, rng, dip_ratio)
-                  + closure * self._family_pose(goal, rng, dip_ratio))
+        angles = (1 - closure) * self._family_pose(
+            start, rng, dip_ratio
+        ) + closure * self._family_pose(goal, rng, dip_ratio)
         return start, goal, closure, angles
 
-    def _family_pose(self, family: int, rng: np.random.Generator, dip_ratio: float
-                     ) -> np.ndarray:
+    def _family_pose(self, family: int, rng: np.random.Generator, dip_ratio: float) -> np.ndarray:
         name = FAMILY_NAMES[family]
         angles = family_angles(name, dip_ratio)
         if name in GRASP_FAMILIES:
@@ -216,5 +224,14 @@ class PosePrior:
         )
 
 
-__all__ = ["DEFAULT_WEIGHTS", "FAMILIES", "FAMILY_NAMES", "FLEXION_JOINTS", "GRASP_FAMILIES",
-           "REACH_STARTS", "PosePrior", "PoseSample", "family_angles"]
+__all__ = [
+    "DEFAULT_WEIGHTS",
+    "FAMILIES",
+    "FAMILY_NAMES",
+    "FLEXION_JOINTS",
+    "GRASP_FAMILIES",
+    "REACH_STARTS",
+    "PosePrior",
+    "PoseSample",
+    "family_angles",
+]

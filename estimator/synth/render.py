@@ -20,8 +20,9 @@ from estimator.camera import MUJOCO_CAMERA_QUAT_FOR_OPENCV_IDENTITY, SYNTHHANDS,
 DEPTH_CAMERA = "depth"
 
 
-def add_depth_camera(spec: mujoco.MjSpec, intrinsics: Intrinsics = SYNTHHANDS,
-                     name: str = DEPTH_CAMERA) -> None:
+def add_depth_camera(
+    spec: mujoco.MjSpec, intrinsics: Intrinsics = SYNTHHANDS, name: str = DEPTH_CAMERA
+) -> None:
     """Add a camera at the world origin whose OpenCV frame is the world frame."""
     spec.visual.global_.offwidth = max(spec.visual.global_.offwidth, intrinsics.width)
     spec.visual.global_.offheight = max(spec.visual.global_.offheight, intrinsics.height)
@@ -35,9 +36,13 @@ def add_depth_camera(spec: mujoco.MjSpec, intrinsics: Intrinsics = SYNTHHANDS,
     spec.visual.quality.numstacks = 8
     params = intrinsics.mujoco_camera()
     spec.worldbody.add_camera(
-        name=name, pos=[0.0, 0.0, 0.0], quat=MUJOCO_CAMERA_QUAT_FOR_OPENCV_IDENTITY,
-        resolution=params["resolution"], sensor_size=params["sensorsize"],
-        focal_pixel=params["intrinsic"][:2], principal_pixel=params["intrinsic"][2:],
+        name=name,
+        pos=[0.0, 0.0, 0.0],
+        quat=MUJOCO_CAMERA_QUAT_FOR_OPENCV_IDENTITY,
+        resolution=params["resolution"],
+        sensor_size=params["sensorsize"],
+        focal_pixel=params["intrinsic"][:2],
+        principal_pixel=params["intrinsic"][2:],
     )
 
 
@@ -48,8 +53,14 @@ class DepthRenderer:
     exit raises.
     """
 
-    def __init__(self, model: mujoco.MjModel, width: int, height: int,
-                 camera: str = DEPTH_CAMERA, max_depth: float = 10.0):
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        width: int,
+        height: int,
+        camera: str = DEPTH_CAMERA,
+        max_depth: float = 10.0,
+    ):
         self.model = model
         self.camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
         if self.camera_id < 0:
@@ -97,8 +108,9 @@ class Window(NamedTuple):
     intrinsics: Intrinsics
 
 
-def hand_window(camera: Intrinsics, center: np.ndarray, half_extent: float,
-                keypoints: np.ndarray, out_size: int) -> Window | None:
+def hand_window(
+    camera: Intrinsics, center: np.ndarray, half_extent: float, keypoints: np.ndarray, out_size: int
+) -> Window | None:
     """The window of the image that holds everything of the crop cube (``half_extent``
     around ``center``, as ``estimator.preprocess.crop_box`` cuts it) and the keypoints, clipped
     to the image; rendered at ``out_size`` x ``out_size``. None when nothing is in the image.
@@ -116,8 +128,13 @@ def hand_window(camera: Intrinsics, center: np.ndarray, half_extent: float,
         return None
     u0, v0 = lo + 0.5
     size_u, size_v = hi - lo
-    return Window(float(u0), float(v0), float(size_u), float(size_v),
-                  camera.window(u0, v0, size_u, size_v, out_size, out_size))
+    return Window(
+        float(u0),
+        float(v0),
+        float(size_u),
+        float(size_v),
+        camera.window(u0, v0, size_u, size_v, out_size, out_size),
+    )
 
 
 @dataclass(frozen=True)
@@ -145,7 +162,7 @@ class DepthNoise:
         centre = padded[1:-1, 1:-1]
         jump = np.zeros_like(d)
         for dv, du in ((0, 1), (2, 1), (1, 0), (1, 2)):
-            neighbour = padded[dv:dv + d.shape[0], du:du + d.shape[1]]
+            neighbour = padded[dv : dv + d.shape[0], du : du + d.shape[1]]
             jump = np.maximum(jump, np.abs(neighbour - centre))
         edge = valid & (jump > self.edge_jump)
         u = rng.random(d.shape, dtype=np.float32)
@@ -157,5 +174,11 @@ class DepthNoise:
         return np.maximum(d, 0.0).astype(np.float32)
 
 
-__all__ = ["DEPTH_CAMERA", "DepthNoise", "DepthRenderer", "Window", "add_depth_camera",
-           "hand_window"]
+__all__ = [
+    "DEPTH_CAMERA",
+    "DepthNoise",
+    "DepthRenderer",
+    "Window",
+    "add_depth_camera",
+    "hand_window",
+]

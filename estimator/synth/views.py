@@ -39,8 +39,7 @@ class View(NamedTuple):
     kind: ViewKind
 
 
-def _random_in_cone(rng: np.random.Generator, axis: np.ndarray, half_angle: float
-                    ) -> np.ndarray:
+def _random_in_cone(rng: np.random.Generator, axis: np.ndarray, half_angle: float) -> np.ndarray:
     """A unit vector uniform on the spherical cap of ``half_angle`` around ``axis``."""
     cos_t = rng.uniform(np.cos(half_angle), 1.0)
     sin_t = np.sqrt(1.0 - cos_t * cos_t)
@@ -84,14 +83,19 @@ class ViewSampler:
     third_person_cone_deg: float = 55.0
     hand_radius: float = 0.12
 
-    def sample(self, rng: np.random.Generator, camera: Intrinsics,
-               kind: ViewKind | None = None) -> View:
+    def sample(
+        self, rng: np.random.Generator, camera: Intrinsics, kind: ViewKind | None = None
+    ) -> View:
         if kind is None:
-            kind = (ViewKind.EGOCENTRIC if rng.random() < self.egocentric_probability
-                    else ViewKind.THIRD_PERSON)
+            kind = (
+                ViewKind.EGOCENTRIC
+                if rng.random() < self.egocentric_probability
+                else ViewKind.THIRD_PERSON
+            )
         if kind == ViewKind.EGOCENTRIC:
-            to_camera_hand = _random_in_cone(rng, _EGO_DIRECTION,
-                                             np.deg2rad(self.egocentric_cone_deg))
+            to_camera_hand = _random_in_cone(
+                rng, _EGO_DIRECTION, np.deg2rad(self.egocentric_cone_deg)
+            )
         else:
             facing = np.array([0.0, 0.0, 1.0 if rng.random() < 0.5 else -1.0])
             to_camera_hand = _random_in_cone(rng, facing, np.deg2rad(self.third_person_cone_deg))

@@ -58,11 +58,16 @@ GRASP_HAND_IDS: dict[str, str] = {hand: hand_id(hand) for hand in _shipped_hands
 
 def register_envs() -> None:
     """Register the teleop environments with gymnasium; calling it again does nothing."""
-    for env_id, kwargs in [(GRASP_ID, {}),
-                           *((i, {"hand": h}) for h, i in GRASP_HAND_IDS.items())]:
+    for env_id, kwargs in [(GRASP_ID, {}), *((i, {"hand": h}) for h, i in GRASP_HAND_IDS.items())]:
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point=GRASP_ENTRY_POINT, kwargs=kwargs)
 
 
-__all__ = ["EPISODE_SECONDS", "GRASP_HAND_IDS", "GRASP_ID", "GRASP_MAX_EPISODE_STEPS",
-           "hand_id", "register_envs"]
+__all__ = [
+    "EPISODE_SECONDS",
+    "GRASP_HAND_IDS",
+    "GRASP_ID",
+    "GRASP_MAX_EPISODE_STEPS",
+    "hand_id",
+    "register_envs",
+]

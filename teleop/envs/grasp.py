@@ -88,8 +88,17 @@ GRASP_PALM_HEIGHTS = (0.05, 0.25)  # m
 REWARDS = ("dense", "sparse")
 # MjData fields that make up the simulation state (qacc_warmstart: the solver's warm start, so
 # that a restored environment continues bit for bit).
-STATE_FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "qfrc_applied",
-                "xfrc_applied", "mocap_pos", "mocap_quat")
+STATE_FIELDS = (
+    "qpos",
+    "qvel",
+    "act",
+    "ctrl",
+    "qacc_warmstart",
+    "qfrc_applied",
+    "xfrc_applied",
+    "mocap_pos",
+    "mocap_quat",
+)
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION  # what a step is replayed from
 
 
@@ -123,9 +132,14 @@ def _without_visuals(spec: mujoco.MjSpec) -> mujoco.MjSpec:
         full, lean = spec.copy().compile(), stripped.copy().compile()
     except ValueError:
         return spec
-    same = (full.nbody == lean.nbody and full.nv == lean.nv
-            and all(np.array_equal(getattr(full, f), getattr(lean, f))
-                    for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat")))
+    same = (
+        full.nbody == lean.nbody
+        and full.nv == lean.nv
+        and all(
+            np.array_equal(getattr(full, f), getattr(lean, f))
+            for f in ("body_mass", "body_inertia", "body_ipos", "body_iquat")
+        )
+    )
     return stripped if same else spec
 
 
@@ -152,12 +166,19 @@ def _workspace_camera(e: _Scene) -> mujoco.MjvCamera:
     geoms = np.flatnonzero(e.hand_geom)
     hand = d.geom_xpos[geoms]
     palm = d.site_xpos[e.scene.robot.palm_site]
-    corners = np.array([[x, y, z] for x in (-WORKSPACE_XY, WORKSPACE_XY)
-                        for y in (-WORKSPACE_XY, WORKSPACE_XY) for z in (0.0, WORKSPACE_Z)])
+    corners = np.array(
+        [
+            [x, y, z]
+            for x in (-WORKSPACE_XY, WORKSPACE_XY)
+            for y in (-WORKSPACE_XY, WORKSPACE_XY)
+            for z in (0.0, WORKSPACE_Z)
+        ]
+    )
     grasping = [hand - palm + [0.0, 0.0, z] for z in GRASP_PALM_HEIGHTS]
     centres = np.vstack([hand, *grasping, corners])
-    radii = np.r_[np.tile(m.geom_rbound[geoms] + HAND_REACH, 1 + len(grasping)),
-                  np.zeros(len(corners))]
+    radii = np.r_[
+        np.tile(m.geom_rbound[geoms] + HAND_REACH, 1 + len(grasping)), np.zeros(len(corners))
+    ]
     az, el = np.radians(CAMERA_AZIMUTH), np.radians(CAMERA_ELEVATION)
     forward = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     up = np.array([-np.sin(el) * np.cos(az), -np.sin(el) * np.sin(az), np.cos(el)])
@@ -168,8 +189,9 @@ def _workspace_camera(e: _Scene) -> mujoco.MjvCamera:
     def fit(lookat):  # the distance at which every sphere is in frame, and the coordinates
         rel = centres - lookat
         x, y, z = rel @ right, rel @ up, rel @ forward
-        distance = float(max(((np.abs(x) + radii) / half_u - z).max(),
-                             ((np.abs(y) + radii) / half_v - z).max()))
+        distance = float(
+            max(((np.abs(x) + radii) / half_u - z).max(), ((np.abs(y) + radii) / half_v - z).max())
+        )
         return distance, x, y, z + distance
 
     lookat = (centres.min(axis=0) + centres.max(axis=0)) / 2
@@ -177,8 +199,9 @@ def _workspace_camera(e: _Scene) -> mujoco.MjvCamera:
         distance, x, y, depth = fit(lookat)
         u = np.r_[(x - radii) / depth, (x + radii) / depth]
         v = np.r_[(y - radii) / depth, (y + radii) / depth]
-        lookat = lookat + distance * ((u.min() + u.max()) / 2 * right
-                                      + (v.min() + v.max()) / 2 * up)
+        lookat = lookat + distance * (
+            (u.min() + u.max()) / 2 * right + (v.min() + v.max()) / 2 * up
+        )
     return look_at_camera(lookat, fit(lookat)[0], CAMERA_AZIMUTH, CAMERA_ELEVATION)
 
 
@@ -366,12 +389,27 @@ class GraspImitationEnv(gymnasium.Env):
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 30}
 
-    def __init__(self, hand: str = "adroit", objects: str = "procedural", split: str = "train",
-                 reward: str = "dense", render_mode: str | None = None, control_hz: float = 30,
-                 max_timestep: float = MAX_TIMESTEP, episode_seconds: float = EPISODE_SECONDS):
-        self._kwargs = {"hand": hand, "objects": objects, "split": split, "reward": reward,
-                        "render_mode": render_mode, "control_hz": control_hz,
-                        "max_timestep": max_timestep, "episode_seconds": episode_seconds}
+    def __init__(
+        self,
+        hand: str = "adroit",
+        objects: str = "procedural",
+        split: str = "train",
+        reward: str = "dense",
+        render_mode: str | None = None,
+        control_hz: float = 30,
+        max_timestep: float = MAX_TIMESTEP,
+        episode_seconds: float = EPISODE_SECONDS,
+    ):
+        self._kwargs = {
+            "hand": hand,
+            "objects": objects,
+            "split": split,
+            "reward": reward,
+            "render_mode": render_mode,
+            "control_hz": control_hz,
+            "max_timestep": max_timestep,
+            "episode_seconds": episode_seconds,
+        }
         if reward not in REWARDS:
             raise TeleopError(f"reward={reward!r}: use one of {', '.join(REWARDS)}")
         if split not in SPLITS:
@@ -413,8 +451,10 @@ class GraspImitationEnv(gymnasium.Env):
         unlimited = ~m.jnt_limited[joints].astype(bool) | (self._high <= self._low)
         if unlimited.any():
             bad = [n for n, u in zip(self.joint_names, unlimited, strict=True) if u]
-            raise TeleopError(f"{self._config.source}: actuated joints {bad} have no range; "
-                              "actions map onto joint ranges")
+            raise TeleopError(
+                f"{self._config.source}: actuated joints {bad} have no range; "
+                "actions map onto joint ranges"
+            )
         self._reference = m.qpos0[self._cur.act_qpos].copy()
         self._arm, self._arm_low, self._arm_high = self._arm_offsets(m)
         n, k = len(self.joint_names), len(self._cur.tip_sites)
@@ -450,8 +490,9 @@ class GraspImitationEnv(gymnasium.Env):
         vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
         above = self._palm_and_ancestors(m)
         palm = m.body(PREFIX + self._config.palm).id
-        in_hand = np.array([robot_body[b] and (b == palm or b not in above)
-                            for b in range(m.nbody)])
+        in_hand = np.array(
+            [robot_body[b] and (b == palm or b not in above) for b in range(m.nbody)]
+        )
         finger_of_body = np.full(m.nbody, -1)
         tip_sites = []
         for i, t in enumerate(t for t in TIPS if t in scene.robot.keypoint_sites):
@@ -463,7 +504,10 @@ class GraspImitationEnv(gymnasium.Env):
                 b = int(m.body_parentid[b])
         joints = [int(m.actuator_trnid[a, 0]) for a, _, _ in scene.actuated]
         entry = _Scene(
-            name=name, scene=scene, vertices=vertices, act_qpos=scene.actuated_qpos,
+            name=name,
+            scene=scene,
+            vertices=vertices,
+            act_qpos=scene.actuated_qpos,
             act_dof=np.array([m.jnt_dofadr[j] for j in joints], dtype=int),
             tip_sites=np.array(tip_sites, dtype=int),
             finger_of_geom=finger_of_body[m.geom_bodyid],
@@ -472,7 +516,8 @@ class GraspImitationEnv(gymnasium.Env):
             object_qpos=int(m.jnt_qposadr[m.body_jntadr[scene.object]]),
             object_dof=int(m.jnt_dofadr[m.body_jntadr[scene.object]]),
             hand_geom=in_hand[m.geom_bodyid] & ((m.geom_contype | m.geom_conaffinity) > 0),
-            state=np.empty(mujoco.mj_stateSize(m, STATE_SPEC)))
+            state=np.empty(mujoco.mj_stateSize(m, STATE_SPEC)),
+        )
         self._scenes[name] = entry
         while len(self._scenes) > self._cache_size:
             _, old = self._scenes.popitem(last=False)
@@ -512,21 +557,28 @@ class GraspImitationEnv(gymnasium.Env):
         if name is None:
             name = self._names[int(rng.integers(len(self._names)))]
         elif name not in self._library.names("all"):
-            raise TeleopError(f"options['object'] = {name!r}: no such object in "
-                              f"{self._kwargs['objects']!r}")
+            raise TeleopError(
+                f"options['object'] = {name!r}: no such object in {self._kwargs['objects']!r}"
+            )
         pose = (options or {}).get("object_pose")
         if pose is not None:
             pose = np.asarray(pose, dtype=np.float64)
-            if (pose.shape != (7,) or not np.all(np.isfinite(pose))
-                    or np.linalg.norm(pose[3:]) < 1e-6):
-                raise TeleopError("options['object_pose'] must be 7 finite numbers, world xyz "
-                                  "+ wxyz quaternion (non-zero)")
+            if (
+                pose.shape != (7,)
+                or not np.all(np.isfinite(pose))
+                or np.linalg.norm(pose[3:]) < 1e-6
+            ):
+                raise TeleopError(
+                    "options['object_pose'] must be 7 finite numbers, world xyz "
+                    "+ wxyz quaternion (non-zero)"
+                )
             pose = np.r_[pose[:3], pose[3:] / np.linalg.norm(pose[3:])]
         self._place(str(name), rng, pose)
         return self._observation(), self._info(0, 0.0, False)
 
-    def _place(self, name: str, rng: np.random.Generator,
-               object_pose: np.ndarray | None = None) -> None:
+    def _place(
+        self, name: str, rng: np.random.Generator, object_pose: np.ndarray | None = None
+    ) -> None:
         self._cur = e = self._use(name)
         scene = e.scene
         m, d = scene.model, scene.data
@@ -534,8 +586,10 @@ class GraspImitationEnv(gymnasium.Env):
         tilt_axis = rng.uniform(-np.pi, np.pi)
         xy = rng.uniform(-OBJECT_XY_RANGE, OBJECT_XY_RANGE, 2)
         quat = np.empty(4)
-        tilt = np.r_[np.cos(OBJECT_TILT / 2),
-                     np.sin(OBJECT_TILT / 2) * np.array([np.cos(tilt_axis), np.sin(tilt_axis), 0])]
+        tilt = np.r_[
+            np.cos(OBJECT_TILT / 2),
+            np.sin(OBJECT_TILT / 2) * np.array([np.cos(tilt_axis), np.sin(tilt_axis), 0]),
+        ]
         mujoco.mju_mulQuat(quat, tilt, np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]))
         rot = np.empty(9)
         mujoco.mju_quat2Mat(rot, quat)
@@ -544,7 +598,7 @@ class GraspImitationEnv(gymnasium.Env):
         targets = self._reference.copy()
         for _ in range(POSE_TRIES):
             mujoco.mj_resetData(m, d)
-            d.qpos[e.object_qpos:e.object_qpos + 7] = pose
+            d.qpos[e.object_qpos : e.object_qpos + 7] = pose
             targets[self._arm] = rng.uniform(self._arm_low, self._arm_high)
             d.qpos[e.act_qpos] = targets
             mujoco.mj_forward(m, d)
@@ -561,7 +615,7 @@ class GraspImitationEnv(gymnasium.Env):
             chunk = SETTLE_SECONDS if waited == 0.0 else 0.05
             scene.step(targets, chunk)
             waited += chunk
-            v = d.qvel[dof:dof + 6]
+            v = d.qvel[dof : dof + 6]
             if np.linalg.norm(v[:3]) < REST_SPEED[0] and np.linalg.norm(v[3:]) < REST_SPEED[1]:
                 break
         mujoco.mj_forward(m, d)
@@ -573,8 +627,9 @@ class GraspImitationEnv(gymnasium.Env):
     def step(self, action):
         action = np.asarray(action, dtype=np.float64)
         if action.shape != self.action_space.shape:
-            raise TeleopError(f"action has shape {action.shape}; expected "
-                              f"{self.action_space.shape}")
+            raise TeleopError(
+                f"action has shape {action.shape}; expected {self.action_space.shape}"
+            )
         if not np.all(np.isfinite(action)):
             raise TeleopError("action has non-finite values")
         e = self._cur
@@ -608,8 +663,13 @@ class GraspImitationEnv(gymnasium.Env):
         fell = ok and float(obj[2]) < FALL_HEIGHT
         if thrown:
             reward -= THROW_PENALTY
-        return (self._observation(), float(reward), bool(fell or thrown), not ok,
-                self._info(fingers, lift, not ok, distance, fell, thrown))
+        return (
+            self._observation(),
+            float(reward),
+            bool(fell or thrown),
+            not ok,
+            self._info(fingers, lift, not ok, distance, fell, thrown),
+        )
 
     def _thrown(self, e: _Scene) -> bool:
         """Whether the step just taken threw the object (faster than ``THROW_SPEED``, and no
@@ -619,7 +679,7 @@ class GraspImitationEnv(gymnasium.Env):
         ``divergence`` says why, and this returns False."""
         scene = e.scene
         m, d = scene.model, scene.data
-        speed = math.hypot(*d.qvel[e.object_dof:e.object_dof + 3])
+        speed = math.hypot(*d.qvel[e.object_dof : e.object_dof + 3])
         if speed <= THROW_SPEED:
             return False
         # replay the step from the state before it (bit for bit) to see how fast the robot went
@@ -634,8 +694,10 @@ class GraspImitationEnv(gymnasium.Env):
         fastest = max(fastest, _fastest_point(m, d, geoms))
         if speed <= THROW_RATIO * fastest:
             return True
-        scene.reject_step(f"the object flung at {speed:.3g} m/s, over {THROW_RATIO:g} times "
-                            f"the robot's fastest point ({fastest:.3g} m/s)")
+        scene.reject_step(
+            f"the object flung at {speed:.3g} m/s, over {THROW_RATIO:g} times "
+            f"the robot's fastest point ({fastest:.3g} m/s)"
+        )
         return False
 
     def render(self):
@@ -699,7 +761,7 @@ class GraspImitationEnv(gymnasium.Env):
         d = e.scene.data
         if d.ncon == 0:
             return False
-        geoms = np.asarray(d.contact.geom)[:d.ncon]
+        geoms = np.asarray(d.contact.geom)[: d.ncon]
         return bool(e.robot_geom[geoms].any())
 
     def _fingers_in_contact(self, e: _Scene) -> int:
@@ -707,8 +769,8 @@ class GraspImitationEnv(gymnasium.Env):
         if d.ncon == 0:
             return 0
         c = d.contact
-        geoms = np.asarray(c.geom)[:d.ncon]
-        near = np.asarray(c.dist)[:d.ncon] < TOUCH_DISTANCE
+        geoms = np.asarray(c.geom)[: d.ncon]
+        near = np.asarray(c.dist)[: d.ncon] < TOUCH_DISTANCE
         on_obj = e.object_geom[geoms]
         pairs = near & (on_obj[:, 0] ^ on_obj[:, 1])
         other = np.where(on_obj[:, 0], geoms[:, 1], geoms[:, 0])[pairs]
@@ -725,35 +787,68 @@ class GraspImitationEnv(gymnasium.Env):
         obj_p = d.xpos[scene.object]
         # the free joint's velocity: linear of the body's origin in world axes, angular in the
         # body's own
-        v = d.qvel[e.object_dof:e.object_dof + 6]
+        v = d.qvel[e.object_dof : e.object_dof + 6]
         angular = d.xmat[scene.object].reshape(3, 3) @ v[3:]
-        return np.concatenate([
-            d.qpos[e.act_qpos], d.qvel[e.act_dof], palm_p, palm_q, rot.T @ (obj_p - palm_p),
-            d.xquat[scene.object], rot.T @ v[:3], rot.T @ angular,
-            np.sqrt(np.square(d.site_xpos[e.tip_sites] - obj_p).sum(axis=1)),
-        ]).astype(np.float32)
+        return np.concatenate(
+            [
+                d.qpos[e.act_qpos],
+                d.qvel[e.act_dof],
+                palm_p,
+                palm_q,
+                rot.T @ (obj_p - palm_p),
+                d.xquat[scene.object],
+                rot.T @ v[:3],
+                rot.T @ angular,
+                np.sqrt(np.square(d.site_xpos[e.tip_sites] - obj_p).sum(axis=1)),
+            ]
+        ).astype(np.float32)
 
-    def _info(self, fingers: int, lift: float, diverged: bool, distance: float | None = None,
-              fell: bool = False, thrown: bool = False) -> dict:
+    def _info(
+        self,
+        fingers: int,
+        lift: float,
+        diverged: bool,
+        distance: float | None = None,
+        fell: bool = False,
+        thrown: bool = False,
+    ) -> dict:
         if distance is None:
             scene = self._cur.scene
-            distance = math.dist(scene.data.xpos[scene.object],
-                                 scene.data.site_xpos[scene.robot.palm_site])
-        return {"success": self._succeeded, "is_success": self._succeeded,
-                "object": self._cur.name, "lift_m": float(lift), "diverged": bool(diverged),
-                "fell": bool(fell), "thrown": bool(thrown), "fingers_in_contact": int(fingers),
-                "held_steps": int(self._held_steps), "distance_m": float(distance)}
+            distance = math.dist(
+                scene.data.xpos[scene.object], scene.data.site_xpos[scene.robot.palm_site]
+            )
+        return {
+            "success": self._succeeded,
+            "is_success": self._succeeded,
+            "object": self._cur.name,
+            "lift_m": float(lift),
+            "diverged": bool(diverged),
+            "fell": bool(fell),
+            "thrown": bool(thrown),
+            "fingers_in_contact": int(fingers),
+            "held_steps": int(self._held_steps),
+            "distance_m": float(distance),
+        }
 
     # --- pickling: rebuild the scene, restore the state ------------------------------------
 
     def __getstate__(self) -> dict:
         d = self._cur.scene.data
-        return {"kwargs": dict(self._kwargs), "spec": self.spec,
-                "np_random": self._np_random, "np_random_seed": self._np_random_seed,
-                "object": self._cur.name, "time": float(d.time),
-                "sim": {f: getattr(d, f).copy() for f in STATE_FIELDS},
-                "episode": {"targets": self._targets.copy(), "start_z": self._start_z,
-                            "held_steps": self._held_steps, "succeeded": self._succeeded}}
+        return {
+            "kwargs": dict(self._kwargs),
+            "spec": self.spec,
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+            "object": self._cur.name,
+            "time": float(d.time),
+            "sim": {f: getattr(d, f).copy() for f in STATE_FIELDS},
+            "episode": {
+                "targets": self._targets.copy(),
+                "start_z": self._start_z,
+                "held_steps": self._held_steps,
+                "succeeded": self._succeeded,
+            },
+        }
 
     def __setstate__(self, state: dict) -> None:
         self.__init__(**state["kwargs"])
@@ -784,4 +879,3 @@ def make_grasp_env(**kwargs) -> gymnasium.Env:
 
 
 make_grasp_env.metadata = GraspImitationEnv.metadata  # what gymnasium.make checks render_mode by
-

@@ -42,8 +42,10 @@ import numpy as np
 
 from teleop import TeleopError
 
-MINARI_INSTALL = ("install the imitation extra: pip install 'aae-teleop[imitation]' "
-                  "(in a checkout: pip install -e '.[imitation]')")
+MINARI_INSTALL = (
+    "install the imitation extra: pip install 'aae-teleop[imitation]' "
+    "(in a checkout: pip install -e '.[imitation]')"
+)
 
 
 def require_minari():
@@ -85,8 +87,10 @@ def check_dataset_id(dataset_id: str) -> None:
     try:
         parse_dataset_id(dataset_id)
     except ValueError:
-        raise TeleopError(f"dataset {dataset_id!r}: Minari ids look like (namespace/)name-vN, "
-                          "e.g. teleop/grasp-adroit-truth-v0") from None
+        raise TeleopError(
+            f"dataset {dataset_id!r}: Minari ids look like (namespace/)name-vN, "
+            "e.g. teleop/grasp-adroit-truth-v0"
+        ) from None
 
 
 def dataset_exists(dataset_id: str) -> bool:
@@ -98,8 +102,10 @@ def load_dataset(dataset_id: str):
     minari = require_minari()
     check_dataset_id(dataset_id)
     if not dataset_exists(dataset_id):
-        raise TeleopError(f"no Minari dataset {dataset_id!r} in {datasets_path()} (set --root or "
-                          "MINARI_DATASETS_PATH; make one with python -m teleop.imitation.collect)")
+        raise TeleopError(
+            f"no Minari dataset {dataset_id!r} in {datasets_path()} (set --root or "
+            "MINARI_DATASETS_PATH; make one with python -m teleop.imitation.collect)"
+        )
     return minari.load_dataset(dataset_id)
 
 
@@ -118,11 +124,15 @@ def dataset_env_kwargs(dataset, dataset_id: str, hand: str | None = None) -> dic
     if hand is not None:
         kwargs["hand"] = hand
     elif kwargs.get("hand", "adroit") not in hand_names():
-        raise TeleopError(f"{dataset_id}: env_spec hand {str(kwargs['hand'])[:80]!r} is not a "
-                          f"shipped hand ({', '.join(hand_names())}); name its TOML with --hand")
+        raise TeleopError(
+            f"{dataset_id}: env_spec hand {str(kwargs['hand'])[:80]!r} is not a "
+            f"shipped hand ({', '.join(hand_names())}); name its TOML with --hand"
+        )
     if kwargs.get("objects", "procedural") != "procedural":
-        raise TeleopError(f"{dataset_id}: env_spec objects {str(kwargs['objects'])[:80]!r}: a "
-                          "dataset may name only the procedural objects")
+        raise TeleopError(
+            f"{dataset_id}: env_spec objects {str(kwargs['objects'])[:80]!r}: a "
+            "dataset may name only the procedural objects"
+        )
     return kwargs
 
 
@@ -136,6 +146,14 @@ def targets_to_actions(env, targets: np.ndarray) -> np.ndarray:
     return np.clip(a, -1.0, 1.0).astype(np.float32)
 
 
-__all__ = ["MINARI_INSTALL", "check_dataset_id", "dataset_env_kwargs", "dataset_exists",
-           "dataset_root", "datasets_path", "load_dataset", "require_minari",
-           "targets_to_actions"]
+__all__ = [
+    "MINARI_INSTALL",
+    "check_dataset_id",
+    "dataset_env_kwargs",
+    "dataset_exists",
+    "dataset_root",
+    "datasets_path",
+    "load_dataset",
+    "require_minari",
+    "targets_to_actions",
+]

@@ -91,8 +91,11 @@ from teleop.imitation.policy import (
 )
 
 STD_FLOOR = 1e-3
-EVAL_SEED = {"seen_objects_new_poses": 1_000_000, "train_split_new_poses": 2_000_000,
-             "test_split": 3_000_000}
+EVAL_SEED = {
+    "seen_objects_new_poses": 1_000_000,
+    "train_split_new_poses": 2_000_000,
+    "test_split": 3_000_000,
+}
 SECTION = "## Grasp imitation"
 
 
@@ -116,8 +119,10 @@ class Data:
             return self
         keep = np.array([bool(e["demo_success"]) for e in self.episodes])
         if not keep.any():
-            raise TeleopError("no demonstration in the dataset succeeded: pass --episodes all "
-                              "to clone them anyway")
+            raise TeleopError(
+                "no demonstration in the dataset succeeded: pass --episodes all "
+                "to clone them anyway"
+            )
         rows = keep[self.episode_of]
         return Data(self.obs[rows], self.act[rows], self.episodes, self.episode_of[rows])
 
@@ -138,27 +143,46 @@ def read_dataset(dataset) -> Data:
     for ep, meta, info in zip(dataset.iterate_episodes(), metadata, collected, strict=True):
         o, a = np.asarray(ep.observations, np.float32), np.asarray(ep.actions, np.float32)
         if o.ndim != 2 or a.ndim != 2 or len(o) != len(a) + 1:
-            raise TeleopError(f"{dataset.spec.dataset_id}: episode {ep.id} has observations "
-                              f"{o.shape} and actions {a.shape}; expected (T+1, d) and (T, n)")
+            raise TeleopError(
+                f"{dataset.spec.dataset_id}: episode {ep.id} has observations "
+                f"{o.shape} and actions {a.shape}; expected (T+1, d) and (T, n)"
+            )
         success = np.asarray((ep.infos or {}).get("success", [False]), dtype=bool).any()
         obs.append(o[:-1])
         act.append(a)
         owner.append(np.full(len(a), len(episodes)))
         options = meta.get("options") or {}
-        episodes.append({"id": int(ep.id), "seed": meta.get("seed"), "actions": a,
-                         "options": {k: (v.tolist() if isinstance(v, np.ndarray) else v)
-                                     for k, v in options.items()},
-                         "noise": float(info.get("noise") or 0.0),
-                         "demo_success": bool(info.get("demo_success", success))})
+        episodes.append(
+            {
+                "id": int(ep.id),
+                "seed": meta.get("seed"),
+                "actions": a,
+                "options": {
+                    k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in options.items()
+                },
+                "noise": float(info.get("noise") or 0.0),
+                "demo_success": bool(info.get("demo_success", success)),
+            }
+        )
     if not episodes:
         raise TeleopError(f"{dataset.spec.dataset_id}: the dataset has no episodes")
     return Data(np.concatenate(obs), np.concatenate(act), episodes, np.concatenate(owner))
 
 
-def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
-          hidden: int = 256, layers: int = 2, seed: int = 0, progress: bool = True,
-          policy: str = "residual", joints: JointScale | None = None, chunk: int = 1,
-          decay: float = 0.01) -> tuple[Policy, dict]:
+def train(
+    data: Data,
+    epochs: int | None = None,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    hidden: int = 256,
+    layers: int = 2,
+    seed: int = 0,
+    progress: bool = True,
+    policy: str = "residual",
+    joints: JointScale | None = None,
+    chunk: int = 1,
+    decay: float = 0.01,
+) -> tuple[Policy, dict]:
     """The BC policy and its training record (loss per epoch, seconds). ``epochs`` None: enough
     to see ``DEFAULT_SAMPLES`` samples, at least ``MIN_EPOCHS``; ``joints``: the env's joint
     ranges, which a residual policy needs; ``chunk``: actions predicted per observation (the
@@ -181,8 +205,20 @@ def train(data: Data, epochs: int | None = None, batch_size: int = 256, lr: floa
     # one thread: so small a net gains nothing from more, and on busy cores they wait (10x)
     torch.set_num_threads(1)
     try:
-        return _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
-                      joints, chunk, decay)
+        return _train(
+            data,
+            epochs,
+            batch_size,
+            lr,
+            hidden,
+            layers,
+            seed,
+            progress,
+            policy,
+            joints,
+            chunk,
+            decay,
+        )
     finally:
         torch.set_num_threads(threads)
 
@@ -198,8 +234,9 @@ def chunk_targets(data: Data, chunk: int) -> np.ndarray:
     return out
 
 
-def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy, joints, chunk,
-           decay):
+def _train(
+    data, epochs, batch_size, lr, hidden, layers, seed, progress, policy, joints, chunk, decay
+):
     import torch
 
     start = time.perf_counter()
@@ -220,7 +257,7 @@ def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
         order = torch.randperm(len(x), generator=g)
         total = 0.0
         for i in range(0, len(x), batch_size):
-            idx = order[i:i + batch_size]
+            idx = order[i : i + batch_size]
             loss = torch.nn.functional.mse_loss(net(x[idx]), y[idx])
             opt.zero_grad()
             loss.backward()
@@ -228,12 +265,22 @@ def _train(data, epochs, batch_size, lr, hidden, layers, seed, progress, policy,
             total += float(loss.detach()) * len(idx)
         losses.append(total / len(x))
     net.eval()
-    record = {"policy": policy, "chunk": chunk, "decay": decay, "epochs": epochs,
-              "batch_size": batch_size, "lr": lr, "hidden": hidden, "layers": layers,
-              "seed": seed, "samples": len(x),
-              "parameters": sum(p.numel() for p in net.parameters()),
-              "loss_first": round(losses[0], 6), "loss_last": round(losses[-1], 6),
-              "seconds": round(time.perf_counter() - start, 1)}
+    record = {
+        "policy": policy,
+        "chunk": chunk,
+        "decay": decay,
+        "epochs": epochs,
+        "batch_size": batch_size,
+        "lr": lr,
+        "hidden": hidden,
+        "layers": layers,
+        "seed": seed,
+        "samples": len(x),
+        "parameters": sum(p.numel() for p in net.parameters()),
+        "loss_first": round(losses[0], 6),
+        "loss_last": round(losses[-1], 6),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
     return Policy(net, mean, std, joints if residual else None, chunk, decay), record
 
 
@@ -248,20 +295,35 @@ def rollout(env, act, seed: int, options: dict | None = None) -> dict:
         success |= bool(info["success"])
         lift = max(lift, float(info["lift_m"]))
         if terminated or truncated:
-            return {"success": success, "return": ret, "max_lift_m": lift, "steps": steps,
-                    "object": info["object"]}
+            return {
+                "success": success,
+                "return": ret,
+                "max_lift_m": lift,
+                "steps": steps,
+                "object": info["object"],
+            }
 
 
 def _summary(results: list[dict]) -> dict:
-    return {"success_rate": round(float(np.mean([r["success"] for r in results])), 4),
-            "successes": int(sum(r["success"] for r in results)),
-            "episodes": len(results),
-            "mean_return": round(float(np.mean([r["return"] for r in results])), 3),
-            "mean_max_lift_m": round(float(np.mean([r["max_lift_m"] for r in results])), 4)}
+    return {
+        "success_rate": round(float(np.mean([r["success"] for r in results])), 4),
+        "successes": int(sum(r["success"] for r in results)),
+        "episodes": len(results),
+        "mean_return": round(float(np.mean([r["return"] for r in results])), 3),
+        "mean_max_lift_m": round(float(np.mean([r["max_lift_m"] for r in results])), 4),
+    }
 
 
-def evaluate(policy: Policy, data: Data, env_id: str, env_kwargs: dict, episodes: int = 50,
-             seed: int = 0, progress: bool = True, replay: bool = True) -> dict:
+def evaluate(
+    policy: Policy,
+    data: Data,
+    env_id: str,
+    env_kwargs: dict,
+    episodes: int = 50,
+    seed: int = 0,
+    progress: bool = True,
+    replay: bool = True,
+) -> dict:
     """Success rates per eval set and policy (see the module docstring) in
     ``gymnasium.make(env_id, **env_kwargs)`` (its split replaced per set); each a dict of
     ``success_rate`` in [0, 1], ``successes``, ``episodes``, ``mean_return``,
@@ -277,13 +339,19 @@ def evaluate(policy: Policy, data: Data, env_id: str, env_kwargs: dict, episodes
     used = {e["seed"] for e in data.episodes}
     for name, base in EVAL_SEED.items():
         if used & set(range(base + seed, base + seed + episodes)):
-            raise TeleopError(f"the dataset's reset seeds overlap the {name} eval seeds "
-                              f"{base + seed}..: pass another --seed")
+            raise TeleopError(
+                f"the dataset's reset seeds overlap the {name} eval seeds "
+                f"{base + seed}..: pass another --seed"
+            )
     kwargs = dict(env_kwargs)
     demos = data.demonstrations
     objects = [e["options"].get("object") for e in demos]
-    bar = tqdm(total=len(demos) * (1 + replay) + episodes * 6, desc="eval", disable=not progress,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=len(demos) * (1 + replay) + episodes * 6,
+        desc="eval",
+        disable=not progress,
+        dynamic_ncols=True,
+    )
 
     def bc(obs, step):
         return policy.act(obs, step)
@@ -295,8 +363,9 @@ def evaluate(policy: Policy, data: Data, env_id: str, env_kwargs: dict, episodes
             for seed_i, options, index in resets:
                 results.append(rollout(env, make(index, seed_i), seed_i, options))
                 bar.update(1)
-            out[pname] = _summary(results) | {"objects": sorted({r["object"] for r in results})
-                                              if len(results) <= 64 else None}
+            out[pname] = _summary(results) | {
+                "objects": sorted({r["object"] for r in results}) if len(results) <= 64 else None
+            }
         return out
 
     def random_policy(_, seed_i):
@@ -313,37 +382,49 @@ def evaluate(policy: Policy, data: Data, env_id: str, env_kwargs: dict, episodes
             return lambda obs, step: actions[min(step, len(actions) - 1)]
 
         sets["dataset_starts"] = run_set(
-            env, ({"replay": open_loop} if replay else {}) | {"bc": lambda i, s: bc},
-            [(e["seed"], e["options"] or None, i) for i, e in enumerate(demos)])
+            env,
+            ({"replay": open_loop} if replay else {}) | {"bc": lambda i, s: bc},
+            [(e["seed"], e["options"] or None, i) for i, e in enumerate(demos)],
+        )
         known = [o for o in objects if o]
         base = EVAL_SEED["seen_objects_new_poses"] + seed
         sets["seen_objects_new_poses"] = run_set(
-            env, {"bc": lambda i, s: bc, "random": random_policy},
-            [(base + i, {"object": known[i % len(known)]} if known else None, i)
-             for i in range(episodes)])
+            env,
+            {"bc": lambda i, s: bc, "random": random_policy},
+            [
+                (base + i, {"object": known[i % len(known)]} if known else None, i)
+                for i in range(episodes)
+            ],
+        )
         base = EVAL_SEED["train_split_new_poses"] + seed
         sets["train_split_new_poses"] = run_set(
-            env, {"bc": lambda i, s: bc, "random": random_policy},
-            [(base + i, None, i) for i in range(episodes)])
+            env,
+            {"bc": lambda i, s: bc, "random": random_policy},
+            [(base + i, None, i) for i in range(episodes)],
+        )
         env.close()
         env = gymnasium.make(env_id, **(kwargs | {"split": "test"}))
         base = EVAL_SEED["test_split"] + seed
         sets["test_split"] = run_set(
-            env, {"bc": lambda i, s: bc, "random": random_policy},
-            [(base + i, None, i) for i in range(episodes)])
+            env,
+            {"bc": lambda i, s: bc, "random": random_policy},
+            [(base + i, None, i) for i in range(episodes)],
+        )
     finally:
         if env is not None:
             env.close()
         bar.close()
-    return {"sets": sets, "seconds": round(time.perf_counter() - start, 1),
-            "eval_seeds": {k: v + seed for k, v in EVAL_SEED.items()}}
+    return {
+        "sets": sets,
+        "seconds": round(time.perf_counter() - start, 1),
+        "eval_seeds": {k: v + seed for k, v in EVAL_SEED.items()},
+    }
 
 
 def seed_list(seeds) -> list[int]:
     """``seeds`` (an int or several) as a list of distinct ints, or a TeleopError."""
     seeds = [seeds] if isinstance(seeds, int | np.integer) else list(seeds)
-    if not seeds or any(isinstance(s, bool) or not isinstance(s, int | np.integer)
-                        for s in seeds):
+    if not seeds or any(isinstance(s, bool) or not isinstance(s, int | np.integer) for s in seeds):
         raise TeleopError(f"--seed must be one or more integers, not {seeds!r}")
     if len(set(seeds)) != len(seeds):
         raise TeleopError(f"--seed {' '.join(map(str, seeds))}: a seed is repeated")
@@ -361,11 +442,23 @@ def policy_paths(save: str | Path, seeds: list[int]) -> list[Path]:
     return [save.with_name(f"{save.stem}-seed{s}{save.suffix}") for s in seeds]
 
 
-def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
-           epochs: int | None = None, batch_size: int = 256, lr: float = 1e-3,
-           hidden: int = 256, layers: int = 2, seeds: int | list[int] = 0,
-           progress: bool = True, episodes: str = "successful", policy: str = "residual",
-           chunk: int = 10, decay: float = 0.01, save: str | Path | None = None) -> dict:
+def run_bc(
+    dataset_id: str,
+    eval_episodes: int = 50,
+    root: str | None = None,
+    epochs: int | None = None,
+    batch_size: int = 256,
+    lr: float = 1e-3,
+    hidden: int = 256,
+    layers: int = 2,
+    seeds: int | list[int] = 0,
+    progress: bool = True,
+    episodes: str = "successful",
+    policy: str = "residual",
+    chunk: int = 10,
+    decay: float = 0.01,
+    save: str | Path | None = None,
+) -> dict:
     """Load, then train and evaluate once per seed of ``seeds``; the result (what ``--json``
     gets). ``save``: write each seed's policy file (``policy_paths``)."""
     start = time.perf_counter()
@@ -382,30 +475,62 @@ def run_bc(dataset_id: str, eval_episodes: int = 50, root: str | None = None,
     joints, _ = _env_facts(env_id, kwargs)
     runs = []
     for i, (seed, path) in enumerate(zip(seeds, paths, strict=True)):
-        bc, training = train(chosen, epochs, batch_size, lr, hidden, layers, seed, progress,
-                             policy, joints, chunk, decay)
+        bc, training = train(
+            chosen,
+            epochs,
+            batch_size,
+            lr,
+            hidden,
+            layers,
+            seed,
+            progress,
+            policy,
+            joints,
+            chunk,
+            decay,
+        )
         training["episodes"] = episodes
         training["trained_episodes"] = len(np.unique(chosen.episode_of))
         if path is not None:
-            save_policy(path, bc, env_id=env_id, env_kwargs=kwargs, dataset=dataset_id,
-                        training=training)
-        evaluation = evaluate(bc, chosen, env_id, kwargs, eval_episodes, seed, progress,
-                              replay=i == 0)
-        runs.append({"seed": seed, "training": training, "evaluation": evaluation,
-                     "policy_file": None if path is None else str(path)})
+            save_policy(
+                path, bc, env_id=env_id, env_kwargs=kwargs, dataset=dataset_id, training=training
+            )
+        evaluation = evaluate(
+            bc, chosen, env_id, kwargs, eval_episodes, seed, progress, replay=i == 0
+        )
+        runs.append(
+            {
+                "seed": seed,
+                "training": training,
+                "evaluation": evaluation,
+                "policy_file": None if path is None else str(path),
+            }
+        )
     collect_info = meta.get("teleop_collect") or {}
     return {
-        "dataset": dataset_id, "root": str(where), "hand": kwargs.get("hand", "adroit"),
-        "source": collect_info.get("source"), "date": _now(),
-        "data": _data_record(data, collect_info, where / dataset_id), **_pooled(runs),
-        "commands": {"recordings": collect_info.get("recordings_command"),
-                     "collect": collect_info.get("command")},
-        "seconds": round(time.perf_counter() - start, 1)}
+        "dataset": dataset_id,
+        "root": str(where),
+        "hand": kwargs.get("hand", "adroit"),
+        "source": collect_info.get("source"),
+        "date": _now(),
+        "data": _data_record(data, collect_info, where / dataset_id),
+        **_pooled(runs),
+        "commands": {
+            "recordings": collect_info.get("recordings_command"),
+            "collect": collect_info.get("command"),
+        },
+        "seconds": round(time.perf_counter() - start, 1),
+    }
 
 
-def run_eval(policy_file: str | Path, dataset_id: str | None = None, root: str | None = None,
-             eval_episodes: int = 50, seeds: int | list[int] | None = None,
-             progress: bool = True) -> dict:
+def run_eval(
+    policy_file: str | Path,
+    dataset_id: str | None = None,
+    root: str | None = None,
+    eval_episodes: int = 50,
+    seeds: int | list[int] | None = None,
+    progress: bool = True,
+) -> dict:
     """Evaluate a saved policy (``bc eval``) on the eval sets of ``dataset_id`` (None: the one
     it was trained on), once per seed of ``seeds`` (None: its training seed, which repeats its
     training run's evaluation); the result (what ``--json`` gets)."""
@@ -422,17 +547,32 @@ def run_eval(policy_file: str | Path, dataset_id: str | None = None, root: str |
     _, dims = _env_facts(env_id, kwargs)
     cfg = info["config"]
     if info["env"]["id"] != env_id or dims != (cfg["obs_dim"], cfg["act_dim"]):
-        raise TeleopError(f"{policy_file}: a policy of {info['env']['id']} (observation "
-                          f"{cfg['obs_dim']}, action {cfg['act_dim']}) cannot act in "
-                          f"{dataset_id}'s env {env_id} (observation {dims[0]}, action "
-                          f"{dims[1]})")
-    runs = [{"seed": seed, "evaluation": evaluate(policy, data, env_id, kwargs, eval_episodes,
-                                                  seed, progress, replay=i == 0)}
-            for i, seed in enumerate(seeds)]
-    return {"policy_file": str(policy_file), "dataset": dataset_id, "root": str(where),
-            "hand": kwargs.get("hand", "adroit"), "date": _now(), "policy": cfg,
-            "training": info["training"], **_pooled(runs),
-            "seconds": round(time.perf_counter() - start, 1)}
+        raise TeleopError(
+            f"{policy_file}: a policy of {info['env']['id']} (observation "
+            f"{cfg['obs_dim']}, action {cfg['act_dim']}) cannot act in "
+            f"{dataset_id}'s env {env_id} (observation {dims[0]}, action "
+            f"{dims[1]})"
+        )
+    runs = [
+        {
+            "seed": seed,
+            "evaluation": evaluate(
+                policy, data, env_id, kwargs, eval_episodes, seed, progress, replay=i == 0
+            ),
+        }
+        for i, seed in enumerate(seeds)
+    ]
+    return {
+        "policy_file": str(policy_file),
+        "dataset": dataset_id,
+        "root": str(where),
+        "hand": kwargs.get("hand", "adroit"),
+        "date": _now(),
+        "policy": cfg,
+        "training": info["training"],
+        **_pooled(runs),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
 
 
 def _now() -> str:
@@ -443,17 +583,23 @@ def _data_record(data: Data, collect_info: dict, folder: Path) -> dict:
     """The ``data`` entry of a result: the dataset's sizes and what ``collect`` recorded."""
     size = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     demos = [e for e in collect_info.get("episodes") or [] if not e.get("noise")]
-    return {"episodes": len(data.episodes), "demonstrations": len(data.demonstrations),
-            "perturbed_episodes": len(data.episodes) - len(data.demonstrations),
-            "noise": collect_info.get("noise", 0.0), "steps": len(data.obs),
-            "obs_dim": int(data.obs.shape[1]), "act_dim": int(data.act.shape[1]),
-            "dataset_bytes": size,
-            "recordings_bytes": sum(e.get("recording_bytes", 0) for e in demos),
-            "recording_frames": sum(e.get("frames", 0) for e in demos),
-            "objects": sorted({e["options"].get("object") for e in data.episodes
-                               if e["options"].get("object")}),
-            "collect_replay_successes": sum(bool(e.get("success")) for e in demos),
-            "run_grasp_successes": sum(bool(e.get("run_grasp_success")) for e in demos)}
+    return {
+        "episodes": len(data.episodes),
+        "demonstrations": len(data.demonstrations),
+        "perturbed_episodes": len(data.episodes) - len(data.demonstrations),
+        "noise": collect_info.get("noise", 0.0),
+        "steps": len(data.obs),
+        "obs_dim": int(data.obs.shape[1]),
+        "act_dim": int(data.act.shape[1]),
+        "dataset_bytes": size,
+        "recordings_bytes": sum(e.get("recording_bytes", 0) for e in demos),
+        "recording_frames": sum(e.get("frames", 0) for e in demos),
+        "objects": sorted(
+            {e["options"].get("object") for e in data.episodes if e["options"].get("object")}
+        ),
+        "collect_replay_successes": sum(bool(e.get("success")) for e in demos),
+        "run_grasp_successes": sum(bool(e.get("run_grasp_success")) for e in demos),
+    }
 
 
 def _pooled(runs: list[dict]) -> dict:
@@ -472,14 +618,17 @@ def _pooled(runs: list[dict]) -> dict:
         for pname, ss in policies.items():
             n, k = sum(s["episodes"] for s in ss), sum(s["successes"] for s in ss)
             summary[set_name][pname] = {
-                "success_rate": round(k / n, 4), "successes": k, "episodes": n,
+                "success_rate": round(k / n, 4),
+                "successes": k,
+                "episodes": n,
                 "mean_return": round(sum(s["mean_return"] * s["episodes"] for s in ss) / n, 3),
-                "mean_max_lift_m": round(sum(s["mean_max_lift_m"] * s["episodes"]
-                                             for s in ss) / n, 4),
-                "per_seed": [s["successes"] for s in ss]}
+                "mean_max_lift_m": round(
+                    sum(s["mean_max_lift_m"] * s["episodes"] for s in ss) / n, 4
+                ),
+                "per_seed": [s["successes"] for s in ss],
+            }
     replay = runs[0]["evaluation"]["sets"]["dataset_starts"].get("replay")
-    return {"seeds": [r["seed"] for r in runs], "runs": runs, "replay": replay,
-            "summary": summary}
+    return {"seeds": [r["seed"] for r in runs], "runs": runs, "replay": replay, "summary": summary}
 
 
 def _env_facts(env_id: str, kwargs: dict) -> tuple[JointScale, tuple[int, int]]:
@@ -497,9 +646,12 @@ def _env_facts(env_id: str, kwargs: dict) -> tuple[JointScale, tuple[int, int]]:
         env.close()
 
 
-SET_LABELS = {"dataset_starts": "dataset starts", "seen_objects_new_poses":
-              "seen objects, new poses", "train_split_new_poses": "train-split objects",
-              "test_split": "test-split objects"}
+SET_LABELS = {
+    "dataset_starts": "dataset starts",
+    "seen_objects_new_poses": "seen objects, new poses",
+    "train_split_new_poses": "train-split objects",
+    "test_split": "test-split objects",
+}
 
 
 def _seed_table(result: dict) -> list[str]:
@@ -510,25 +662,37 @@ def _seed_table(result: dict) -> list[str]:
     def cell(s: dict | None, rate: bool) -> str:
         if s is None:
             return "–"
-        return f"{s['successes']}/{s['episodes']}" + (f" ({s['success_rate']:.3f})"
-                                                      if rate else "")
+        return f"{s['successes']}/{s['episodes']}" + (f" ({s['success_rate']:.3f})" if rate else "")
 
-    rows = ["| policy | `--seed` | " + " | ".join(SET_LABELS[s] for s in sets) + " |",
-            "| --- " * (2 + len(sets)) + "|"]
-    rows.append("| replay (the ceiling: the demonstrations' own actions) | – | "
-                + " | ".join(cell((summary.get(s) or {}).get("replay"), True) for s in sets)
-                + " |")
+    rows = [
+        "| policy | `--seed` | " + " | ".join(SET_LABELS[s] for s in sets) + " |",
+        "| --- " * (2 + len(sets)) + "|",
+    ]
+    rows.append(
+        "| replay (the ceiling: the demonstrations' own actions) | – | "
+        + " | ".join(cell((summary.get(s) or {}).get("replay"), True) for s in sets)
+        + " |"
+    )
     for i, run in enumerate(result["runs"]):
         ev = run["evaluation"]["sets"]
-        rows.append(f"| bc | {run['seed']} | " + " | ".join(
-            cell((ev.get(s) or {}).get("bc"), len(seeds) == 1) for s in sets) + " |")
+        rows.append(
+            f"| bc | {run['seed']} | "
+            + " | ".join(cell((ev.get(s) or {}).get("bc"), len(seeds) == 1) for s in sets)
+            + " |"
+        )
         if i == 0 and len(seeds) == 1:
             break
     if len(seeds) > 1:
-        rows.append(f"| bc | {every} | " + " | ".join(
-            cell((summary.get(s) or {}).get("bc"), True) for s in sets) + " |")
-    rows.append(f"| random | {every} | " + " | ".join(
-        cell((summary.get(s) or {}).get("random"), True) for s in sets) + " |")
+        rows.append(
+            f"| bc | {every} | "
+            + " | ".join(cell((summary.get(s) or {}).get("bc"), True) for s in sets)
+            + " |"
+        )
+    rows.append(
+        f"| random | {every} | "
+        + " | ".join(cell((summary.get(s) or {}).get("random"), True) for s in sets)
+        + " |"
+    )
     return rows
 
 
@@ -539,27 +703,45 @@ def results_section(result: dict) -> str:
     rows = []
     for set_name, policies in result["summary"].items():
         for pname, s in policies.items():
-            rows.append(f"| {pname} | {set_name} | {s['success_rate']:.3f} "
-                        f"({s['successes']}/{s['episodes']}) | {s['episodes']} | "
-                        f"{s['mean_return']:.1f} | {s['mean_max_lift_m']:.3f} |")
-    commands = [c for c in (result["commands"].get("recordings"),
-                            result["commands"].get("collect"),
-                            result["commands"].get("bc")) if c]
+            rows.append(
+                f"| {pname} | {set_name} | {s['success_rate']:.3f} "
+                f"({s['successes']}/{s['episodes']}) | {s['episodes']} | "
+                f"{s['mean_return']:.1f} | {s['mean_max_lift_m']:.3f} |"
+            )
+    commands = [
+        c
+        for c in (
+            result["commands"].get("recordings"),
+            result["commands"].get("collect"),
+            result["commands"].get("bc"),
+        )
+        if c
+    ]
     demos = d.get("demonstrations", d["episodes"])
-    perturbed = (f" and {d['perturbed_episodes']} perturbed copies of them (actions executed "
-                 f"with Gaussian noise of {d['noise']} in action units, the demonstration's "
-                 "recorded: `collect --noise`)" if d.get("perturbed_episodes") else "")
-    head = ("its outputs added to the joint positions (residual)"
-            if t.get("policy") == "residual" else "tanh out")
+    perturbed = (
+        f" and {d['perturbed_episodes']} perturbed copies of them (actions executed "
+        f"with Gaussian noise of {d['noise']} in action units, the demonstration's "
+        "recorded: `collect --noise`)"
+        if d.get("perturbed_episodes")
+        else ""
+    )
+    head = (
+        "its outputs added to the joint positions (residual)"
+        if t.get("policy") == "residual"
+        else "tanh out"
+    )
     if t.get("chunk", 1) > 1:
-        head += (f", the next {t['chunk']} actions per step, temporally ensembled "
-                 f"(decay {t['decay']})")
+        head += (
+            f", the next {t['chunk']} actions per step, temporally ensembled (decay {t['decay']})"
+        )
     per_seed = "; ".join(
         f"seed {r['seed']}: MSE {r['training']['loss_first']} -> {r['training']['loss_last']}, "
         f"training {r['training']['seconds']} s, evaluation {r['evaluation']['seconds']} s"
-        for r in runs)
+        for r in runs
+    )
     lines = [
-        SECTION, "",
+        SECTION,
+        "",
         f"Date: {result['date']}. Hand: {result['hand']}. Dataset `{result['dataset']}` "
         f"(Minari, joints source: {result.get('source')}): {demos} demonstrations{perturbed}, "
         f"{d['episodes']} episodes, {d['steps']} steps, observation {d['obs_dim']}, action "
@@ -569,23 +751,36 @@ def results_section(result: dict) -> str:
         f"Objects: {', '.join(d['objects'])}. Demonstrations that succeed: "
         f"{d['collect_replay_successes']}/{demos} replayed in the env when collected, "
         f"{d['run_grasp_successes']}/{demos} by `teleop.run`'s own `grasp_success` "
-        "(lift >= 5 cm, touching at the end).", "",
+        "(lift >= 5 cm, touching at the end).",
+        "",
         f"BC: MLP {t['layers']} x {t['hidden']} ReLU, {head} ({t['parameters']} parameters), "
         f"trained on {_which(t.get('episodes', 'all'))} episodes ({t.get('trained_episodes')} "
         f"episodes, {t['samples']} pairs), {t['epochs']} epochs, batch {t['batch_size']}, Adam lr "
-        f"{t['lr']}, once per seed ({per_seed}); all {result['seconds']} s.", "",
-        *_seed_table(result), "",
-        "Over all seeds:", "",
+        f"{t['lr']}, once per seed ({per_seed}); all {result['seconds']} s.",
+        "",
+        *_seed_table(result),
+        "",
+        "Over all seeds:",
+        "",
         "| policy | eval set | success rate | episodes | mean return | mean max lift (m) |",
-        "| --- | --- | --- | --- | --- | --- |", *rows, "",
+        "| --- | --- | --- | --- | --- | --- |",
+        *rows,
+        "",
         "Eval sets: `dataset_starts` the dataset's demonstrations (seeds, objects, recorded "
         "start poses; `replay` = their actions open-loop, the ceiling of imitating them); "
         "`seen_objects_new_poses` the demonstrations' objects, at poses the env draws; "
         "`train_split_new_poses` env split train (objects drawn from the whole split, most never "
         "in the data); `test_split` env split test. A seed sets the training and the eval "
         "episodes. Success: held >= 10 cm up with >= 2 fingers for 0.5 s, at any step of the "
-        "150-step episode.", "",
-        "Commands:", "", "```", *commands, "```", ""]
+        "150-step episode.",
+        "",
+        "Commands:",
+        "",
+        "```",
+        *commands,
+        "```",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -612,38 +807,79 @@ def build_parser():
     """The training command's parser (``bc eval`` has ``build_eval_parser``)."""
     from estimator.cli import ArgumentParser, positive_int
 
-    p = ArgumentParser(prog="python -m teleop.imitation.bc", description=__doc__.split("\n")[0],
-                       epilog="python -m teleop.imitation.bc eval --policy FILE evaluates a "
-                              "saved policy (eval --help)")
+    p = ArgumentParser(
+        prog="python -m teleop.imitation.bc",
+        description=__doc__.split("\n")[0],
+        epilog="python -m teleop.imitation.bc eval --policy FILE evaluates a "
+        "saved policy (eval --help)",
+    )
     p.add_argument("--dataset", required=True, help="a Minari dataset id")
-    p.add_argument("--eval-episodes", type=positive_int, default=50,
-                   help="episodes per eval set (the dataset's own starts: all of them)")
+    p.add_argument(
+        "--eval-episodes",
+        type=positive_int,
+        default=50,
+        help="episodes per eval set (the dataset's own starts: all of them)",
+    )
     p.add_argument("--json", default=None, help="write the result here")
-    p.add_argument("--save", default=None, metavar="FILE",
-                   help="write the trained policy here (with several seeds, FILE-seedN.pt each)")
-    p.add_argument("--root", default=None,
-                   help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    p.add_argument("--epochs", type=positive_int, default=None,
-                   help=f"default: enough to see {DEFAULT_SAMPLES:,} samples, at least "
-                        f"{MIN_EPOCHS}")
-    p.add_argument("--episodes", default="successful", choices=EPISODES,
-                   help="train on the successful demonstrations (and their perturbed copies; "
-                        "default) or on all episodes")
-    p.add_argument("--policy", default="residual", choices=POLICIES,
-                   help="residual (default: joint positions + the net) or absolute")
-    p.add_argument("--chunk", type=positive_int, default=10,
-                   help="actions predicted per step, temporally ensembled (default 10; 1: none)")
-    p.add_argument("--decay", type=_non_negative_float, default=0.01,
-                   help="ensemble weight decay per newer prediction (default 0.01)")
+    p.add_argument(
+        "--save",
+        default=None,
+        metavar="FILE",
+        help="write the trained policy here (with several seeds, FILE-seedN.pt each)",
+    )
+    p.add_argument(
+        "--root",
+        default=None,
+        help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)",
+    )
+    p.add_argument(
+        "--epochs",
+        type=positive_int,
+        default=None,
+        help=f"default: enough to see {DEFAULT_SAMPLES:,} samples, at least {MIN_EPOCHS}",
+    )
+    p.add_argument(
+        "--episodes",
+        default="successful",
+        choices=EPISODES,
+        help="train on the successful demonstrations (and their perturbed copies; "
+        "default) or on all episodes",
+    )
+    p.add_argument(
+        "--policy",
+        default="residual",
+        choices=POLICIES,
+        help="residual (default: joint positions + the net) or absolute",
+    )
+    p.add_argument(
+        "--chunk",
+        type=positive_int,
+        default=10,
+        help="actions predicted per step, temporally ensembled (default 10; 1: none)",
+    )
+    p.add_argument(
+        "--decay",
+        type=_non_negative_float,
+        default=0.01,
+        help="ensemble weight decay per newer prediction (default 0.01)",
+    )
     p.add_argument("--batch-size", type=positive_int, default=256)
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--hidden", type=positive_int, default=256)
     p.add_argument("--layers", type=positive_int, default=2)
-    p.add_argument("--seed", type=int, nargs="+", default=[0],
-                   help="one or more seeds (e.g. 0 1 2): train and evaluate once per seed")
-    p.add_argument("--results", default=None, metavar="FILE",
-                   help="markdown file (e.g. RESULTS.md) whose imitation section is written "
-                        "(default: none)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        nargs="+",
+        default=[0],
+        help="one or more seeds (e.g. 0 1 2): train and evaluate once per seed",
+    )
+    p.add_argument(
+        "--results",
+        default=None,
+        metavar="FILE",
+        help="markdown file (e.g. RESULTS.md) whose imitation section is written (default: none)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
@@ -651,27 +887,54 @@ def build_parser():
 def build_eval_parser():
     from estimator.cli import ArgumentParser, positive_int
 
-    p = ArgumentParser(prog="python -m teleop.imitation.bc eval",
-                       description="Evaluate a saved behaviour-cloning policy in the grasp env.")
-    p.add_argument("--policy", required=True, metavar="FILE",
-                   help="a policy file (bc --save)")
-    p.add_argument("--dataset", default=None,
-                   help="the Minari dataset of the eval sets (default: the one it was trained on)")
-    p.add_argument("--root", default=None,
-                   help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    p.add_argument("--eval-episodes", type=positive_int, default=50,
-                   help="episodes per eval set (the dataset's own starts: all of them)")
-    p.add_argument("--seed", type=int, nargs="+", default=None,
-                   help="eval seeds (default: the policy's training seed)")
+    p = ArgumentParser(
+        prog="python -m teleop.imitation.bc eval",
+        description="Evaluate a saved behaviour-cloning policy in the grasp env.",
+    )
+    p.add_argument("--policy", required=True, metavar="FILE", help="a policy file (bc --save)")
+    p.add_argument(
+        "--dataset",
+        default=None,
+        help="the Minari dataset of the eval sets (default: the one it was trained on)",
+    )
+    p.add_argument(
+        "--root",
+        default=None,
+        help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)",
+    )
+    p.add_argument(
+        "--eval-episodes",
+        type=positive_int,
+        default=50,
+        help="episodes per eval set (the dataset's own starts: all of them)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        nargs="+",
+        default=None,
+        help="eval seeds (default: the policy's training seed)",
+    )
     p.add_argument("--json", default=None, help="write the result here")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     return p
 
 
 def _print_summary(result: dict) -> None:
-    print(json.dumps({"dataset": result["dataset"], "seeds": result["seeds"], "success_rate": {
-        f"{s}/{pname}": v["success_rate"] for s, ps in result["summary"].items()
-        for pname, v in ps.items()}, "seconds": result["seconds"]}))
+    print(
+        json.dumps(
+            {
+                "dataset": result["dataset"],
+                "seeds": result["seeds"],
+                "success_rate": {
+                    f"{s}/{pname}": v["success_rate"]
+                    for s, ps in result["summary"].items()
+                    for pname, v in ps.items()
+                },
+                "seconds": result["seconds"],
+            }
+        )
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -687,13 +950,27 @@ def main(argv: list[str] | None = None) -> int:
     for out in filter(None, outputs):  # before hours of work, not after
         ensure_writable_dir(Path(out).parent)
     if argv[:1] == ["eval"]:
-        result = run_eval(args.policy, args.dataset, args.root, args.eval_episodes, args.seed,
-                          not args.quiet)
+        result = run_eval(
+            args.policy, args.dataset, args.root, args.eval_episodes, args.seed, not args.quiet
+        )
     else:
-        result = run_bc(args.dataset, args.eval_episodes, args.root, args.epochs,
-                        args.batch_size, args.lr, args.hidden, args.layers, args.seed,
-                        not args.quiet, args.episodes, args.policy, args.chunk, args.decay,
-                        args.save)
+        result = run_bc(
+            args.dataset,
+            args.eval_episodes,
+            args.root,
+            args.epochs,
+            args.batch_size,
+            args.lr,
+            args.hidden,
+            args.layers,
+            args.seed,
+            not args.quiet,
+            args.episodes,
+            args.policy,
+            args.chunk,
+            args.decay,
+            args.save,
+        )
         result["commands"]["bc"] = shlex.join(["python", "-m", "teleop.imitation.bc", *argv])
     if args.json:
         write_json(args.json, result)

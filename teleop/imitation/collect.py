@@ -90,8 +90,7 @@ def env_kwargs(hand: str) -> dict:
     from teleop.envs.grasp import GraspImitationEnv
 
     params = inspect.signature(GraspImitationEnv).parameters
-    return {name: p.default for name, p in params.items() if name != "render_mode"} | {
-        "hand": hand}
+    return {name: p.default for name, p in params.items() if name != "render_mode"} | {"hand": hand}
 
 
 def requirements() -> list[str]:
@@ -109,8 +108,9 @@ def requirements() -> list[str]:
     return [ours, f"mujoco~={mujoco.__version__}"]
 
 
-def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | None,
-             control_hz: float = 30.0) -> dict:
+def retarget(
+    recording: str | Path, hand: str, source: str, checkpoint: str | None, control_hz: float = 30.0
+) -> dict:
     """The recording's robot targets at ``control_hz``: ``targets`` (T, n), ``joint_names``,
     ``object`` (name), ``object_pose`` (7,) its first recorded pose, ``run`` (the metrics)."""
     from teleop.recording import first_object_pose, load_recording
@@ -123,8 +123,16 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
         raise TeleopError(f"{recording}: the recording's meta names no object and start pose")
     tmp = Path(tempfile.mkdtemp(prefix="teleop-collect-"))
     try:
-        metrics = run(str(recording), hand, str(tmp / "run"), video=False, source=source,
-                      overwrite=True, checkpoint=checkpoint, progress=False)
+        metrics = run(
+            str(recording),
+            hand,
+            str(tmp / "run"),
+            video=False,
+            source=source,
+            overwrite=True,
+            checkpoint=checkpoint,
+            progress=False,
+        )
         with np.load(tmp / "run" / "trajectory.npz", allow_pickle=False) as z:
             targets = z["robot_target"].astype(np.float64)
             names = [str(n) for n in z["robot_joint_names"]]
@@ -133,12 +141,20 @@ def retarget(recording: str | Path, hand: str, source: str, checkpoint: str | No
         shutil.rmtree(tmp, ignore_errors=True)
     if metrics.get("object") != name:
         raise TeleopError(f"{recording}: object {name!r} is not in the procedural library")
-    grid = stamps[0] + np.arange(int(np.floor((stamps[-1] - stamps[0]) * control_hz + 1e-6)) + 1
-                                 ) / control_hz
-    resampled = np.stack([np.interp(grid, stamps, targets[:, j])
-                          for j in range(targets.shape[1])], axis=1)
-    return {"targets": resampled, "joint_names": names, "object": name,
-            "object_pose": np.asarray(pose, dtype=np.float64), "run": metrics}
+    grid = (
+        stamps[0]
+        + np.arange(int(np.floor((stamps[-1] - stamps[0]) * control_hz + 1e-6)) + 1) / control_hz
+    )
+    resampled = np.stack(
+        [np.interp(grid, stamps, targets[:, j]) for j in range(targets.shape[1])], axis=1
+    )
+    return {
+        "targets": resampled,
+        "joint_names": names,
+        "object": name,
+        "object_pose": np.asarray(pose, dtype=np.float64),
+        "run": metrics,
+    }
 
 
 class ActionNoise(gymnasium.Wrapper):
@@ -176,23 +192,44 @@ def _replay(env, actions: np.ndarray, seed: int, options: dict) -> dict:
         if terminated or truncated:
             break
     diverged = env.unwrapped.scene.divergence if info["diverged"] else None
-    return {"steps": steps, "success": success, "terminated": bool(terminated),
-            "max_lift_m": lift, "diverged": diverged}
+    return {
+        "steps": steps,
+        "success": success,
+        "terminated": bool(terminated),
+        "max_lift_m": lift,
+        "diverged": diverged,
+    }
 
 
 def _entry(about: dict, result: dict, **more) -> dict:
     """A saved episode's metadata: the recording's (``about``), its replay's and ``more``."""
-    return {**about, "steps": result["steps"], "success": result["success"],
-            "terminated": result["terminated"], "max_lift_m": round(result["max_lift_m"], 4),
-            **more}
+    return {
+        **about,
+        "steps": result["steps"],
+        "success": result["success"],
+        "terminated": result["terminated"],
+        "max_lift_m": round(result["max_lift_m"], 4),
+        **more,
+    }
 
 
-def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
-            source: str = "estimate", root: str | Path | None = None,
-            checkpoint: str | None = None, seed: int = 0, overwrite: bool = False,
-            progress: bool = True, command: str | None = None, noise: float = 0.0,
-            repeats: int = 5, author: str | None = None, author_email: str | None = None,
-            code_permalink: str | None = None) -> dict:
+def collect(
+    recordings: str | Path,
+    dataset_id: str,
+    hand: str = "adroit",
+    source: str = "estimate",
+    root: str | Path | None = None,
+    checkpoint: str | None = None,
+    seed: int = 0,
+    overwrite: bool = False,
+    progress: bool = True,
+    command: str | None = None,
+    noise: float = 0.0,
+    repeats: int = 5,
+    author: str | None = None,
+    author_email: str | None = None,
+    code_permalink: str | None = None,
+) -> dict:
     """Make the dataset; returns a summary (what ``main`` prints). ``author``,
     ``author_email`` and ``code_permalink`` (a URL of the code at the commit that made it) go
     into Minari's metadata as they are; None: not recorded."""
@@ -205,8 +242,10 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
     if seed < 0:
         raise TeleopError(f"--seed must be >= 0 (reset seeds are), not {seed}")
     if code_permalink is not None and not code_permalink.startswith(("https://", "http://")):
-        raise TeleopError(f"--code-permalink {code_permalink[:80]!r}: give a URL of the code at "
-                          "its commit (https://...), or leave it out")
+        raise TeleopError(
+            f"--code-permalink {code_permalink[:80]!r}: give a URL of the code at "
+            "its commit (https://...), or leave it out"
+        )
     folder = Path(recordings)
     if not folder.is_dir():
         raise TeleopError(f"--recordings {folder}: no such folder")
@@ -219,8 +258,9 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
         where = datasets_path()
         if dataset_exists(dataset_id):
             if not overwrite:
-                raise TeleopError(f"dataset {dataset_id!r} exists in {where}: pass --overwrite "
-                                  "to replace it")
+                raise TeleopError(
+                    f"dataset {dataset_id!r} exists in {where}: pass --overwrite to replace it"
+                )
         index_file = folder / "index.json"
         made_by = None
         if index_file.is_file():
@@ -228,15 +268,43 @@ def collect(recordings: str | Path, dataset_id: str, hand: str = "adroit",
                 made_by = json.loads(index_file.read_text()).get("command")
             except (ValueError, AttributeError, RecursionError):
                 made_by = None
-        credit = {"author": author, "author_email": author_email,
-                  "code_permalink": code_permalink}
-        return _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite,
-                        progress, command, made_by, where, noise, repeats if noise > 0 else 0,
-                        credit)
+        credit = {"author": author, "author_email": author_email, "code_permalink": code_permalink}
+        return _collect(
+            minari,
+            files,
+            dataset_id,
+            hand,
+            source,
+            checkpoint,
+            seed,
+            overwrite,
+            progress,
+            command,
+            made_by,
+            where,
+            noise,
+            repeats if noise > 0 else 0,
+            credit,
+        )
 
 
-def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrite, progress,
-             command, made_by, where, noise, repeats, credit) -> dict:
+def _collect(
+    minari,
+    files,
+    dataset_id,
+    hand,
+    source,
+    checkpoint,
+    seed,
+    overwrite,
+    progress,
+    command,
+    made_by,
+    where,
+    noise,
+    repeats,
+    credit,
+) -> dict:
     from teleop.envs import GRASP_ID
 
     start = time.perf_counter()
@@ -267,18 +335,32 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
             trial = _replay(env, actions, ep_seed, options)  # not recorded
             if trial["diverged"]:
                 replay_s += time.perf_counter() - t1
-                error = (f"the replay's simulation diverged at step {trial['steps']} "
-                         f"({trial['diverged']}): not saved as data")
+                error = (
+                    f"the replay's simulation diverged at step {trial['steps']} "
+                    f"({trial['diverged']}): not saved as data"
+                )
                 skipped.append({"file": f.name, "error": error, "diverged": True})
                 print(f"skipped {f.name}: {error}", file=sys.stderr)
                 continue
             result = _replay(collector, actions, ep_seed, options)
             demo, demos = len(episodes), demos + 1
-            about = {"file": f.name, "object": r["object"], "seed": ep_seed,
-                     "frames": len(actions), "demo_episode": demo}
-            episodes.append(_entry(about, result, noise=0.0, demo_success=result["success"],
-                                   run_grasp_success=r["run"].get("grasp_success"),
-                                   recording_bytes=f.stat().st_size))
+            about = {
+                "file": f.name,
+                "object": r["object"],
+                "seed": ep_seed,
+                "frames": len(actions),
+                "demo_episode": demo,
+            }
+            episodes.append(
+                _entry(
+                    about,
+                    result,
+                    noise=0.0,
+                    demo_success=result["success"],
+                    run_grasp_success=r["run"].get("grasp_success"),
+                    recording_bytes=f.stat().st_size,
+                )
+            )
             for k in range(repeats):
                 noisy.sigma, noisy.rng = noise, np.random.default_rng([seed, demo, k])
                 trial = _replay(noisy, actions, ep_seed, options)  # not recorded
@@ -286,9 +368,15 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
                     perturbed_diverged += 1
                     continue
                 noisy.rng = np.random.default_rng([seed, demo, k])  # the same noise, recorded
-                episodes.append(_entry(about, _replay(collector, actions, ep_seed, options),
-                                       noise=noise, noise_seed=[seed, demo, k],
-                                       demo_success=episodes[demo]["success"]))
+                episodes.append(
+                    _entry(
+                        about,
+                        _replay(collector, actions, ep_seed, options),
+                        noise=noise,
+                        noise_seed=[seed, demo, k],
+                        demo_success=episodes[demo]["success"],
+                    )
+                )
             noisy.sigma = 0.0
             replay_s += time.perf_counter() - t1
         if not episodes:
@@ -298,70 +386,135 @@ def _collect(minari, files, dataset_id, hand, source, checkpoint, seed, overwrit
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # Minari's for each field left None
             dataset = collector.create_dataset(
-                dataset_id=dataset_id, eval_env=env.spec, algorithm_name=ALGORITHM,
-                requirements=requirements(), **credit,
-                description=(f"{hand} hand grasping and lifting procedural objects in "
-                             f"{GRASP_ID}: teleoperation recordings ({source} joints) "
-                             "retargeted and replayed open-loop, one episode per recording"
-                             + (f", each followed by {repeats} copies executed with Gaussian "
-                                f"action noise of {noise} and labelled with its actions"
-                                if repeats else "")))
+                dataset_id=dataset_id,
+                eval_env=env.spec,
+                algorithm_name=ALGORITHM,
+                requirements=requirements(),
+                **credit,
+                description=(
+                    f"{hand} hand grasping and lifting procedural objects in "
+                    f"{GRASP_ID}: teleoperation recordings ({source} joints) "
+                    "retargeted and replayed open-loop, one episode per recording"
+                    + (
+                        f", each followed by {repeats} copies executed with Gaussian "
+                        f"action noise of {noise} and labelled with its actions"
+                        if repeats
+                        else ""
+                    )
+                ),
+            )
     finally:
         collector.close()
-    info = {"source": source, "hand": hand, "checkpoint": checkpoint, "seed": seed,
-            "noise": noise, "repeats": repeats, "episodes": episodes, "skipped": skipped,
-            "perturbed_diverged": perturbed_diverged, "command": command,
-            "recordings_command": made_by}
+    info = {
+        "source": source,
+        "hand": hand,
+        "checkpoint": checkpoint,
+        "seed": seed,
+        "noise": noise,
+        "repeats": repeats,
+        "episodes": episodes,
+        "skipped": skipped,
+        "perturbed_diverged": perturbed_diverged,
+        "command": command,
+        "recordings_command": made_by,
+    }
     dataset.storage.update_metadata({"teleop_collect": info})
     size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
     clean = [e for e in episodes if e["noise"] == 0]
     perturbed = [e for e in episodes if e["noise"] > 0]
-    return {"dataset": dataset_id, "root": str(where), "episodes": len(episodes),
-            "demonstrations": len(clean), "perturbed": len(perturbed),
-            "steps": int(dataset.total_steps), "skipped": len(skipped),
-            "diverged": sum(bool(s.get("diverged")) for s in skipped),
-            "perturbed_diverged": perturbed_diverged,
-            "replay_success_rate": round(float(np.mean([e["success"] for e in clean])), 3),
-            "perturbed_success_rate": (round(float(np.mean([e["success"] for e in perturbed])),
-                                             3) if perturbed else None),
-            "bytes": size, "retarget_s": round(retarget_s, 1), "replay_s": round(replay_s, 1),
-            "seconds": round(time.perf_counter() - start, 1)}
+    return {
+        "dataset": dataset_id,
+        "root": str(where),
+        "episodes": len(episodes),
+        "demonstrations": len(clean),
+        "perturbed": len(perturbed),
+        "steps": int(dataset.total_steps),
+        "skipped": len(skipped),
+        "diverged": sum(bool(s.get("diverged")) for s in skipped),
+        "perturbed_diverged": perturbed_diverged,
+        "replay_success_rate": round(float(np.mean([e["success"] for e in clean])), 3),
+        "perturbed_success_rate": (
+            round(float(np.mean([e["success"] for e in perturbed])), 3) if perturbed else None
+        ),
+        "bytes": size,
+        "retarget_s": round(retarget_s, 1),
+        "replay_s": round(replay_s, 1),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
     from estimator.cli import ArgumentParser, positive_int
 
-    p = ArgumentParser(prog="python -m teleop.imitation.collect",
-                       description=__doc__.split("\n")[0])
+    p = ArgumentParser(
+        prog="python -m teleop.imitation.collect", description=__doc__.split("\n")[0]
+    )
     p.add_argument("--recordings", required=True, help="a folder of recording .npz files")
-    p.add_argument("--out", required=True,
-                   help="the dataset's Minari id, e.g. teleop/grasp-adroit-truth-v0")
+    p.add_argument(
+        "--out", required=True, help="the dataset's Minari id, e.g. teleop/grasp-adroit-truth-v0"
+    )
     p.add_argument("--hand", default="adroit", help="a robot hand of assets/hands or a TOML file")
-    p.add_argument("--source", default="estimate",
-                   help="estimate (default: the estimator's joints) or truth (the recorded ones)")
+    p.add_argument(
+        "--source",
+        default="estimate",
+        help="estimate (default: the estimator's joints) or truth (the recorded ones)",
+    )
     p.add_argument("--checkpoint", default=None, help="estimator checkpoint (default: shipped)")
-    p.add_argument("--root", default=None,
-                   help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="the i-th recording replayed (0-based) resets with seed + i")
-    p.add_argument("--noise", type=float, default=0.0,
-                   help="DART-style: also record --repeats episodes per recording executing "
-                        "the actions plus Gaussian noise of this standard deviation (0: none)")
-    p.add_argument("--repeats", type=positive_int, default=5,
-                   help="perturbed episodes per recording with --noise (default 5)")
+    p.add_argument(
+        "--root",
+        default=None,
+        help="datasets folder (default: MINARI_DATASETS_PATH or ~/.minari/datasets)",
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="the i-th recording replayed (0-based) resets with seed + i",
+    )
+    p.add_argument(
+        "--noise",
+        type=float,
+        default=0.0,
+        help="DART-style: also record --repeats episodes per recording executing "
+        "the actions plus Gaussian noise of this standard deviation (0: none)",
+    )
+    p.add_argument(
+        "--repeats",
+        type=positive_int,
+        default=5,
+        help="perturbed episodes per recording with --noise (default 5)",
+    )
     p.add_argument("--author", default=None, help="Minari metadata: who made the dataset")
     p.add_argument("--author-email", default=None, help="Minari metadata: how to reach them")
-    p.add_argument("--code-permalink", default=None, metavar="URL",
-                   help="Minari metadata: the code that made it, at its commit (default: none)")
+    p.add_argument(
+        "--code-permalink",
+        default=None,
+        metavar="URL",
+        help="Minari metadata: the code that made it, at its commit (default: none)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    command = shlex.join(["python", "-m", "teleop.imitation.collect",
-                          *(sys.argv[1:] if argv is None else argv)])
-    summary = collect(args.recordings, args.out, args.hand, args.source, args.root,
-                      args.checkpoint, args.seed, args.overwrite, not args.quiet, command,
-                      args.noise, args.repeats, args.author, args.author_email,
-                      args.code_permalink)
+    command = shlex.join(
+        ["python", "-m", "teleop.imitation.collect", *(sys.argv[1:] if argv is None else argv)]
+    )
+    summary = collect(
+        args.recordings,
+        args.out,
+        args.hand,
+        args.source,
+        args.root,
+        args.checkpoint,
+        args.seed,
+        args.overwrite,
+        not args.quiet,
+        command,
+        args.noise,
+        args.repeats,
+        args.author,
+        args.author_email,
+        args.code_permalink,
+    )
     print(json.dumps(summary))
     return 0
 

@@ -37,9 +37,17 @@ def attempts(split: str, seed: int, count: int) -> list[tuple[str, int]]:
     return [(order[i % len(order)], seed + i) for i in range(6 * count + 10)]
 
 
-def make_recordings(out: str | Path, count: int, split: str = "train", seed: int = 0,
-                    time_scale: float = 1.0, noise: bool = True, overwrite: bool = False,
-                    progress: bool = True, command: str | None = None) -> dict:
+def make_recordings(
+    out: str | Path,
+    count: int,
+    split: str = "train",
+    seed: int = 0,
+    time_scale: float = 1.0,
+    noise: bool = True,
+    overwrite: bool = False,
+    progress: bool = True,
+    command: str | None = None,
+) -> dict:
     from estimator.objects import SPLITS, ObjectLibrary
     from teleop.record_synthetic import record
     from teleop.recording import save_recording
@@ -53,8 +61,9 @@ def make_recordings(out: str | Path, count: int, split: str = "train", seed: int
     out = Path(out)
     old = sorted(out.glob("rec_*.npz")) if out.is_dir() else []
     if old and not overwrite:
-        raise TeleopError(f"{out} holds {len(old)} recordings already: pass --overwrite to "
-                          "replace them")
+        raise TeleopError(
+            f"{out} holds {len(old)} recordings already: pass --overwrite to replace them"
+        )
     if out.exists() and not out.is_dir():
         raise TeleopError(f"--out {out} is a file, not a folder")
     out.mkdir(parents=True, exist_ok=True)
@@ -77,48 +86,95 @@ def make_recordings(out: str | Path, count: int, split: str = "train", seed: int
                 continue
             path = out / f"rec_{len(written):03d}_{name}.npz"
             save_recording(rec, path)
-            written.append({"file": path.name, "object": name, "seed": rec_seed,
-                            "frames": int(rec.frames), "bytes": path.stat().st_size,
-                            "grasp_family": rec.meta.get("grasp_family")})
+            written.append(
+                {
+                    "file": path.name,
+                    "object": name,
+                    "seed": rec_seed,
+                    "frames": int(rec.frames),
+                    "bytes": path.stat().st_size,
+                    "grasp_family": rec.meta.get("grasp_family"),
+                }
+            )
             bar.update(1)
     finally:
         bar.close()
     if not written:
-        raise TeleopError(f"no recording could be made in {len(planned)} attempts "
-                          f"({skipped[-1]['error'] if skipped else 'no objects'})")
-    index = {"split": split, "seed": seed, "time_scale": time_scale, "noise": noise,
-             "count": count, "recordings": written, "skipped": skipped,
-             "seconds": round(time.perf_counter() - start, 1),
-             "bytes": sum(w["bytes"] for w in written), "command": command}
+        raise TeleopError(
+            f"no recording could be made in {len(planned)} attempts "
+            f"({skipped[-1]['error'] if skipped else 'no objects'})"
+        )
+    index = {
+        "split": split,
+        "seed": seed,
+        "time_scale": time_scale,
+        "noise": noise,
+        "count": count,
+        "recordings": written,
+        "skipped": skipped,
+        "seconds": round(time.perf_counter() - start, 1),
+        "bytes": sum(w["bytes"] for w in written),
+        "command": command,
+    }
     (out / INDEX).write_text(json.dumps(index, indent=1) + "\n")
     if len(written) < count:
-        print(f"warning: only {len(written)} of {count} recordings in {len(planned)} attempts",
-              file=sys.stderr)
+        print(
+            f"warning: only {len(written)} of {count} recordings in {len(planned)} attempts",
+            file=sys.stderr,
+        )
     return index
 
 
 def main(argv: list[str] | None = None) -> int:
     from estimator.cli import ArgumentParser, positive_int
 
-    p = ArgumentParser(prog="python -m teleop.imitation.make_recordings",
-                       description=__doc__.split("\n")[0])
+    p = ArgumentParser(
+        prog="python -m teleop.imitation.make_recordings", description=__doc__.split("\n")[0]
+    )
     p.add_argument("--out", required=True, help="folder the recordings go to")
     p.add_argument("--count", type=positive_int, required=True, help="recordings to make")
     p.add_argument("--split", default="train", help="train (default), test or all")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--time-scale", type=float, default=1.0,
-                   help="phase durations times this (0.5: twice as fast, half the frames)")
+    p.add_argument(
+        "--time-scale",
+        type=float,
+        default=1.0,
+        help="phase durations times this (0.5: twice as fast, half the frames)",
+    )
     p.add_argument("--no-noise", action="store_true", help="perfect depth")
     p.add_argument("--overwrite", action="store_true", help="replace recordings already there")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
-    command = shlex.join(["python", "-m", "teleop.imitation.make_recordings",
-                          *(sys.argv[1:] if argv is None else argv)])
-    index = make_recordings(args.out, args.count, args.split, args.seed, args.time_scale,
-                            not args.no_noise, args.overwrite, not args.quiet, command)
-    print(json.dumps({"out": args.out, "recordings": len(index["recordings"]),
-                      "skipped": len(index["skipped"]), "bytes": index["bytes"],
-                      "seconds": index["seconds"]}))
+    command = shlex.join(
+        [
+            "python",
+            "-m",
+            "teleop.imitation.make_recordings",
+            *(sys.argv[1:] if argv is None else argv),
+        ]
+    )
+    index = make_recordings(
+        args.out,
+        args.count,
+        args.split,
+        args.seed,
+        args.time_scale,
+        not args.no_noise,
+        args.overwrite,
+        not args.quiet,
+        command,
+    )
+    print(
+        json.dumps(
+            {
+                "out": args.out,
+                "recordings": len(index["recordings"]),
+                "skipped": len(index["skipped"]),
+                "bytes": index["bytes"],
+                "seconds": index["seconds"],
+            }
+        )
+    )
     return 0
 
 

@@ -191,8 +191,13 @@ def save_policy(
 
 def _net_of(cfg: dict):
     """The (untrained) MLP a policy file's checked ``config`` describes."""
-    return make_net(cfg["obs_dim"], cfg["act_dim"] * cfg["chunk"], cfg["hidden"], cfg["layers"],
-                    tanh=cfg["policy"] == "absolute")
+    return make_net(
+        cfg["obs_dim"],
+        cfg["act_dim"] * cfg["chunk"],
+        cfg["hidden"],
+        cfg["layers"],
+        tanh=cfg["policy"] == "absolute",
+    )
 
 
 def load_policy(path: str | os.PathLike) -> tuple[Policy, dict]:

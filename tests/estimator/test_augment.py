@@ -76,10 +76,12 @@ def test_no_surviving_hand_point_is_behind_an_object_point_in_its_pixel(batch, b
     p = hand.shape[1]
     for i in range(len(hand)):
         ref = jj[i].mean(dim=0)
+
         def pixel(x, ref=ref):
             u = (FX * x[:, 0] / x[:, 2] - FX * ref[0] / ref[2]) / (FX * cfg.pixel_size / ref[2])
             v = (FY * x[:, 1] / x[:, 2] - FY * ref[1] / ref[2]) / (FY * cfg.pixel_size / ref[2])
             return torch.floor(u).long() * 10_000 + torch.floor(v).long()
+
         hand_kept = hand[i][keep[i, :p]]
         hp, op = pixel(hand_kept), pixel(obj[i])
         for k in range(len(hand_kept)):
@@ -90,7 +92,7 @@ def test_no_surviving_hand_point_is_behind_an_object_point_in_its_pixel(batch, b
         obj_kept = obj[i][keep[i, p:]]
         hp_all = pixel(hand[i])
         for k in range(0, len(obj_kept), 7):
-            same = hp_all == pixel(obj_kept[k:k + 1])[0]
+            same = hp_all == pixel(obj_kept[k : k + 1])[0]
             if same.any():
                 assert obj_kept[k, 2] < hand[i][same, 2].min()
     assert keep[:, :p].sum() < keep[:, :p].numel() * 0.97  # objects hid part of the hands
@@ -100,8 +102,9 @@ def test_objects_apart_leave_a_gap_and_objects_near_do_not(batch, bank):
     pts, joints = batch
     gaps = {}
     for share in (0.0, 1.0):
-        aug = Augmenter(bank, FX, FY, AugmentConfig(object_probability=1.0,
-                                                    apart_probability=share))
+        aug = Augmenter(
+            bank, FX, FY, AugmentConfig(object_probability=1.0, apart_probability=share)
+        )
         g = torch.Generator().manual_seed(4)
         hand, jj = aug.jitter(pts, joints, g)
         obj = aug.place_objects(jj, g, hand)
@@ -156,8 +159,9 @@ def test_object_share_follows_the_config(bank):
 def test_helpers():
     g = torch.Generator().manual_seed(0)
     r = random_rotations(50, g)
-    torch.testing.assert_close(r @ r.transpose(1, 2), torch.eye(3).expand(50, 3, 3),
-                               atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        r @ r.transpose(1, 2), torch.eye(3).expand(50, 3, 3), atol=1e-5, rtol=0
+    )
     assert torch.allclose(torch.linalg.det(r), torch.ones(50), atol=1e-5)
     mask = torch.rand(6, 40, generator=g) < 0.3
     mask[0] = False

@@ -85,8 +85,7 @@ def test_opencv_mujoco_frames():
     np.testing.assert_allclose(OPENCV_FROM_MUJOCO_CAMERA @ up_mj, [0, -1, 0])
     mat = np.empty(9)
     mujoco.mju_quat2Mat(mat, MUJOCO_CAMERA_QUAT_FOR_OPENCV_IDENTITY)
-    np.testing.assert_allclose(mat.reshape(3, 3) @ OPENCV_FROM_MUJOCO_CAMERA, np.eye(3),
-                               atol=1e-12)
+    np.testing.assert_allclose(mat.reshape(3, 3) @ OPENCV_FROM_MUJOCO_CAMERA, np.eye(3), atol=1e-12)
 
 
 def test_depth_unit_conversions():
@@ -108,8 +107,9 @@ def test_depth_unit_conversions_round_as_float32_arithmetic_does():
     np.testing.assert_array_equal(depth_m_to_mm(noisy), expected)
 
 
-@pytest.mark.parametrize("args", [(0, 1, 1, 1, 640, 480), (1, 1, np.nan, 1, 640, 480),
-                                  (1, 1, 1, 1, 0, 480)])
+@pytest.mark.parametrize(
+    "args", [(0, 1, 1, 1, 640, 480), (1, 1, np.nan, 1, 640, 480), (1, 1, 1, 1, 0, 480)]
+)
 def test_nonsense_intrinsics_are_refused(args):
     with pytest.raises(EstimatorError):
         Intrinsics(*args)

@@ -71,23 +71,31 @@ def test_depth_png_reads_as_metres_and_other_pngs_are_refused(tmp_path):
     Image.fromarray(np.zeros((2, 2), np.uint8)).save(tmp_path / "grey8.png")
     Image.fromarray(np.zeros((2, 2, 3), np.uint8)).save(tmp_path / "rgb.png")
     (tmp_path / "text.png").write_text("not an image")
-    for name, message in (("grey8.png", "16-bit PNG, this one is 8-bit grey"),
-                          ("rgb.png", "8-bit RGB"), ("text.png", "not a PNG"),
-                          ("none.png", "no such depth image")):
+    for name, message in (
+        ("grey8.png", "16-bit PNG, this one is 8-bit grey"),
+        ("rgb.png", "8-bit RGB"),
+        ("text.png", "not a PNG"),
+        ("none.png", "no such depth image"),
+    ):
         with pytest.raises(EstimatorError, match=message) as e:
             read_depth_png(tmp_path / name)
         assert str(tmp_path / name) in str(e.value) and "\n" not in str(e.value)
     with pytest.raises(EstimatorError, match="is 2x2, expected 640x480"):
         read_depth_png(tmp_path / "d.png", shape=(H, W))
+
     # a 16-bit PNG claiming 30000 x 30000 pixels: Pillow's decompression-bomb guard
     def chunk(kind: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data)))
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
 
     header = struct.pack(">IIBBBBB", 30_000, 30_000, 16, 0, 0, 0, 0)
-    (tmp_path / "bomb.png").write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
-                                        + chunk(b"IDAT", zlib.compress(bytes(64)))
-                                        + chunk(b"IEND", b""))
+    (tmp_path / "bomb.png").write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(bytes(64)))
+        + chunk(b"IEND", b"")
+    )
     with pytest.raises(EstimatorError, match=r"unreadable PNG .*exceeds limit") as e:
         read_depth_png(tmp_path / "bomb.png")
     assert str(e.value).startswith(str(tmp_path / "bomb.png"))
@@ -123,9 +131,11 @@ def test_synthhands_frames_units_order_and_kinds(tmp_path):
     assert reader.subsets == ("male_noobject", "female_object")
     assert len(reader) == 3 and reader.unpaired == 1
     frames = list(reader.frames())
-    assert [f.name for f in frames] == ["male_noobject/seq01/cam01/01/00000000",
-                                        "male_noobject/seq01/cam01/01/00000002",
-                                        "female_object/seq01/cam02/01/00000005"]
+    assert [f.name for f in frames] == [
+        "male_noobject/seq01/cam01/01/00000000",
+        "male_noobject/seq01/cam01/01/00000002",
+        "female_object/seq01/cam02/01/00000005",
+    ]
     assert [f.kind for f in frames] == ["clean", "clean", "interacting"]
     f = frames[0]
     assert f.depth_m.shape == (H, W) and f.depth_m.dtype == np.float32
@@ -183,7 +193,8 @@ def hands2017_root(tmp_path):
     (root / "training" / "Training_Annotation.txt").write_text(
         "image_D00000001.png\t" + fmt(big1, "\t") + "\t\n"
         "\n"
-        "image_D00000002.png  " + fmt(big2, " ") + " \n")
+        "image_D00000002.png  " + fmt(big2, " ") + " \n"
+    )
     return root, j1, j2
 
 
@@ -192,8 +203,10 @@ def test_hands2017_reorders_joints_and_reads_both_separators(tmp_path):
     reader = Hands2017(root)
     assert len(reader) == 2
     frames = list(reader)
-    assert [f.name for f in frames] == ["training/images/image_D00000001.png",
-                                        "training/images/image_D00000002.png"]
+    assert [f.name for f in frames] == [
+        "training/images/image_D00000001.png",
+        "training/images/image_D00000002.png",
+    ]
     assert all(f.kind == "clean" and f.intrinsics == HANDS2017 for f in frames)
     np.testing.assert_allclose(frames[0].joints[2], [0.1, 0.05, 0.6], atol=1e-6)
     np.testing.assert_allclose(frames[0].joints, j1 / 1000, atol=1e-6)
@@ -210,8 +223,9 @@ def test_hands2017_bad_input_is_one_clear_line(tmp_path):
     ann.write_text(lines[0] + "\n" + "image_D00000002.png " + fmt(np.arange(62), " ") + "\n")
     with pytest.raises(EstimatorError) as e:
         list(Hands2017(root))
-    assert str(e.value) == (f"{ann}:2: expected 63 numbers (21 joints x, y, z in mm) after "
-                            "the image name, found 62")
+    assert str(e.value) == (
+        f"{ann}:2: expected 63 numbers (21 joints x, y, z in mm) after the image name, found 62"
+    )
     ann.write_text(fmt(np.arange(63), " ") + "\n")
     with pytest.raises(EstimatorError, match=r"Annotation.txt:1: expected an image file name"):
         list(Hands2017(root))
@@ -223,8 +237,9 @@ def test_hands2017_bad_input_is_one_clear_line(tmp_path):
     ann.write_text(lines[0] + "\n")
     with pytest.raises(EstimatorError) as e:
         list(Hands2017(root))
-    assert str(e.value) == f"{img}: depth must be a single-channel 16-bit PNG, this one is " \
-                           "8-bit grey"
+    assert (
+        str(e.value) == f"{img}: depth must be a single-channel 16-bit PNG, this one is 8-bit grey"
+    )
     ann.unlink()
     with pytest.raises(EstimatorError) as e:
         Hands2017(root)
@@ -262,7 +277,8 @@ def egodexter_root(tmp_path):
         f"{t[0]}; {t[1]};-0, -0, -0;{t[3]} ; {t[4]};\n"
         f"0, 0, 0; 0,0,0; {t[2]} ;0 ,0, 0;{t[4]}\n"
         "\n"
-        "1.0, 2.0;\n")
+        "1.0, 2.0;\n"
+    )
     for seq in ("Fruits", "Rotunda", "Kitchen"):
         write_png16(data / seq / "depth" / "image_00000_depth.png", depth_with_blob(tips))
         (data / seq / "annotation.txt_3D.txt").write_text(";".join(t) + ";\n")
@@ -334,8 +350,11 @@ def test_egodexter_bad_input_is_one_clear_line(tmp_path):
     with pytest.raises(EstimatorError, match=r"txt_3D.txt:2: expected five .* found 18"):
         EgoDexter(root, sequences=("Desk",))
     ann.write_text("\n".join([*lines, lines[0], lines[0], ""]))
-    with pytest.raises(EstimatorError, match=r"txt_3D.txt:5: an annotation line for frame 4, "
-                                             r"beyond the last depth image \(image_00003_"):
+    with pytest.raises(
+        EstimatorError,
+        match=r"txt_3D.txt:5: an annotation line for frame 4, "
+        r"beyond the last depth image \(image_00003_",
+    ):
         EgoDexter(root, sequences=("Desk",))
     ann.unlink()
     with pytest.raises(EstimatorError) as e:
@@ -361,8 +380,11 @@ def test_convert_synthhands_shards_load_for_training(tmp_path):
     assert result.frames == 3
     assert result.written == {"clean": 1, "interacting": 1}
     assert result.skipped == {"no_annotation": 0, "no_hand": 1}
-    assert sorted(p.name for p in out.iterdir()) == ["clean-00000.npz", "interacting-00000.npz",
-                                                     "manifest.json"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "clean-00000.npz",
+        "interacting-00000.npz",
+        "manifest.json",
+    ]
     clean = read_npz(out / "clean-00000.npz")
     assert clean["points"].shape == (1, 64, 3) and clean["points"].dtype == np.float32
     assert clean["joints"].shape == (1, 21, 3) and clean["joints"].dtype == np.float32
@@ -406,15 +428,16 @@ def test_data_spec_converts_once_and_trains_and_evaluates_unchanged(tmp_path, mo
     results, _ = evaluate([None], [spec], progress=False)
     assert sorted(results["shipped"]) == ["synthhands-clean", "synthhands-interacting"]
     assert results["shipped"]["synthhands-clean"]["frames"] == 1
-    for bad, message in ((f"synthhands:{tmp_path / 'nope'}", "is not a folder"),
-                         ("egodexter:", "give the dataset's folder")):
+    for bad, message in (
+        (f"synthhands:{tmp_path / 'nope'}", "is not a folder"),
+        ("egodexter:", "give the dataset's folder"),
+    ):
         with pytest.raises(EstimatorError, match=message):
             resolve(bad)
     assert not [p for p in (tmp_path / "cache").iterdir() if p.name.endswith(".tmp")]
 
 
-def test_a_conversion_finished_first_by_another_process_is_used_not_deleted(tmp_path,
-                                                                            monkeypatch):
+def test_a_conversion_finished_first_by_another_process_is_used_not_deleted(tmp_path, monkeypatch):
     import estimator.datasets as ds
 
     monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache"))
@@ -435,16 +458,30 @@ def test_a_conversion_finished_first_by_another_process_is_used_not_deleted(tmp_
 def test_convert_cli_hands2017_is_reproducible(tmp_path, capsys):
     root, _, _ = hands2017_root(tmp_path)
     for name in ("a", "b"):
-        argv = ["convert", "--dataset", "hands2017", "--root", str(root), "--out",
-                str(tmp_path / name), "--points", "32", "--shard-size", "1", "--quiet"]
+        argv = [
+            "convert",
+            "--dataset",
+            "hands2017",
+            "--root",
+            str(root),
+            "--out",
+            str(tmp_path / name),
+            "--points",
+            "32",
+            "--shard-size",
+            "1",
+            "--quiet",
+        ]
         assert main(argv) == 0
     report = json.loads(capsys.readouterr().out.splitlines()[-1])
     assert report["samples"] == {"clean": 2} and report["shards"] == 2
     for shard in ("clean-00000.npz", "clean-00001.npz"):
         assert (tmp_path / "a" / shard).read_bytes() == (tmp_path / "b" / shard).read_bytes()
     assert main(argv[:-1] + ["--limit", "1", "--out", str(tmp_path / "c")]) == 0
-    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["clean-00000.npz",
-                                                                  "manifest.json"]
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == [
+        "clean-00000.npz",
+        "manifest.json",
+    ]
 
 
 def test_convert_cli_egodexter_counts_unannotated_and_loads(tmp_path, capsys):
@@ -453,8 +490,24 @@ def test_convert_cli_egodexter_counts_unannotated_and_loads(tmp_path, capsys):
 
     root, _ = egodexter_root(tmp_path)
     out = tmp_path / "ego"
-    assert run(main, ["convert", "--dataset", "egodexter", "--root", str(root), "--out",
-                      str(out), "--points", "32", "--quiet"]) == 0
+    assert (
+        run(
+            main,
+            [
+                "convert",
+                "--dataset",
+                "egodexter",
+                "--root",
+                str(root),
+                "--out",
+                str(out),
+                "--points",
+                "32",
+                "--quiet",
+            ],
+        )
+        == 0
+    )
     report = json.loads(capsys.readouterr().out.splitlines()[-1])
     assert report["frames"] == 6  # Desk 4, Fruits 1, Rotunda 1
     assert report["samples"] == {"interacting": 4}
@@ -469,15 +522,32 @@ def test_convert_cli_egodexter_counts_unannotated_and_loads(tmp_path, capsys):
     pools = load_pools([str(out)])
     assert len(pools["interacting"]) == 4
     # one-line errors for options of another dataset
-    assert run(main, ["convert", "--dataset", "egodexter", "--root", str(root), "--out",
-                      str(tmp_path / "x"), "--subsets", "male_object"]) == 1
+    assert (
+        run(
+            main,
+            [
+                "convert",
+                "--dataset",
+                "egodexter",
+                "--root",
+                str(root),
+                "--out",
+                str(tmp_path / "x"),
+                "--subsets",
+                "male_object",
+            ],
+        )
+        == 1
+    )
     err = capsys.readouterr().err
     assert err == "error: --subsets is for --dataset synthhands only\n"
 
 
 def test_datasets_do_not_import_teleop():
-    code = ("import sys, estimator.datasets, estimator.datasets.__main__; "
-            "sys.exit(any(m.split('.')[0] == 'teleop' for m in sys.modules))")
+    code = (
+        "import sys, estimator.datasets, estimator.datasets.__main__; "
+        "sys.exit(any(m.split('.')[0] == 'teleop' for m in sys.modules))"
+    )
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
@@ -507,8 +577,9 @@ def test_a_non_finite_token_is_refused_with_file_and_line(tmp_path):
         with pytest.raises(EstimatorError) as e:
             list(Hands2017(h_root))
         assert str(e.value) == f"{ann}:3: not a finite number: {token!r}"
-        e_ann.write_text("\n".join([e_lines[0], e_lines[1].replace("0, 0, 0;", f"0, {token}, 0;",
-                                                                   1)]))
+        e_ann.write_text(
+            "\n".join([e_lines[0], e_lines[1].replace("0, 0, 0;", f"0, {token}, 0;", 1)])
+        )
         with pytest.raises(EstimatorError) as e:
             EgoDexter(e_root, sequences=("Desk",))
         assert str(e.value) == f"{e_ann}:2: not a finite number: {token!r}"
@@ -520,14 +591,19 @@ def test_egodexter_pairs_labels_with_images_by_frame_index(tmp_path):
     (depth / "image_00000_depth.png").unlink()  # line 1 now has no image
     reader = EgoDexter(root, sequences=("Desk",), mirror=False, unannotated="nan")
     frames = list(reader)
-    assert [f.name[-21:] for f in frames] == ["image_00001_depth.png", "image_00002_depth.png",
-                                              "image_00003_depth.png"]
+    assert [f.name[-21:] for f in frames] == [
+        "image_00001_depth.png",
+        "image_00002_depth.png",
+        "image_00003_depth.png",
+    ]
     # frame 1 keeps line 2's labels (middle and little tips), not line 1's
     np.testing.assert_array_equal(frames[0].annotated, np.isin(np.arange(21), [12, 20]))
     np.testing.assert_allclose(frames[0].joints[[12, 20]], tips[[2, 4]] / 1000, atol=1e-6)
     assert not frames[1].annotated.any() and not frames[2].annotated.any()
-    assert reader.notes == ("1 frame left out: an annotated frame without its depth image "
-                            "(first: data/Desk/depth/image_00000_depth.png)",)
+    assert reader.notes == (
+        "1 frame left out: an annotated frame without its depth image "
+        "(first: data/Desk/depth/image_00000_depth.png)",
+    )
     assert len(EgoDexter(root, sequences=("Desk",))) == 1
     # a missing image in the middle shifts nothing after it either
     write_png16(depth / "image_00000_depth.png", depth_with_blob(tips))
@@ -539,18 +615,37 @@ def test_egodexter_pairs_labels_with_images_by_frame_index(tmp_path):
     write_png16(depth / "image_2_depth.png", depth_with_blob(tips))
     with pytest.raises(EstimatorError) as e:
         EgoDexter(root, sequences=("Desk",))
-    assert str(e.value) == (f"{depth}: two depth images of frame 2: image_00002_depth.png and "
-                            "image_2_depth.png")
+    assert str(e.value) == (
+        f"{depth}: two depth images of frame 2: image_00002_depth.png and image_2_depth.png"
+    )
 
 
 def test_egodexter_conversion_with_an_image_missing_says_so(tmp_path, capsys):
     root, _ = egodexter_root(tmp_path)
     (root / "data" / "Desk" / "depth" / "image_00000_depth.png").unlink()
-    assert run(main, ["convert", "--dataset", "egodexter", "--root", str(root), "--out",
-                      str(tmp_path / "ego"), "--points", "32", "--quiet"]) == 0
+    assert (
+        run(
+            main,
+            [
+                "convert",
+                "--dataset",
+                "egodexter",
+                "--root",
+                str(root),
+                "--out",
+                str(tmp_path / "ego"),
+                "--points",
+                "32",
+                "--quiet",
+            ],
+        )
+        == 0
+    )
     out, err = capsys.readouterr()
-    note = ("1 frame left out: an annotated frame without its depth image (first: "
-            "data/Desk/depth/image_00000_depth.png)")
+    note = (
+        "1 frame left out: an annotated frame without its depth image (first: "
+        "data/Desk/depth/image_00000_depth.png)"
+    )
     assert json.loads(out.splitlines()[-1])["notes"] == [note]
     assert err == f"note: egodexter: {note}\n"
     assert json.loads((tmp_path / "ego" / "manifest.json").read_text())["notes"] == [note]
@@ -561,8 +656,10 @@ def test_hands2017_refuses_an_image_annotated_twice(tmp_path):
     ann = root / "training" / "Training_Annotation.txt"
     lines = ann.read_text().splitlines()
     ann.write_text("\n".join([*lines, lines[0]]) + "\n")
-    expected = (f"{ann}:4: image_D00000001.png is annotated again (first on line 1); keep one "
-                "of the two lines")
+    expected = (
+        f"{ann}:4: image_D00000001.png is annotated again (first on line 1); keep one "
+        "of the two lines"
+    )
     with pytest.raises(EstimatorError) as e:
         len(Hands2017(root))
     assert str(e.value) == expected
@@ -583,7 +680,8 @@ def test_synthhands_frames_of_half_a_pair_are_counted_and_said(tmp_path, capsys)
         "2 frames left out: a depth image without its joint file (first: "
         "male_noobject/seq01/cam01/01/00000000_depth.png)",
         "1 frame left out: a joint file without its depth image (first: "
-        "male_noobject/seq01/cam01/01/00000007_joint_pos.txt)")
+        "male_noobject/seq01/cam01/01/00000007_joint_pos.txt)",
+    )
     result = convert(reader, tmp_path / "out", points=32, progress=False)
     assert result.notes == reader.notes
     err = capsys.readouterr().err
@@ -642,8 +740,10 @@ def test_egodexter_partial_copy_is_read_with_what_it_holds(tmp_path, monkeypatch
         shutil.rmtree(root / "data" / seq)
     with pytest.raises(EstimatorError) as e:  # Kitchen alone is not one of the default three
         resolve(f"egodexter:{root}", progress=False)
-    assert str(e.value) == (f"{root / 'data'}: holds none of the EgoDexter sequences Desk, "
-                            "Fruits, Rotunda (folders with a depth/ folder)")
+    assert str(e.value) == (
+        f"{root / 'data'}: holds none of the EgoDexter sequences Desk, "
+        "Fruits, Rotunda (folders with a depth/ folder)"
+    )
 
 
 def test_quiet_silences_the_conversion_progress_bar(tmp_path, monkeypatch, capsys):
@@ -662,9 +762,26 @@ def test_quiet_silences_the_conversion_progress_bar(tmp_path, monkeypatch, capsy
     from estimator.train import main as train_main
 
     monkeypatch.setenv("AAE_DATA_CACHE", str(tmp_path / "cache3"))
-    assert run(train_main, ["--data", f"synthhands:{root}", "--out", str(tmp_path / "run"),
-                            "--steps", "1", "--batch", "2", "--points", "32", "--no-augment",
-                            "--quiet"]) == 0
+    assert (
+        run(
+            train_main,
+            [
+                "--data",
+                f"synthhands:{root}",
+                "--out",
+                str(tmp_path / "run"),
+                "--steps",
+                "1",
+                "--batch",
+                "2",
+                "--points",
+                "32",
+                "--no-augment",
+                "--quiet",
+            ],
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "convert synthhands" not in err and "%|" not in err
 
@@ -680,8 +797,11 @@ def test_evaluate_keeps_the_results_of_two_copies_of_one_dataset(tmp_path, monke
     shutil.rmtree(b / "female_object")  # one kind: no -clean suffix
     specs = [f"synthhands:{a}", f"synthhands:{b}"]
     results, raw = evaluate([None], specs, progress=False)
-    assert sorted(results["shipped"]) == ["synthhands-Hands", "synthhands-Synth-clean",
-                                          "synthhands-Synth-interacting"]
+    assert sorted(results["shipped"]) == [
+        "synthhands-Hands",
+        "synthhands-Synth-clean",
+        "synthhands-Synth-interacting",
+    ]
     assert sorted(raw["shipped"]) == sorted(results["shipped"])
     assert all(r["frames"] == 1 for r in results["shipped"].values())
     with pytest.raises(EstimatorError) as e:

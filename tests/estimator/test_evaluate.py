@@ -23,8 +23,13 @@ def test_metrics_on_known_errors():
     s = score(shifted, true)
     assert s["mean_joint_error_mm"] == pytest.approx(4.9, abs=1e-3)
     assert s["per_joint_error_mm"] == pytest.approx([4.9] * 21, abs=1e-3)
-    cfp = dict(zip(s["correct_frame_proportion"]["thresholds_mm"],
-                   s["correct_frame_proportion"]["proportion"], strict=True))
+    cfp = dict(
+        zip(
+            s["correct_frame_proportion"]["thresholds_mm"],
+            s["correct_frame_proportion"]["proportion"],
+            strict=True,
+        )
+    )
     assert cfp[5] == 0.5 and cfp[10] == 1.0
 
 
@@ -50,11 +55,27 @@ def test_confidence_that_tracks_error_reads_negative():
 def test_evaluate_cli_writes_json_and_plots(tmp_path):
     generate(GenerateConfig(count=12, shard_size=12, seed=9), tmp_path / "clean", progress=False)
     out, plots = tmp_path / "eval.json", tmp_path / "plots"
-    subprocess.run([sys.executable, "-m", "estimator.evaluate", "--data", str(tmp_path / "clean"),
-                    "--json", str(out), "--plots", str(plots), "--quiet"], check=True,
-                   timeout=300)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "estimator.evaluate",
+            "--data",
+            str(tmp_path / "clean"),
+            "--json",
+            str(out),
+            "--plots",
+            str(plots),
+            "--quiet",
+        ],
+        check=True,
+        timeout=300,
+    )
     r = json.loads(out.read_text())["results"]["shipped"]["clean"]
     assert r["kind"] == "clean" and r["frames"] == 12 and len(r["per_joint_error_mm"]) == 21
     assert 0 < r["mean_joint_error_mm"] < 100
-    assert {p.name for p in plots.iterdir()} == {"correct_frames.png", "per_joint_error.png",
-                                                 "gallery_shipped_clean.png"}
+    assert {p.name for p in plots.iterdir()} == {
+        "correct_frames.png",
+        "per_joint_error.png",
+        "gallery_shipped_clean.png",
+    }

@@ -50,12 +50,18 @@ def test_shapes_grid_and_presets():
         assert out.mu.shape == out.sigma.shape == (2, cfg.latent) and (out.sigma > 0).all()
         assert name in ("cpu", "paper")
     assert PRESETS["paper"].grid == 25 and PRESETS["paper"].latent == 64
-    assert count_parameters(AugmentedAutoencoder(PRESETS["cpu"])) < count_parameters(
-        AugmentedAutoencoder(PRESETS["paper"])) / 10
+    assert (
+        count_parameters(AugmentedAutoencoder(PRESETS["cpu"]))
+        < count_parameters(AugmentedAutoencoder(PRESETS["paper"])) / 10
+    )
     dec = FoldingDecoder(PRESETS["paper"]).eval()
     assert dec(torch.randn(2, 64), side=30).shape == (2, 900, 3)  # any N: 30 x 30 for 900
-    assert AugmentedAutoencoder(PRESETS["cpu"], reconstruct=False)(
-        torch.randn(2, 50, 3)).reconstruction is None
+    assert (
+        AugmentedAutoencoder(PRESETS["cpu"], reconstruct=False)(
+            torch.randn(2, 50, 3)
+        ).reconstruction
+        is None
+    )
     with pytest.raises(EstimatorError):
         preset("huge")
 

@@ -16,7 +16,7 @@ from estimator.preprocess import (
 def _scene_depth():
     """A 'hand' blob (a 6 cm ball at 0.5 m) in front of a wall at 1.2 m."""
     K = SYNTHHANDS
-    v, u = np.mgrid[0:K.height, 0:K.width]
+    v, u = np.mgrid[0 : K.height, 0 : K.width]
     rays = K.pixel_rays(u, v)
     depth = np.full((K.height, K.width), 1.2, dtype=np.float32)
     centre = np.array([0.08, 0.05, 0.5])

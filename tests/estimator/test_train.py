@@ -192,8 +192,20 @@ def test_resume_from_a_malformed_checkpoint_is_one_line(tmp_path, capsys):
             train(cfg, run_dir, resume=True, progress=False)
     # on the command line: one line, exit status 1
     save_checkpoint(ckpt, {**good, "train_config": {**good["train_config"], "colour": "red"}})
-    argv = ["--data", str(tmp_path / "clean"), "--out", str(run_dir), "--steps", "2", "--batch",
-            "8", "--points", "64", "--resume", "--quiet"]
+    argv = [
+        "--data",
+        str(tmp_path / "clean"),
+        "--out",
+        str(run_dir),
+        "--steps",
+        "2",
+        "--batch",
+        "8",
+        "--points",
+        "64",
+        "--resume",
+        "--quiet",
+    ]
     assert run(main, argv) == 1
     assert capsys.readouterr().err == f"error: {ckpt}: train_config: unknown key 'colour'\n"
 
@@ -209,8 +221,13 @@ def _free_port() -> int:
 def _train_as_rank(rank: int, port: int, out, answer) -> None:
     """One DDP process (forked: torch is already imported): train into ``out``, and send
     the error it stopped with through pipe end ``answer``."""
-    os.environ.update(RANK=str(rank), LOCAL_RANK=str(rank), WORLD_SIZE="2",
-                      MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port))
+    os.environ.update(
+        RANK=str(rank),
+        LOCAL_RANK=str(rank),
+        WORLD_SIZE="2",
+        MASTER_ADDR="127.0.0.1",
+        MASTER_PORT=str(port),
+    )
     try:
         train(TrainConfig(steps=1, batch=8, data=(str(out / "none"),)), out, progress=False)
         answer.send("trained")
@@ -227,8 +244,10 @@ def test_ddp_every_rank_refuses_an_existing_checkpoint(tmp_path):
     ctx = multiprocessing.get_context("fork")
     port = _free_port()
     pipes = [ctx.Pipe(duplex=False) for _ in range(2)]
-    procs = [ctx.Process(target=_train_as_rank, args=(rank, port, tmp_path, pipes[rank][1]))
-             for rank in (0, 1)]
+    procs = [
+        ctx.Process(target=_train_as_rank, args=(rank, port, tmp_path, pipes[rank][1]))
+        for rank in (0, 1)
+    ]
     for p in procs:
         p.start()
     try:
@@ -238,6 +257,7 @@ def test_ddp_every_rank_refuses_an_existing_checkpoint(tmp_path):
         for p in procs:
             p.join(timeout=5)
             p.kill()
-    expected = (f"{tmp_path / 'checkpoint.pt'} exists: pass --resume to continue it, or use "
-                "another --out")
+    expected = (
+        f"{tmp_path / 'checkpoint.pt'} exists: pass --resume to continue it, or use another --out"
+    )
     assert got == [expected, expected]

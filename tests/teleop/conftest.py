@@ -28,7 +28,8 @@ def tiny_recording(joints: bool = True, pose: bool = True, phases: bool = True) 
         intrinsics=np.array([10.0, 10.0, 3.5, 3.5]),
         timestamps=np.arange(frames) / 30.0,
         joints=(rng.normal(0.0, 0.05, (frames, 21, 3)) + [0.0, 0.0, 0.5]).astype(np.float32)
-        if joints else None,
+        if joints
+        else None,
         camera_to_world=np.eye(4) if pose else None,
         meta={
             "object": {"name": "x", "split": "train"},

@@ -71,19 +71,30 @@ print(json.dumps({{"id": env.spec.id, "hand": env.unwrapped.hand,
 """
 
 
-@pytest.mark.parametrize("setup, env_id, hand", [
-    ("", "teleop:teleop/GraspImitation-v0", "adroit"),  # gymnasium imports teleop itself
-    ("import teleop", "teleop/GraspImitationQuad16-v0", "quad16"),
-])
+@pytest.mark.parametrize(
+    "setup, env_id, hand",
+    [
+        ("", "teleop:teleop/GraspImitation-v0", "adroit"),  # gymnasium imports teleop itself
+        ("import teleop", "teleop/GraspImitationQuad16-v0", "quad16"),
+    ],
+)
 def test_the_documented_ways_to_make_it_work_in_a_fresh_interpreter(setup, env_id, hand):
     # gymnasium 1.x loads no plugin entry points: the README's two ways, each in a new process
     program = textwrap.dedent(FRESH.format(setup=setup, env_id=env_id))
-    proc = subprocess.run([sys.executable, "-c", program], capture_output=True, text=True,
-                          timeout=300, cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    proc = subprocess.run(
+        [sys.executable, "-c", program],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert proc.returncode == 0, proc.stderr
     made = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert made == {"id": env_id.split(":")[-1], "hand": hand, "steps": 150,
-                    "obs": made["obs"]} and made["obs"] > 0
+    assert (
+        made == {"id": env_id.split(":")[-1], "hand": hand, "steps": 150, "obs": made["obs"]}
+        and made["obs"] > 0
+    )
     # and the package declares no entry point gymnasium would ignore
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     assert "gymnasium.envs" not in project.get("entry-points", {})
@@ -95,8 +106,10 @@ def test_one_id_per_shipped_hand():
     assert GRASP_HAND_IDS["shadow"] == "teleop/GraspImitationShadow-v0"
     for hand, env_id in GRASP_HAND_IDS.items():
         spec = gymnasium.spec(env_id)
-        assert spec.kwargs == {"hand": hand} and spec.entry_point == gymnasium.spec(
-            GRASP_ID).entry_point
+        assert (
+            spec.kwargs == {"hand": hand}
+            and spec.entry_point == gymnasium.spec(GRASP_ID).entry_point
+        )
 
 
 def test_dt_and_an_episode_of_five_seconds_at_any_control_rate(env):
@@ -216,7 +229,7 @@ def test_success_after_half_a_second_held(monkeypatch):
     a = scene.model.body_jntadr[scene.object]
     scene.data.qpos[scene.model.jnt_qposadr[a] + 2] += 0.12
     dof = scene.model.jnt_dofadr[a]
-    scene.data.qvel[dof:dof + 6] = 0  # settled means under 1 cm/s, not still
+    scene.data.qvel[dof : dof + 6] = 0  # settled means under 1 cm/s, not still
     monkeypatch.setattr(e, "_fingers_in_contact", lambda _: 3)  # "held"
     hold = _hold_action(e)
     steps = [e.step(hold) for _ in range(15)]
@@ -245,14 +258,14 @@ def test_a_fall_terminates_and_a_divergence_truncates():
     scene = e.scene
     q = scene.model.jnt_qposadr[scene.model.body_jntadr[scene.object]]
     dof = scene.model.jnt_dofadr[scene.model.body_jntadr[scene.object]]
-    scene.data.qvel[dof:dof + 3] = [0.0, 0.0, 100.0]  # flung: RobotScene calls it diverged
+    scene.data.qvel[dof : dof + 3] = [0.0, 0.0, 100.0]  # flung: RobotScene calls it diverged
     obs, _, terminated, truncated, info = e.step(_hold_action(e))
     assert truncated and not terminated and info["diverged"]
     assert np.isfinite(obs).all() and "flung" in scene.divergence
     scene.data.qpos[0] = np.nan  # MuJoCo resets the data to the model's defaults
     obs, _, terminated, truncated, info = e.step(_hold_action(e))
     assert truncated and not terminated and info["diverged"] and np.isfinite(obs).all()
-    scene.data.qpos[q:q + 3] = [0.8, 0.0, -0.2]  # beside the table, below its top
+    scene.data.qpos[q : q + 3] = [0.8, 0.0, -0.2]  # beside the table, below its top
     _, _, terminated, truncated, info = e.step(_hold_action(e))
     assert terminated and not truncated and not info["diverged"]
     e.close()
@@ -284,7 +297,7 @@ def _fling(env: GraspImitationEnv, object_speed: float, arm_speed: float):
     env.reset(seed=0, options={"object": "box_000"})
     m, d = env.scene.model, env.scene.data
     dof = m.jnt_dofadr[m.body_jntadr[env.scene.object]]
-    d.qvel[dof:dof + 3] = [0.0, 0.0, object_speed]
+    d.qvel[dof : dof + 3] = [0.0, 0.0, object_speed]
     d.qvel[m.jnt_dofadr[m.joint("robot/ARTz").id]] = arm_speed
     return env.step(_hold_action(env))
 
@@ -295,7 +308,7 @@ def test_a_thrown_object_terminates_with_the_penalty(monkeypatch):
     assert terminated and not truncated and info["thrown"] and not info["diverged"]
     assert not info["fell"] and e.scene.divergence is None and np.isfinite(obs).all()
     dof = e._cur.object_dof
-    assert np.linalg.norm(e.scene.data.qvel[dof:dof + 3]) > 5  # the state reached: flying
+    assert np.linalg.norm(e.scene.data.qvel[dof : dof + 3]) > 5  # the state reached: flying
     monkeypatch.setattr(grasp, "THROW_PENALTY", 0.0)
     assert _fling(e, 6.0, 8.0)[1] - reward == pytest.approx(THROW_PENALTY) == 10.0
     e.reward_mode = "sparse"
@@ -345,8 +358,10 @@ def _reach(env: GraspImitationEnv, point) -> np.ndarray:
 
     for _ in range(20):
         here = palm(q[arm])
-        jac = np.stack([(palm(q[arm] + 1e-5 * np.eye(len(arm))[k]) - here) / 1e-5
-                        for k in range(len(arm))], axis=1)
+        jac = np.stack(
+            [(palm(q[arm] + 1e-5 * np.eye(len(arm))[k]) - here) / 1e-5 for k in range(len(arm))],
+            axis=1,
+        )
         step = jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(3), point - here)
         q[arm] = np.clip(q[arm] + step, low[arm], high[arm])
     return ((q - low) / (high - low) * 2 - 1).astype(np.float32)
@@ -364,8 +379,11 @@ def _in_frame(env: GraspImitationEnv, renderer: mujoco.Renderer) -> dict:
     obj = body == env.scene.object
     border = np.ones(hand.shape, bool)
     border[1:-1, 1:-1] = False
-    return {"hand": int(hand.sum()), "object": int(obj.sum()),
-            "cut": int((hand & border).sum() + (obj & border).sum())}
+    return {
+        "hand": int(hand.sum()),
+        "object": int(obj.sum()),
+        "cut": int((hand & border).sum() + (obj & border).sum()),
+    }
 
 
 @pytest.mark.parametrize("hand", ["adroit", "quad16", "human", "shadow"])
@@ -427,15 +445,18 @@ def test_other_hands(hand, tips):
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")
-@pytest.mark.parametrize("kwargs, words", [
-    ({"hand": "no_such_hand"}, "unknown hand"),
-    ({"reward": "shaped"}, "reward='shaped'"),
-    ({"split": "val"}, "split='val'"),
-    ({"render_mode": "depth_array"}, "render_mode"),
-    ({"control_hz": 0}, "control_hz"),
-    ({"max_timestep": 0.05}, "max_timestep"),
-    ({"episode_seconds": 0}, "episode_seconds"),
-])
+@pytest.mark.parametrize(
+    "kwargs, words",
+    [
+        ({"hand": "no_such_hand"}, "unknown hand"),
+        ({"reward": "shaped"}, "reward='shaped'"),
+        ({"split": "val"}, "split='val'"),
+        ({"render_mode": "depth_array"}, "render_mode"),
+        ({"control_hz": 0}, "control_hz"),
+        ({"max_timestep": 0.05}, "max_timestep"),
+        ({"episode_seconds": 0}, "episode_seconds"),
+    ],
+)
 def test_bad_options_raise_teleop_errors(kwargs, words):
     with pytest.raises(TeleopError, match=words):
         gymnasium.make(GRASP_ID, **kwargs)
@@ -451,7 +472,8 @@ def test_bench_prints_one_json_object(capsys):
     assert out["hand"] == "adroit" and out["control_hz"] == 30
     assert out["single"]["env_steps_per_s"] > 0 and out["vector"]["num_envs"] == 2
     assert out["vector"]["env_steps_per_s"] == pytest.approx(
-        2 * out["vector"]["vector_steps_per_s"], rel=0.01)
+        2 * out["vector"]["vector_steps_per_s"], rel=0.01
+    )
     from teleop.cli import run
 
     assert run(main, ["bench", "--steps", "2", "--hand", "nope"]) == 1

@@ -21,15 +21,20 @@ from teleop.hands import load_robot
 from teleop.retarget.stream import reference_palm
 from teleop.sim import RobotScene
 
-OPPOSED = (np.array([[0.03, 0.0, 0.0], [-0.03, 0.0, 0.0]]),
-           np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]))  # normals into the box
+OPPOSED = (
+    np.array([[0.03, 0.0, 0.0], [-0.03, 0.0, 0.0]]),
+    np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+)  # normals into the box
 
 
 def _q1(points, normals, torsion=0.005, mu=0.5, centre=None, rotation=None):
     n = len(points)
     centre = np.zeros(3) if centre is None else centre
-    return ferrari_canny(contact_wrenches(points, normals, np.full(n, mu), centre, 0.05,
-                                          np.full(n, torsion), rotation=rotation))
+    return ferrari_canny(
+        contact_wrenches(
+            points, normals, np.full(n, mu), centre, 0.05, np.full(n, torsion), rotation=rotation
+        )
+    )
 
 
 def test_two_opposed_fingertips_on_a_box_hold():
@@ -66,8 +71,9 @@ def _grasp_at(object_pose):
     scene = RobotScene("adroit")
     names = tuple(scene.joint_names)
     q = scene.data.qpos[scene.actuated_qpos].copy()
-    return Grasp("adroit", "box_001", np.asarray(object_pose, dtype=np.float64), names, q, q,
-                 "test")
+    return Grasp(
+        "adroit", "box_001", np.asarray(object_pose, dtype=np.float64), names, q, q, "test"
+    )
 
 
 def test_an_object_inside_the_palm_reports_its_penetration():
@@ -87,9 +93,13 @@ def test_an_untouched_object_fails_the_lift():
 
 
 def _grasps(**changes) -> dict:
-    arrays = {"hand": np.array("adroit"), "object": np.array(["box_001", "mug_001"]),
-              "object_pose": np.tile([0.0, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0], (2, 1)),
-              "robot_joint_names": np.array(["j0", "j1", "j2"]), "robot_qpos": np.zeros((2, 3))}
+    arrays = {
+        "hand": np.array("adroit"),
+        "object": np.array(["box_001", "mug_001"]),
+        "object_pose": np.tile([0.0, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0], (2, 1)),
+        "robot_joint_names": np.array(["j0", "j1", "j2"]),
+        "robot_qpos": np.zeros((2, 3)),
+    }
     arrays.update(changes)
     return {k: v for k, v in arrays.items() if v is not None}
 
@@ -134,12 +144,17 @@ def test_a_malformed_run_folder_is_one_line(tmp_path):
         grasp_from_run(run)
     run.mkdir()
     (run / "metrics.json").write_text('{"hand": "adroit", "object": "box_001"}')
-    np.savez(run / "trajectory.npz", **{k: v for k, v in _grasps().items()
-                                         if k.startswith(("object_", "robot_"))})
+    np.savez(
+        run / "trajectory.npz",
+        **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))},
+    )
     with pytest.raises(TeleopError, match=r"trajectory\.npz: contacts must be"):
         grasp_from_run(run)
-    np.savez(run / "trajectory.npz", contacts=np.array([0, 2]),
-             **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))})
+    np.savez(
+        run / "trajectory.npz",
+        contacts=np.array([0, 2]),
+        **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))},
+    )
     assert grasp_from_run(run).source == f"{run}#1"
     (run / "metrics.json").write_text('{"hand": "../../evil.toml", "object": "box_001"}')
     with pytest.raises(TeleopError, match=r"metrics\.json: hand '\.\./\.\./evil\.toml' is not"):
@@ -150,13 +165,18 @@ def test_a_malformed_run_folder_is_one_line(tmp_path):
         grasp_from_run(run)
 
 
-@pytest.mark.parametrize(("spec", "expected"), [
-    (EnvSpec("evil/Shell-v0", entry_point="subprocess:run", kwargs={"args": ["true"]}),
-     "recorded in env 'evil/Shell-v0'"),
-    (EnvSpec(GRASP_ID, kwargs={"hand": "/tmp/evil.toml"}), "is not a shipped hand"),
-    (EnvSpec(GRASP_ID, kwargs={"objects": "/home"}), "only the procedural objects"),
-    (None, "no env_spec"),
-])
+@pytest.mark.parametrize(
+    ("spec", "expected"),
+    [
+        (
+            EnvSpec("evil/Shell-v0", entry_point="subprocess:run", kwargs={"args": ["true"]}),
+            "recorded in env 'evil/Shell-v0'",
+        ),
+        (EnvSpec(GRASP_ID, kwargs={"hand": "/tmp/evil.toml"}), "is not a shipped hand"),
+        (EnvSpec(GRASP_ID, kwargs={"objects": "/home"}), "only the procedural objects"),
+        (None, "no env_spec"),
+    ],
+)
 def test_a_dataset_env_spec_is_read_not_made(spec, expected):
     from types import SimpleNamespace
 
@@ -165,8 +185,15 @@ def test_a_dataset_env_spec_is_read_not_made(spec, expected):
     dataset = SimpleNamespace(spec=SimpleNamespace(env_spec=spec))
     with pytest.raises(TeleopError, match=expected):
         dataset_env_kwargs(dataset, "teleop/x-v0")
-    good = SimpleNamespace(spec=SimpleNamespace(env_spec=EnvSpec(
-        GRASP_ID, entry_point="subprocess:run", kwargs={"hand": "quad16", "reward": "sparse"})))
+    good = SimpleNamespace(
+        spec=SimpleNamespace(
+            env_spec=EnvSpec(
+                GRASP_ID,
+                entry_point="subprocess:run",
+                kwargs={"hand": "quad16", "reward": "sparse"},
+            )
+        )
+    )
     assert dataset_env_kwargs(good, "teleop/x-v0") == {"hand": "quad16", "reward": "sparse"}
     assert dataset_env_kwargs(good, "teleop/x-v0", hand="my.toml")["hand"] == "my.toml"
 
@@ -227,14 +254,18 @@ def test_a_mesh_run_is_scored_with_the_mesh_it_grasped(tmp_path):
     run.mkdir()
     metrics = {"hand": "adroit", "object": "block", "object_mesh": mesh_identity(mesh)}
     (run / "metrics.json").write_text(json.dumps(metrics))
-    np.savez(run / "trajectory.npz", contacts=np.array([0, 2]),
-             **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))})
+    np.savez(
+        run / "trajectory.npz",
+        contacts=np.array([0, 2]),
+        **{k: v for k, v in _grasps().items() if k.startswith(("object_", "robot_"))},
+    )
     grasp = grasp_from_run(run)
     assert grasp.object_mesh == str(mesh.resolve())
     from dataclasses import replace
 
-    far = replace(_grasp_at([0.0, 0.3, 0.03, 1, 0, 0, 0]), object="block",
-                  object_mesh=grasp.object_mesh)
+    far = replace(
+        _grasp_at([0.0, 0.3, 0.03, 1, 0, 0, 0]), object="block", object_mesh=grasp.object_mesh
+    )
     result = evaluate(far, duration=0.1)  # the mesh object, built and simulated, is not held
     assert result["penetration_m"] == 0.0 and not result["lift"]["success"]
     moved = tmp_path / "moved.stl"

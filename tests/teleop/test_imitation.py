@@ -40,15 +40,25 @@ def recordings(tmp_path_factory):
     return folder, poses
 
 
-AUTHOR = {"author": "A. Tester", "author_email": "tester@example.org",
-          "code_permalink": "https://example.org/aae-teleop/tree/0123abc"}
+AUTHOR = {
+    "author": "A. Tester",
+    "author_email": "tester@example.org",
+    "code_permalink": "https://example.org/aae-teleop/tree/0123abc",
+}
 
 
 @pytest.fixture(scope="module")
 def made(recordings, tmp_path_factory):
     root = tmp_path_factory.mktemp("minari")
-    summary = collect.collect(recordings[0], DATASET, source="truth", root=root,
-                              progress=False, command="collect (test)", **AUTHOR)
+    summary = collect.collect(
+        recordings[0],
+        DATASET,
+        source="truth",
+        root=root,
+        progress=False,
+        command="collect (test)",
+        **AUTHOR,
+    )
     return root, summary
 
 
@@ -59,8 +69,14 @@ def reach_made(tmp_path_factory):
     rec = record(load_object("mug_001", None), seed=0, time_scale=0.3, grasp=False)
     save_recording(rec, folder / "reach.npz")
     root = tmp_path_factory.mktemp("minari-reach")
-    collect.collect(folder, "teleop/test-reach-v0", source="truth", root=root, progress=False,
-                    command="collect (test)")
+    collect.collect(
+        folder,
+        "teleop/test-reach-v0",
+        source="truth",
+        root=root,
+        progress=False,
+        command="collect (test)",
+    )
     return root
 
 
@@ -71,10 +87,30 @@ def bc_run(made, tmp_path_factory):
     out = tmp_path_factory.mktemp("bc")
     results = out / "RESULTS.md"
     results.write_text("# Results\n\n## Another section\n\nkept\n")
-    code = bc.main(["--dataset", DATASET, "--root", str(root), "--eval-episodes", "1",
-                    "--epochs", "2", "--episodes", "all", "--json", str(out / "bc.json"),
-                    "--results", str(results), "--quiet", "--seed", "0", "1",
-                    "--save", str(out / "policies" / "bc.pt")])
+    code = bc.main(
+        [
+            "--dataset",
+            DATASET,
+            "--root",
+            str(root),
+            "--eval-episodes",
+            "1",
+            "--epochs",
+            "2",
+            "--episodes",
+            "all",
+            "--json",
+            str(out / "bc.json"),
+            "--results",
+            str(results),
+            "--quiet",
+            "--seed",
+            "0",
+            "1",
+            "--save",
+            str(out / "policies" / "bc.pt"),
+        ]
+    )
     assert code == 0
     return json.loads((out / "bc.json").read_text()), results
 
@@ -104,8 +140,14 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
     # the env's every keyword, not only those that differ from today's defaults
     for spec in (ds.spec.env_spec, EnvSpec.from_json(meta["eval_env_spec"])):
         assert spec.id == GRASP_ID and spec.kwargs == {
-            "hand": "adroit", "objects": "procedural", "split": "train", "reward": "dense",
-            "control_hz": 30, "max_timestep": 0.006, "episode_seconds": 5.0}
+            "hand": "adroit",
+            "objects": "procedural",
+            "split": "train",
+            "reward": "dense",
+            "control_hz": 30,
+            "max_timestep": 0.006,
+            "episode_seconds": 5.0,
+        }
     episodes = list(ds.storage.get_episode_metadata(ds.episode_indices))
     assert [e["seed"] for e in episodes] == [0, 1]
     for e, pose in zip(episodes, recordings[1], strict=True):
@@ -139,8 +181,9 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     assert record_["samples"] == 300 and np.isfinite(record_["loss_last"])
     obs = data.obs[:5]
     with torch.no_grad():
-        expected = policy.net(torch.from_numpy(
-            np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP)))
+        expected = policy.net(
+            torch.from_numpy(np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP))
+        )
     np.testing.assert_allclose(np.stack([policy(o) for o in obs]), expected.numpy(), atol=1e-5)
     # residual: the net's output plus the joint positions in action units
     env = gymnasium.make(GRASP_ID)
@@ -149,8 +192,9 @@ def test_bc_trains_and_the_numpy_policy_matches_torch(made):
     joints = bc.JointScale(low.astype(np.float32), high.astype(np.float32))
     residual, _ = bc.train(data, epochs=2, progress=False, joints=joints, chunk=1)
     with torch.no_grad():
-        out = residual.net(torch.from_numpy(
-            np.clip((obs - residual.mean) / residual.std, -bc.CLIP, bc.CLIP))).numpy()
+        out = residual.net(
+            torch.from_numpy(np.clip((obs - residual.mean) / residual.std, -bc.CLIP, bc.CLIP))
+        ).numpy()
     expected = np.clip(out + joints(obs), -1, 1)
     np.testing.assert_allclose(np.stack([residual(o) for o in obs]), expected, atol=1e-5)
     # a net that outputs zero holds the hand where it is: the action of its joint positions
@@ -174,8 +218,9 @@ def test_chunks_are_the_next_actions_and_the_ensemble_averages_them():
     # the ensemble of a step: every prediction made for it, the oldest weighted most
     import torch
 
-    policy = bc.Policy(torch.nn.Sequential(torch.nn.Linear(1, 6)), np.zeros(1), np.ones(1),
-                       chunk=3, decay=0.5)
+    policy = bc.Policy(
+        torch.nn.Sequential(torch.nn.Linear(1, 6)), np.zeros(1), np.ones(1), chunk=3, decay=0.5
+    )
     calls = iter([np.full((3, 2), 0.1), np.full((3, 2), 0.4), np.full((3, 2), 0.7)])
     policy.chunk = lambda obs: next(calls)
     assert np.allclose(policy.act(None, 0), 0.1)
@@ -201,8 +246,9 @@ def test_a_chunked_policy_predicts_its_first_action_as_torch_does(made):
     assert record_["chunk"] == 4 and policy.net[-1].out_features == 4 * 30
     obs = data.obs[7]
     with torch.no_grad():
-        out = policy.net(torch.from_numpy(
-            np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP))).numpy()
+        out = policy.net(
+            torch.from_numpy(np.clip((obs - policy.mean) / policy.std, -bc.CLIP, bc.CLIP))
+        ).numpy()
     expected = np.clip(out.reshape(4, 30) + joints(obs), -1, 1)
     np.testing.assert_allclose(policy.chunk(obs), expected, atol=1e-5)
     np.testing.assert_allclose(policy(obs), expected[0], atol=1e-5)
@@ -212,10 +258,14 @@ def test_a_chunked_policy_predicts_its_first_action_as_torch_does(made):
 
 def test_only_successful_demonstrations_and_their_copies_are_selected():
     act = np.zeros((6, 2), np.float32)
-    episodes = [{"noise": 0.0, "demo_success": True}, {"noise": 0.0, "demo_success": False},
-                {"noise": 0.01, "demo_success": True}]
-    data = bc.Data(np.arange(12, dtype=np.float32).reshape(6, 2), act, episodes,
-                   np.array([0, 0, 1, 1, 2, 2]))
+    episodes = [
+        {"noise": 0.0, "demo_success": True},
+        {"noise": 0.0, "demo_success": False},
+        {"noise": 0.01, "demo_success": True},
+    ]
+    data = bc.Data(
+        np.arange(12, dtype=np.float32).reshape(6, 2), act, episodes, np.array([0, 0, 1, 1, 2, 2])
+    )
     chosen = data.select("successful")
     assert chosen.episode_of.tolist() == [0, 0, 2, 2] and chosen.obs[:, 0].tolist() == [0, 2, 8, 10]
     assert data.select("all") is data and len(data.demonstrations) == 2
@@ -228,8 +278,15 @@ def test_only_successful_demonstrations_and_their_copies_are_selected():
 
 
 def test_perturbed_copies_record_the_demonstrations_actions(recordings, tmp_path):
-    summary = collect.collect(recordings[0], "teleop/test-dart-v0", source="truth",
-                              root=tmp_path, progress=False, noise=0.05, repeats=2)
+    summary = collect.collect(
+        recordings[0],
+        "teleop/test-dart-v0",
+        source="truth",
+        root=tmp_path,
+        progress=False,
+        noise=0.05,
+        repeats=2,
+    )
     assert summary["demonstrations"] == 2 and summary["perturbed"] == 4
     with dataset_root(tmp_path):
         ds = load_dataset("teleop/test-dart-v0")
@@ -255,8 +312,12 @@ def test_evaluate_gives_rates_in_0_1(bc_run, made):
     assert result["seeds"] == [0, 1] and [r["seed"] for r in result["runs"]] == [0, 1]
     for run in result["runs"]:
         sets = run["evaluation"]["sets"]
-        assert set(sets) == {"dataset_starts", "seen_objects_new_poses",
-                             "train_split_new_poses", "test_split"}
+        assert set(sets) == {
+            "dataset_starts",
+            "seen_objects_new_poses",
+            "train_split_new_poses",
+            "test_split",
+        }
         for policies in sets.values():
             for s in policies.values():
                 assert 0.0 <= s["success_rate"] <= 1.0 and s["episodes"] >= 1
@@ -280,17 +341,25 @@ def test_results_section_written_once_and_replaced(bc_run):
     text = results.read_text()
     assert text.count(bc.SECTION) == 1 and "## Another section\n\nkept" in text
     assert "collect (test)" in text and "--seed 0 1" in text
-    head = ("| policy | `--seed` | dataset starts | seen objects, new poses | "
-            "train-split objects | test-split objects |")
+    head = (
+        "| policy | `--seed` | dataset starts | seen objects, new poses | "
+        "train-split objects | test-split objects |"
+    )
     assert head in text
     replay = result["replay"]
-    assert (f"| replay (the ceiling: the demonstrations' own actions) | – | "
-            f"{replay['successes']}/2 ({replay['success_rate']:.3f}) | – | – | – |") in text
+    assert (
+        f"| replay (the ceiling: the demonstrations' own actions) | – | "
+        f"{replay['successes']}/2 ({replay['success_rate']:.3f}) | – | – | – |"
+    ) in text
     for run in result["runs"]:
         sets = run["evaluation"]["sets"]
-        assert (f"| bc | {run['seed']} | " + " | ".join(
-            f"{sets[s]['bc']['successes']}/{sets[s]['bc']['episodes']}" for s in bc.SET_LABELS)
-            + " |") in text
+        assert (
+            f"| bc | {run['seed']} | "
+            + " | ".join(
+                f"{sets[s]['bc']['successes']}/{sets[s]['bc']['episodes']}" for s in bc.SET_LABELS
+            )
+            + " |"
+        ) in text
     assert "| bc | all 2 | " in text and "| random | all 2 | – | " in text
     assert "seed 0: MSE" in text and "seed 1: MSE" in text
     bc.write_results(results, result | {"date": "REPLACED"})
@@ -312,11 +381,33 @@ def test_a_saved_policy_evaluates_as_it_did_when_trained(bc_run, made, tmp_path)
     assert policy.chunk(np.zeros(85, np.float32)).shape == (10, 30)
     assert info["dataset"] == DATASET and info["training"]["seed"] == 1
     assert info["env"]["id"] == GRASP_ID and info["env"]["kwargs"]["hand"] == "adroit"
-    assert info["config"] == {"policy": "residual", "obs_dim": 85, "act_dim": 30,
-                              "hidden": 256, "layers": 2, "chunk": 10, "decay": 0.01}
+    assert info["config"] == {
+        "policy": "residual",
+        "obs_dim": 85,
+        "act_dim": 30,
+        "hidden": 256,
+        "layers": 2,
+        "chunk": 10,
+        "decay": 0.01,
+    }
     out = tmp_path / "eval.json"
-    assert bc.main(["eval", "--policy", str(files[1]), "--root", str(root), "--eval-episodes",
-                    "1", "--json", str(out), "--quiet"]) == 0
+    assert (
+        bc.main(
+            [
+                "eval",
+                "--policy",
+                str(files[1]),
+                "--root",
+                str(root),
+                "--eval-episodes",
+                "1",
+                "--json",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     again = json.loads(out.read_text())
     assert again["seeds"] == [1]  # the training seed: the same episodes
     trained = result["runs"][1]["evaluation"]["sets"]
@@ -331,10 +422,21 @@ def _policy_file(path, **change):
     import torch
 
     net = make_net(4, 2 * 3, hidden=5, layers=1, tanh=False)
-    policy = bc.Policy(net, np.zeros(4), np.ones(4),
-                       bc.JointScale(-np.ones(2, np.float32), np.ones(2, np.float32)), chunk=3)
-    save_policy(path, policy, env_id=GRASP_ID, env_kwargs={"hand": "adroit"}, dataset=DATASET,
-                training={"seed": 0})
+    policy = bc.Policy(
+        net,
+        np.zeros(4),
+        np.ones(4),
+        bc.JointScale(-np.ones(2, np.float32), np.ones(2, np.float32)),
+        chunk=3,
+    )
+    save_policy(
+        path,
+        policy,
+        env_id=GRASP_ID,
+        env_kwargs={"hand": "adroit"},
+        dataset=DATASET,
+        training={"seed": 0},
+    )
     payload = torch.load(path, weights_only=True)
     for key, value in change.items():
         if value is None:
@@ -359,11 +461,15 @@ def test_bad_policy_files_are_refused_in_one_line(tmp_path, made, capsys):
         "std": ({"std": torch.zeros(4)}, "'std' must be positive"),
         "mean": ({"mean": torch.zeros(5)}, "'mean' has shape (5,), the config says (4,)"),
         "joints": ({"joint_low": None}, "'joint_low' must be a floating-point tensor"),
-        "state": ({"state": lambda st: st | {"0.weight": torch.zeros(5, 3)}},
-                  "state '0.weight' has shape (5, 3), the config makes (5, 4)"),
+        "state": (
+            {"state": lambda st: st | {"0.weight": torch.zeros(5, 3)}},
+            "state '0.weight' has shape (5, 3), the config makes (5, 4)",
+        ),
         "extra": ({"state": lambda st: st | {"9.bias": torch.zeros(1)}}, "has '9.bias'"),
-        "nan": ({"state": lambda st: st | {"2.bias": torch.full((6,), float("nan"))}},
-                "state '2.bias' must be dense, finite"),
+        "nan": (
+            {"state": lambda st: st | {"2.bias": torch.full((6,), float("nan"))}},
+            "state '2.bias' must be dense, finite",
+        ),
         "env": ({"env": "adroit"}, "'env' must be a dict"),
     }
     for name, (change, words) in cases.items():
@@ -386,8 +492,11 @@ def test_without_minari_the_error_names_the_extra(tmp_path, monkeypatch, capsys,
     monkeypatch.setitem(sys.modules, "minari", None)  # import minari now fails
     err = _one_line_error(bc.main, ["--dataset", DATASET, "--root", str(tmp_path)], capsys)
     assert "minari is not installed" in err and "pip install 'aae-teleop[imitation]'" in err
-    err = _one_line_error(collect.main, ["--recordings", str(recordings[0]), "--out", DATASET,
-                                         "--root", str(tmp_path)], capsys)
+    err = _one_line_error(
+        collect.main,
+        ["--recordings", str(recordings[0]), "--out", DATASET, "--root", str(tmp_path)],
+        capsys,
+    )
     assert "pip install 'aae-teleop[imitation]'" in err
 
 
@@ -411,39 +520,66 @@ def _one_line_error(main, argv, capsys) -> str:
 def test_bad_inputs_give_one_line_errors(tmp_path, made, reach_made, recordings, capsys):
     root, _ = made
     (tmp_path / "empty").mkdir()
-    err = _one_line_error(collect.main, ["--recordings", str(tmp_path / "empty"), "--out",
-                                         "teleop/x-v0", "--root", str(root)], capsys)
+    err = _one_line_error(
+        collect.main,
+        ["--recordings", str(tmp_path / "empty"), "--out", "teleop/x-v0", "--root", str(root)],
+        capsys,
+    )
     assert "no recordings" in err
-    err = _one_line_error(collect.main, ["--recordings", str(tmp_path / "nope"), "--out",
-                                         "teleop/x-v0"], capsys)
+    err = _one_line_error(
+        collect.main, ["--recordings", str(tmp_path / "nope"), "--out", "teleop/x-v0"], capsys
+    )
     assert "no such folder" in err
-    err = _one_line_error(bc.main, ["--dataset", "teleop/no-such-v0", "--root", str(root)],
-                          capsys)
+    err = _one_line_error(bc.main, ["--dataset", "teleop/no-such-v0", "--root", str(root)], capsys)
     assert "no Minari dataset 'teleop/no-such-v0'" in err
     err = _one_line_error(bc.main, ["--dataset", "not an id", "--root", str(root)], capsys)
     assert "Minari ids look like" in err
     # the default keeps the successful demonstrations: a hand that never closes has none
-    err = _one_line_error(bc.main, ["--dataset", "teleop/test-reach-v0", "--root",
-                                    str(reach_made)], capsys)
+    err = _one_line_error(
+        bc.main, ["--dataset", "teleop/test-reach-v0", "--root", str(reach_made)], capsys
+    )
     assert "no demonstration in the dataset succeeded" in err and "--episodes all" in err
     for bad in ("-1", "nan", "x"):
         with pytest.raises(SystemExit):
             bc.main(["--dataset", DATASET, "--root", str(root), "--decay", bad])
         assert "--decay: expected a number >= 0" in capsys.readouterr().err
-    err = _one_line_error(collect.main, ["--recordings", str(recordings[0]), "--out",
-                                         "teleop/x-v0", "--root", str(root), "--seed", "-1"],
-                          capsys)
+    err = _one_line_error(
+        collect.main,
+        [
+            "--recordings",
+            str(recordings[0]),
+            "--out",
+            "teleop/x-v0",
+            "--root",
+            str(root),
+            "--seed",
+            "-1",
+        ],
+        capsys,
+    )
     assert "--seed must be >= 0" in err
-    err = _one_line_error(collect.main, ["--recordings", str(recordings[0]), "--out",
-                                         "teleop/x-v0", "--root", str(root), "--code-permalink",
-                                         "local"], capsys)
+    err = _one_line_error(
+        collect.main,
+        [
+            "--recordings",
+            str(recordings[0]),
+            "--out",
+            "teleop/x-v0",
+            "--root",
+            str(root),
+            "--code-permalink",
+            "local",
+        ],
+        capsys,
+    )
     assert "--code-permalink 'local': give a URL" in err
     with pytest.raises(TeleopError, match="exists"):
         collect.collect(recordings[0], DATASET, root=root)  # checked before any replay
 
 
-def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(recordings, tmp_path,
-                                                                    monkeypatch, capsys):
+def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(
+    recordings, tmp_path, monkeypatch, capsys
+):
     from teleop.sim import RobotScene
 
     env = gymnasium.make(GRASP_ID)
@@ -456,8 +592,13 @@ def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(recordings, t
     def retarget(recording, *args):  # no teleop run: the reference pose held, at the start pose
         replaying["file"] = recording.name
         pose = recordings[1][int(recording.stem[-1])]
-        return {"targets": hold, "joint_names": names, "object": "mug_001",
-                "object_pose": np.asarray(pose), "run": {"grasp_success": None}}
+        return {
+            "targets": hold,
+            "joint_names": names,
+            "object": "mug_001",
+            "object_pose": np.asarray(pose),
+            "run": {"grasp_success": None},
+        }
 
     step = RobotScene.step
 
@@ -469,8 +610,9 @@ def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(recordings, t
     monkeypatch.setattr(collect, "retarget", retarget)
     monkeypatch.setattr(RobotScene, "step", exploding_step)
     dataset_id = "teleop/test-diverged-v0"
-    summary = collect.collect(recordings[0], dataset_id, source="truth", root=tmp_path,
-                              progress=False)
+    summary = collect.collect(
+        recordings[0], dataset_id, source="truth", root=tmp_path, progress=False
+    )
     assert summary["episodes"] == 1 and summary["skipped"] == summary["diverged"] == 1
     err = capsys.readouterr().err
     assert "skipped rec_1.npz: the replay's simulation diverged at step" in err
@@ -484,4 +626,3 @@ def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(recordings, t
     info = ds.storage.metadata["teleop_collect"]
     assert [e["file"] for e in info["episodes"]] == ["rec_0.npz"]
     assert [(s["file"], s["diverged"]) for s in info["skipped"]] == [("rec_1.npz", True)]
-

@@ -28,8 +28,9 @@ def test_an_object_rests_only_where_a_nudge_does_not_make_it_fall(name, expected
     assert [_rests(obj, *_set_down(obj, rest), seconds=3.7) for rest in REST_POSES] == expected
 
 
-def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path, monkeypatch,
-                                                                        tiny):
+def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(
+    tmp_path, monkeypatch, tiny
+):
     import json
     import re
 
@@ -61,7 +62,8 @@ def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path
     assert (coverage["meshes"], coverage["recorded"], coverage["seeds"]) == (3, 2, [5, 6, 7])
     assert rows["box.stl"]["seed"] == 5 and rows["sub/can.obj"]["seed"] == 6
     assert rows["sub/can.obj"]["failures"] == [
-        "seed 5: no grasp of can: 3 of 150 simulated grasps held"]
+        "seed 5: no grasp of can: 3 of 150 simulated grasps held"
+    ]
     assert (out / "sub__can.npz").is_file() and (out / "box.npz").is_file()
     assert not rows["broken.ply"]["recorded"] and "broken.ply" in rows["broken.ply"]["failures"][0]
     assert asked == [("box", 5), ("can", 5), ("can", 6)]
@@ -78,8 +80,16 @@ def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(tmp_path
     with pytest.raises(TeleopError, match=re.escape("no .obj/.stl/.ply files")):
         main(["--object-mesh", str(out), "--out", str(tmp_path / "x")])
     with pytest.raises(TeleopError, match="--seeds and --quiet are for a folder"):
-        main(["--object-mesh", str(meshes / "box.stl"), "--out", str(tmp_path / "b.npz"),
-              "--seeds", "2"])
+        main(
+            [
+                "--object-mesh",
+                str(meshes / "box.stl"),
+                "--out",
+                str(tmp_path / "b.npz"),
+                "--seeds",
+                "2",
+            ]
+        )
 
 
 def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
@@ -92,11 +102,13 @@ def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
 
     trimesh.creation.box((0.2, 0.2, 0.004)).export(tmp_path / "plate.stl")
     with pytest.raises(TeleopError) as caught:
-        plan_grasp(load_object(None, tmp_path / "plate.stl"), np.random.default_rng(0),
-                   attempts=10)
-    counts = re.search(r"(\d+) of 20 simulated grasps held, (\d+) placements of them tried "
-                       r"\((\d+) with fingers under the table, (\d+) where the object does not "
-                       r"rest, (\d+) dropped when replayed\)", str(caught.value))
+        plan_grasp(load_object(None, tmp_path / "plate.stl"), np.random.default_rng(0), attempts=10)
+    counts = re.search(
+        r"(\d+) of 20 simulated grasps held, (\d+) placements of them tried "
+        r"\((\d+) with fingers under the table, (\d+) where the object does not "
+        r"rest, (\d+) dropped when replayed\)",
+        str(caught.value),
+    )
     assert counts, str(caught.value)
     held, tried, under, fell, dropped = map(int, counts.groups())
     assert tried == under + fell + dropped and held <= 20

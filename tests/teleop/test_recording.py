@@ -95,8 +95,11 @@ def test_npz_round_trip_is_equal_compressed_and_deterministic(tmp_path):
 
 
 def test_minimal_recording_round_trip(tmp_path):
-    rec = Recording(depth=np.zeros((1, 2, 3), np.uint16), intrinsics=np.array([1.0, 1, 1, 0.5]),
-                    timestamps=np.array([0.25]))
+    rec = Recording(
+        depth=np.zeros((1, 2, 3), np.uint16),
+        intrinsics=np.array([1.0, 1, 1, 0.5]),
+        timestamps=np.array([0.25]),
+    )
     save_recording(rec, tmp_path / "r.npz")
     back = load_recording(tmp_path / "r.npz")
     assert_same(back, rec)
@@ -117,8 +120,9 @@ def write_pngs(folder: Path, depth: np.ndarray, intrinsics: dict | None = None) 
 
 def test_png_folder_round_trip(tmp_path):
     depth = valid_arrays()["depth"]
-    folder = write_pngs(tmp_path / "pngs", depth, {"fx": 10, "fy": 11, "cx": 3.5, "cy": 2.5,
-                                                   "fps": 15})
+    folder = write_pngs(
+        tmp_path / "pngs", depth, {"fx": 10, "fy": 11, "cx": 3.5, "cy": 2.5, "fps": 15}
+    )
     rec = load_recording(folder)
     assert np.array_equal(rec.depth, depth) and rec.depth.dtype == np.uint16
     assert np.array_equal(rec.intrinsics, [10.0, 11.0, 3.5, 2.5])
@@ -141,6 +145,7 @@ def test_png_folder_default_fps_and_timestamps_txt(tmp_path):
 def _set(key, value):
     def change(a):
         a[key] = value(a) if callable(value) else value
+
     return change
 
 
@@ -152,6 +157,7 @@ def _edit(key, fn):
     def change(a):
         a[key] = a[key].copy()
         fn(a[key])
+
     return change
 
 
@@ -165,46 +171,74 @@ BAD_NPZ = {
     "missing timestamps": (_drop("timestamps"), ["timestamps", "missing"]),
     "missing format_version": (_drop("format_version"), ["format_version", "missing"]),
     "unknown key": (_set("fps", np.array(30.0)), ["'fps'", "unknown"]),
-    "depth dtype": (_set("depth", lambda a: a["depth"].astype(np.float32)),
-                    ["depth", "uint16", "float32"]),
+    "depth dtype": (
+        _set("depth", lambda a: a["depth"].astype(np.float32)),
+        ["depth", "uint16", "float32"],
+    ),
     "depth 2-d": (_set("depth", lambda a: a["depth"][0]), ["depth", "(T, H, W)"]),
-    "zero frames": (lambda a: a.update({k: a[k][:0] for k in ("depth", "timestamps", "joints",
-                                                             "rgb")}),
-                    ["depth", "zero frames"]),
+    "zero frames": (
+        lambda a: a.update({k: a[k][:0] for k in ("depth", "timestamps", "joints", "rgb")}),
+        ["depth", "zero frames"],
+    ),
     "intrinsics shape": (_set("intrinsics", np.array([1.0, 1, 1])), ["intrinsics", "(4,)", "(3,)"]),
     "intrinsics dtype": (_set("intrinsics", np.array([10, 10, 3, 2])), ["intrinsics", "int64"]),
     "fx zero": (_edit("intrinsics", lambda v: v.__setitem__(0, 0.0)), ["intrinsics", "fx"]),
     "fy negative": (_edit("intrinsics", lambda v: v.__setitem__(1, -5.0)), ["intrinsics", "fy"]),
     "cx outside": (_edit("intrinsics", lambda v: v.__setitem__(2, W + 3.0)), ["intrinsics", "cx"]),
     "cy outside": (_edit("intrinsics", lambda v: v.__setitem__(3, -2.0)), ["intrinsics", "cy"]),
-    "intrinsics nan": (_edit("intrinsics", lambda v: v.__setitem__(3, np.nan)),
-                       ["intrinsics", "cy", "nan"]),
-    "timestamps repeat": (_edit("timestamps", lambda v: v.__setitem__(2, v[1])),
-                          ["timestamps", "frame 2"]),
-    "timestamps backwards": (_edit("timestamps", lambda v: v.__setitem__(3, -1.0)),
-                             ["timestamps", "frame 3"]),
-    "timestamps nan": (_edit("timestamps", lambda v: v.__setitem__(1, np.nan)),
-                       ["timestamps", "frame 1"]),
-    "timestamps inf": (_edit("timestamps", lambda v: v.__setitem__(3, np.inf)),
-                       ["timestamps", "frame 3"]),
-    "timestamps dtype": (_set("timestamps", lambda a: a["timestamps"].astype(np.float32)),
-                         ["timestamps", "float64", "float32"]),
-    "timestamps length": (_set("timestamps", lambda a: a["timestamps"][:-1]),
-                          ["timestamps", f"({T},)", f"({T - 1},)"]),
+    "intrinsics nan": (
+        _edit("intrinsics", lambda v: v.__setitem__(3, np.nan)),
+        ["intrinsics", "cy", "nan"],
+    ),
+    "timestamps repeat": (
+        _edit("timestamps", lambda v: v.__setitem__(2, v[1])),
+        ["timestamps", "frame 2"],
+    ),
+    "timestamps backwards": (
+        _edit("timestamps", lambda v: v.__setitem__(3, -1.0)),
+        ["timestamps", "frame 3"],
+    ),
+    "timestamps nan": (
+        _edit("timestamps", lambda v: v.__setitem__(1, np.nan)),
+        ["timestamps", "frame 1"],
+    ),
+    "timestamps inf": (
+        _edit("timestamps", lambda v: v.__setitem__(3, np.inf)),
+        ["timestamps", "frame 3"],
+    ),
+    "timestamps dtype": (
+        _set("timestamps", lambda a: a["timestamps"].astype(np.float32)),
+        ["timestamps", "float64", "float32"],
+    ),
+    "timestamps length": (
+        _set("timestamps", lambda a: a["timestamps"][:-1]),
+        ["timestamps", f"({T},)", f"({T - 1},)"],
+    ),
     "joints frames": (_set("joints", lambda a: a["joints"][:-1]), ["joints", f"({T}, 21, 3)"]),
     "joints count": (_set("joints", lambda a: a["joints"][:, :20]), ["joints", "(T, 21, 3)"]),
-    "joints dtype": (_set("joints", lambda a: a["joints"].astype(np.float64)),
-                     ["joints", "float32", "float64"]),
-    "joints nan": (_edit("joints", lambda v: v.__setitem__((2, 5, 1), np.nan)),
-                   ["joints", "frame 2"]),
-    "camera_to_world scaled": (_edit("camera_to_world", lambda m: m.__setitem__(
-        (slice(0, 3), slice(0, 3)), 2 * m[:3, :3])), ["camera_to_world", "rigid"]),
-    "camera_to_world reflection": (_edit("camera_to_world", _reflect),
-                                   ["camera_to_world", "det"]),
-    "camera_to_world last row": (_edit("camera_to_world", lambda m: m.__setitem__((3, 0), 0.5)),
-                                 ["camera_to_world", "last row"]),
-    "camera_to_world inf": (_edit("camera_to_world", lambda m: m.__setitem__((0, 3), np.inf)),
-                            ["camera_to_world", "non-finite"]),
+    "joints dtype": (
+        _set("joints", lambda a: a["joints"].astype(np.float64)),
+        ["joints", "float32", "float64"],
+    ),
+    "joints nan": (
+        _edit("joints", lambda v: v.__setitem__((2, 5, 1), np.nan)),
+        ["joints", "frame 2"],
+    ),
+    "camera_to_world scaled": (
+        _edit(
+            "camera_to_world", lambda m: m.__setitem__((slice(0, 3), slice(0, 3)), 2 * m[:3, :3])
+        ),
+        ["camera_to_world", "rigid"],
+    ),
+    "camera_to_world reflection": (_edit("camera_to_world", _reflect), ["camera_to_world", "det"]),
+    "camera_to_world last row": (
+        _edit("camera_to_world", lambda m: m.__setitem__((3, 0), 0.5)),
+        ["camera_to_world", "last row"],
+    ),
+    "camera_to_world inf": (
+        _edit("camera_to_world", lambda m: m.__setitem__((0, 3), np.inf)),
+        ["camera_to_world", "non-finite"],
+    ),
     "camera_to_world shape": (_set("camera_to_world", np.eye(3)), ["camera_to_world", "(4, 4)"]),
     "rgb size": (_set("rgb", lambda a: a["rgb"][:, :, 1:]), ["rgb", f"({T}, {H}, {W}, 3)"]),
     "rgb dtype": (_set("rgb", lambda a: a["rgb"].astype(np.uint16)), ["rgb", "uint8"]),
@@ -265,7 +299,7 @@ def test_corrupt_member_names_key(tmp_path):
     with zipfile.ZipFile(path) as zf:
         info = zf.getinfo("depth.npy")
     start = info.header_offset + 30 + len(info.filename) + len(info.extra)
-    data[start + 10:start + 40] = bytes(30)  # inside depth's deflate stream
+    data[start + 10 : start + 40] = bytes(30)  # inside depth's deflate stream
     path.write_bytes(bytes(data))
     with pytest.raises(RecordingError, match="depth") as excinfo:
         load_recording(path)
@@ -283,7 +317,8 @@ def write_bomb(path: Path, shape: tuple[int, ...], data_bytes: int) -> Path:
                     np.lib.format.write_array(f, value)
         with zf.open("depth.npy", "w", force_zip64=True) as f:
             np.lib.format.write_array_header_1_0(
-                f, {"descr": "<u2", "fortran_order": False, "shape": shape})
+                f, {"descr": "<u2", "fortran_order": False, "shape": shape}
+            )
             chunk = bytes(2**20)
             for _ in range(data_bytes // len(chunk)):
                 f.write(chunk)
@@ -325,14 +360,16 @@ def test_a_zip_bomb_is_refused_from_its_headers_without_decompressing(tmp_path):
     assert message(excinfo) == (
         f"{good}: meta: {meta.dtype} of shape () would take {meta.nbytes} bytes decompressed "
         f"({total} bytes with the keys before it): over the cap of {total - 1} bytes for a "
-        "recording")
+        "recording"
+    )
     # a folder of PNGs: the first frame's size times the frames
     folder = write_pngs(tmp_path / "pngs", arrays["depth"])
     load_recording(folder, max_bytes=arrays["depth"].nbytes)
     with pytest.raises(RecordingError) as excinfo:
         load_recording(folder, max_bytes=arrays["depth"].nbytes - 1)
-    assert message(excinfo) == (f"{folder}: 4 frames of 8x6 would take 384 bytes: over the cap "
-                                "of 383 bytes for a recording")
+    assert message(excinfo) == (
+        f"{folder}: 4 frames of 8x6 would take 384 bytes: over the cap of 383 bytes for a recording"
+    )
 
 
 # --- in-memory recordings and saving ------------------------------------------------------
@@ -346,8 +383,7 @@ def test_validate_and_save_refuse_bad_recordings(tmp_path):
         (Recording(good.depth, good.intrinsics, good.timestamps, meta={"a": np.nan}), "meta"),
         (Recording(good.depth, good.intrinsics, good.timestamps, meta={1: "int key"}), "meta"),
         (Recording(good.depth, good.intrinsics, good.timestamps, meta={"a": (1, 2)}), "meta"),
-        (Recording(good.depth, good.intrinsics, good.timestamps, meta={"a": np.int64(1)}),
-         "meta"),
+        (Recording(good.depth, good.intrinsics, good.timestamps, meta={"a": np.int64(1)}), "meta"),
     ]
     for rec, key in bad:
         with pytest.raises(RecordingError, match=key):
@@ -397,14 +433,16 @@ def test_bad_png_folders(tmp_path):
     (folder / "intrinsics.json").unlink()
     expect_error(folder, "intrinsics.json")
 
-    for i, (spec, parts) in enumerate([
-        ({"fx": 10, "fy": 11, "cx": 3.5}, ["intrinsics.json", "cy"]),
-        ({"fx": 10, "fy": 11, "cx": 3.5, "cy": 2.5, "k1": 0}, ["intrinsics.json", "k1"]),
-        ({"fx": "10", "fy": 11, "cx": 3.5, "cy": 2.5}, ["intrinsics.json", "fx"]),
-        ({"fx": 10, "fy": 11, "cx": 3.5, "cy": 2.5, "fps": 0}, ["intrinsics.json", "fps"]),
-        ({"fx": 10, "fy": 11, "cx": 99, "cy": 2.5}, ["intrinsics", "cx"]),
-        ([10, 11, 3.5, 2.5], ["intrinsics.json", "object"]),
-    ]):
+    for i, (spec, parts) in enumerate(
+        [
+            ({"fx": 10, "fy": 11, "cx": 3.5}, ["intrinsics.json", "cy"]),
+            ({"fx": 10, "fy": 11, "cx": 3.5, "cy": 2.5, "k1": 0}, ["intrinsics.json", "k1"]),
+            ({"fx": "10", "fy": 11, "cx": 3.5, "cy": 2.5}, ["intrinsics.json", "fx"]),
+            ({"fx": 10, "fy": 11, "cx": 3.5, "cy": 2.5, "fps": 0}, ["intrinsics.json", "fps"]),
+            ({"fx": 10, "fy": 11, "cx": 99, "cy": 2.5}, ["intrinsics", "cx"]),
+            ([10, 11, 3.5, 2.5], ["intrinsics.json", "object"]),
+        ]
+    ):
         folder = write_pngs(tmp_path / f"spec{i}", depth, spec)
         expect_error(folder, *parts)
 
@@ -431,18 +469,25 @@ def test_bad_png_folders(tmp_path):
 
 def _png_with_header(width: int, height: int) -> bytes:
     """A 16-bit grey PNG that claims ``width`` x ``height`` pixels and holds almost nothing."""
+
     def chunk(kind: bytes, data: bytes) -> bytes:
-        return (struct.pack(">I", len(data)) + kind + data
-                + struct.pack(">I", zlib.crc32(kind + data)))
+        return (
+            struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+        )
 
     header = struct.pack(">IIBBBBB", width, height, 16, 0, 0, 0, 0)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header)
-            + chunk(b"IDAT", zlib.compress(bytes(64))) + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", header)
+        + chunk(b"IDAT", zlib.compress(bytes(64)))
+        + chunk(b"IEND", b"")
+    )
 
 
 def _replace_frame(image_bytes: bytes):
     def change(folder: Path) -> None:
         (folder / "frame_0001.png").write_bytes(image_bytes)
+
     return change
 
 
@@ -462,6 +507,7 @@ def _truncate(folder: Path) -> None:
 def _intrinsics_text(text: str):
     def change(folder: Path) -> None:
         (folder / "intrinsics.json").write_text(text)
+
     return change
 
 
@@ -469,21 +515,32 @@ MORE_BAD_FOLDERS = {
     "rgb frame": (_rgb, ["frame_0001.png", "mode RGB"]),
     "jpeg named png": (_jpeg, ["frame_0001.png", "mode L"]),
     "truncated frame": (_truncate, ["frame_0001.png", "not a readable PNG"]),
-    "a huge frame header": (_replace_frame(_png_with_header(30_000, 30_000)),
-                            ["frame_0001.png", "exceeds limit"]),
-    "a header without its pixels": (_replace_frame(_png_with_header(W, H)),
-                                    ["frame_0001.png", "truncated"]),
+    "a huge frame header": (
+        _replace_frame(_png_with_header(30_000, 30_000)),
+        ["frame_0001.png", "exceeds limit"],
+    ),
+    "a header without its pixels": (
+        _replace_frame(_png_with_header(W, H)),
+        ["frame_0001.png", "truncated"],
+    ),
     "a folder named png": (lambda f: (f / "frame_0009.png").mkdir(), ["frame_0009.png"]),
     "garbled json": (_intrinsics_text('{"fx": 10, fy'), ["intrinsics.json", "JSON"]),
-    "json of hundreds of digits": (_intrinsics_text('{"fx": 1' + "0" * 400 + ', "fy": 11, '
-                                                    '"cx": 3.5, "cy": 2.5}'),
-                                   ["intrinsics.json", "fx", "out of range"]),
-    "deeply nested json": (_intrinsics_text("[" * 100_000 + "]" * 100_000),
-                           ["intrinsics.json", "nested"]),
-    "nan in json": (_intrinsics_text('{"fx": NaN, "fy": 11, "cx": 3.5, "cy": 2.5}'),
-                    ["intrinsics", "fx is nan"]),
-    "binary timestamps": (lambda f: (f / "timestamps.txt").write_bytes(b"\xff\xfe0\n"),
-                          ["timestamps.txt", "not readable"]),
+    "json of hundreds of digits": (
+        _intrinsics_text('{"fx": 1' + "0" * 400 + ', "fy": 11, "cx": 3.5, "cy": 2.5}'),
+        ["intrinsics.json", "fx", "out of range"],
+    ),
+    "deeply nested json": (
+        _intrinsics_text("[" * 100_000 + "]" * 100_000),
+        ["intrinsics.json", "nested"],
+    ),
+    "nan in json": (
+        _intrinsics_text('{"fx": NaN, "fy": 11, "cx": 3.5, "cy": 2.5}'),
+        ["intrinsics", "fx is nan"],
+    ),
+    "binary timestamps": (
+        lambda f: (f / "timestamps.txt").write_bytes(b"\xff\xfe0\n"),
+        ["timestamps.txt", "not readable"],
+    ),
 }
 
 
@@ -510,22 +567,26 @@ def test_other_files_beside_the_pngs_are_ignored(tmp_path):
 # --- meta ---------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize(("meta", "key"), [
-    ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
-    ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
-    ({"object_poses": 3}, "object_poses[0]"),
-    ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
-    ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
-    ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
-])
+@pytest.mark.parametrize(
+    ("meta", "key"),
+    [
+        ({"object_poses": [["0", 0, 0, 1, 0, 0, 0]]}, "object_poses[0]"),
+        ({"object_poses": [[0, 0, 0, 1, 0, 0]]}, "object_poses[0]"),
+        ({"object_poses": 3}, "object_poses[0]"),
+        ({"object_poses": [[0, 0, 10**400, 1, 0, 0, 0]]}, "object_poses[0]"),
+        ({"object": {"name": "mug_001", "pose": [0, 0, float("nan"), 1, 0, 0, 0]}}, "object.pose"),
+        ({"object": {"name": "mug_001", "pose": "on the table"}}, "object.pose"),
+    ],
+)
 def test_a_malformed_object_pose_in_meta_is_one_line(meta, key):
     with pytest.raises(TeleopError) as e:
         first_object_pose(meta, "rec.npz")
     assert str(e.value).startswith(f"rec.npz: meta: {key} must be 7 finite numbers")
     assert "\n" not in str(e.value)
     assert first_object_pose({"object": {"name": "mug_001"}}) is None
-    np.testing.assert_array_equal(first_object_pose({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}),
-                                  [0, 0, 1, 1, 0, 0, 0])
+    np.testing.assert_array_equal(
+        first_object_pose({"object": {"pose": [0, 0, 1, 1, 0, 0, 0]}}), [0, 0, 1, 1, 0, 0, 0]
+    )
 
 
 # --- command line -------------------------------------------------------------------------
@@ -537,9 +598,14 @@ def test_check_command(tmp_path, capsys):
     path = write_raw(tmp_path / "r.npz", valid_arrays())
     assert run(main, ["check", str(path)]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert summary == {"path": str(path), "frames": T, "height": H, "width": W, "fps": 30.0,
-                       "keys": ["depth", "intrinsics", "timestamps", "joints", "camera_to_world",
-                                "rgb", "meta"]}
+    assert summary == {
+        "path": str(path),
+        "frames": T,
+        "height": H,
+        "width": W,
+        "fps": 30.0,
+        "keys": ["depth", "intrinsics", "timestamps", "joints", "camera_to_world", "rgb", "meta"],
+    }
     arrays = valid_arrays()
     arrays["timestamps"][2] = 0.0
     write_raw(path, arrays)
@@ -551,8 +617,12 @@ def test_check_command(tmp_path, capsys):
 def test_check_command_as_module(tmp_path):
     path = tmp_path / "junk.npz"
     path.write_text("junk")
-    result = subprocess.run([sys.executable, "-m", "teleop.recording", "check", str(path)],
-                            capture_output=True, text=True, check=False)
+    result = subprocess.run(
+        [sys.executable, "-m", "teleop.recording", "check", str(path)],
+        capture_output=True,
+        text=True,
+        check=False,
+    )
     assert result.returncode == 1
     assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1
     assert str(path) in result.stderr
@@ -560,8 +630,18 @@ def test_check_command_as_module(tmp_path):
 
 # --- random malformed files: a Recording or a RecordingError, nothing else -----------------
 
-DTYPES = [np.uint8, np.uint16, np.int64, np.float16, np.float32, np.float64, ">f8", np.bool_,
-          np.complex64, "U3"]
+DTYPES = [
+    np.uint8,
+    np.uint16,
+    np.int64,
+    np.float16,
+    np.float32,
+    np.float64,
+    ">f8",
+    np.bool_,
+    np.complex64,
+    "U3",
+]
 
 
 KINDS = ["drop", "extra", "dtype", "shape", "nonfinite", "values", "object"]
@@ -571,8 +651,9 @@ KINDS = ["drop", "extra", "dtype", "shape", "nonfinite", "values", "object"]
 def malformed_arrays(draw) -> dict:
     """A valid file's arrays with up to three random mutations."""
     arrays = valid_arrays(draw(st.integers(1, 3)), draw(st.integers(1, 3)), draw(st.integers(1, 3)))
-    mutations = draw(st.lists(st.tuples(st.sampled_from(list(arrays)), st.sampled_from(KINDS)),
-                              max_size=3))
+    mutations = draw(
+        st.lists(st.tuples(st.sampled_from(list(arrays)), st.sampled_from(KINDS)), max_size=3)
+    )
     for key, kind in mutations:
         value = arrays.get(key)
         if value is None or value.size == 0 or value.dtype == object:
@@ -587,26 +668,43 @@ def malformed_arrays(draw) -> dict:
         elif kind == "shape" and value.ndim == 0:
             arrays[key] = draw(st.sampled_from([value[None], value.reshape(1, 1)]))
         elif kind == "shape":
-            arrays[key] = draw(st.sampled_from([value[:0], value[None], value.reshape(-1),
-                                                np.array(value.reshape(-1)[0]), value[..., :-1]]))
+            arrays[key] = draw(
+                st.sampled_from(
+                    [
+                        value[:0],
+                        value[None],
+                        value.reshape(-1),
+                        np.array(value.reshape(-1)[0]),
+                        value[..., :-1],
+                    ]
+                )
+            )
         elif kind == "nonfinite" and value.dtype.kind == "f":
             value = value.copy()
             index = draw(st.integers(0, value.size - 1))
             value.reshape(-1)[index] = draw(st.sampled_from([np.nan, np.inf, -np.inf]))
             arrays[key] = value
         elif kind == "values" and value.dtype.kind in "fiu":
-            values = draw(st.lists(st.floats(-1e3, 1e3), min_size=value.size,
-                                   max_size=value.size))
+            values = draw(st.lists(st.floats(-1e3, 1e3), min_size=value.size, max_size=value.size))
             if draw(st.booleans()):
                 values.sort()  # timestamps may come out valid
             arrays[key] = np.array(values).reshape(value.shape).astype(value.dtype)
         elif kind == "values" and key == "meta":
-            arrays[key] = np.array(draw(st.one_of(
-                st.text(max_size=8),
-                st.recursive(st.none() | st.booleans() | st.floats() | st.text(max_size=3),
-                             lambda c: st.lists(c, max_size=3)
-                             | st.dictionaries(st.text(max_size=3), c, max_size=3),
-                             max_leaves=6).map(json.dumps))))
+            arrays[key] = np.array(
+                draw(
+                    st.one_of(
+                        st.text(max_size=8),
+                        st.recursive(
+                            st.none() | st.booleans() | st.floats() | st.text(max_size=3),
+                            lambda c: (
+                                st.lists(c, max_size=3)
+                                | st.dictionaries(st.text(max_size=3), c, max_size=3)
+                            ),
+                            max_leaves=6,
+                        ).map(json.dumps),
+                    )
+                )
+            )
         elif kind == "object":
             arrays[key] = np.array([value, None], dtype=object)
     return arrays
@@ -632,7 +730,7 @@ def test_random_malformed_files_give_recording_or_recording_error(tmp_path_facto
 def damaged_bytes(draw, original: bytes) -> bytes:
     """``original`` cut short, or with up to eight bytes overwritten."""
     if draw(st.booleans()):
-        return original[:draw(st.integers(0, len(original) - 1))]
+        return original[: draw(st.integers(0, len(original) - 1))]
     data = bytearray(original)
     for _ in range(draw(st.integers(1, 8))):
         data[draw(st.integers(0, len(data) - 1))] = draw(st.integers(0, 255))
@@ -648,11 +746,11 @@ def saved_recording(tmp_path_factory) -> bytes:
     return path.read_bytes()
 
 
-@settings(max_examples=200, deadline=None,
-          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(data=st.data())
-def test_damaged_files_give_recording_or_recording_error(tmp_path_factory, saved_recording,
-                                                         data):
+def test_damaged_files_give_recording_or_recording_error(tmp_path_factory, saved_recording, data):
     path = tmp_path_factory.getbasetemp() / "damaged.npz"
     path.write_bytes(data.draw(damaged_bytes(saved_recording)))
     _loads_or_one_line_error(path)
@@ -675,6 +773,12 @@ def test_object_poses_are_read_only_when_every_frame_has_a_pose():
     good = [[0.0, 0.0, 0.1, 2.0, 0.0, 0.0, 0.0], [0.1, 0.0, 0.1, 1.0, 0.0, 0.0, 0.0]]
     got = object_poses({"object_poses": good}, 2)
     assert got.shape == (2, 7) and np.allclose(got[:, 3], 1.0)  # quaternions normalised
-    for bad in ([good[0]], [good[0], [10**400, 0, 0, 1, 0, 0, 0]], [good[0], [True] * 7],
-                [good[0], [0.0] * 7], "x", None):
+    for bad in (
+        [good[0]],
+        [good[0], [10**400, 0, 0, 1, 0, 0, 0]],
+        [good[0], [True] * 7],
+        [good[0], [0.0] * 7],
+        "x",
+        None,
+    ):
         assert object_poses({"object_poses": bad}, 2) is None

@@ -57,8 +57,11 @@ def _pinned_wrist(name: str):
 
     robot = load_robot(name)
     defaults = RetargetSettings()
-    settings = replace(robot.config.retarget, wrist_position=defaults.wrist_position,
-                       wrist_orientation=defaults.wrist_orientation)
+    settings = replace(
+        robot.config.retarget,
+        wrist_position=defaults.wrist_position,
+        wrist_orientation=defaults.wrist_orientation,
+    )
     return replace(robot, config=replace(robot.config, retarget=settings))
 
 

@@ -37,8 +37,16 @@ def test_run_end_to_end_with_video(short_recording, tmp_path):
     assert {p.name for p in out.iterdir()} == {"video.mp4", "trajectory.npz", "metrics.json"}
     assert (out / "video.mp4").stat().st_size > 10_000
     saved = json.loads((out / "metrics.json").read_text())
-    for key in ("pose_error_mm", "fingertip_retarget_error_mm", "grasp_success", "frames",
-                "frames_held", "frames_shape_held", "loop_fps", "render_fps"):
+    for key in (
+        "pose_error_mm",
+        "fingertip_retarget_error_mm",
+        "grasp_success",
+        "frames",
+        "frames_held",
+        "frames_shape_held",
+        "loop_fps",
+        "render_fps",
+    ):
         assert key in saved
     assert saved["frames"] == metrics["frames"] == load_recording(short_recording).frames
     assert len(saved["pose_error_mm"]["per_frame"]) == saved["frames"]
@@ -52,8 +60,14 @@ def test_run_end_to_end_with_video(short_recording, tmp_path):
 def test_the_shape_hold_changes_what_the_robot_is_sent(short_recording, tmp_path):
     def go(threshold: float):
         out = tmp_path / f"hold{threshold}"
-        metrics = run(str(short_recording), "adroit", str(out), video=False, progress=False,
-                      shape_confidence=threshold)
+        metrics = run(
+            str(short_recording),
+            "adroit",
+            str(out),
+            video=False,
+            progress=False,
+            shape_confidence=threshold,
+        )
         with np.load(out / "trajectory.npz") as t:
             return metrics, t["robot_target"], t["confidence"]
 
@@ -70,11 +84,13 @@ def test_the_shape_hold_changes_what_the_robot_is_sent(short_recording, tmp_path
 
 
 def test_the_contact_snap_moves_the_estimate_near_the_object_and_only_the_estimate(
-        short_recording, tmp_path):
+    short_recording, tmp_path
+):
     def go(name: str, **flags):
         out = tmp_path / name
-        metrics = run(str(short_recording), "adroit", str(out), video=False, progress=False,
-                      **flags)
+        metrics = run(
+            str(short_recording), "adroit", str(out), video=False, progress=False, **flags
+        )
         with np.load(out / "trajectory.npz") as t:
             return metrics, t["robot_target"]
 
@@ -91,8 +107,9 @@ def test_truth_drives_the_robot_to_lift_the_mug(tmp_path):
     # at full speed: the short recording's 3x faster lift slips out of Adroit's hand
     path = tmp_path / "mug.npz"
     save_recording(record(load_object("mug_001", None), seed=0), path)
-    metrics = run(str(path), "adroit", str(tmp_path / "truth"), video=False, source="truth",
-                  progress=False)
+    metrics = run(
+        str(path), "adroit", str(tmp_path / "truth"), video=False, source="truth", progress=False
+    )
     assert metrics["pose_error_mm"]["mean"] == 0.0
     assert metrics["object_lift_m"] > 0.05 and metrics["grasp_success"]
     # the finger servos reach the IK's pose, couplings kept (1.6 mm measured; 5 without them)
@@ -112,8 +129,9 @@ def test_a_diverged_frame_is_reset_flagged_and_counted(short_recording, tmp_path
 
     monkeypatch.setattr(RobotScene, "step", exploding_step)
     out = tmp_path / "run"
-    metrics = run(str(short_recording), "adroit", str(out), video=False, source="truth",
-                  progress=False)
+    metrics = run(
+        str(short_recording), "adroit", str(out), video=False, source="truth", progress=False
+    )
     assert metrics["diverged_steps"] == 2
     assert json.loads((out / "metrics.json").read_text())["diverged_steps"] == 2
     with np.load(out / "trajectory.npz", allow_pickle=False) as t:
@@ -145,8 +163,15 @@ def test_overwrite_sweeps_what_a_killed_run_left(short_recording, tmp_path):
     # a run killed while writing, and one killed while swapping its folder for the old one
     (tmp_path / ".run.abc123.tmp").mkdir()
     (tmp_path / ".run.old-4242.tmp").mkdir()
-    run(str(short_recording), "adroit", str(out), video=False, source="truth", progress=False,
-        overwrite=True)
+    run(
+        str(short_recording),
+        "adroit",
+        str(out),
+        video=False,
+        source="truth",
+        progress=False,
+        overwrite=True,
+    )
     assert [p.name for p in tmp_path.iterdir()] == ["run"]
 
 
@@ -154,8 +179,12 @@ def test_cli_bad_recording_is_one_line_and_no_folder(tmp_path):
     bad = tmp_path / "bad.npz"
     np.savez(bad, depth=np.zeros((2, 4, 4), np.uint16))
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-m", "teleop.run", "--input", str(bad), "--out",
-                           str(out)], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [sys.executable, "-m", "teleop.run", "--input", str(bad), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 1
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error:") and "bad.npz" in lines[0]
@@ -169,22 +198,36 @@ def test_a_mesh_object_comes_from_the_command_line_not_the_recording(tmp_path):
     trimesh.creation.box(extents=(0.05, 0.08, 0.05)).export(mesh)
     path = tmp_path / "brick.npz"
     save_recording(record(load_object(None, str(mesh)), seed=0, time_scale=0.3), path)
-    assert load_recording(path).meta["object"] == {"name": "brick", "category": "mesh",
-                                                   "split": "user"}
-    with_mesh = run(str(path), "adroit", str(tmp_path / "a"), video=False, source="truth",
-                    progress=False, object_mesh=str(mesh))
-    without = run(str(path), "adroit", str(tmp_path / "b"), video=False, source="truth",
-                  progress=False)
+    assert load_recording(path).meta["object"] == {
+        "name": "brick",
+        "category": "mesh",
+        "split": "user",
+    }
+    with_mesh = run(
+        str(path),
+        "adroit",
+        str(tmp_path / "a"),
+        video=False,
+        source="truth",
+        progress=False,
+        object_mesh=str(mesh),
+    )
+    without = run(
+        str(path), "adroit", str(tmp_path / "b"), video=False, source="truth", progress=False
+    )
     assert with_mesh["object"] == "brick" and without["object"] is None
 
 
-@pytest.mark.parametrize("meta", [
-    {"object": {"name": "/etc/passwd", "category": "mesh", "file": "/etc/passwd"}},
-    {"object": {"name": "../../../etc/passwd", "category": "box"}},
-    {"object": {"name": "mug_001", "category": "mesh", "mesh": "../mug.obj"}},
-    {"object": {"name": ["mug_001"]}},
-    {"object": "mug_001"},
-])
+@pytest.mark.parametrize(
+    "meta",
+    [
+        {"object": {"name": "/etc/passwd", "category": "mesh", "file": "/etc/passwd"}},
+        {"object": {"name": "../../../etc/passwd", "category": "box"}},
+        {"object": {"name": "mug_001", "category": "mesh", "mesh": "../mug.obj"}},
+        {"object": {"name": ["mug_001"]}},
+        {"object": "mug_001"},
+    ],
+)
 def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
     from estimator.objects import library, meshes
     from teleop.recording import recorded_object
@@ -198,17 +241,24 @@ def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
     assert recorded_object(meta) is None
 
 
-@pytest.mark.parametrize(("flags", "message"), [
-    ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
-    ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
-    ({"shape_confidence": -0.1}, "--shape-confidence must be in [0, 1]"),
-    ({"contact_snap": float("nan")}, "--contact-snap must be in [0, 0.1] m"),
-    ({"contact_snap": 0.5}, "--contact-snap must be in [0, 0.1] m"),
-])
+@pytest.mark.parametrize(
+    ("flags", "message"),
+    [
+        ({"min_confidence": float("nan")}, "--min-confidence must be in [0, 1]"),
+        ({"min_confidence": 1.5}, "--min-confidence must be in [0, 1]"),
+        ({"shape_confidence": -0.1}, "--shape-confidence must be in [0, 1]"),
+        ({"contact_snap": float("nan")}, "--contact-snap must be in [0, 0.1] m"),
+        ({"contact_snap": 0.5}, "--contact-snap must be in [0, 0.1] m"),
+    ],
+)
 def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, message):
     import re
 
     with pytest.raises(TeleopError, match=re.escape(message)):
-        run(str(asset_path("recordings", "demo.npz")), out=str(tmp_path / "out"), video=False,
-            **flags)
+        run(
+            str(asset_path("recordings", "demo.npz")),
+            out=str(tmp_path / "out"),
+            video=False,
+            **flags,
+        )
     assert not (tmp_path / "out").exists()

@@ -34,15 +34,18 @@ def _corrupt_fast_finger(scene):
 
 def _corrupt_flung_object(scene):
     dof = scene.model.jnt_dofadr[scene.model.body_jntadr[scene.object]]
-    scene.data.qvel[dof:dof + 3] = [0.0, 0.0, 100.0]
+    scene.data.qvel[dof : dof + 3] = [0.0, 0.0, 100.0]
 
 
-@pytest.mark.parametrize(("corrupt", "reason"), [
-    (_corrupt_nan_qpos, "mjWARN_BADQPOS"),
-    (_corrupt_exploding_velocity, "mjWARN_BADQACC"),
-    (_corrupt_fast_finger, "rad/s or m/s"),
-    (_corrupt_flung_object, "object flung"),
-])
+@pytest.mark.parametrize(
+    ("corrupt", "reason"),
+    [
+        (_corrupt_nan_qpos, "mjWARN_BADQPOS"),
+        (_corrupt_exploding_velocity, "mjWARN_BADQACC"),
+        (_corrupt_fast_finger, "rad/s or m/s"),
+        (_corrupt_flung_object, "object flung"),
+    ],
+)
 def test_a_diverged_step_is_detected_reset_and_reported(scene, corrupt, reason):
     targets = scene.data.qpos[scene.actuated_qpos].copy()
     assert scene.step(targets, 1 / 30) and scene.divergence is None

@@ -41,8 +41,9 @@ def pairwise(joints: np.ndarray) -> np.ndarray:
 
 
 def test_fingertips_beside_the_object_are_moved_onto_its_surface_the_hand_unchanged():
-    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
-                 MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
+    seen = hand(
+        {INDEX: (np.array([1.0, 0.1, 0.0]), 0.02), MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)}
+    )
     snap = ContactSnap(SPHERE, CENTRE[2])
     out = settle(snap, seen)
     for tip in (INDEX, MIDDLE):
@@ -54,13 +55,18 @@ def test_fingertips_beside_the_object_are_moved_onto_its_surface_the_hand_unchan
     assert shift[0, 0] < -0.01  # towards the sphere, along -x
     figures = snap.figures()
     assert figures["frames_snapped"] == 60
-    assert figures["snap_shift_mm"]["max"] == pytest.approx(1000 * np.linalg.norm(shift[0]),
-                                                            abs=0.01)
+    assert figures["snap_shift_mm"]["max"] == pytest.approx(
+        1000 * np.linalg.norm(shift[0]), abs=0.01
+    )
 
 
 def test_the_hand_moves_at_most_max_shift():
-    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), REACH - 0.001),
-                 MIDDLE: (np.array([1.0, -0.1, 0.0]), REACH - 0.001)})
+    seen = hand(
+        {
+            INDEX: (np.array([1.0, 0.1, 0.0]), REACH - 0.001),
+            MIDDLE: (np.array([1.0, -0.1, 0.0]), REACH - 0.001),
+        }
+    )
     out = settle(ContactSnap(SPHERE, CENTRE[2]), seen)
     assert np.linalg.norm(out[0] - seen[0]) == pytest.approx(MAX_SHIFT, abs=1e-4)
     # short of where it would go (SKIN off the surface): the cap held it back
@@ -78,16 +84,18 @@ def test_a_hand_away_from_the_object_or_near_it_with_one_fingertip_is_left_as_se
 
 def test_a_grasp_around_the_object_is_neither_opened_nor_closed():
     # thumb and index 1 cm inside opposite sides: the snap has nothing to move
-    seen = hand({THUMB: (np.array([1.0, 0.0, 0.0]), -0.01),
-                 INDEX: (np.array([-1.0, 0.0, 0.0]), -0.01)})
+    seen = hand(
+        {THUMB: (np.array([1.0, 0.0, 0.0]), -0.01), INDEX: (np.array([-1.0, 0.0, 0.0]), -0.01)}
+    )
     out = settle(ContactSnap(SPHERE, CENTRE[2]), seen)
     assert np.linalg.norm(out[0] - seen[0]) < 1e-3
     assert surface_gap(out, THUMB) == pytest.approx(-0.01, abs=1e-3)
 
 
 def test_a_frame_without_a_hand_lets_the_snap_go():
-    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
-                 MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
+    seen = hand(
+        {INDEX: (np.array([1.0, 0.1, 0.0]), 0.02), MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)}
+    )
     snap = ContactSnap(SPHERE, CENTRE[2])
     settle(snap, seen)
     assert snap(None, POSE) is None
@@ -96,8 +104,9 @@ def test_a_frame_without_a_hand_lets_the_snap_go():
 
 
 def test_once_the_object_is_carried_the_hand_keeps_its_place_on_it():
-    seen = hand({INDEX: (np.array([1.0, 0.1, 0.0]), 0.02),
-                 MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)})
+    seen = hand(
+        {INDEX: (np.array([1.0, 0.1, 0.0]), 0.02), MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)}
+    )
     snap = ContactSnap(SPHERE, CENTRE[2])
     held = settle(snap, seen) - seen
     # raised off its rest and slid 1 cm in the robot's hand: the snap does not chase it

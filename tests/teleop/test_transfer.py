@@ -82,8 +82,7 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
 
     def fake_run(rec, hand, source, ckpt, sep, grasp_eval, grip, shape, snap):
         calls.append((source, sep))
-        return {**row, **tr._settings(hand, source, ckpt, sep, grip, shape, snap),
-                "source": source}
+        return {**row, **tr._settings(hand, source, ckpt, sep, grip, shape, snap), "source": source}
 
     monkeypatch.setattr(tr, "run_one", fake_run)
     out = tmp_path / "bench"
@@ -121,12 +120,20 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
 
 def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
     reach = {**_row("test", "mug", False, None), "intent": "reach", "disturbed": True}
-    rows = [_row("train", "box", True, False), {**reach, "stayed": True},
-            {**reach, "stayed": False, "recording": "other.npz"}]
+    rows = [
+        _row("train", "box", True, False),
+        {**reach, "stayed": True},
+        {**reach, "stayed": False, "recording": "other.npz"},
+    ]
     s = tr.summarise(rows)
     assert (s["success"], s["runs"]) == (1, 1)  # the grasp rows alone
-    assert s["no_grasp"] == {"runs": 2, "stayed_on_table": 1, "stayed_rate": 0.5, "disturbed": 2,
-                             "gripped": 0}
+    assert s["no_grasp"] == {
+        "runs": 2,
+        "stayed_on_table": 1,
+        "stayed_rate": 0.5,
+        "disturbed": 2,
+        "gripped": 0,
+    }
     assert tr.summarise(rows[1:])["runs"] == 0
 
 
@@ -135,18 +142,23 @@ def test_grasps_of_one_end_are_scored_apart_by_where_the_robot_held():
 
     cylinder = load_object("cylinder_002", None)  # long axis z, 9.6 cm
     human = tr._human_end_side(cylinder, {"grasp_point": [0.0, 0.0, 0.025]})
-    there = tr._end_row(cylinder, human, {"grasp_success": True,
-                                          "robot_contact_point_m": [0.0, 0.02, 0.03]})
+    there = tr._end_row(
+        cylinder, human, {"grasp_success": True, "robot_contact_point_m": [0.0, 0.02, 0.03]}
+    )
     assert there["held_there"] and there["human_end_side"] == pytest.approx(0.52, abs=0.01)
-    other = tr._end_row(cylinder, human, {"grasp_success": True,
-                                          "robot_contact_point_m": [0.0, 0.02, -0.01]})
+    other = tr._end_row(
+        cylinder, human, {"grasp_success": True, "robot_contact_point_m": [0.0, 0.02, -0.01]}
+    )
     assert not other["held_there"] and other["robot_end_side"] < 0
-    dropped = tr._end_row(cylinder, human, {"grasp_success": False,
-                                            "robot_contact_point_m": [0.0, 0.0, 0.03]})
+    dropped = tr._end_row(
+        cylinder, human, {"grasp_success": False, "robot_contact_point_m": [0.0, 0.0, 0.03]}
+    )
     assert not dropped["held_there"]
-    rows = [_row("train", "box", True, False),
-            {**_row("train", "cylinder", True, False), **there, "recording": "e1.npz"},
-            {**_row("test", "cylinder", True, False), **other, "recording": "e2.npz"}]
+    rows = [
+        _row("train", "box", True, False),
+        {**_row("train", "cylinder", True, False), **there, "recording": "e1.npz"},
+        {**_row("test", "cylinder", True, False), **other, "recording": "e2.npz"},
+    ]
     s = tr.summarise(rows)
     assert (s["success"], s["runs"]) == (1, 1)  # the ends apart from the success rate
     assert s["end_grasps"]["runs"] == 2 and s["end_grasps"]["held_there"] == 1
@@ -173,10 +185,18 @@ def test_a_recording_that_reaches_and_withdraws_open_leaves_the_object(tmp_path)
 
 def test_grasp_scores_are_summarised_over_the_scored_runs():
     rows = [
-        {**_row("train", "box", True, False), "grasp_lift": True, "disturbance_held": 6,
-         "penetration_mm": 1.0},
-        {**_row("test", "mug", True, False), "grasp_lift": False, "disturbance_held": 3,
-         "penetration_mm": 3.0},
+        {
+            **_row("train", "box", True, False),
+            "grasp_lift": True,
+            "disturbance_held": 6,
+            "penetration_mm": 1.0,
+        },
+        {
+            **_row("test", "mug", True, False),
+            "grasp_lift": False,
+            "disturbance_held": 3,
+            "penetration_mm": 3.0,
+        },
         _row("test", "mug", False, False),
     ]
     g = tr.summarise(rows)["grasp_eval"]
@@ -189,8 +209,13 @@ def test_a_lifted_run_is_scored_by_grasp_eval(tmp_path):
     from estimator.resources import asset_path
     from teleop.run import run
 
-    run(str(asset_path("recordings", "demo.npz")), out=str(tmp_path / "run"), video=False,
-        source="truth", progress=False)
+    run(
+        str(asset_path("recordings", "demo.npz")),
+        out=str(tmp_path / "run"),
+        video=False,
+        source="truth",
+        progress=False,
+    )
     scores = tr._grasp_scores(str(tmp_path / "run"), "adroit")
     assert set(scores) == {"grasp_lift", "disturbance_held", "penetration_mm"}
     assert 0 <= scores["disturbance_held"] <= 6 and scores["penetration_mm"] >= 0

@@ -80,6 +80,7 @@ def test_interrupted_generation_leaves_no_partial_shard_and_resumes(tmp_path, mo
     def write_then_die(path, arrays):
         calls["n"] += 1
         if calls["n"] == 2:  # die in the middle of writing the second shard
+
             def exploding():
                 yield "points", arrays["points"]
                 raise KeyboardInterrupt
@@ -101,31 +102,74 @@ def test_interrupted_generation_leaves_no_partial_shard_and_resumes(tmp_path, mo
 def test_other_settings_in_the_same_folder_are_refused(tmp_path):
     generate(GenerateConfig(count=2, shard_size=2), tmp_path, workers=1, progress=False)
     with pytest.raises(EstimatorError, match="other settings"):
-        generate(GenerateConfig(count=2, shard_size=2, seed=5), tmp_path, workers=1,
-                 progress=False)
+        generate(GenerateConfig(count=2, shard_size=2, seed=5), tmp_path, workers=1, progress=False)
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "estimator.synth", *args],
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "estimator.synth", *args],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
-@pytest.mark.parametrize("args, message", [
-    (["generate", "--count", "-5", "--out", "OUT"], "positive integer"),
-    (["generate", "--count", "10", "--kind", "bananas", "--out", "OUT"], "unknown kind"),
-    (["generate", "--count", "10", "--out", "FILE/sub"], "cannot write to output folder"),
-    (["generate", "--count", "10", "--out", "OUT", "--workers", "0"], "positive integer"),
-    (["frobnicate"], "invalid choice"),
-    (["generate", "--kind", "interacting", "--count", "4", "--shard-size", "2", "--workers",
-      "2", "--objects", "FILE/none", "--out", "OUT"], "not a folder"),
-    (["generate", "--kind", "interacting", "--count", "4", "--shard-size", "2", "--workers",
-      "2", "--objects", "EMPTY", "--out", "OUT", "--quiet"], "no .obj"),  # fails in the workers
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["generate", "--count", "-5", "--out", "OUT"], "positive integer"),
+        (["generate", "--count", "10", "--kind", "bananas", "--out", "OUT"], "unknown kind"),
+        (["generate", "--count", "10", "--out", "FILE/sub"], "cannot write to output folder"),
+        (["generate", "--count", "10", "--out", "OUT", "--workers", "0"], "positive integer"),
+        (["frobnicate"], "invalid choice"),
+        (
+            [
+                "generate",
+                "--kind",
+                "interacting",
+                "--count",
+                "4",
+                "--shard-size",
+                "2",
+                "--workers",
+                "2",
+                "--objects",
+                "FILE/none",
+                "--out",
+                "OUT",
+            ],
+            "not a folder",
+        ),
+        (
+            [
+                "generate",
+                "--kind",
+                "interacting",
+                "--count",
+                "4",
+                "--shard-size",
+                "2",
+                "--workers",
+                "2",
+                "--objects",
+                "EMPTY",
+                "--out",
+                "OUT",
+                "--quiet",
+            ],
+            "no .obj",
+        ),  # fails in the workers
+    ],
+)
 def test_bad_arguments_give_one_clear_line(tmp_path, args, message):
     (tmp_path / "FILE").write_text("not a folder")
     (tmp_path / "EMPTY").mkdir()
-    args = [a.replace("OUT", str(tmp_path / "out")).replace("FILE", str(tmp_path / "FILE"))
-            .replace("EMPTY", str(tmp_path / "EMPTY")) for a in args]
+    args = [
+        a.replace("OUT", str(tmp_path / "out"))
+        .replace("FILE", str(tmp_path / "FILE"))
+        .replace("EMPTY", str(tmp_path / "EMPTY"))
+        for a in args
+    ]
     proc = _cli(*args)
     assert proc.returncode != 0
     lines = proc.stderr.strip().splitlines()

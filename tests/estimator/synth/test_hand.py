@@ -71,8 +71,9 @@ def _forward_kinematics(shape, angles, wrist_pos, wrist_quat):
     by_body = {
         "forearm": ["wrist_flex", "wrist_dev"],
         **{f"{f}_0": [f"{f}_{n}" for n, _, _ in _FINGER_JOINT_SPECS[f][:2]] for f in FINGERS},
-        **{f"{f}_{k}": [f"{f}_{_FINGER_JOINT_SPECS[f][k + 1][0]}"] for f in FINGERS
-           for k in (1, 2)},
+        **{
+            f"{f}_{k}": [f"{f}_{_FINGER_JOINT_SPECS[f][k + 1][0]}"] for f in FINGERS for k in (1, 2)
+        },
     }
     angle = dict(zip(HAND_JOINT_NAMES, angles, strict=True))
     frames = {"world": (np.eye(3), np.zeros(3))}
@@ -85,8 +86,12 @@ def _forward_kinematics(shape, angles, wrist_pos, wrist_quat):
         for joint in by_body.get(body.name, []):
             r = r @ rot(joint_axes[joint], angle[joint])
         frames[body.name] = (r, p)
-    return np.array([frames[geo.sites[n][0]][1] + frames[geo.sites[n][0]][0] @ geo.sites[n][1]
-                     for n in JOINT_NAMES])
+    return np.array(
+        [
+            frames[geo.sites[n][0]][1] + frames[geo.sites[n][0]][0] @ geo.sites[n][1]
+            for n in JOINT_NAMES
+        ]
+    )
 
 
 def test_sites_agree_with_forward_kinematics():
@@ -97,8 +102,9 @@ def test_sites_agree_with_forward_kinematics():
         hand.set_shape(shape)
         angles, pos, quat = _random_angles(rng), rng.normal(size=3), _unit_quat(rng)
         hand.set_pose(angles, pos, quat)
-        np.testing.assert_allclose(hand.keypoints(), _forward_kinematics(shape, angles, pos, quat),
-                                   atol=1e-6)
+        np.testing.assert_allclose(
+            hand.keypoints(), _forward_kinematics(shape, angles, pos, quat), atol=1e-6
+        )
 
 
 def test_reshaping_in_place_equals_compiling_the_shape():
@@ -114,10 +120,12 @@ def test_reshaping_in_place_equals_compiling_the_shape():
         data.qpos[:3], data.qpos[3:7] = pos, quat
         data.qpos[hand.qpos_adr] = angles
         mujoco.mj_kinematics(compiled, data)
-        np.testing.assert_allclose(hand.data.geom_xpos[hand.geom_ids],
-                                   data.geom_xpos[hand.geom_ids], atol=1e-9)
-        np.testing.assert_allclose(hand.model.geom_size[hand.geom_ids],
-                                   compiled.geom_size[hand.geom_ids], atol=1e-12)
+        np.testing.assert_allclose(
+            hand.data.geom_xpos[hand.geom_ids], data.geom_xpos[hand.geom_ids], atol=1e-9
+        )
+        np.testing.assert_allclose(
+            hand.model.geom_size[hand.geom_ids], compiled.geom_size[hand.geom_ids], atol=1e-12
+        )
         np.testing.assert_allclose(hand.keypoints(), data.site_xpos[hand.site_ids], atol=1e-6)
 
 
@@ -127,8 +135,12 @@ def test_tips_lie_on_the_fingertip_surface_and_joints_on_axes():
     start, end, radius = hand.capsules_world()
     kp = hand.keypoints().astype(np.float64)
     for tip in TIPS:
-        d = segment_distances(np.repeat(kp[[tip]], len(start), 0), np.repeat(kp[[tip]],
-                              len(start), 0), start, end) - radius
+        d = (
+            segment_distances(
+                np.repeat(kp[[tip]], len(start), 0), np.repeat(kp[[tip]], len(start), 0), start, end
+            )
+            - radius
+        )
         assert abs(d.min()) < 1e-6  # on the surface of its distal capsule, inside no other
     # A wrist-to-fingertip length of an average adult hand (about 19 cm).
     assert 0.17 < np.linalg.norm(kp[12] - kp[0]) < 0.21

@@ -63,14 +63,18 @@ def test_points_lie_on_the_hand_or_the_object_as_labelled(samples):
 
 def test_grasp_simulator_holds_a_ball_and_drops_it_under_too_much_gravity():
     ball = procedural_object("sphere", 0)
-    held = [GraspSimulator().grasp(ball, HandShape(), np.random.default_rng(k),
-                                   family="spherical")[0] for k in range(4)]
+    held = [
+        GraspSimulator().grasp(ball, HandShape(), np.random.default_rng(k), family="spherical")[0]
+        for k in range(4)
+    ]
     assert any(r.held for r in held)
     good = next(r for r in held if r.held)
     assert good.slip < 0.02 and good.penetration < 0.002 and good.contacts >= 2
     heavy = GraspSimulator(GraspConfig(gravity=2000.0))
-    dropped = [heavy.grasp(ball, HandShape(), np.random.default_rng(k), family="spherical")[0]
-               for k in range(4)]
+    dropped = [
+        heavy.grasp(ball, HandShape(), np.random.default_rng(k), family="spherical")[0]
+        for k in range(4)
+    ]
     assert not any(r.held for r in dropped)
     assert all("slipped" in r.reason for r in dropped if r.reason.startswith("object"))
 

@@ -102,9 +102,11 @@ def test_self_penetration_is_detected_and_rejected():
     hand = HandModel()
     crossed = np.zeros(22)
     crossed[HAND_JOINT_NAMES.index("index_mcp_abd")] = JOINT_LIMITS[
-        HAND_JOINT_NAMES.index("index_mcp_abd"), 0]  # index swung into the middle finger
+        HAND_JOINT_NAMES.index("index_mcp_abd"), 0
+    ]  # index swung into the middle finger
     crossed[HAND_JOINT_NAMES.index("middle_mcp_abd")] = JOINT_LIMITS[
-        HAND_JOINT_NAMES.index("middle_mcp_abd"), 1]
+        HAND_JOINT_NAMES.index("middle_mcp_abd"), 1
+    ]
     hand.set_pose(crossed)
     assert hand.self_penetration() > 0.005
     # A prior whose only family is made to penetrate can never return.
