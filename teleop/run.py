@@ -180,6 +180,86 @@ def run(
     return metrics
 
 
+class _Stages:
+    """Stages 1-4 of the module docstring for one recording: ``step`` takes frame ``t`` from the
+    recording to the simulated robot."""
+
+    def __init__(
+        self,
+        rec,
+        hand: str,
+        source: str,
+        checkpoint: str | None,
+        min_confidence: float,
+        separation: str,
+        grip: bool,
+        obj,
+        shape_confidence: float,
+        contact_snap: float,
+    ):
+        from teleop.grip import Grip
+        from teleop.hands import load_robot
+        from teleop.perception import Perception, ShapeHold
+        from teleop.recording import first_object_pose
+        from teleop.retarget import Retargeter
+        from teleop.sim import RobotScene
+        from teleop.snap import ContactSnap
+
+        self.rec, self.source = rec, source
+        intr = rec.intrinsics_obj()
+        self.perception = (
+            Perception(intr, rec.camera_to_world)
+            if source == "truth"
+            else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint, separation)
+        )
+        self.scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
+        robot = load_robot(hand)
+        self.retargeter = Retargeter(robot, min_confidence=min_confidence)
+        self.index = self.scene.qpos_index(robot.model)  # retargeter qpos -> scene joint order
+        settings = robot.config.grip
+        self.gripper = (
+            Grip(settings, obj, self.scene.joint_names, str(robot.config.source))
+            if grip and obj is not None and settings.squeeze > 0
+            else None
+        )
+        self.shape = ShapeHold(shape_confidence)
+        self.snap = (
+            ContactSnap(obj, float(self.scene.object_start[2]), contact_snap)
+            if contact_snap > 0 and source == "estimate" and obj is not None
+            else None
+        )
+
+    def step(self, t: int, dt: float):
+        """Frame ``t``: (what was seen, the joints retargeted, the retargeting's result, the
+        target commanded, whether the physics step stayed stable)."""
+        if self.source == "truth":
+            seen = self.perception.given(self.rec.joints[t])
+        else:
+            seen = self.perception.see(self.rec.depth[t])
+        joints = self.shape(seen.joints_world, seen.confidence)
+        if self.snap is not None:
+            joints = self.snap(joints, self.scene.object_pose())
+        result = self.retargeter.step(joints, dt, seen.confidence)
+        target = result.qpos[self.index]
+        if self.gripper is not None:
+            press = (
+                self.gripper.hold()
+                if result.held  # a held frame keeps the last press
+                else self.gripper.offsets(seen.joints_world, self.scene.object_pose(), dt)
+            )
+            target = target + press
+        stable = self.scene.step(target, dt)
+        return seen, joints, result, target, stable
+
+    def figures(self) -> dict:
+        """The stages' own metrics: the grip's, the shape hold's and the snap's."""
+        out = {
+            "grip_frames": self.gripper.frames_engaged if self.gripper is not None else 0,
+            "frames_shape_held": self.shape.frames,
+        }
+        return out | (self.snap.figures() if self.snap is not None else {})
+
+
 def _run(
     rec,
     folder: Path,
@@ -200,65 +280,39 @@ def _run(
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
     the recording (or ``object_mesh``) names."""
     from estimator.camera import transform_points
-    from teleop.grip import ContactPlaces, Grip
-    from teleop.hands import load_robot
-    from teleop.perception import Perception, ShapeHold
-    from teleop.recording import first_object_pose, object_poses, recorded_object
+    from teleop.grip import ContactPlaces
+    from teleop.recording import object_poses, recorded_object
     from teleop.render import RunVideo
-    from teleop.retarget import Retargeter
-    from teleop.sim import RobotScene
-    from teleop.snap import ContactSnap
     from teleop.trajectory import Trajectory, tracking_gaps
 
-    intr, fps = rec.intrinsics_obj(), rec.fps or 30.0
-    perception = (
-        Perception(intr, rec.camera_to_world)
-        if source == "truth"
-        else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint, separation)
-    )
+    fps = rec.fps or 30.0
     obj = obj if obj is not None else recorded_object(rec.meta, object_mesh)
-    scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
-    robot = load_robot(hand)
-    retargeter = Retargeter(robot, min_confidence=min_confidence)
-    index = scene.qpos_index(robot.model)  # the retargeter's qpos -> the scene's joint order
-    settings = robot.config.grip
-    gripper = (
-        Grip(settings, obj, scene.joint_names, str(robot.config.source))
-        if grip and obj is not None and settings.squeeze > 0
-        else None
+    stages = _Stages(
+        rec,
+        hand,
+        source,
+        checkpoint,
+        min_confidence,
+        separation,
+        grip,
+        obj,
+        shape_confidence,
+        contact_snap,
     )
+    scene, retargeter = stages.scene, stages.retargeter
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
-    shape = ShapeHold(shape_confidence)
-    snap = (
-        ContactSnap(obj, float(scene.object_start[2]), contact_snap)
-        if contact_snap > 0 and source == "estimate" and obj is not None
+    log = Trajectory(rec.frames, scene)
+    film = (
+        RunVideo(folder / "video.mp4", fps, scene.model, rec.intrinsics_obj(), hand)
+        if video
         else None
     )
-    log = Trajectory(rec.frames, scene)
-    film = RunVideo(folder / "video.mp4", fps, scene.model, intr, hand) if video else None
     dts = np.diff(rec.timestamps, prepend=rec.timestamps[0] - (1 / fps))
     try:
         for t in tqdm(range(rec.frames), desc="teleop", disable=not progress, dynamic_ncols=True):
             t0 = time.perf_counter()
-            seen = (
-                perception.given(rec.joints[t])
-                if source == "truth"
-                else perception.see(rec.depth[t])
-            )
-            joints = shape(seen.joints_world, seen.confidence)
-            if snap is not None:
-                joints = snap(joints, scene.object_pose())
-            result = retargeter.step(joints, float(dts[t]), seen.confidence)
-            target = result.qpos[index]
-            if gripper is not None:
-                press = (
-                    gripper.hold()
-                    if result.held  # a held frame keeps the last press
-                    else gripper.offsets(seen.joints_world, scene.object_pose(), float(dts[t]))
-                )
-                target = target + press
-            stable = scene.step(target, float(dts[t]))
+            seen, joints, result, target, stable = stages.step(t, float(dts[t]))
             log.loop_s += time.perf_counter() - t0
             if places is not None:  # measured outside the loop's time
                 places.add(
@@ -295,10 +349,7 @@ def _run(
     metrics = log.metrics(
         hand, source, min_confidence, rec.joints, obj.name if obj is not None else None
     )
-    metrics["grip_frames"] = gripper.frames_engaged if gripper is not None else 0
-    metrics["frames_shape_held"] = shape.frames
-    if snap is not None:
-        metrics.update(snap.figures())
+    metrics.update(stages.figures())
     if places is not None:
         metrics.update(places.figures())
     return metrics

@@ -314,6 +314,19 @@ def _summary(results: list[dict]) -> dict:
     }
 
 
+def _check_seeds(data: Data, episodes: int, seed: int) -> None:
+    """A TeleopError where ``evaluate`` could not keep its eval episodes apart from the data's."""
+    if episodes < 1:
+        raise TeleopError(f"--eval-episodes must be at least 1, not {episodes}")
+    used = {e["seed"] for e in data.episodes}
+    for name, base in EVAL_SEED.items():
+        if used & set(range(base + seed, base + seed + episodes)):
+            raise TeleopError(
+                f"the dataset's reset seeds overlap the {name} eval seeds "
+                f"{base + seed}..: pass another --seed"
+            )
+
+
 def evaluate(
     policy: Policy,
     data: Data,
@@ -333,16 +346,8 @@ def evaluate(
 
     import teleop.envs  # noqa: F401  (registers the env)
 
-    if episodes < 1:
-        raise TeleopError(f"--eval-episodes must be at least 1, not {episodes}")
+    _check_seeds(data, episodes, seed)
     start = time.perf_counter()
-    used = {e["seed"] for e in data.episodes}
-    for name, base in EVAL_SEED.items():
-        if used & set(range(base + seed, base + seed + episodes)):
-            raise TeleopError(
-                f"the dataset's reset seeds overlap the {name} eval seeds "
-                f"{base + seed}..: pass another --seed"
-            )
     kwargs = dict(env_kwargs)
     demos = data.demonstrations
     objects = [e["options"].get("object") for e in demos]
@@ -353,8 +358,7 @@ def evaluate(
         dynamic_ncols=True,
     )
 
-    def bc(obs, step):
-        return policy.act(obs, step)
+    bc = policy.act
 
     def run_set(env, policies: dict, resets: list[tuple[int, dict | None, int]]) -> dict:
         out = {}

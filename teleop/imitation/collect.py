@@ -325,11 +325,7 @@ def _collect(
                 continue
             t1 = time.perf_counter()
             retarget_s += t1 - t0
-            missing = sorted(set(names) - set(r["joint_names"]))
-            if missing:
-                raise TeleopError(f"{f.name}: the retargeted joints lack {missing[:3]}")
-            targets = r["targets"][:, [r["joint_names"].index(n) for n in names]]
-            actions = targets_to_actions(env, targets)
+            actions = _actions(env, names, r, f.name)
             ep_seed = seed + demos
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
             trial = _replay(env, actions, ep_seed, options)  # not recorded
@@ -361,48 +357,15 @@ def _collect(
                     recording_bytes=f.stat().st_size,
                 )
             )
-            for k in range(repeats):
-                noisy.sigma, noisy.rng = noise, np.random.default_rng([seed, demo, k])
-                trial = _replay(noisy, actions, ep_seed, options)  # not recorded
-                if trial["diverged"]:
-                    perturbed_diverged += 1
-                    continue
-                noisy.rng = np.random.default_rng([seed, demo, k])  # the same noise, recorded
-                episodes.append(
-                    _entry(
-                        about,
-                        _replay(collector, actions, ep_seed, options),
-                        noise=noise,
-                        noise_seed=[seed, demo, k],
-                        demo_success=episodes[demo]["success"],
-                    )
-                )
-            noisy.sigma = 0.0
+            perturbed_diverged += _perturbed(
+                noisy, collector, episodes, about, actions, options, noise, repeats, seed
+            )
             replay_s += time.perf_counter() - t1
         if not episodes:
             raise TeleopError(f"no recording could be replayed ({skipped[-1]['error']})")
         if dataset_exists(dataset_id) and overwrite:
             shutil.rmtree(where / dataset_id)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # Minari's for each field left None
-            dataset = collector.create_dataset(
-                dataset_id=dataset_id,
-                eval_env=env.spec,
-                algorithm_name=ALGORITHM,
-                requirements=requirements(),
-                **credit,
-                description=(
-                    f"{hand} hand grasping and lifting procedural objects in "
-                    f"{GRASP_ID}: teleoperation recordings ({source} joints) "
-                    "retargeted and replayed open-loop, one episode per recording"
-                    + (
-                        f", each followed by {repeats} copies executed with Gaussian "
-                        f"action noise of {noise} and labelled with its actions"
-                        if repeats
-                        else ""
-                    )
-                ),
-            )
+        dataset = _create(collector, env, dataset_id, hand, source, noise, repeats, credit)
     finally:
         collector.close()
     info = {
@@ -419,7 +382,77 @@ def _collect(
         "recordings_command": made_by,
     }
     dataset.storage.update_metadata({"teleop_collect": info})
-    size = sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file())
+    return _report(dataset, dataset_id, where, info) | {
+        "retarget_s": round(retarget_s, 1),
+        "replay_s": round(replay_s, 1),
+        "seconds": round(time.perf_counter() - start, 1),
+    }
+
+
+def _actions(env, names: list[str], r: dict, name: str) -> np.ndarray:
+    """The env's actions for the retargeted run ``r`` of recording ``name``."""
+    missing = sorted(set(names) - set(r["joint_names"]))
+    if missing:
+        raise TeleopError(f"{name}: the retargeted joints lack {missing[:3]}")
+    targets = r["targets"][:, [r["joint_names"].index(n) for n in names]]
+    return targets_to_actions(env, targets)
+
+
+def _create(collector, env, dataset_id, hand, source, noise, repeats, credit):
+    """The Minari dataset of what ``collector`` recorded, described."""
+    from teleop.envs import GRASP_ID
+
+    description = (
+        f"{hand} hand grasping and lifting procedural objects in "
+        f"{GRASP_ID}: teleoperation recordings ({source} joints) "
+        "retargeted and replayed open-loop, one episode per recording"
+        + (
+            f", each followed by {repeats} copies executed with Gaussian "
+            f"action noise of {noise} and labelled with its actions"
+            if repeats
+            else ""
+        )
+    )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # Minari's for each field left None
+        return collector.create_dataset(
+            dataset_id=dataset_id,
+            eval_env=env.spec,
+            algorithm_name=ALGORITHM,
+            requirements=requirements(),
+            description=description,
+            **credit,
+        )
+
+
+def _perturbed(noisy, collector, episodes, about, actions, options, noise, repeats, seed) -> int:
+    """The ``repeats`` noisy copies of demonstration ``about["demo_episode"]`` appended to
+    ``episodes`` (each replayed once unrecorded first: one that diverges is left out); how
+    many diverged."""
+    demo, ep_seed, diverged = about["demo_episode"], about["seed"], 0
+    for k in range(repeats):
+        noisy.sigma, noisy.rng = noise, np.random.default_rng([seed, demo, k])
+        trial = _replay(noisy, actions, ep_seed, options)  # not recorded
+        if trial["diverged"]:
+            diverged += 1
+            continue
+        noisy.rng = np.random.default_rng([seed, demo, k])  # the same noise, recorded
+        episodes.append(
+            _entry(
+                about,
+                _replay(collector, actions, ep_seed, options),
+                noise=noise,
+                noise_seed=[seed, demo, k],
+                demo_success=episodes[demo]["success"],
+            )
+        )
+    noisy.sigma = 0.0
+    return diverged
+
+
+def _report(dataset, dataset_id: str, where: Path, info: dict) -> dict:
+    """What ``collect`` prints: the dataset's counts and success rates."""
+    episodes, skipped = info["episodes"], info["skipped"]
     clean = [e for e in episodes if e["noise"] == 0]
     perturbed = [e for e in episodes if e["noise"] > 0]
     return {
@@ -431,15 +464,12 @@ def _collect(
         "steps": int(dataset.total_steps),
         "skipped": len(skipped),
         "diverged": sum(bool(s.get("diverged")) for s in skipped),
-        "perturbed_diverged": perturbed_diverged,
+        "perturbed_diverged": info["perturbed_diverged"],
         "replay_success_rate": round(float(np.mean([e["success"] for e in clean])), 3),
         "perturbed_success_rate": (
             round(float(np.mean([e["success"] for e in perturbed])), 3) if perturbed else None
         ),
-        "bytes": size,
-        "retarget_s": round(retarget_s, 1),
-        "replay_s": round(replay_s, 1),
-        "seconds": round(time.perf_counter() - start, 1),
+        "bytes": sum(p.stat().st_size for p in (where / dataset_id).rglob("*") if p.is_file()),
     }
 
 
