@@ -39,6 +39,10 @@ TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 # the grasp against 46%, and leaves all 16 that the hand never grasped on the table, against 12
 # (RESULTS.md).
 DEFAULT_SEPARATION = "grow"
+SEPARATION_HELP = (
+    "hand-object separation before the network: grow (default), none, "
+    "grow-tight or grow-loose (estimator.separation)"
+)
 # Below this confidence teleop.run keeps the hand's shape from the last frame at or above it
 # (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 24 of 96 objects
 # against 19 without; 0.4 lifted 7 of the first 24 train-split ones, 0.3 8, none 6 (RESULTS.md).
@@ -227,6 +231,7 @@ def _height_rate(intrinsics: Intrinsics, cam_to_world: np.ndarray, shape) -> np.
 __all__ = [
     "DEFAULT_RESAMPLES",
     "DEFAULT_SEPARATION",
+    "SEPARATION_HELP",
     "SHAPE_CONFIDENCE",
     "TABLE_CUT",
     "Percept",

@@ -56,7 +56,7 @@ from tqdm import tqdm
 
 from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, PALM, TIPS, WRIST
 from teleop import TeleopError
-from teleop.perception import DEFAULT_RESAMPLES, DEFAULT_SEPARATION
+from teleop.perception import DEFAULT_RESAMPLES, DEFAULT_SEPARATION, SEPARATION_HELP
 from teleop.recording_sets import recording_files, seeded_set, set_name
 
 DEFAULT_SET = {"train": 24, "test": 24}  # recordings per object split (``seeded_set``)
@@ -315,8 +315,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--separation",
         default=DEFAULT_SEPARATION,
-        help="hand-object separation before the network: grow (default), none, "
-        "grow-tight or grow-loose (estimator.separation)",
+        help=SEPARATION_HELP,
     )
     p.add_argument(
         "--resamples",

@@ -79,7 +79,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
-from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE
+from teleop.perception import DEFAULT_SEPARATION, SEPARATION_HELP, SHAPE_CONFIDENCE
 from teleop.snap import MAX_SHIFT
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
@@ -397,8 +397,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--separation",
         default=DEFAULT_SEPARATION,
-        help="hand-object separation before the network: grow (default), none, "
-        "grow-tight or grow-loose (estimator.separation)",
+        help=SEPARATION_HELP,
     )
     p.add_argument(
         "--no-grip",

@@ -111,10 +111,9 @@ def run_one(
     shape_confidence: float = SHAPE_CONFIDENCE,
     contact_snap: float = MAX_SHIFT,
 ) -> dict:
-    """One ``teleop.run`` (no video; ``separation``, ``shape_confidence`` and ``contact_snap``
-    for the estimate)
-    of ``recording``: the row of the report; with ``grasp_eval``, a lifted run's grasp scored
-    by ``teleop.grasp_eval``."""
+    """One ``teleop.run`` of ``recording`` (no video; ``separation``, ``shape_confidence`` and
+    ``contact_snap`` for the estimate): the row of the report; with ``grasp_eval``, a lifted
+    run's grasp scored by ``teleop.grasp_eval``."""
     from teleop.recording import load_recording, recorded_object
     from teleop.run import run
 
