@@ -71,6 +71,7 @@ import json
 import shlex
 import sys
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -201,24 +202,60 @@ def train(
         raise TeleopError(f"--chunk must be at least 1, not {chunk}")
     if not (np.isfinite(decay) and decay >= 0):
         raise TeleopError(f"--decay must be a number >= 0, not {decay}")
+    with _one_thread(torch):
+        start = time.perf_counter()
+        torch.manual_seed(seed)
+        residual = policy == "residual"
+        mean = data.obs.mean(axis=0)
+        std = np.maximum(data.obs.std(axis=0), STD_FLOOR)
+        x = torch.from_numpy(np.clip((data.obs - mean) / std, -CLIP, CLIP).astype(np.float32))
+        target = chunk_targets(data, chunk)
+        if residual:
+            target -= joints(data.obs)[:, None, :]
+        y = torch.from_numpy(target.reshape(len(target), -1))
+        net = make_net(x.shape[1], y.shape[1], hidden, layers, tanh=not residual)
+        opt = torch.optim.Adam(net.parameters(), lr=lr)
+        g = torch.Generator().manual_seed(seed)
+        losses = []
+        for _ in tqdm(range(epochs), desc="bc", disable=not progress, dynamic_ncols=True):
+            order = torch.randperm(len(x), generator=g)
+            total = 0.0
+            for i in range(0, len(x), batch_size):
+                idx = order[i : i + batch_size]
+                loss = torch.nn.functional.mse_loss(net(x[idx]), y[idx])
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+                total += float(loss.detach()) * len(idx)
+            losses.append(total / len(x))
+        net.eval()
+        record = {
+            "policy": policy,
+            "chunk": chunk,
+            "decay": decay,
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "lr": lr,
+            "hidden": hidden,
+            "layers": layers,
+            "seed": seed,
+            "samples": len(x),
+            "parameters": sum(p.numel() for p in net.parameters()),
+            "loss_first": round(losses[0], 6),
+            "loss_last": round(losses[-1], 6),
+            "seconds": round(time.perf_counter() - start, 1),
+        }
+        return Policy(net, mean, std, joints if residual else None, chunk, decay), record
+
+
+@contextmanager
+def _one_thread(torch):
+    """torch on one thread for the block: so small a net gains nothing from more, and on busy
+    cores they wait (10x)."""
     threads = torch.get_num_threads()
-    # one thread: so small a net gains nothing from more, and on busy cores they wait (10x)
     torch.set_num_threads(1)
     try:
-        return _train(
-            data,
-            epochs,
-            batch_size,
-            lr,
-            hidden,
-            layers,
-            seed,
-            progress,
-            policy,
-            joints,
-            chunk,
-            decay,
-        )
+        yield
     finally:
         torch.set_num_threads(threads)
 
@@ -232,56 +269,6 @@ def chunk_targets(data: Data, chunk: int) -> np.ndarray:
         t = np.minimum(np.arange(len(rows))[:, None] + np.arange(chunk)[None], len(rows) - 1)
         out[rows] = data.act[rows][t]
     return out
-
-
-def _train(
-    data, epochs, batch_size, lr, hidden, layers, seed, progress, policy, joints, chunk, decay
-):
-    import torch
-
-    start = time.perf_counter()
-    torch.manual_seed(seed)
-    residual = policy == "residual"
-    mean = data.obs.mean(axis=0)
-    std = np.maximum(data.obs.std(axis=0), STD_FLOOR)
-    x = torch.from_numpy(np.clip((data.obs - mean) / std, -CLIP, CLIP).astype(np.float32))
-    target = chunk_targets(data, chunk)
-    if residual:
-        target -= joints(data.obs)[:, None, :]
-    y = torch.from_numpy(target.reshape(len(target), -1))
-    net = make_net(x.shape[1], y.shape[1], hidden, layers, tanh=not residual)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    g = torch.Generator().manual_seed(seed)
-    losses = []
-    for _ in tqdm(range(epochs), desc="bc", disable=not progress, dynamic_ncols=True):
-        order = torch.randperm(len(x), generator=g)
-        total = 0.0
-        for i in range(0, len(x), batch_size):
-            idx = order[i : i + batch_size]
-            loss = torch.nn.functional.mse_loss(net(x[idx]), y[idx])
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-            total += float(loss.detach()) * len(idx)
-        losses.append(total / len(x))
-    net.eval()
-    record = {
-        "policy": policy,
-        "chunk": chunk,
-        "decay": decay,
-        "epochs": epochs,
-        "batch_size": batch_size,
-        "lr": lr,
-        "hidden": hidden,
-        "layers": layers,
-        "seed": seed,
-        "samples": len(x),
-        "parameters": sum(p.numel() for p in net.parameters()),
-        "loss_first": round(losses[0], 6),
-        "loss_last": round(losses[-1], 6),
-        "seconds": round(time.perf_counter() - start, 1),
-    }
-    return Policy(net, mean, std, joints if residual else None, chunk, decay), record
 
 
 def rollout(env, act, seed: int, options: dict | None = None) -> dict:
@@ -481,17 +468,17 @@ def run_bc(
     for i, (seed, path) in enumerate(zip(seeds, paths, strict=True)):
         bc, training = train(
             chosen,
-            epochs,
-            batch_size,
-            lr,
-            hidden,
-            layers,
-            seed,
-            progress,
-            policy,
-            joints,
-            chunk,
-            decay,
+            epochs=epochs,
+            batch_size=batch_size,
+            lr=lr,
+            hidden=hidden,
+            layers=layers,
+            seed=seed,
+            progress=progress,
+            policy=policy,
+            joints=joints,
+            chunk=chunk,
+            decay=decay,
         )
         training["episodes"] = episodes
         training["trained_episodes"] = len(np.unique(chosen.episode_of))

@@ -59,6 +59,7 @@ import sys
 import tempfile
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import gymnasium
@@ -268,57 +269,59 @@ def collect(
                 made_by = json.loads(index_file.read_text()).get("command")
             except (ValueError, AttributeError, RecursionError):
                 made_by = None
-        credit = {"author": author, "author_email": author_email, "code_permalink": code_permalink}
-        return _collect(
-            minari,
-            files,
-            dataset_id,
-            hand,
-            source,
-            checkpoint,
-            seed,
-            overwrite,
-            progress,
-            command,
-            made_by,
-            where,
-            noise,
-            repeats if noise > 0 else 0,
-            credit,
+        job = _Job(
+            dataset_id=dataset_id,
+            hand=hand,
+            source=source,
+            checkpoint=checkpoint,
+            seed=seed,
+            overwrite=overwrite,
+            progress=progress,
+            command=command,
+            noise=noise,
+            repeats=repeats if noise > 0 else 0,
+            credit={
+                "author": author,
+                "author_email": author_email,
+                "code_permalink": code_permalink,
+            },
         )
+        return _collect(minari, files, job, where, made_by)
 
 
-def _collect(
-    minari,
-    files,
-    dataset_id,
-    hand,
-    source,
-    checkpoint,
-    seed,
-    overwrite,
-    progress,
-    command,
-    made_by,
-    where,
-    noise,
-    repeats,
-    credit,
-) -> dict:
+@dataclass(frozen=True)
+class _Job:
+    """What ``collect`` was asked for, checked (``repeats`` 0 without noise; ``credit``:
+    Minari's author fields)."""
+
+    dataset_id: str
+    hand: str
+    source: str
+    checkpoint: str | None
+    seed: int
+    overwrite: bool
+    progress: bool
+    command: str | None
+    noise: float
+    repeats: int
+    credit: dict
+
+
+def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | None) -> dict:
     from teleop.envs import GRASP_ID
 
     start = time.perf_counter()
-    env = gymnasium.make(GRASP_ID, **env_kwargs(hand))  # TeleopError for an unknown hand
+    env = gymnasium.make(GRASP_ID, **env_kwargs(job.hand))  # TeleopError for an unknown hand
     noisy = ActionNoise(env)
     collector = minari.DataCollector(noisy, record_infos=True)
     episodes, skipped, perturbed_diverged, demos = [], [], 0, 0
     retarget_s = replay_s = 0.0
     try:
         names = list(env.unwrapped.joint_names)
-        for f in tqdm(files, desc="collect", disable=not progress, dynamic_ncols=True):
+        for f in tqdm(files, desc="collect", disable=not job.progress, dynamic_ncols=True):
             t0 = time.perf_counter()
             try:
-                r = retarget(f, hand, source, checkpoint, env.unwrapped.control_hz)
+                r = retarget(f, job.hand, job.source, job.checkpoint, env.unwrapped.control_hz)
             except ERRORS as e:
                 skipped.append({"file": f.name, "error": str(e)})
                 print(f"skipped {f.name}: {e}", file=sys.stderr)
@@ -326,7 +329,7 @@ def _collect(
             t1 = time.perf_counter()
             retarget_s += t1 - t0
             actions = _actions(env, names, r, f.name)
-            ep_seed = seed + demos
+            ep_seed = job.seed + demos
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
             trial = _replay(env, actions, ep_seed, options)  # not recorded
             if trial["diverged"]:
@@ -358,31 +361,31 @@ def _collect(
                 )
             )
             perturbed_diverged += _perturbed(
-                noisy, collector, episodes, about, actions, options, noise, repeats, seed
+                noisy, collector, episodes, about, actions, options, job
             )
             replay_s += time.perf_counter() - t1
         if not episodes:
             raise TeleopError(f"no recording could be replayed ({skipped[-1]['error']})")
-        if dataset_exists(dataset_id) and overwrite:
-            shutil.rmtree(where / dataset_id)
-        dataset = _create(collector, env, dataset_id, hand, source, noise, repeats, credit)
+        if dataset_exists(job.dataset_id) and job.overwrite:
+            shutil.rmtree(where / job.dataset_id)
+        dataset = _create(collector, env, job)
     finally:
         collector.close()
     info = {
-        "source": source,
-        "hand": hand,
-        "checkpoint": checkpoint,
-        "seed": seed,
-        "noise": noise,
-        "repeats": repeats,
+        "source": job.source,
+        "hand": job.hand,
+        "checkpoint": job.checkpoint,
+        "seed": job.seed,
+        "noise": job.noise,
+        "repeats": job.repeats,
         "episodes": episodes,
         "skipped": skipped,
         "perturbed_diverged": perturbed_diverged,
-        "command": command,
+        "command": job.command,
         "recordings_command": made_by,
     }
     dataset.storage.update_metadata({"teleop_collect": info})
-    return _report(dataset, dataset_id, where, info) | {
+    return _report(dataset, job.dataset_id, where, info) | {
         "retarget_s": round(retarget_s, 1),
         "replay_s": round(replay_s, 1),
         "seconds": round(time.perf_counter() - start, 1),
@@ -398,39 +401,40 @@ def _actions(env, names: list[str], r: dict, name: str) -> np.ndarray:
     return targets_to_actions(env, targets)
 
 
-def _create(collector, env, dataset_id, hand, source, noise, repeats, credit):
+def _create(collector, env, job: _Job):
     """The Minari dataset of what ``collector`` recorded, described."""
     from teleop.envs import GRASP_ID
 
     description = (
-        f"{hand} hand grasping and lifting procedural objects in "
-        f"{GRASP_ID}: teleoperation recordings ({source} joints) "
+        f"{job.hand} hand grasping and lifting procedural objects in "
+        f"{GRASP_ID}: teleoperation recordings ({job.source} joints) "
         "retargeted and replayed open-loop, one episode per recording"
         + (
-            f", each followed by {repeats} copies executed with Gaussian "
-            f"action noise of {noise} and labelled with its actions"
-            if repeats
+            f", each followed by {job.repeats} copies executed with Gaussian "
+            f"action noise of {job.noise} and labelled with its actions"
+            if job.repeats
             else ""
         )
     )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # Minari's for each field left None
         return collector.create_dataset(
-            dataset_id=dataset_id,
+            dataset_id=job.dataset_id,
             eval_env=env.spec,
             algorithm_name=ALGORITHM,
             requirements=requirements(),
             description=description,
-            **credit,
+            **job.credit,
         )
 
 
-def _perturbed(noisy, collector, episodes, about, actions, options, noise, repeats, seed) -> int:
-    """The ``repeats`` noisy copies of demonstration ``about["demo_episode"]`` appended to
+def _perturbed(noisy, collector, episodes, about, actions, options, job: _Job) -> int:
+    """The ``job.repeats`` noisy copies of demonstration ``about["demo_episode"]`` appended to
     ``episodes`` (each replayed once unrecorded first: one that diverges is left out); how
     many diverged."""
     demo, ep_seed, diverged = about["demo_episode"], about["seed"], 0
-    for k in range(repeats):
+    seed, noise = job.seed, job.noise
+    for k in range(job.repeats):
         noisy.sigma, noisy.rng = noise, np.random.default_rng([seed, demo, k])
         trial = _replay(noisy, actions, ep_seed, options)  # not recorded
         if trial["diverged"]:
