@@ -14,6 +14,9 @@ not tried again.
 A third kind, ``reach``, holds recordings whose hand reaches for the object and withdraws
 without closing (``teleop.record_synthetic --no-grasp``), of objects of both splits (the
 attempts of ``make_recordings --split all``): the robot must leave those objects on the table.
+A fourth, ``end``, holds grasps of one end of a long object (``teleop.record_synthetic
+--grasp-at end``; the objects of those attempts that have a long axis): the robot must hold the
+object on the half that the human's fingertips held.
 """
 
 from __future__ import annotations

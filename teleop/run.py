@@ -42,15 +42,17 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``object_pose`` (T,7), ``contacts`` (T,), ``diverged`` (T,) the frame's
                     step diverged (its state is the last good one), ``timestamps`` (T,)
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),
-                    ``fingertip_retarget_error_mm`` (the IK's fingertips from the human's),
+                    ``fingertip_retarget_error_mm`` (the IK's fingertips from the joints it
+                    was given, after the shape hold and the snap),
                     ``tracking_error_mm`` (mean, p95 over frames of how far the simulated
                     robot is from the IK's pose: ``palm``, world; ``fingertips_in_palm``),
                     ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
                     ``render_fps``, ``grip_frames`` (frames the grip pressed),
                     ``frames_shape_held`` (estimates whose shape ``ShapeHold`` kept),
-                    ``frames_snapped`` and ``snap_shift_mm`` (mean, max: the estimates that
-                    ``teleop.snap.ContactSnap`` moved, and how far),
+                    ``frames_snapped`` (the estimates with which ``teleop.snap.ContactSnap``
+                    sought the object's surface) and ``snap_shift_mm`` (mean, max over the
+                    frames: how far it moved the hand),
                     ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
                     ContactPlaces``: how far, on the object, the robot's contacts are from
                     the human's fingertip contacts; with true joints and per-frame object
@@ -274,7 +276,7 @@ def _run(
     grip: bool = True,
     obj=None,
     shape_confidence: float = SHAPE_CONFIDENCE,
-    contact_snap: float = 0.0,
+    contact_snap: float = MAX_SHIFT,
 ) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``; the metrics. ``obj``:
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one

@@ -43,7 +43,8 @@ RAISED = 0.01  # m above its rest: the object is carried, the translation held
 
 class ContactSnap:
     """The hand's joints moved onto the object's surface (module docstring). ``frames`` counts
-    the frames with two or more keypoints near; ``shifts`` holds each frame's translation (m)."""
+    the frames that sought contact (two or more keypoints near, the object not carried);
+    ``shifts`` holds each frame's translation (m), zero or not."""
 
     def __init__(self, obj, rest_height: float, max_shift: float = MAX_SHIFT):
         """``rest_height``: the object's centre height (m, world z) where it rests."""
@@ -57,12 +58,15 @@ class ContactSnap:
         self.shifts: list[float] = []
 
     def __call__(self, joints: np.ndarray | None, object_pose: np.ndarray) -> np.ndarray | None:
-        """``joints`` (21, 3) world, translated; None (no hand) passes and lets the snap go."""
+        """``joints`` (21, 3) world, translated; None (no hand) passes, and lets the snap go
+        unless the object is carried."""
+        carried = object_pose[2] - self.rest_height > RAISED  # the hand's place on it is set
         if joints is None:
-            self.shift = np.zeros(3)
+            if not carried:
+                self.shift = np.zeros(3)
             return None
         joints = np.asarray(joints, dtype=np.float64)
-        if object_pose[2] - self.rest_height > RAISED:  # carried: the hand's place on it is set
+        if carried:
             self.shifts.append(float(np.linalg.norm(self.shift)))
             return joints + self.shift
         tips = joints[list(TIPS)] + self.shift
@@ -86,8 +90,8 @@ class ContactSnap:
         return joints + self.shift
 
     def figures(self) -> dict:
-        """``frames_snapped`` and ``snap_shift_mm`` (the translation's mean and largest over the
-        frames, mm)."""
+        """``frames_snapped`` (the frames that sought contact) and ``snap_shift_mm`` (the
+        translation's mean and largest over the frames with a hand, mm)."""
         shifts = 1000 * np.array(self.shifts) if self.shifts else np.zeros(1)
         return {
             "frames_snapped": self.frames,

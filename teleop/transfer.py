@@ -353,6 +353,20 @@ def _check_sources(sources: tuple[str, ...]) -> None:
         )
 
 
+def _check_settings(
+    sources: tuple[str, ...], separation: str, shape_confidence: float, contact_snap: float
+) -> None:
+    """A TeleopError for a setting no run could take."""
+    from teleop.perception import separation_named
+
+    _check_sources(sources)
+    separation_named(separation)
+    if not 0.0 <= shape_confidence <= 1.0:
+        raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
+    if not 0.0 <= contact_snap <= 0.1:
+        raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {contact_snap}")
+
+
 def bench(
     recordings: list[Path],
     hand: str = "adroit",
@@ -367,14 +381,7 @@ def bench(
     contact_snap: float = MAX_SHIFT,
 ) -> dict:
     """Every recording under every source; the report (module docstring)."""
-    from teleop.perception import separation_named
-
-    _check_sources(sources)
-    separation_named(separation)  # an unknown name fails before any run
-    if not 0.0 <= shape_confidence <= 1.0:  # before any run, even where the truth rows are reused
-        raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
-    if not 0.0 <= contact_snap <= 0.1:
-        raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {contact_snap}")
+    _check_settings(sources, separation, shape_confidence, contact_snap)
     if not recordings:
         raise TeleopError("grasp transfer needs at least one recording")
     log = None
@@ -478,7 +485,8 @@ def main(argv: list[str] | None = None) -> int:
     from teleop.recording_sets import END, REACH, recording_files, seeded_set
 
     sources = tuple(s for s in args.sources.split(",") if s)
-    _check_sources(sources)  # before any recording is made
+    # before any recording is made, even where the rows would be reused
+    _check_settings(sources, args.separation, args.shape_confidence, args.contact_snap)
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
     reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
     ends = QUICK_END_COUNT if args.quick else END_COUNT

@@ -47,7 +47,9 @@ what a user of the dataset needs:
   ``code_permalink`` as given (``--author``, ``--author-email``, ``--code-permalink URL``: the
   code at the commit that made it), none unless given;
 - ``teleop_collect``: the source, hand, per-episode recording files / objects / replay success,
-  the skipped recordings and why, and the command.
+  the skipped recordings and why, the command, and ``run_settings``: how ``teleop.run``
+  perceived the hand (for the estimate its ``separation``, ``shape_confidence`` and
+  ``contact_snap``).
 """
 
 from __future__ import annotations
@@ -80,6 +82,11 @@ from teleop.imitation import (
 ALGORITHM = "teleop-replay"
 SOURCES = ("estimate", "truth")
 PACKAGE = "aae-teleop"  # the distribution that registers the env (its gymnasium.envs entry point)
+
+
+# what teleop.run recorded of how it perceived the hand (the estimate's separation, shape hold
+# and contact snap), kept in the dataset's metadata
+RUN_SETTINGS = ("separation", "shape_confidence", "contact_snap")
 
 
 def env_kwargs(hand: str) -> dict:
@@ -314,7 +321,7 @@ def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | N
     env = gymnasium.make(GRASP_ID, **env_kwargs(job.hand))  # TeleopError for an unknown hand
     noisy = ActionNoise(env)
     collector = minari.DataCollector(noisy, record_infos=True)
-    episodes, skipped, perturbed_diverged, demos = [], [], 0, 0
+    episodes, skipped, perturbed_diverged, demos, settings = [], [], 0, 0, {}
     retarget_s = replay_s = 0.0
     try:
         names = list(env.unwrapped.joint_names)
@@ -328,6 +335,7 @@ def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | N
                 continue
             t1 = time.perf_counter()
             retarget_s += t1 - t0
+            settings = {k: r["run"][k] for k in RUN_SETTINGS if k in r["run"]}
             actions = _actions(env, names, r, f.name)
             ep_seed = job.seed + demos
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
@@ -383,6 +391,7 @@ def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | N
         "perturbed_diverged": perturbed_diverged,
         "command": job.command,
         "recordings_command": made_by,
+        "run_settings": settings,
     }
     dataset.storage.update_metadata({"teleop_collect": info})
     return _report(dataset, job.dataset_id, where, info) | {

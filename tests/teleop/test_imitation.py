@@ -132,6 +132,9 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
         assert {"success", "object", "lift_m"} <= set(ep.infos)
     meta = ds.storage.metadata
     assert meta["algorithm_name"] == "teleop-replay" and meta["teleop_collect"]["source"] == "truth"
+    # how teleop.run perceived the hand: the truth takes no shape hold and no contact snap
+    settings = meta["teleop_collect"]["run_settings"]
+    assert set(settings) <= {"separation"}
     assert meta["code_permalink"] == AUTHOR["code_permalink"]
     assert meta["author"] == {AUTHOR["author"]} and meta["author_email"] == {AUTHOR["author_email"]}
     # what recovers the env: this package (it registers it) and the physics' version

@@ -114,3 +114,15 @@ def test_once_the_object_is_carried_the_hand_keeps_its_place_on_it():
     for _ in range(30):
         out = snap(seen, carried)
     np.testing.assert_allclose(out - seen, held, atol=1e-12)
+
+
+def test_a_frame_without_a_hand_while_the_object_is_carried_keeps_the_translation():
+    seen = hand(
+        {INDEX: (np.array([1.0, 0.1, 0.0]), 0.02), MIDDLE: (np.array([1.0, -0.1, 0.0]), 0.02)}
+    )
+    snap = ContactSnap(SPHERE, CENTRE[2])
+    held = settle(snap, seen) - seen
+    carried = POSE + [0.0, 0.0, RAISED + 0.005, 0, 0, 0, 0]
+    assert snap(None, carried) is None
+    np.testing.assert_allclose(snap(seen, carried) - seen, held, atol=1e-12)
+    assert np.linalg.norm(held[0]) > 0.005  # a translation that a reset would have lost

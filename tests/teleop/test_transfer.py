@@ -118,6 +118,26 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
     assert err.startswith("error: ") and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.parametrize(
+    "flags, said",
+    [
+        (["--shape-confidence", "2"], "--shape-confidence"),
+        (["--contact-snap", "0.5"], "--contact-snap"),
+        (["--separation", "grwo"], "grwo"),
+    ],
+)
+def test_a_bad_setting_fails_before_the_seeded_set_is_made(monkeypatch, capsys, flags, said):
+    import teleop.recording_sets as sets
+
+    def made(*args, **kwargs):
+        raise AssertionError("the seeded set was made before the settings were checked")
+
+    monkeypatch.setattr(sets, "seeded_set", made)
+    assert run_cli(tr.main, ["bench", "--quiet", *flags]) == 1
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and said in err and len(err.strip().splitlines()) == 1
+
+
 def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
     reach = {**_row("test", "mug", False, None), "intent": "reach", "disturbed": True}
     rows = [
