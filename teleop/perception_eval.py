@@ -27,6 +27,10 @@ The figures (mm), over the frames with an estimate:
                            finger MCPs): how open the hand is seen
 ``spread_true_mm``,        the mean ‖tip − palm‖ of the true and of the estimated joints
 ``spread_est_mm``
+``offset_mm``              the mean over frames of ‖the frame's common offset‖, the mean error
+                           vector over its 21 joints: how far the hand's place is off
+``shape_mm``               ``mean_mm`` with each frame's common offset taken out first: what is
+                           left of the error is the hand's shape and orientation
 ``confidence_spearman``    rank correlation of the estimator's confidence with the frame's
                            mean error (negative: confidence ranks errors)
 =========================  ========================================================================
@@ -112,6 +116,9 @@ def figures(est: np.ndarray, true: np.ndarray, confidence: np.ndarray | None = N
     out["spread_error_mm"] = float(np.abs(spread_e - spread_t).mean() * 1000)
     out["spread_true_mm"] = float(spread_t.mean() * 1000)
     out["spread_est_mm"] = float(spread_e.mean() * 1000)
+    offset = (e - t).mean(axis=1, keepdims=True)  # (F, 1, 3): the frame's common offset
+    out["offset_mm"] = float(np.linalg.norm(offset, axis=-1).mean() * 1000)
+    out["shape_mm"] = float(joint_errors_mm(e - offset, t).mean())
     if confidence is not None:
         c = np.asarray(confidence, np.float64)[seen]
         ok = np.isfinite(c)

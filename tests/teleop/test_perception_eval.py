@@ -42,8 +42,26 @@ def test_a_shift_is_its_size_everywhere_and_frames_without_an_estimate_count():
         assert out[key] == pytest.approx(5.0)
     assert out["pinch_error_mm"] == pytest.approx(0.0, abs=1e-6)
     assert out["spread_error_mm"] == pytest.approx(0.0, abs=1e-6)
+    # all of it is the hand's place, none its shape
+    assert out["offset_mm"] == pytest.approx(5.0) and out["shape_mm"] == pytest.approx(
+        0.0, abs=1e-6
+    )
     none = pe.figures(np.full_like(true, np.nan), true)
     assert none == {"frames": 4, "frames_without_estimate": 4}
+
+
+def test_a_shape_error_has_no_offset_and_an_offset_adds_to_it_as_its_place():
+    true = _joints()
+    bent = true.copy()
+    bent[:, list(TIPS)] += [0.01, 0.0, 0.0]  # the tips 10 mm off: the shape
+    bent[:, [0, 1, 2, 3]] -= [0.0125, 0.0, 0.0]  # balanced by four joints: no common offset
+    out = pe.figures(bent, true)
+    assert out["offset_mm"] == pytest.approx(0.0, abs=1e-9)
+    assert out["shape_mm"] == pytest.approx(out["mean_mm"])
+    moved = pe.figures(bent + [0.0, 0.0, 0.02], true)  # and the whole hand 2 cm off
+    assert moved["offset_mm"] == pytest.approx(20.0)
+    assert moved["shape_mm"] == pytest.approx(out["shape_mm"])
+    assert moved["mean_mm"] > out["mean_mm"]
 
 
 def test_pinch_and_spread_errors_have_their_known_answers():
