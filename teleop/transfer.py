@@ -394,13 +394,14 @@ def bench(
             f.write("\n")
     rows: dict[str, list[dict]] = {s: [] for s in sources}
     jobs = [(r, s) for s in sources for r in recordings]
+    digests = {r: _digest(r) for r in recordings}  # once per file, not once per source
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
             wanted = _settings(
                 hand, source, checkpoint, separation, grip, shape_confidence, contact_snap
             )
-            wanted["recording_sha256"] = _digest(recording)  # a remade file is run again
+            wanted["recording_sha256"] = digests[recording]  # a remade file is run again
             if (
                 row is None
                 or any(row.get(k) != v for k, v in wanted.items())
