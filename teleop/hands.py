@@ -24,7 +24,11 @@ code. Its tables:
 ``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
                the palm body in simulation, where the MJCF's are too weak to hold an object;
                ``arm_kp_scale``: a factor on the stiffness of the servos on the palm body and
-               above it (arm, wrist, floating base), where the MJCF's lag a moving hand.
+               above it (arm, wrist, floating base), where the MJCF's lag a moving hand;
+               ``finger_torque``: the most torque (N m) those finger servos exert (MuJoCo's
+               actuator ``forcerange``, within the MJCF's own where it has one), so that a
+               finger commanded deep inside the object presses it as a real finger's motor
+               would, not with its stiffness times the depth (default: the MJCF's limit).
 ``[grip]``     ``squeeze`` (rad, default 0: off): once two of the human's fingertips touch the
                object, the servo targets of the ``close`` joints (joint -> +1 or -1,
                the direction that closes it) are moved that far past the retargeted pose, so
@@ -116,6 +120,7 @@ class HandConfig:
     collision_margin: float = 0.002
     finger_kp: float | None = None
     arm_kp_scale: float = 1.0
+    finger_torque: float | None = None  # N m; None: the MJCF's limit
     grip: GripSettings = field(default_factory=lambda: GripSettings())
 
 
@@ -473,17 +478,16 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
 
 
 def _parse_sim(where: Path, sim: dict) -> dict:
-    """``[sim]``: the ``HandConfig`` fields ``finger_kp`` and ``arm_kp_scale``."""
-    _known_keys(where, sim, "sim", {"finger_kp", "arm_kp_scale"})
-    finger_kp = sim.get("finger_kp")
-    arm_kp_scale = sim.get("arm_kp_scale", 1.0)
-    for key, value in (("finger_kp", finger_kp), ("arm_kp_scale", arm_kp_scale)):
+    """``[sim]``: the ``HandConfig`` fields ``finger_kp``, ``arm_kp_scale`` and
+    ``finger_torque``."""
+    keys = ("finger_kp", "arm_kp_scale", "finger_torque")
+    _known_keys(where, sim, "sim", set(keys))
+    values = {key: sim.get(key) for key in keys}
+    values["arm_kp_scale"] = sim.get("arm_kp_scale", 1.0)
+    for key, value in values.items():
         if value is not None and (not is_finite_number(value) or value <= 0):
             raise _fail(where, f"sim.{key} must be a number > 0, got {value!r}")
-    return {
-        "finger_kp": None if finger_kp is None else float(finger_kp),
-        "arm_kp_scale": float(arm_kp_scale),
-    }
+    return {key: None if value is None else float(value) for key, value in values.items()}
 
 
 # ---------------------------------------------------------------------------------------------

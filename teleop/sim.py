@@ -123,7 +123,7 @@ class RobotScene:
                     "affine position servo; teleop drives joints by position"
                 )
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
-        self._stiffen(config.finger_kp, config.arm_kp_scale)
+        self._stiffen(config.finger_kp, config.arm_kp_scale, config.finger_torque)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
         ids = np.array([a for a, _, _ in self.actuated], dtype=int)
         self._act = ids
@@ -136,9 +136,12 @@ class RobotScene:
         self.max_object_speed = MAX_OBJECT_SPEED  # m/s: a faster object is a divergence
         self.reset(object_pose, settle)
 
-    def _stiffen(self, finger_kp: float | None, arm_scale: float) -> None:
-        """Servos of the joints below the palm body get stiffness ``finger_kp``; those on the
-        palm body and above it theirs times ``arm_scale``. Equilibria stay where they were."""
+    def _stiffen(
+        self, finger_kp: float | None, arm_scale: float, finger_torque: float | None
+    ) -> None:
+        """Servos of the joints below the palm body get stiffness ``finger_kp`` and at most
+        ``finger_torque``; those on the palm body and above it their stiffness times
+        ``arm_scale``. Equilibria stay where they were."""
         m = self.model
         palm = m.body(PREFIX + self.robot.config.palm).id
         for a, _, _ in self.actuated:
@@ -146,6 +149,12 @@ class RobotScene:
             while body not in (0, palm):
                 body = m.body_parentid[body]
             finger = body == palm and own != palm
+            if finger and finger_torque is not None:  # within the MJCF's own limit, if any
+                lo, hi = (
+                    m.actuator_forcerange[a] if m.actuator_forcelimited[a] else (-np.inf, np.inf)
+                )
+                m.actuator_forcerange[a] = (max(lo, -finger_torque), min(hi, finger_torque))
+                m.actuator_forcelimited[a] = 1
             if finger and finger_kp is not None:
                 ratio = finger_kp / abs(m.actuator_biasprm[a, 1])
             elif not finger:

@@ -92,6 +92,7 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (('wrist = "w"', '"wri\\nst" = "w"'), "keypoints.wri\\nst: not a joint name"),
         (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp_scale = 0"), "sim.arm_kp_scale must be"),
         (("scale = 1.0", "scale = 1.0\n[sim]\nfinger_kp = true"), "sim.finger_kp must be"),
+        (("scale = 1.0", "scale = 1.0\n[sim]\nfinger_torque = -1"), "sim.finger_torque must be"),
         (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp = 3"), "unknown sim keys ['arm_kp']"),
         (("scale = 1.0", "scale = 1.0\n[grip]\nsqueeze = 0.3"), "grip.squeeze needs grip.close"),
         (("scale = 1.0", "scale = 1.0\n[grip]\nclose = { j = 2 }"), "grip.close must be"),
@@ -205,6 +206,7 @@ PLAUSIBLE_KEYS = [
     "sim",
     "finger_kp",
     "arm_kp_scale",
+    "finger_torque",
     "name",
 ]
 PLAUSIBLE_VALUES = st.sampled_from(

@@ -36,3 +36,27 @@ def test_sim_servos_are_stiffened_as_the_toml_says_and_hold_the_same_targets(han
 
         assert np.isclose(ctrl(raw, r), ctrl(m, a)), name
     assert config.arm_kp_scale == 3.0
+
+
+def test_finger_servos_exert_at_most_the_tomls_finger_torque(tmp_path):
+    """A finger commanded far past where it is (as into an object) pushes with its motor's
+    limit, not with its stiffness times the error; the arm is not limited by it."""
+    toml = load_robot("adroit").config.source.read_text()
+    assert "finger_torque" in toml
+    limited = tmp_path / "adroit.toml"
+    limited.write_text(toml.replace("finger_torque = ", "finger_torque = 0.1  #"))
+    scene = RobotScene(str(limited), settle=0.0)
+    m, d = scene.model, scene.data
+    fingers = [
+        i
+        for i, n in enumerate(scene.joint_names)
+        if n.removeprefix(PREFIX)[:2] in ("FF", "MF", "RF", "LF")
+    ]
+    arm = [i for i, n in enumerate(scene.joint_names) if n.removeprefix(PREFIX)[:2] == "AR"]
+    assert fingers and arm
+    targets = d.qpos[scene.actuated_qpos].copy()
+    targets[fingers] += 1.0  # a radian of flexion past the pose: 5 N m at finger_kp 5
+    scene.step(targets, 0.002)
+    force = np.abs(d.actuator_force[[scene.actuated[i][0] for i in fingers]])
+    assert force.max() <= 0.1 + 1e-9 and force.max() > 0.099
+    assert not m.actuator_forcelimited[[scene.actuated[i][0] for i in arm]].any()
