@@ -29,6 +29,7 @@ import numpy as np
 from estimator.camera import Intrinsics, depth_mm_to_m, transform_points
 from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.snap import MAX_SHIFT
 
 if TYPE_CHECKING:
     from estimator.infer import HandPose, HandPoseEstimator, Separation
@@ -50,6 +51,36 @@ SEPARATION_HELP = (
 SHAPE_CONFIDENCE = 0.3
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
 DEFAULT_RESAMPLES = 1
+
+
+@dataclass(frozen=True)
+class EstimateSettings:
+    """How ``teleop.run`` reads the hand from depth and steadies it (its estimate options):
+    the ``checkpoint`` (None: the shipped one), the hand-object ``separation``, the shape hold's
+    ``shape_confidence`` (0: off) and the contact snap's reach ``contact_snap`` (m; 0: off)."""
+
+    checkpoint: str | None = None
+    separation: str = DEFAULT_SEPARATION
+    shape_confidence: float = SHAPE_CONFIDENCE
+    contact_snap: float = MAX_SHIFT
+
+    def check(self) -> EstimateSettings:
+        """These settings, or a one-line TeleopError naming the option no run could take."""
+        separation_named(self.separation)
+        if not 0.0 <= self.shape_confidence <= 1.0:  # NaN too
+            raise TeleopError(f"--shape-confidence must be in [0, 1], not {self.shape_confidence}")
+        if not 0.0 <= self.contact_snap <= 0.1:
+            raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {self.contact_snap}")
+        return self
+
+    def row(self) -> dict:
+        """The settings as the figures of a run record them."""
+        return {
+            "checkpoint": self.checkpoint,
+            "separation": self.separation,
+            "shape_confidence": self.shape_confidence,
+            "contact_snap": self.contact_snap,
+        }
 
 
 @dataclass(frozen=True)

@@ -81,7 +81,12 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
-from teleop.perception import DEFAULT_SEPARATION, SEPARATION_HELP, SHAPE_CONFIDENCE
+from teleop.perception import (
+    DEFAULT_SEPARATION,
+    SEPARATION_HELP,
+    SHAPE_CONFIDENCE,
+    EstimateSettings,
+)
 from teleop.snap import MAX_SHIFT
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
@@ -126,18 +131,14 @@ def run(
     shape_confidence: float = SHAPE_CONFIDENCE,
     contact_snap: float = MAX_SHIFT,
 ) -> dict:
-    from teleop.perception import separation_named
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
     if source not in ("estimate", "truth"):
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
     if not 0.0 <= min_confidence <= 1.0:  # NaN too: it would hold every frame
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
-    if not 0.0 <= shape_confidence <= 1.0:
-        raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
-    if not 0.0 <= contact_snap <= 0.1:
-        raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {contact_snap}")
-    separation_named(separation)  # an unknown name fails before any work
+    # an unknown separation or a setting out of range fails before any work
+    estimate = EstimateSettings(checkpoint, separation, shape_confidence, contact_snap).check()
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
         raise TeleopError(
@@ -151,19 +152,7 @@ def run(
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(
-            rec,
-            tmp,
-            hand,
-            video,
-            source,
-            checkpoint,
-            min_confidence,
-            progress,
-            object_mesh,
-            separation,
-            grip,
-            shape_confidence=shape_confidence,
-            contact_snap=contact_snap,
+            rec, tmp, hand, video, source, estimate, min_confidence, progress, object_mesh, grip
         )
         metrics["input"] = str(input_path)
         if separation != "none":
@@ -191,13 +180,10 @@ class _Stages:
         rec,
         hand: str,
         source: str,
-        checkpoint: str | None,
+        estimate: EstimateSettings,
         min_confidence: float,
-        separation: str,
         grip: bool,
         obj,
-        shape_confidence: float,
-        contact_snap: float,
     ):
         from teleop.grip import Grip
         from teleop.hands import load_robot
@@ -212,7 +198,9 @@ class _Stages:
         self.perception = (
             Perception(intr, rec.camera_to_world)
             if source == "truth"
-            else Perception.from_checkpoint(intr, rec.camera_to_world, checkpoint, separation)
+            else Perception.from_checkpoint(
+                intr, rec.camera_to_world, estimate.checkpoint, estimate.separation
+            )
         )
         self.scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
         robot = load_robot(hand)
@@ -224,10 +212,10 @@ class _Stages:
             if grip and obj is not None and settings.squeeze > 0
             else None
         )
-        self.shape = ShapeHold(shape_confidence)
+        self.shape = ShapeHold(estimate.shape_confidence)
         self.snap = (
-            ContactSnap(obj, float(self.scene.object_start[2]), contact_snap)
-            if contact_snap > 0 and source == "estimate" and obj is not None
+            ContactSnap(obj, float(self.scene.object_start[2]), estimate.contact_snap)
+            if estimate.contact_snap > 0 and source == "estimate" and obj is not None
             else None
         )
 
@@ -268,17 +256,15 @@ def _run(
     hand: str,
     video: bool,
     source: str,
-    checkpoint: str | None,
+    estimate: EstimateSettings,
     min_confidence: float,
     progress: bool,
     object_mesh: str | None = None,
-    separation: str = DEFAULT_SEPARATION,
     grip: bool = True,
     obj=None,
-    shape_confidence: float = SHAPE_CONFIDENCE,
-    contact_snap: float = MAX_SHIFT,
 ) -> dict:
-    """The stages of the module docstring over ``rec``, into ``folder``; the metrics. ``obj``:
+    """The stages of the module docstring over ``rec``, into ``folder``, the estimate read
+    with ``estimate`` (when ``source`` is ``"estimate"``); the metrics. ``obj``:
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
     the recording (or ``object_mesh``) names."""
     from estimator.camera import transform_points
@@ -289,18 +275,7 @@ def _run(
 
     fps = rec.fps or 30.0
     obj = obj if obj is not None else recorded_object(rec.meta, object_mesh)
-    stages = _Stages(
-        rec,
-        hand,
-        source,
-        checkpoint,
-        min_confidence,
-        separation,
-        grip,
-        obj,
-        shape_confidence,
-        contact_snap,
-    )
+    stages = _Stages(rec, hand, source, estimate, min_confidence, grip, obj)
     scene, retargeter = stages.scene, stages.retargeter
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
@@ -362,7 +337,15 @@ def lifts(rec, obj, hand: str) -> bool:
     the loop of ``run`` without video, keeping nothing."""
     with tempfile.TemporaryDirectory() as folder:
         metrics = _run(
-            rec, Path(folder), hand, False, "truth", None, MIN_CONFIDENCE, False, obj=obj
+            rec,
+            Path(folder),
+            hand,
+            False,
+            "truth",
+            EstimateSettings(),
+            MIN_CONFIDENCE,
+            False,
+            obj=obj,
         )
     return bool(metrics["grasp_success"])
 

@@ -66,7 +66,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
-from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE
+from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE, EstimateSettings
 from teleop.snap import MAX_SHIFT
 
 SOURCES = ("truth", "estimate")
@@ -104,16 +104,13 @@ def run_one(
     recording: Path,
     hand: str,
     source: str,
-    checkpoint: str | None = None,
-    separation: str = DEFAULT_SEPARATION,
+    estimate: EstimateSettings | None = None,
     grasp_eval: bool = False,
     grip: bool = True,
-    shape_confidence: float = SHAPE_CONFIDENCE,
-    contact_snap: float = MAX_SHIFT,
 ) -> dict:
-    """One ``teleop.run`` of ``recording`` (no video; ``separation``, ``shape_confidence`` and
-    ``contact_snap`` for the estimate): the row of the report; with ``grasp_eval``, a lifted
-    run's grasp scored by ``teleop.grasp_eval``."""
+    """One ``teleop.run`` of ``recording`` (no video; ``estimate`` for the estimate): the row of
+    the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
+    estimate = estimate or EstimateSettings()
     from teleop.recording import load_recording, recorded_object
     from teleop.run import run
 
@@ -139,12 +136,12 @@ def run_one(
             f"{tmp}/run",
             video=False,
             source=source,
-            checkpoint=checkpoint,
-            separation=separation if source == "estimate" else "none",
+            checkpoint=estimate.checkpoint,
+            separation=estimate.separation if source == "estimate" else "none",
             grip=grip,
             progress=False,
-            shape_confidence=shape_confidence,
-            contact_snap=contact_snap,
+            shape_confidence=estimate.shape_confidence,
+            contact_snap=estimate.contact_snap,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
@@ -157,7 +154,7 @@ def run_one(
         "recording": _key(recording),
         "source": source,
         "intent": "reach" if reach else "grasp",
-        **_settings(hand, source, checkpoint, separation, grip, shape_confidence, contact_snap),
+        **_settings(hand, source, estimate, grip),
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
@@ -212,25 +209,18 @@ def _end_row(obj, human: float, metrics: dict) -> dict:
     }
 
 
-def _settings(
-    hand: str,
-    source: str,
-    checkpoint: str | None,
-    separation: str,
-    grip: bool,
-    shape_confidence: float = SHAPE_CONFIDENCE,
-    contact_snap: float = MAX_SHIFT,
-) -> dict:
-    """What a row was run with: a resumed bench reruns the rows of other settings."""
-    estimate = source == "estimate"
-    return {
-        "hand": hand,
-        "checkpoint": checkpoint if estimate else None,
-        "separation": separation if estimate else "none",
-        "shape_confidence": shape_confidence if estimate else None,
-        "contact_snap": contact_snap if estimate else None,
-        "grip": grip,
+def _settings(hand: str, source: str, estimate: EstimateSettings, grip: bool) -> dict:
+    """What a row was run with: a resumed bench reruns the rows of other settings. A truth
+    row has no estimate settings."""
+    if source == "estimate":
+        return {"hand": hand, **estimate.row(), "grip": grip}
+    none = {
+        "checkpoint": None,
+        "separation": "none",
+        "shape_confidence": None,
+        "contact_snap": None,
     }
+    return {"hand": hand, **none, "grip": grip}
 
 
 def _grasp_scores(run: str, hand: str) -> dict:
@@ -353,35 +343,20 @@ def _check_sources(sources: tuple[str, ...]) -> None:
         )
 
 
-def _check_settings(
-    sources: tuple[str, ...], separation: str, shape_confidence: float, contact_snap: float
-) -> None:
-    """A TeleopError for a setting no run could take."""
-    from teleop.perception import separation_named
-
-    _check_sources(sources)
-    separation_named(separation)
-    if not 0.0 <= shape_confidence <= 1.0:
-        raise TeleopError(f"--shape-confidence must be in [0, 1], not {shape_confidence}")
-    if not 0.0 <= contact_snap <= 0.1:
-        raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {contact_snap}")
-
-
 def bench(
     recordings: list[Path],
     hand: str = "adroit",
     sources: tuple[str, ...] = SOURCES,
     out: str | Path | None = None,
-    checkpoint: str | None = None,
+    estimate: EstimateSettings | None = None,
     progress: bool = True,
-    separation: str = DEFAULT_SEPARATION,
     grasp_eval: bool = False,
     grip: bool = True,
-    shape_confidence: float = SHAPE_CONFIDENCE,
-    contact_snap: float = MAX_SHIFT,
 ) -> dict:
-    """Every recording under every source; the report (module docstring)."""
-    _check_settings(sources, separation, shape_confidence, contact_snap)
+    """Every recording under every source, the estimate read with ``estimate``; the report
+    (module docstring)."""
+    _check_sources(sources)
+    estimate = (estimate or EstimateSettings()).check()
     if not recordings:
         raise TeleopError("grasp transfer needs at least one recording")
     log = None
@@ -398,26 +373,14 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            wanted = _settings(
-                hand, source, checkpoint, separation, grip, shape_confidence, contact_snap
-            )
+            wanted = _settings(hand, source, estimate, grip)
             wanted["recording_sha256"] = digests[recording]  # a remade file is run again
             if (
                 row is None
                 or any(row.get(k) != v for k, v in wanted.items())
                 or (grasp_eval and row["success"] and "grasp_lift" not in row)
             ):
-                row = run_one(
-                    recording,
-                    hand,
-                    source,
-                    checkpoint,
-                    separation,
-                    grasp_eval,
-                    grip,
-                    shape_confidence,
-                    contact_snap,
-                )
+                row = run_one(recording, hand, source, estimate, grasp_eval, grip)
                 row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
@@ -426,9 +389,9 @@ def bench(
             bar.update(1)
     return {
         "hand": hand,
-        "separation": separation,
-        "shape_confidence": shape_confidence,
-        "contact_snap": contact_snap,
+        "separation": estimate.separation,
+        "shape_confidence": estimate.shape_confidence,
+        "contact_snap": estimate.contact_snap,
         "recordings": len(recordings),
         "sources": {s: summarise(r) for s, r in rows.items()},
         "runs": [r for s in sources for r in rows[s]],
@@ -486,8 +449,12 @@ def main(argv: list[str] | None = None) -> int:
     from teleop.recording_sets import END, REACH, recording_files, seeded_set
 
     sources = tuple(s for s in args.sources.split(",") if s)
+    estimate = EstimateSettings(
+        args.checkpoint, args.separation, args.shape_confidence, args.contact_snap
+    )
     # before any recording is made, even where the rows would be reused
-    _check_settings(sources, args.separation, args.shape_confidence, args.contact_snap)
+    _check_sources(sources)
+    estimate.check()
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
     reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
     ends = QUICK_END_COUNT if args.quick else END_COUNT
@@ -503,13 +470,10 @@ def main(argv: list[str] | None = None) -> int:
         args.hand,
         sources,
         args.out,
-        args.checkpoint,
+        estimate,
         not args.quiet,
-        args.separation,
         args.grasp_eval,
         not args.no_grip,
-        args.shape_confidence,
-        args.contact_snap,
     )
     if args.json:
         print(json.dumps(report))

@@ -10,6 +10,7 @@ import pytest
 import teleop.transfer as tr
 from teleop import TeleopError
 from teleop.cli import run as run_cli
+from teleop.perception import EstimateSettings
 
 
 def _poses(
@@ -80,9 +81,9 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     assert row["fingertip_tracking_mm"] < 5.0 and row["loop_fps"] > 0
     calls = []
 
-    def fake_run(rec, hand, source, ckpt, sep, grasp_eval, grip, shape, snap):
-        calls.append((source, sep))
-        return {**row, **tr._settings(hand, source, ckpt, sep, grip, shape, snap), "source": source}
+    def fake_run(rec, hand, source, estimate, grasp_eval, grip):
+        calls.append((source, estimate.separation))
+        return {**row, **tr._settings(hand, source, estimate, grip), "source": source}
 
     monkeypatch.setattr(tr, "run_one", fake_run)
     out = tmp_path / "bench"
@@ -93,18 +94,20 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     again = tr.bench([short_recording], out=out, progress=False)
     assert len(calls) == 2  # both reused
     assert again["sources"] == first["sources"]
-    tr.bench([short_recording], out=out, progress=False, separation="none")
+    sep_none = EstimateSettings(separation="none")
+    tr.bench([short_recording], out=out, progress=False, estimate=sep_none)
     assert calls[2:] == [("estimate", "none")]  # another separation: the estimate is run again
     assert json.loads((out / "runs.jsonl").read_text().splitlines()[0])["source"] == "truth"
     copy = tmp_path / short_recording.parent.name / short_recording.name  # the same key
     copy.parent.mkdir()
     copy.write_bytes(short_recording.read_bytes())
-    tr.bench([copy], out=out, progress=False, separation="none")
+    tr.bench([copy], out=out, progress=False, estimate=sep_none)
     assert len(calls) == 3  # the same bytes: reused
     copy.write_bytes(short_recording.read_bytes() + b"\0")  # a recording made anew
-    tr.bench([copy], out=out, progress=False, separation="none")
+    tr.bench([copy], out=out, progress=False, estimate=sep_none)
     assert calls[3:] == [("truth", "none"), ("estimate", "none")]
-    tr.bench([copy], out=out, progress=False, separation="none", contact_snap=0.0)
+    snap_off = EstimateSettings(separation="none", contact_snap=0.0)
+    tr.bench([copy], out=out, progress=False, estimate=snap_off)
     assert calls[5:] == [("estimate", "none")]  # another contact snap: the estimate alone
 
 
