@@ -20,6 +20,10 @@ nothing known of the object:
 The crop comes back whole (nothing is separated) when what would be kept is fewer than
 ``min_points`` or under ``min_kept`` of the crop: a seed that fell off the hand, or a hand that
 the object hides.
+
+Growth cannot part a held object from the fingers that touch it. ``grow-mask`` then runs a
+learned per-point hand mask (``estimator.handmask``, trained on the labels that interacting and
+augmented samples carry) over what growth kept, and drops the points it reads as the object's.
 """
 
 from __future__ import annotations
@@ -48,6 +52,8 @@ class Separation:
         seed_radius: crop points this near a seed (metres) mark their surface as the hand's.
         min_kept: keep the whole crop when the separated hand would be under this fraction of it.
         min_points: or under this many points.
+        mask: whether the learned hand mask (the shipped one, ``estimator.handmask``) then drops
+            the points it reads as the object's from what was kept.
     """
 
     jump_px: float = 16.0
@@ -56,6 +62,7 @@ class Separation:
     seed_radius: float = 0.03
     min_kept: float = 0.2
     min_points: int = 50
+    mask: bool = False
 
 
 # The named settings a command line offers (``--separation NAME``); "none" separates nothing.
@@ -67,6 +74,7 @@ SEPARATIONS: Final[dict[str, Separation | None]] = {
     "grow": Separation(),
     "grow-tight": Separation(jump_px=4.0, jump_min=0.005),
     "grow-loose": Separation(jump_px=32.0, jump_min=0.032),
+    "grow-mask": Separation(mask=True),
 }
 
 

@@ -6,11 +6,13 @@ Per frame (``Perception.see``), as a calibrated tabletop rig does:
    depth;
 2. the Augmented Autoencoder (``estimator.infer``) finds the hand, cropping around the last
    estimate's centroid when there is one, and looking again from scratch when it lost it there;
-   with a ``separation`` (``estimator.separation``; ``DEFAULT_SEPARATION``, ``"grow"``, unless
-   told ``"none"``), a crop around the last
-   estimate keeps only the surfaces depth-connected to that estimate's seed joints (its palm,
-   ``estimator.skeleton.PALM``, unless the settings say otherwise) before the network sees it,
-   so that an object standing apart from the hand does not reach it;
+   with a ``separation`` (``estimator.separation``; ``DEFAULT_SEPARATION``, ``"grow-mask"``,
+   unless told ``"none"``), a crop around the last estimate keeps only the surfaces
+   depth-connected to that estimate's seed joints (its palm, ``estimator.skeleton.PALM``, unless
+   the settings say otherwise) before the network sees it, so that an object standing apart
+   from the hand does not reach it, and the learned hand mask (``estimator.handmask``) then
+   drops the points of what remains that it reads as the object's (a held object, which touches
+   the fingers);
 3. the joints move from the camera frame to the world (``camera_to_world``).
 
 ``Perception.given`` takes joints already known in the camera frame (a recording's truth): step
@@ -35,14 +37,17 @@ if TYPE_CHECKING:
     from estimator.infer import HandPose, HandPoseEstimator, Separation
 
 TABLE_CUT = 0.008  # m above the table top: depth below this is the table
-# The separation teleop.run, perception_eval and transfer use unless told otherwise: on the
-# seeded set's version 2 it lifts 13 of 96 objects against 4 without, pushes 12% of them before
-# the grasp against 46%, and leaves all 16 that the hand never grasped on the table, against 12
-# (RESULTS.md).
-DEFAULT_SEPARATION = "grow"
+# The separation teleop.run, perception_eval and transfer use unless told otherwise: growth,
+# then the learned hand mask. On the seeded set's version 3, with the shipped checkpoint, the
+# recordings' mean error is 14.9 mm against 17.6 with growth alone (the wrist in lift and hold
+# 9.8 / 11.3 against 17.1 / 20.1), and the estimate-driven Adroit lifts as many objects (32 of
+# 96) while it pushes 7% of them before the grasp against 14% (RESULTS.md). Growth alone, against
+# none, on version 2: 13 of 96 lifted against 4, 12% pushed against 46%.
+DEFAULT_SEPARATION = "grow-mask"
 SEPARATION_HELP = (
-    "hand-object separation before the network: grow (default), none, "
-    "grow-tight or grow-loose (estimator.separation)"
+    "hand-object separation before the network: grow-mask (default: grow, then the "
+    "learned hand mask), grow, none, grow-tight or grow-loose (estimator.separation, "
+    "estimator.handmask)"
 )
 # Below this confidence teleop.run keeps the hand's shape from the last frame at or above it
 # (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 36 of 96 objects
@@ -109,6 +114,7 @@ class Perception:
         self.camera_to_world = camera_to_world  # (4, 4)
         self.estimator = estimator
         self.separation = separation
+        self.mask = _hand_mask() if separation is not None and separation.mask else None
         self.separation_s: list[float] = []  # seconds of each separation step run
         self._center: np.ndarray | None = None  # the last joints' centroid, camera frame
         self._joints: np.ndarray | None = None  # (21, 3) the last joints, camera frame
@@ -166,6 +172,9 @@ class Perception:
         t0 = time.perf_counter()
         seeds = self._joints[list(self.separation.seed_joints)]
         found = separate(found, seeds, self.intrinsics, self.separation)
+        if self.mask is not None:
+            keep = self.mask.keep(found.points)
+            found = type(found)(found.points[keep], found.center, found.pixels[keep])
         self.separation_s.append(time.perf_counter() - t0)
         return self.estimator.predict_points([found.points])[0]
 
@@ -215,6 +224,17 @@ class ShapeHold:
         self.frames += 1
         palm = self._palm
         return self._shape + (joints[palm].mean(axis=0) - self._shape[palm].mean(axis=0))
+
+
+@lru_cache(maxsize=1)
+def _hand_mask():
+    """The shipped learned hand mask (``estimator.handmask``), loaded once."""
+    from estimator.handmask import load_mask
+
+    try:
+        return load_mask()
+    except EstimatorError as e:
+        raise TeleopError(str(e)) from None
 
 
 def separation_named(name: str) -> Separation | None:

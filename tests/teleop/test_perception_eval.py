@@ -165,7 +165,7 @@ def test_truth_scores_zero_and_the_estimator_finite_numbers(short_recording, tmp
     assert list(truth["phases"]) == ["approach", "descend", "close", "lift", "hold"]
     assert truth["splits"]["train"]["frames"] == truth["frames"]
     capsys.readouterr()
-    for separation in ("none", "grow"):
+    for separation in ("none", "grow", "grow-mask"):
         out = tmp_path / f"{separation}.json"
         assert (
             pe.main(
@@ -186,6 +186,6 @@ def test_truth_scores_zero_and_the_estimator_finite_numbers(short_recording, tmp
         assert 0 < result["mean_mm"] < 80 and np.isfinite(result["confidence_spearman"])
         assert all(np.isfinite(result["phases"][p]["tip_mm"]) for p in truth["phases"])
         assert result["per_recording"][0]["object"] == "mug_001"
-        assert ("separation_ms" in result) == (separation == "grow")
+        assert ("separation_ms" in result) == (separation != "none")
         printed = capsys.readouterr().out.splitlines()
         assert printed[0].startswith("| phase |") and json.loads(printed[-1])["frames"]

@@ -10,7 +10,7 @@ import pytest
 import teleop.transfer as tr
 from teleop import TeleopError
 from teleop.cli import run as run_cli
-from teleop.perception import EstimateSettings
+from teleop.perception import DEFAULT_SEPARATION, EstimateSettings
 
 
 def _poses(
@@ -88,7 +88,8 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     monkeypatch.setattr(tr, "run_one", fake_run)
     out = tmp_path / "bench"
     first = tr.bench([short_recording], out=out, progress=False)
-    assert calls == [("truth", "grow"), ("estimate", "grow")] and len(first["runs"]) == 2
+    default = DEFAULT_SEPARATION
+    assert calls == [("truth", default), ("estimate", default)] and len(first["runs"]) == 2
     with (out / "runs.jsonl").open("a") as f:
         f.write('{"recording": "cut sh')  # a line a killed run left half written
     again = tr.bench([short_recording], out=out, progress=False)
