@@ -56,7 +56,7 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
                     ContactPlaces``: how far, on the object, the robot's contacts are from
                     the human's fingertip contacts; with true joints and per-frame object
-                    poses), and the settings (``separation`` when one is on,
+                    poses), and the estimate's settings (``separation`` when one is on,
                     ``shape_confidence`` and ``contact_snap`` for the estimate);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
@@ -155,9 +155,9 @@ def run(
             rec, tmp, hand, video, source, estimate, min_confidence, progress, object_mesh, grip
         )
         metrics["input"] = str(input_path)
-        if separation != "none":
-            metrics["separation"] = separation
-        if source == "estimate":
+        if source == "estimate":  # the settings that made the estimate; truth has none
+            if separation != "none":
+                metrics["separation"] = separation
             metrics["shape_confidence"] = shape_confidence
             metrics["contact_snap"] = contact_snap
         if object_mesh is not None:  # what teleop.grasp_eval needs to score this run
