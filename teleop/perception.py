@@ -50,9 +50,10 @@ SEPARATION_HELP = (
     "estimator.handmask)"
 )
 # Below this confidence teleop.run keeps the hand's shape from the last frame at or above it
-# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 36 of 96 objects
-# against 28 without (with the contact snap; 24 against 19 without the snap, on an earlier make
-# of the set); 0.4 lifted 7 of the first 24 train-split ones, 0.3 8, none 6 (RESULTS.md).
+# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 32 of 96 objects
+# against 30 without (with the mask, the contact snap and Adroit's finger torque limit; 24
+# against 19 with growth alone, no snap and no limit, on an earlier make of the set); chosen
+# there on the first 24 train-split ones: 0.4 lifted 7, 0.3 8, none 6 (RESULTS.md).
 SHAPE_CONFIDENCE = 0.3
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
 DEFAULT_RESAMPLES = 1
