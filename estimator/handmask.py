@@ -16,7 +16,8 @@ added. ``HandMaskNet`` learns that label per point:
   feature (2w -> 4w), and a per-point MLP over [local, global] (6w -> 2w -> w -> 1) giving the
   logit of "object" (w = 32: 26 k weights);
 - trained with binary cross-entropy on equal shares of interacting samples and augmented clean
-  samples (objects held, near and apart), Adam, a cosine learning rate.
+  samples (objects held, near and apart), each cloud read on a random half of its points, Adam,
+  a cosine learning rate; a killed training resumes from its last save (``train``).
 
 ``HandMask.keep`` drops the points whose object probability is over ``threshold`` and keeps the
 crop whole when fewer than ``min_kept`` of it would stay (a mask that sees no hand is wrong); a
@@ -238,6 +239,9 @@ def data_lineage(folders: list[str]) -> dict:
     return out
 
 
+RESUME_EVERY = 500  # steps between the saves a killed training resumes from
+
+
 def train(
     folders: list[str],
     out: str | os.PathLike,
@@ -247,9 +251,15 @@ def train(
     seed: int = 0,
     config: MaskConfig = MaskConfig(),
     progress: bool = True,
+    save_every: int = RESUME_EVERY,
 ) -> Path:
-    """Train a mask on the shards of ``folders``; its file ``out/hand-mask.pt``."""
+    """Train a mask on the shards of ``folders``; its file ``out/hand-mask.pt``. Every
+    ``save_every`` steps the state is saved to ``out/hand-mask.partial.pt``; a training
+    started again with the same settings continues from there, bit for bit."""
     from tqdm import tqdm
+
+    from estimator.checkpoint import save_checkpoint
+    from estimator.io import load_weights_only
 
     torch.manual_seed(seed)
     g = torch.Generator().manual_seed(seed)
@@ -259,8 +269,33 @@ def train(
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: 0.02 + 0.98 * 0.5 * (1 + math.cos(math.pi * s / steps))
     )
-    t0, losses = time.time(), []
-    for _ in tqdm(range(steps), desc="hand mask", disable=not progress, dynamic_ncols=True):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    partial = out / "hand-mask.partial.pt"
+    settings = {
+        "data": [str(f) for f in folders],
+        "steps": steps,
+        "batch": batch,
+        "lr": lr,
+        "seed": seed,
+        "config": asdict(config),
+    }
+    start, losses, seconds = 0, [], 0.0
+    if partial.is_file():
+        state = load_weights_only(partial, "hand-mask training state")
+        if not isinstance(state, dict) or state.get("settings") != settings:
+            raise EstimatorError(
+                f"{partial}: a training with other settings; remove it or use another --out"
+            )
+        net.load_state_dict(state["net"])
+        opt.load_state_dict(state["opt"])
+        sched.load_state_dict(state["sched"])
+        g.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        start, losses, seconds = state["step"], list(state["losses"]), state["seconds"]
+    t0 = time.time()
+    bar = tqdm(range(start, steps), desc="hand mask", disable=not progress, dynamic_ncols=True)
+    for step in bar:
         x, y = data.batch(batch, g)
         loss = nn.functional.binary_cross_entropy_with_logits(net(x), y)
         opt.zero_grad()
@@ -268,19 +303,32 @@ def train(
         opt.step()
         sched.step()
         losses.append(loss.item())
-    path = Path(out) / "hand-mask.pt"
-    path.parent.mkdir(parents=True, exist_ok=True)
+        if (step + 1) % save_every == 0 and step + 1 < steps:
+            state = {
+                "settings": settings,
+                "net": net.state_dict(),
+                "opt": opt.state_dict(),
+                "sched": sched.state_dict(),
+                "generator": g.get_state(),
+                "torch_rng": torch.get_rng_state(),
+                "step": step + 1,
+                "losses": losses,
+                "seconds": seconds + time.time() - t0,
+            }
+            save_checkpoint(partial, state)
+    path = out / "hand-mask.pt"
     info = {
-        "data": [str(f) for f in folders],
+        "data": settings["data"],
         "data_made_with": data_lineage(folders),
         "steps": steps,
         "batch": batch,
         "lr": lr,
         "seed": seed,
-        "train_seconds": round(time.time() - t0, 1),
+        "train_seconds": round(seconds + time.time() - t0, 1),
         "final_loss": round(float(np.mean(losses[-100:])), 4),
     }
     save_mask(path, net.eval(), config, info)
+    partial.unlink(missing_ok=True)
     return path
 
 

@@ -4,11 +4,12 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+import torch
 
 import estimator.infer
 from estimator.cli import run as run_cli
 from estimator.errors import EstimatorError
-from estimator.handmask import evaluate, load_mask, main, save_mask, train
+from estimator.handmask import HandMaskNet, evaluate, load_mask, main, save_mask, train
 from estimator.io import read_npz
 from estimator.shards import list_shards
 from estimator.synth.generate import generate
@@ -41,6 +42,31 @@ def test_a_trained_mask_tells_object_points_from_the_hands_better_than_keeping_a
     # keeping every point is right on the hand's share of them; the mask must beat that
     assert figures["accuracy"] > 1 - object_share + 0.03
     assert 0 < figures["object_recall"] <= 1 and figures["hand_points_dropped"] < 0.2
+
+
+def test_a_killed_training_resumes_bit_for_bit(data, tmp_path, monkeypatch):
+    folders = [str(data / "inter"), str(data / "clean")]
+    whole = load_mask(train(folders, tmp_path / "whole", steps=12, progress=False))
+    forward = HandMaskNet.forward
+    calls = []
+
+    def dies_at_the_eighth_step(self, x):
+        calls.append(1)
+        if len(calls) == 8:
+            raise KeyboardInterrupt
+        return forward(self, x)
+
+    monkeypatch.setattr(HandMaskNet, "forward", dies_at_the_eighth_step)
+    with pytest.raises(KeyboardInterrupt):
+        train(folders, tmp_path / "cut", steps=12, progress=False, save_every=5)
+    assert (tmp_path / "cut" / "hand-mask.partial.pt").is_file()
+    monkeypatch.setattr(HandMaskNet, "forward", forward)
+    with pytest.raises(EstimatorError, match="other settings"):
+        train(folders, tmp_path / "cut", steps=13, progress=False, save_every=5)
+    resumed = load_mask(train(folders, tmp_path / "cut", steps=12, progress=False, save_every=5))
+    assert not (tmp_path / "cut" / "hand-mask.partial.pt").exists()
+    for k, v in whole.net.state_dict().items():
+        assert torch.equal(v, resumed.net.state_dict()[k]), k
 
 
 def test_keep_drops_the_objects_points_and_keeps_a_crop_it_would_empty(data, trained):
