@@ -12,20 +12,12 @@ from estimator.errors import EstimatorError
 from estimator.handmask import HandMaskNet, evaluate, load_mask, main, save_mask, train
 from estimator.io import read_npz
 from estimator.shards import list_shards
-from estimator.synth.generate import generate
-from estimator.synth.sampler import GenerateConfig
+from tests.estimator.tiny import tiny_shards
 
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    root = tmp_path_factory.mktemp("maskdata")
-    generate(GenerateConfig(count=12, shard_size=12, seed=5), root / "clean", progress=False)
-    generate(
-        GenerateConfig(kind="interacting", count=12, shard_size=12, seed=6),
-        root / "inter",
-        progress=False,
-    )
-    return root
+    return tiny_shards(tmp_path_factory.mktemp("maskdata"), clean=12, interacting=12)
 
 
 @pytest.fixture(scope="module")

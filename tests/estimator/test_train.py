@@ -12,21 +12,13 @@ from estimator.camera import SYNTHHANDS
 from estimator.checkpoint import export_checkpoint, load_checkpoint
 from estimator.errors import EstimatorError
 from estimator.infer import HandPoseEstimator
-from estimator.synth.generate import generate
-from estimator.synth.sampler import GenerateConfig
 from estimator.train import TrainConfig, train
+from tests.estimator.tiny import tiny_shards
 
 
 @pytest.fixture(scope="module")
 def data(tmp_path_factory):
-    root = tmp_path_factory.mktemp("data")
-    generate(GenerateConfig(count=24, shard_size=12, seed=5), root / "clean", progress=False)
-    generate(
-        GenerateConfig(kind="interacting", count=6, shard_size=6, seed=6),
-        root / "inter",
-        progress=False,
-    )
-    return root
+    return tiny_shards(tmp_path_factory.mktemp("data"), clean=24, interacting=6)
 
 
 def _config(data, **kw):
