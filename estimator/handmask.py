@@ -252,6 +252,7 @@ def train(
     config: MaskConfig = MaskConfig(),
     progress: bool = True,
     save_every: int = RESUME_EVERY,
+    command: str | None = None,
 ) -> Path:
     """Train a mask on the shards of ``folders``; its file ``out/hand-mask.pt``. Every
     ``save_every`` steps the state is saved to ``out/hand-mask.partial.pt``; a training
@@ -318,6 +319,7 @@ def train(
             save_checkpoint(partial, state)
     path = out / "hand-mask.pt"
     info = {
+        **({"command": command} if command else {}),
         "data": settings["data"],
         "data_made_with": data_lineage(folders),
         "steps": steps,
@@ -384,8 +386,17 @@ def main(argv: list[str] | None = None) -> int:
     if args.command == "train":
         if args.steps < 1 or args.batch < 2:
             raise EstimatorError("--steps must be >= 1 and --batch >= 2")
+        import shlex
+
+        words = sys.argv[1:] if argv is None else argv
         path = train(
-            args.data, args.out, args.steps, args.batch, seed=args.seed, progress=not args.quiet
+            args.data,
+            args.out,
+            args.steps,
+            args.batch,
+            seed=args.seed,
+            progress=not args.quiet,
+            command="python -m estimator.handmask " + shlex.join(words),
         )
         if args.test:
             mask = load_mask(path)
