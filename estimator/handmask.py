@@ -161,44 +161,21 @@ class _Samples:
 
     def __init__(self, folders: list[str], seed: int):
         from estimator.augment import Augmenter
-        from estimator.io import read_npz
         from estimator.objects import procedural_point_bank
-        from estimator.shards import check_shard, list_shards
+        from estimator.pools import load_pools
 
-        inter_p, inter_m, clean_p, clean_j = [], [], [], []
-        fx = fy = None
-        for folder in folders:
-            shards = list_shards(folder)
-            if not shards:
-                raise EstimatorError(f"--data {folder}: no shards in it")
-            for path in shards:
-                z = read_npz(path)
-                check_shard(path, z)
-                fx, fy = float(z["intrinsics"][0]), float(z["intrinsics"][1])
-                if str(z["kind"]) == "interacting":
-                    if "is_object" not in z:
-                        raise EstimatorError(f"{path}: an interacting shard without is_object")
-                    inter_p.append(z["points"])
-                    inter_m.append(z["is_object"])
-                else:
-                    clean_p.append(z["points"])
-                    clean_j.append(z["joints"])
-        self.inter = (
-            (torch.from_numpy(np.concatenate(inter_p)), torch.from_numpy(np.concatenate(inter_m)))
-            if inter_p
-            else None
-        )
-        self.clean = (
-            (torch.from_numpy(np.concatenate(clean_p)), torch.from_numpy(np.concatenate(clean_j)))
-            if clean_p
-            else None
-        )
-        if self.inter is None and self.clean is None:
-            raise EstimatorError("no training samples")
+        pools = load_pools(folders)
+        inter, clean = pools.get("interacting"), pools.get("clean")
+        if inter is not None and inter.is_object is None:
+            raise EstimatorError(
+                f"--data {' '.join(folders)}: an interacting shard without is_object"
+            )
+        self.inter = (inter.points, inter.is_object) if inter is not None else None
+        self.clean = (clean.points, clean.joints) if clean is not None else None
         self.augmenter = None
-        if self.clean is not None:
+        if clean is not None:
             bank, _ = procedural_point_bank("train", 512, seed)
-            self.augmenter = Augmenter(bank, fx, fy)
+            self.augmenter = Augmenter(bank, clean.fx, clean.fy)
         self.points = int((self.inter or self.clean)[0].shape[1])
 
     def batch(self, size: int, g: torch.Generator) -> tuple[torch.Tensor, torch.Tensor]:

@@ -35,6 +35,9 @@ class Pool:
     # (n,) 1 where ``clean`` is a real reconstruction target, 0 where it is a converted real
     # dataset's placeholder (``estimator.datasets``: ``clean_points_placeholder``)
     clean_weight: torch.Tensor | None = None
+    # (n, P) bool, which input points are the object's, where every shard of the kind has
+    # ``is_object`` (the synthetic interacting ones do; ``estimator.handmask`` learns it)
+    is_object: torch.Tensor | None = None
 
     def __len__(self) -> int:
         return len(self.points)
@@ -91,6 +94,9 @@ def load_pools(folders: list[str] | tuple[str, ...], progress: bool = True) -> d
                 ]
             )
             if kind == "interacting"
+            else None,
+            torch.from_numpy(np.concatenate([z["is_object"] for z in zs]))
+            if all("is_object" in z for z in zs)
             else None,
         )
     return pools
