@@ -11,12 +11,15 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   surface (a hand closing on the object: a single fingertip may graze it; a power grasp may hold
   it without the thumb's tip), and lets go when fewer than two are within ``release`` or a frame
   has no hand. A frame the teleop loop holds (too low a confidence: ``teleop.run``) keeps the
-  last press (``hold``). The fingertips are the ones the loop follows: the estimate's, or the
-  recording's true joints with ``--source truth``. While engaged, the servo targets of the
-  hand's ``close`` joints move ``squeeze`` radians past the retargeted pose in the direction
-  that closes them, ramped in over ``ramp`` seconds: a finger the object stops presses it with
-  its servo's stiffness times that offset, capped by the servo's force limit. A finger that
-  touches nothing closes a little further in the air.
+  last press (``hold``). The fingertips that engage it are the ones perceived: the estimate's,
+  or the recording's true joints with ``--source truth``; those that keep it are the ones the
+  robot follows (``teleop.run``: after the shape hold and the contact snap, which carries the
+  object with its translation held), so that an estimate drifting off an object the robot
+  carries does not drop it while the followed hand stays closed on it. While engaged, the
+  servo targets of the hand's ``close`` joints move ``squeeze`` radians past the retargeted
+  pose in the direction that closes them, ramped in over ``ramp`` seconds: a finger the object
+  stops presses it with its servo's stiffness times that offset, capped by the servo's force
+  limit. A finger that touches nothing closes a little further in the air.
 
 The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
 surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
@@ -168,20 +171,25 @@ class Grip:
         return self._last
 
     def offsets(
-        self, joints_world: np.ndarray | None, object_pose: np.ndarray, dt: float
+        self,
+        joints_world: np.ndarray | None,
+        object_pose: np.ndarray,
+        dt: float,
+        followed: np.ndarray | None = None,
     ) -> np.ndarray:
         """The offsets (rad, target order) for this frame's human joints (world; None: no
-        hand) and the object's simulated pose."""
+        hand) and the object's simulated pose. ``followed``: the joints the robot follows
+        (after the shape hold and the snap; None: ``joints_world``), whose fingertips decide
+        the release."""
         s = self.settings
         if joints_world is None or not np.isfinite(joints_world).all():
             self.engaged_s = None
+        elif self.engaged_s is None:
+            if (self._distances(joints_world, object_pose) < s.engage).sum() >= 2:
+                self.engaged_s = 0.0
         else:
-            tips = np.asarray(joints_world, dtype=np.float64)[list(TIPS)]
-            dist = self.proximity.distances(tips, object_pose)
-            if self.engaged_s is None:
-                if (dist < s.engage).sum() >= 2:
-                    self.engaged_s = 0.0
-            elif (dist < s.release).sum() < 2:
+            kept = joints_world if followed is None else followed
+            if (self._distances(kept, object_pose) < s.release).sum() < 2:
                 self.engaged_s = None
         if self.engaged_s is None:
             self._last = np.zeros_like(self._direction)
@@ -191,3 +199,7 @@ class Grip:
         ramp = 1.0 if s.ramp <= 0 else min(1.0, self.engaged_s / s.ramp)
         self._last = ramp * s.squeeze * self._direction
         return self._last
+
+    def _distances(self, joints_world: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
+        tips = np.asarray(joints_world, dtype=np.float64)[list(TIPS)]
+        return self.proximity.distances(tips, object_pose)

@@ -235,7 +235,7 @@ class _Stages:
             press = (
                 self.gripper.hold()
                 if result.held  # a held frame keeps the last press
-                else self.gripper.offsets(seen.joints_world, self.scene.object_pose(), dt)
+                else self.gripper.offsets(seen.joints_world, self.scene.object_pose(), dt, joints)
             )
             target = target + press
         stable = self.scene.step(target, dt)

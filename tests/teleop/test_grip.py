@@ -50,6 +50,17 @@ def test_it_engages_on_thumb_and_finger_ramps_in_and_lets_go():
     assert grip.frames_engaged == 4
 
 
+def test_the_followed_fingertips_decide_the_release():
+    """Engaged by the fingertips seen, the grip holds while those the robot follows (snapped to
+    the object) stay on it, though the seen ones drift off, and lets go when they leave."""
+    grip = Grip(SETTINGS, BOX, ["robot/a", "robot/b", "robot/c"])
+    near, off = _joints({THUMB: 0.005, 1: 0.005}), _joints({THUMB: 0.06, 1: 0.06})
+    assert not grip.offsets(off, POSE, 0.05, followed=near).any()  # engaging is the seen's
+    assert grip.offsets(near, POSE, 0.05, followed=near).any()
+    assert grip.offsets(off, POSE, 0.05, followed=near).any()  # held by the followed ones
+    assert not grip.offsets(near, POSE, 0.05, followed=off).any()  # they left: let go
+
+
 def test_a_close_joint_the_hand_lacks_is_one_line():
     with pytest.raises(TeleopError, match=r"h\.toml: grip\.close names joints .*'b'"):
         Grip(SETTINGS, BOX, ["robot/a"], "h.toml")
