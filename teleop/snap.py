@@ -37,7 +37,7 @@ from estimator.skeleton import TIPS
 REACH = 0.04  # m: a fingertip keypoint nearer the surface than this is snapped
 SKIN = 0.008  # m: where a snapped keypoint goes, outside the surface
 ALPHA = 0.3  # of the way to the wanted translation, per frame
-MAX_SHIFT = 0.03  # m: the default most the hand is moved (teleop.run --contact-snap)
+MAX_SHIFT = 0.04  # m: the default most the hand is moved (teleop.run --contact-snap)
 RAISED = 0.01  # m above its rest: the object is carried, the translation held
 
 
