@@ -25,7 +25,10 @@ On the first 24 train-split recordings of the seeded set, estimate-driven Adroit
 snap against 7 without; with ``SKIN`` 0 (keypoints onto the surface) 10, 12 mm 12; at most 5 cm
 10; turning the hand too (up to 15 degrees, to fit three or more keypoints) 8; flat (no vertical
 translation) 8; ``REACH`` 2.5 cm 5; only while the grip presses 6, or held from when it engages
-11 (RESULTS.md "Grasp transfer on the seeded set").
+11 (RESULTS.md "Grasp transfer on the seeded set"). On all 96 grasp recordings of the set's
+version 3, with the learned hand mask and Adroit's finger torque limit and knuckle grip, a
+``max_shift`` of 3 cm lifted 37, 4 cm 43, 5 cm 42 and 6 cm 42, each leaving 15 of its 16
+no-grasp objects on the table: ``MAX_SHIFT`` is 4 cm.
 """
 
 from __future__ import annotations
