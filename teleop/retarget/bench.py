@@ -25,30 +25,36 @@ stderr):
    a hand mounted upside down or backwards;
 2. the reference palm frame's origin lies above the table top, inside its edges;
 3. over the stream (the human palm turned up to 20 degrees about each axis from that
-   reference and moved up to 5 cm along each) the robot's palm follows the human's:
-   ``wrist_orientation_error_deg_p95`` at most ``MOUNT_ORIENTATION_DEG`` and
-   ``wrist_position_error_mm_p95`` at most ``MOUNT_POSITION_MM``, which an arm that cannot
-   turn or reach as the human does misses.
+   reference and moved up to 5 cm along each) the robot's palm can follow the human's: solved
+   with the default task weights (``teleop.hands.RetargetSettings``: the wrist 10 and 2, the
+   fingertips 5, the other keypoints 1), whatever weights the TOML sets, its
+   ``mount_wrist_orientation_error_deg_p95`` is at most ``MOUNT_ORIENTATION_DEG`` and its
+   ``mount_wrist_position_error_mm_p95`` at most ``MOUNT_POSITION_MM``, which an arm that
+   cannot turn or reach as the human does misses. A TOML may weight the wrist lightly on
+   purpose, so that the palm gives way and the fingertips land where the human's touched
+   (quad16's palm then misses the human's by several centimetres); that is the ``wrist_*``
+   figures', not the mount's.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import mujoco
 import numpy as np
 
 from teleop import TeleopError
-from teleop.hands import PALM_DOWN, RobotHand, load_robot, rotation_angle
+from teleop.hands import PALM_DOWN, RetargetSettings, RobotHand, load_robot, rotation_angle
 from teleop.retarget.baseline import least_squares_ik, qpos_bounds
 from teleop.retarget.retargeter import Retargeter
 from teleop.retarget.stream import pose_stream, reference_palm
 
 # The mount check (module docstring). The recordings' palms stay within 35 degrees of palm
 # down (``teleop.record_synthetic``); the shipped hands' reference palms are within 5 degrees,
-# and on the 600-frame stream their palms miss the human's by at most 3.1 degrees and 15.5 mm
-# (p95; mostly the one-euro filter's lag), where a palm that stood still would miss it by up to
-# 35 degrees and 8.7 cm.
+# and on the 600-frame stream, solved with the default task weights, their palms miss the
+# human's by at most 3.2 degrees and 18.2 mm (p95; mostly the one-euro filter's lag), where a
+# palm that stood still would miss it by up to 35 degrees and 8.7 cm.
 MOUNT_REFERENCE_DEG = 30.0
 MOUNT_ORIENTATION_DEG = 10.0
 MOUNT_POSITION_MM = 30.0
@@ -80,13 +86,32 @@ def _wrist_figures(errors: list[tuple[float, float]]) -> dict:
     return figures
 
 
+def _mount_wrist_figures(robot: RobotHand, stream: np.ndarray) -> dict:
+    """``_wrist_figures`` of ``stream`` retargeted with the default task weights (the module
+    docstring's third check), keyed ``mount_wrist_...``."""
+    d, s = RetargetSettings(), robot.config.retarget
+    weights = {
+        k: getattr(d, k)
+        for k in ("wrist_position", "wrist_orientation", "fingertip", "intermediate")
+    }
+    mounted = replace(robot, config=replace(robot.config, retarget=replace(s, **weights)))
+    r = Retargeter(mounted)
+    r.step(stream[0], 1 / 30)
+    errors = []
+    for k, joints in enumerate(stream[1:]):
+        r.step(joints, 1 / 30)
+        if k % 5 == 0 and k + 1 >= WRIST_WARMUP:  # the frames bench measures
+            errors.append(r.wrist_error(joints))
+    return {f"mount_{k}": v for k, v in _wrist_figures(errors).items()}
+
+
 def _vector(v: np.ndarray) -> str:
     return "(" + ", ".join(f"{x:+.2f}" for x in v) + ")"
 
 
 def mount_problem(robot: RobotHand, wrist: dict) -> str | None:
     """Why ``robot``, as mounted, cannot work palm down over the table (the module docstring's
-    three checks; ``wrist``: the ``_wrist_figures`` of its stream), or None."""
+    three checks; ``wrist``: the ``_mount_wrist_figures`` of its stream), or None."""
     frame, origin = reference_palm(robot)
     off = np.degrees(rotation_angle(frame, PALM_DOWN))
     if off > MOUNT_REFERENCE_DEG:
@@ -104,8 +129,8 @@ def mount_problem(robot: RobotHand, wrist: dict) -> str | None:
             "check [model] pos"
         )
     for key, limit, unit in (
-        ("wrist_orientation_error_deg_p95", MOUNT_ORIENTATION_DEG, "deg"),
-        ("wrist_position_error_mm_p95", MOUNT_POSITION_MM, "mm"),
+        ("mount_wrist_orientation_error_deg_p95", MOUNT_ORIENTATION_DEG, "deg"),
+        ("mount_wrist_position_error_mm_p95", MOUNT_POSITION_MM, "mm"),
     ):
         if wrist[key] > limit:
             return (
@@ -191,7 +216,8 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
     ms = 1000.0 * np.array(times)
     wrist = _wrist_figures(wrists)
     reference = reference_palm(robot)[0]
-    problem = mount_problem(robot, wrist)
+    mount = _mount_wrist_figures(robot, stream)
+    problem = mount_problem(robot, mount)
     result = {
         "hand": hand,
         "frames": frames,
@@ -208,6 +234,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         "self_collisions": cols,
         **_coupling_figures(couplings),
         **wrist,
+        **mount,
         "reference_palm_error_deg": round(np.degrees(rotation_angle(reference, PALM_DOWN)), 2),
         "mount_ok": problem is None,
         "mount_problem": problem,

@@ -23,7 +23,10 @@ from teleop.retarget.bench import (
 )
 from teleop.retarget.stream import HumanHand, reference_palm
 
-GOOD_WRIST = {"wrist_orientation_error_deg_p95": 3.0, "wrist_position_error_mm_p95": 10.0}
+GOOD_WRIST = {
+    "mount_wrist_orientation_error_deg_p95": 3.0,
+    "mount_wrist_position_error_mm_p95": 10.0,
+}
 
 
 def _copy(tmp_path, hand: str, old: str, new: str):
@@ -45,9 +48,11 @@ def test_every_shipped_hand_passes_the_mount_check(hand):
     result = bench(hand, frames=MIN_FRAMES)
     assert result["mount_ok"] is True and result["mount_problem"] is None, result
     assert result["reference_palm_error_deg"] < 6.0
-    assert 0 < result["wrist_orientation_error_deg_p95"] < MOUNT_ORIENTATION_DEG
-    assert 0 < result["wrist_position_error_mm_p95"] < MOUNT_POSITION_MM
+    assert 0 < result["mount_wrist_orientation_error_deg_p95"] < MOUNT_ORIENTATION_DEG
+    assert 0 < result["mount_wrist_position_error_mm_p95"] < MOUNT_POSITION_MM
     assert result["wrist_position_error_mm"] <= result["wrist_position_error_mm_p95"]
+    # the TOML's own weights may let the palm give way to the fingertips, never follow it better
+    assert result["wrist_position_error_mm"] >= result["mount_wrist_position_error_mm"] - 1.0
 
 
 # The shipped mounts turned by pi about the forearm, which points along world +y: palm up.
@@ -71,7 +76,7 @@ def test_a_hand_mounted_upside_down_fails_the_mount_check(tmp_path, capsys, hand
     )
     # the stream turns with the reference palm, and the arm or base follows it: only the
     # reference pose tells this mount from a good one
-    assert result["wrist_orientation_error_deg_p95"] < MOUNT_ORIENTATION_DEG
+    assert result["mount_wrist_orientation_error_deg_p95"] < MOUNT_ORIENTATION_DEG
     lines = err.strip().splitlines()
     assert lines == [f"warning: {path}: mount check failed: {result['mount_problem']}"]
 
@@ -85,11 +90,11 @@ def test_a_good_mount_prints_no_warning(capsys):
 def test_a_palm_that_misses_the_stream_fails():
     robot = load_robot("adroit")
     assert mount_problem(robot, GOOD_WRIST) is None
-    bad_turn = {**GOOD_WRIST, "wrist_orientation_error_deg_p95": MOUNT_ORIENTATION_DEG + 1}
+    bad_turn = {**GOOD_WRIST, "mount_wrist_orientation_error_deg_p95": MOUNT_ORIENTATION_DEG + 1}
     assert re.search(
         r"misses the human palm frame by 11 deg \(p95; at most 10\)", mount_problem(robot, bad_turn)
     )
-    bad_reach = {**GOOD_WRIST, "wrist_position_error_mm_p95": MOUNT_POSITION_MM + 5}
+    bad_reach = {**GOOD_WRIST, "mount_wrist_position_error_mm_p95": MOUNT_POSITION_MM + 5}
     assert "by 35 mm (p95" in mount_problem(robot, bad_reach)
 
 
