@@ -15,6 +15,7 @@ from teleop import TeleopError
 from teleop.record_synthetic import record
 from teleop.recording import Recording, load_recording, save_recording
 from teleop.run import run
+from teleop.snap import MAX_SHIFT
 
 
 def test_synthetic_recording_follows_the_contract(short_recording):
@@ -95,9 +96,9 @@ def test_the_contact_snap_moves_the_estimate_near_the_object_and_only_the_estima
             return metrics, t["robot_target"]
 
     (on, target_on), (off, target_off) = go("on"), go("off", contact_snap=0.0)
-    assert on["contact_snap"] == 0.03 and off["contact_snap"] == 0.0
+    assert on["contact_snap"] == MAX_SHIFT and off["contact_snap"] == 0.0
     assert 0 < on["frames_snapped"] < on["frames"] and "frames_snapped" not in off
-    assert 0 < on["snap_shift_mm"]["max"] <= 30.0 + 1e-6
+    assert 0 < on["snap_shift_mm"]["max"] <= 1000 * MAX_SHIFT + 1e-6
     assert np.abs(target_on - target_off).max() > 0.005  # the robot was sent elsewhere
     truth, _ = go("truth", source="truth")
     assert "frames_snapped" not in truth  # true joints are followed as they are

@@ -67,10 +67,15 @@ def test_the_hand_moves_at_most_max_shift():
             MIDDLE: (np.array([1.0, -0.1, 0.0]), REACH - 0.001),
         }
     )
-    out = settle(ContactSnap(SPHERE, CENTRE[2]), seen)
-    assert np.linalg.norm(out[0] - seen[0]) == pytest.approx(MAX_SHIFT, abs=1e-4)
+    cap = 0.02  # under the REACH - SKIN that these keypoints would move
+    out = settle(ContactSnap(SPHERE, CENTRE[2], max_shift=cap), seen)
+    assert np.linalg.norm(out[0] - seen[0]) == pytest.approx(cap, abs=1e-4)
     # short of where it would go (SKIN off the surface): the cap held it back
-    assert surface_gap(out, INDEX) == pytest.approx(REACH - 0.001 - MAX_SHIFT, abs=5e-4)
+    assert surface_gap(out, INDEX) == pytest.approx(REACH - 0.001 - cap, abs=5e-4)
+
+
+def test_the_default_cap_is_a_reach_away_at_most():
+    assert 0 < MAX_SHIFT <= REACH
 
 
 def test_a_hand_away_from_the_object_or_near_it_with_one_fingertip_is_left_as_seen():
