@@ -41,7 +41,7 @@ import torch
 from torch import nn
 
 from estimator.errors import EstimatorError
-from estimator.preprocess import UNITS_PER_METRE, canonical_frames
+from estimator.preprocess import normalize_batch
 
 MASK_FORMAT = 1
 SHIPPED_MASK = "checkpoints/hand-mask.pt"
@@ -85,12 +85,6 @@ class HandMaskNet(nn.Module):
         return self.head(self.from_local(f) + self.from_global(g))[..., 0]
 
 
-def network_frame(points: torch.Tensor) -> torch.Tensor:
-    """Clouds (B, N, 3) camera frame metres -> the pose network's frame (decimetres)."""
-    centroid, rotation = canonical_frames(points)
-    return UNITS_PER_METRE * (points - centroid[:, None]) @ rotation.transpose(1, 2)
-
-
 @dataclass
 class HandMask:
     """A trained mask (``load_mask``) and its settings."""
@@ -102,7 +96,7 @@ class HandMask:
     @torch.no_grad()
     def object_probability(self, points: np.ndarray) -> np.ndarray:
         """(M,) the probability that each crop point (M, 3) camera frame is the object's."""
-        x = network_frame(torch.from_numpy(np.asarray(points, dtype=np.float32))[None])
+        x = normalize_batch(torch.from_numpy(np.asarray(points, dtype=np.float32))[None])[0]
         return torch.sigmoid(self.net(x))[0].numpy()
 
     def keep(self, points: np.ndarray) -> np.ndarray:
@@ -197,7 +191,7 @@ class _Samples:
         # of 512 points is as good as of 1024, and a step costs half
         keep = torch.rand(x.shape[:2], generator=g).argsort(dim=1)[:, : self.points // 2]
         x = x.gather(1, keep[..., None].expand(-1, -1, 3))
-        return network_frame(x), y.gather(1, keep)
+        return normalize_batch(x)[0], y.gather(1, keep)
 
 
 def data_lineage(folders: list[str]) -> dict:
@@ -314,24 +308,21 @@ def train(
 @torch.no_grad()
 def evaluate(mask: HandMask, folders: list[str]) -> dict:
     """Per-point figures of ``mask`` on the interacting shards of ``folders``."""
-    from estimator.io import read_npz
-    from estimator.shards import list_shards
+    from estimator.pools import load_pools
 
-    tp = fp = fn = tn = 0
-    for folder in folders:
-        for path in list_shards(folder):
-            z = read_npz(path)
-            if str(z["kind"]) != "interacting":
-                continue
-            for pts, truth in zip(z["points"], z["is_object"], strict=True):
-                dropped = ~mask.keep(pts)
-                tp += int((dropped & truth).sum())
-                fp += int((dropped & ~truth).sum())
-                fn += int((~dropped & truth).sum())
-                tn += int((~dropped & ~truth).sum())
-    total = tp + fp + fn + tn
-    if total == 0:
+    pool = load_pools(folders).get("interacting")
+    if pool is None:
         raise EstimatorError(f"--data {' '.join(folders)}: no interacting samples")
+    if pool.is_object is None:
+        raise EstimatorError(f"--data {' '.join(folders)}: an interacting shard without is_object")
+    tp = fp = fn = tn = 0
+    for pts, truth in zip(pool.points.numpy(), pool.is_object.numpy(), strict=True):
+        dropped = ~mask.keep(pts)
+        tp += int((dropped & truth).sum())
+        fp += int((dropped & ~truth).sum())
+        fn += int((~dropped & truth).sum())
+        tn += int((~dropped & ~truth).sum())
+    total = tp + fp + fn + tn
     return {
         "points": total,
         "accuracy": round((tp + tn) / total, 4),

@@ -158,6 +158,17 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     return centroid.to(points.dtype), (roll @ to_axis).to(points.dtype)
 
 
+def normalize_batch(points: torch.Tensor, *others: torch.Tensor | None):
+    """Batched ``normalize`` (without sampling): the input's canonical frame
+    (``canonical_frames``) applied to it and to ``others`` (joints, clean clouds)."""
+    centroid, rot = canonical_frames(points)
+
+    def apply(x: torch.Tensor) -> torch.Tensor:
+        return UNITS_PER_METRE * (x - centroid[:, None]) @ rot.transpose(1, 2)
+
+    return (apply(points), *(apply(o) if o is not None else None for o in others))
+
+
 def normalize(
     points: np.ndarray,
     n: int | None = None,
@@ -189,4 +200,5 @@ __all__ = [
     "find_hand_center",
     "hand_points",
     "normalize",
+    "normalize_batch",
 ]

@@ -53,7 +53,7 @@ from estimator.io import ensure_writable_dir, remove_temporaries
 from estimator.losses import KL_WEIGHT, Losses, total_loss
 from estimator.model import TEST_POINTS, TRAIN_POINTS, AugmentedAutoencoder, ModelConfig, preset
 from estimator.pools import Pool, load_pools
-from estimator.preprocess import UNITS_PER_METRE, canonical_frames
+from estimator.preprocess import UNITS_PER_METRE, canonical_frames, normalize_batch
 from estimator.skeleton import TIPS
 
 
@@ -177,17 +177,6 @@ _CONFIG_CHECKS: dict = {
 
 # ---------------------------------------------------------------------------------------------
 # Data.
-
-
-def normalize_batch(points: torch.Tensor, *others: torch.Tensor | None):
-    """Batched ``estimator.preprocess.normalize`` (without sampling): the input's canonical
-    frame (``canonical_frames``) applied to it and to ``others`` (joints, clean clouds)."""
-    centroid, rot = canonical_frames(points)
-
-    def apply(x: torch.Tensor) -> torch.Tensor:
-        return UNITS_PER_METRE * (x - centroid[:, None]) @ rot.transpose(1, 2)
-
-    return (apply(points), *(apply(o) if o is not None else None for o in others))
 
 
 class BatchMaker:
