@@ -86,23 +86,14 @@ def _wrist_figures(errors: list[tuple[float, float]]) -> dict:
     return figures
 
 
-def _mount_wrist_figures(robot: RobotHand, stream: np.ndarray) -> dict:
-    """``_wrist_figures`` of ``stream`` retargeted with the default task weights (the module
-    docstring's third check), keyed ``mount_wrist_...``."""
+def _mounted(robot: RobotHand) -> RobotHand:
+    """``robot`` with the default task weights (the module docstring's third check)."""
     d, s = RetargetSettings(), robot.config.retarget
     weights = {
         k: getattr(d, k)
         for k in ("wrist_position", "wrist_orientation", "fingertip", "intermediate")
     }
-    mounted = replace(robot, config=replace(robot.config, retarget=replace(s, **weights)))
-    r = Retargeter(mounted)
-    r.step(stream[0], 1 / 30)
-    errors = []
-    for k, joints in enumerate(stream[1:]):
-        r.step(joints, 1 / 30)
-        if k % 5 == 0 and k + 1 >= WRIST_WARMUP:  # the frames bench measures
-            errors.append(r.wrist_error(joints))
-    return {f"mount_{k}": v for k, v in _wrist_figures(errors).items()}
+    return replace(robot, config=replace(robot.config, retarget=replace(s, **weights)))
 
 
 def _vector(v: np.ndarray) -> str:
@@ -111,7 +102,7 @@ def _vector(v: np.ndarray) -> str:
 
 def mount_problem(robot: RobotHand, wrist: dict) -> str | None:
     """Why ``robot``, as mounted, cannot work palm down over the table (the module docstring's
-    three checks; ``wrist``: the ``_mount_wrist_figures`` of its stream), or None."""
+    three checks; ``wrist``: the ``mount_wrist_...`` figures of its stream), or None."""
     frame, origin = reference_palm(robot)
     off = np.degrees(rotation_angle(frame, PALM_DOWN))
     if off > MOUNT_REFERENCE_DEG:
@@ -190,14 +181,16 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         )
     robot = load_robot(hand)
     stream = pose_stream(robot, frames, seed=seed)
-    r = Retargeter(robot)
+    r, mount = Retargeter(robot), Retargeter(_mounted(robot))
     times, tips, tip_targets, pinches, limits, cols = [], [], [], [], 0, 0
-    couplings, wrists = [], []
+    couplings, wrists, mount_wrists = [], [], []
     r.step(stream[0], 1 / 30)
+    mount.step(stream[0], 1 / 30)
     for k, joints in enumerate(stream[1:]):
         t0 = time.perf_counter()
         r.step(joints, 1 / 30)
         times.append(time.perf_counter() - t0)
+        mount.step(joints, 1 / 30)
         if k % 5 == 0:  # what the stream delivers, measured outside the timing
             tips.append(r.fingertip_error(joints))
             p = r.pinch_error(joints)
@@ -206,6 +199,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
             tip_targets.append(r.fingertip_target_error())
             if k + 1 >= WRIST_WARMUP:  # stream[k + 1]
                 wrists.append(r.wrist_error(joints))
+                mount_wrists.append(mount.wrist_error(joints))
             limits += r.limit_violations()
             cols += r.collisions()
             couplings.append(r.coupling_errors_deg())
@@ -216,8 +210,8 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
     ms = 1000.0 * np.array(times)
     wrist = _wrist_figures(wrists)
     reference = reference_palm(robot)[0]
-    mount = _mount_wrist_figures(robot, stream)
-    problem = mount_problem(robot, mount)
+    mount_wrist = {f"mount_{k}": v for k, v in _wrist_figures(mount_wrists).items()}
+    problem = mount_problem(robot, mount_wrist)
     result = {
         "hand": hand,
         "frames": frames,
@@ -234,7 +228,7 @@ def bench(hand: str, frames: int = 600, seed: int = 0, baseline: str | None = No
         "self_collisions": cols,
         **_coupling_figures(couplings),
         **wrist,
-        **mount,
+        **mount_wrist,
         "reference_palm_error_deg": round(np.degrees(rotation_angle(reference, PALM_DOWN)), 2),
         "mount_ok": problem is None,
         "mount_problem": problem,
