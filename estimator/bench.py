@@ -2,7 +2,8 @@
 
 For the ``cpu`` and ``paper`` presets in the same run: inference latency at batch 1 with
 N = 900 input points (``infer_ms_p50``, ``infer_ms_p95``: the network on a normalised cloud, as
-``HandPoseEstimator.predict_points`` runs it), and training throughput
+``HandPoseEstimator.predict_points`` runs it, its batch norms folded: ``estimator.model.
+for_inference``), and training throughput
 (``train_samples_per_s``: forward, all four losses, backward and the Adam step on a batch of 32
 at the preset's training N). Also the EMD approximation's error: the cpu preset's exact matching
 on random subsets of 64 points against the exact EMD on all 256 points, for pairs of random clouds
@@ -26,6 +27,7 @@ from estimator.model import (
     TRAIN_POINTS,
     AugmentedAutoencoder,
     count_parameters,
+    for_inference,
     preset,
 )
 
@@ -34,14 +36,15 @@ EMD_SUBSET = {"cpu": 64, "paper": None}
 
 def _infer(name: str, points: int, repeats: int) -> dict:
     model = AugmentedAutoencoder(preset(name)).eval()
+    folded = for_inference(model)  # as HandPoseEstimator runs it
     x = torch.randn(1, points, 3) * 0.5
     times = []
     with torch.no_grad():
         for _ in range(5):
-            model(x)
+            folded(x)
         for _ in range(repeats):
             t = time.perf_counter()
-            model(x)
+            folded(x)
             times.append((time.perf_counter() - t) * 1000)
     return {
         "infer_ms_p50": round(float(np.percentile(times, 50)), 2),

@@ -49,7 +49,7 @@ import torch
 from estimator.camera import Intrinsics
 from estimator.checkpoint import build_model, load_checkpoint
 from estimator.errors import EstimatorError
-from estimator.model import TEST_POINTS
+from estimator.model import TEST_POINTS, for_inference
 from estimator.preprocess import CropConfig, HandPoints, hand_points, normalize
 from estimator.resources import asset_path
 from estimator.separation import SEPARATIONS, Separation, separate
@@ -115,7 +115,7 @@ class HandPoseEstimator:
         _check_resamples(resamples)
         path = Path(path) if path is not None else asset_path(SHIPPED_CHECKPOINT)
         payload = load_checkpoint(path)
-        model = build_model(payload, path).eval()
+        model = for_inference(build_model(payload, path))
         points = payload["train_config"].get("test_points", TEST_POINTS["paper"])
         if isinstance(points, bool) or not isinstance(points, int) or points < 1:
             raise EstimatorError(

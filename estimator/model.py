@@ -13,10 +13,16 @@ A permutation-equivariant layer (PEL) is ``x <- lambda * x - gamma * max_n(x)`` 
 then a shared point-wise linear layer, batch norm and ReLU; a residual module is four PELs with one
 identity shortcut around them (facts from the authors' code, see docs/paper.md). Batch norm runs on
 the flattened (B * N, C) tensor, which on these CPUs is twice as fast as through a transpose.
+
+``for_inference`` folds every batch norm into the linear layer before it (eval mode: a fixed
+scale and shift per channel), the same function to float rounding (1e-6) in fewer operations:
+the shipped checkpoint's network at batch 1 on 384 points, one thread, 5.5-6.4 ms p50 before
+and 3.8-4.0 ms after on these CPUs.
 """
 
 from __future__ import annotations
 
+import copy
 import itertools
 from dataclasses import asdict, dataclass
 from typing import Final, NamedTuple
@@ -251,6 +257,48 @@ class AugmentedAutoencoder(nn.Module):
         return Outputs(joints, recon, mu, sigma)
 
 
+class FoldedPEL(nn.Module):
+    """A ``PEL`` in eval mode with its batch norm folded in: relu(x A + t - max_n(x) B)."""
+
+    def __init__(self, pel: PEL):
+        super().__init__()
+        norm = pel.norm
+        scale = norm.weight / torch.sqrt(norm.running_var + norm.eps)  # (C_out,)
+        w = pel.linear.weight * scale[:, None]
+        self.a = nn.Parameter((w * pel.lam).T.contiguous().detach(), requires_grad=False)
+        self.b = nn.Parameter((w * pel.gamma).T.contiguous().detach(), requires_grad=False)
+        self.t = nn.Parameter((norm.bias - norm.running_mean * scale).detach(), requires_grad=False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        b, n, c = x.shape
+        y = torch.addmm(self.t, x.reshape(b * n, c), self.a).reshape(b, n, -1)
+        return torch.relu(y - (x.amax(dim=1) @ self.b)[:, None, :])
+
+
+def for_inference(model: nn.Module) -> nn.Module:
+    """An eval-mode copy of ``model`` with each batch norm folded into the layer before it
+    (module docstring); for inference only: it has nothing left to train."""
+    from torch.nn.utils.fusion import fuse_linear_bn_eval
+
+    model = copy.deepcopy(model).eval()
+    for seq in [m for m in model.modules() if isinstance(m, nn.Sequential)]:
+        layers, folded = list(seq), []
+        while layers:
+            layer = layers.pop(0)
+            if isinstance(layer, PEL):
+                folded.append(FoldedPEL(layer))
+            elif isinstance(layer, nn.Linear) and layers and isinstance(layers[0], nn.BatchNorm1d):
+                folded.append(fuse_linear_bn_eval(layer, layers.pop(0)))
+            else:
+                folded.append(layer)
+        seq._modules.clear()
+        for i, layer in enumerate(folded):
+            seq.add_module(str(i), layer)
+    for p in model.parameters():
+        p.requires_grad_(False)
+    return model
+
+
 def count_parameters(model: nn.Module) -> int:
     return sum(p.numel() for p in model.parameters())
 
@@ -268,5 +316,6 @@ __all__ = [
     "ResidualModule",
     "count_parameters",
     "folding_grid",
+    "for_inference",
     "preset",
 ]

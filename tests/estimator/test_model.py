@@ -13,6 +13,7 @@ from estimator.model import (
     AugmentedAutoencoder,
     FoldingDecoder,
     count_parameters,
+    for_inference,
     preset,
 )
 
@@ -39,6 +40,27 @@ def test_latent_is_permutation_invariant():
     torch.testing.assert_close(shuffled.joints, out.joints, atol=1e-5, rtol=1e-5)
     # at inference the latent is the mean: deterministic
     torch.testing.assert_close(model(x).joints, out.joints)
+
+
+def test_the_folded_network_is_the_same_function_without_batch_norm():
+    torch.manual_seed(0)
+    model = AugmentedAutoencoder(preset("cpu"))
+    model(torch.randn(8, 256, 3))  # training mode: batch-norm statistics away from 0 and 1
+    with torch.no_grad():  # and scales and shifts that are not the identity
+        for m in model.modules():
+            if isinstance(m, torch.nn.BatchNorm1d):
+                m.weight.uniform_(0.5, 1.5)
+                m.bias.uniform_(-0.3, 0.3)
+    model.eval()
+    folded = for_inference(model)
+    assert not any(isinstance(m, torch.nn.BatchNorm1d) for m in folded.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm1d) for m in model.modules())  # a copy
+    x = torch.randn(2, 300, 3)
+    with torch.no_grad():
+        a, b = model(x), folded(x)
+    torch.testing.assert_close(b.joints, a.joints, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(b.reconstruction, a.reconstruction, atol=1e-5, rtol=1e-5)
+    torch.testing.assert_close(b.mu, a.mu, atol=1e-5, rtol=1e-5)
 
 
 def test_shapes_grid_and_presets():
