@@ -18,7 +18,9 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    under ``--shape-confidence`` keeps the hand's shape from the last frame at or over it, moved
    with the palm, and counts in ``frames_shape_held``: ``teleop.perception.ShapeHold``; where
    two of its fingertips come near the simulated object, the estimated hand is moved, at most
-   ``--contact-snap`` metres, to put them on its surface: ``teleop.snap``); where
+   ``--contact-snap`` metres, to put them on its surface: ``teleop.snap``; where the robot's
+   palm meets the object before the grip engages, the hand but its fingertips backs away, at
+   most ``--palm-clearance`` metres: ``teleop.clearance``, for either source); where
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
@@ -52,12 +54,15 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``frames_shape_held`` (estimates whose shape ``ShapeHold`` kept),
                     ``frames_snapped`` (the estimates with which ``teleop.snap.ContactSnap``
                     sought the object's surface) and ``snap_shift_mm`` (mean, max over the
-                    frames: how far it moved the hand),
+                    frames: how far it moved the hand), ``frames_cleared`` and
+                    ``clearance_mm`` (``teleop.clearance.PalmClearance``: the frames the palm
+                    met the object and backed off, and how far the hand was moved),
                     ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
                     ContactPlaces``: how far, on the object, the robot's contacts are from
                     the human's fingertip contacts; with true joints and per-frame object
-                    poses), and the estimate's settings (``separation`` when one is on,
-                    ``shape_confidence`` and ``contact_snap`` for the estimate);
+                    poses), and the settings (``separation`` when one is on,
+                    ``shape_confidence`` and ``contact_snap`` for the estimate;
+                    ``palm_clearance``);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
 ==================  ==========================================================================
@@ -81,6 +86,8 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
+from teleop.clearance import MAX_SHIFT as CLEARANCE
+from teleop.clearance import PalmClearance, check_clearance
 from teleop.perception import (
     DEFAULT_SEPARATION,
     SEPARATION_HELP,
@@ -130,6 +137,7 @@ def run(
     grip: bool = True,
     shape_confidence: float = SHAPE_CONFIDENCE,
     contact_snap: float = MAX_SHIFT,
+    palm_clearance: float = CLEARANCE,
 ) -> dict:
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -139,6 +147,7 @@ def run(
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
     # an unknown separation or a setting out of range fails before any work
     estimate = EstimateSettings(checkpoint, separation, shape_confidence, contact_snap).check()
+    check_clearance(palm_clearance)
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
         raise TeleopError(
@@ -152,9 +161,20 @@ def run(
     tmp, commit = _atomic_folder(out_dir, overwrite)
     try:
         metrics = _run(
-            rec, tmp, hand, video, source, estimate, min_confidence, progress, object_mesh, grip
+            rec,
+            tmp,
+            hand,
+            video,
+            source,
+            estimate,
+            min_confidence,
+            progress,
+            object_mesh,
+            grip,
+            palm_clearance=palm_clearance,
         )
         metrics["input"] = str(input_path)
+        metrics["palm_clearance"] = palm_clearance
         if source == "estimate":  # the settings that made the estimate; truth has none
             if separation != "none":
                 metrics["separation"] = separation
@@ -184,6 +204,7 @@ class _Stages:
         min_confidence: float,
         grip: bool,
         obj,
+        palm_clearance: float = CLEARANCE,
     ):
         from teleop.grip import Grip
         from teleop.hands import load_robot
@@ -218,6 +239,11 @@ class _Stages:
             if estimate.contact_snap > 0 and source == "estimate" and obj is not None
             else None
         )
+        self.clearance = (
+            PalmClearance(self.scene, obj, float(self.scene.object_start[2]), palm_clearance)
+            if obj is not None and palm_clearance > 0
+            else None
+        )
 
     def step(self, t: int, dt: float):
         """Frame ``t``: (what was seen, the joints retargeted, the retargeting's result, the
@@ -229,6 +255,9 @@ class _Stages:
         joints = self.shape(seen.joints_world, seen.confidence)
         if self.snap is not None:
             joints = self.snap(joints, self.scene.object_pose())
+        if self.clearance is not None:
+            engaged = self.gripper is not None and self.gripper.engaged_s is not None
+            joints = self.clearance(joints, engaged)
         result = self.retargeter.step(joints, dt, seen.confidence)
         target = result.qpos[self.index]
         if self.gripper is not None:
@@ -242,12 +271,14 @@ class _Stages:
         return seen, joints, result, target, stable
 
     def figures(self) -> dict:
-        """The stages' own metrics: the grip's, the shape hold's and the snap's."""
+        """The stages' own metrics: the grip's, the shape hold's, the snap's and the palm
+        clearance's."""
         out = {
             "grip_frames": self.gripper.frames_engaged if self.gripper is not None else 0,
             "frames_shape_held": self.shape.frames,
         }
-        return out | (self.snap.figures() if self.snap is not None else {})
+        out |= self.snap.figures() if self.snap is not None else {}
+        return out | (self.clearance.figures() if self.clearance is not None else {})
 
 
 def _run(
@@ -262,6 +293,7 @@ def _run(
     object_mesh: str | None = None,
     grip: bool = True,
     obj=None,
+    palm_clearance: float = CLEARANCE,
 ) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``, the estimate read
     with ``estimate`` (when ``source`` is ``"estimate"``); the metrics. ``obj``:
@@ -275,7 +307,7 @@ def _run(
 
     fps = rec.fps or 30.0
     obj = obj if obj is not None else recorded_object(rec.meta, object_mesh)
-    stages = _Stages(rec, hand, source, estimate, min_confidence, grip, obj)
+    stages = _Stages(rec, hand, source, estimate, min_confidence, grip, obj, palm_clearance)
     scene, retargeter = stages.scene, stages.retargeter
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
@@ -397,6 +429,14 @@ def main(argv: list[str] | None = None) -> int:
         help="the estimated hand is moved at most M metres to put its fingertips "
         f"near the object on its surface (default {MAX_SHIFT}; 0: off)",
     )
+    p.add_argument(
+        "--palm-clearance",
+        type=float,
+        default=CLEARANCE,
+        metavar="M",
+        help="a robot palm that meets the object before the grip engages backs away, at "
+        f"most M metres, the fingertips kept (default {CLEARANCE}; 0: off)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(
@@ -414,6 +454,7 @@ def main(argv: list[str] | None = None) -> int:
         not args.no_grip,
         args.shape_confidence,
         args.contact_snap,
+        args.palm_clearance,
     )
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:

@@ -66,6 +66,8 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
+from teleop.clearance import MAX_SHIFT as CLEARANCE
+from teleop.clearance import check_clearance
 from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE, EstimateSettings
 from teleop.snap import MAX_SHIFT
 
@@ -107,6 +109,7 @@ def run_one(
     estimate: EstimateSettings | None = None,
     grasp_eval: bool = False,
     grip: bool = True,
+    palm_clearance: float = CLEARANCE,
 ) -> dict:
     """One ``teleop.run`` of ``recording`` (no video; ``estimate`` for the estimate): the row of
     the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
@@ -142,6 +145,7 @@ def run_one(
             progress=False,
             shape_confidence=estimate.shape_confidence,
             contact_snap=estimate.contact_snap,
+            palm_clearance=palm_clearance,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
@@ -154,7 +158,7 @@ def run_one(
         "recording": _key(recording),
         "source": source,
         "intent": "reach" if reach else "grasp",
-        **_settings(hand, source, estimate, grip),
+        **_settings(hand, source, estimate, grip, palm_clearance),
         "object": m["object"],
         "category": obj.get("category"),
         "split": obj.get("split"),
@@ -171,6 +175,7 @@ def run_one(
         "loop_fps": m["loop_fps"],
         "grip_frames": m.get("grip_frames", 0),
         "frames_snapped": m.get("frames_snapped", 0),
+        "frames_cleared": m.get("frames_cleared", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
         **end,
         **scored,
@@ -209,18 +214,21 @@ def _end_row(obj, human: float, metrics: dict) -> dict:
     }
 
 
-def _settings(hand: str, source: str, estimate: EstimateSettings, grip: bool) -> dict:
+def _settings(
+    hand: str, source: str, estimate: EstimateSettings, grip: bool, palm_clearance: float
+) -> dict:
     """What a row was run with: a resumed bench reruns the rows of other settings. A truth
     row has no estimate settings."""
+    robot = {"grip": grip, "palm_clearance": palm_clearance}
     if source == "estimate":
-        return {"hand": hand, **estimate.row(), "grip": grip}
+        return {"hand": hand, **estimate.row(), **robot}
     none = {
         "checkpoint": None,
         "separation": "none",
         "shape_confidence": None,
         "contact_snap": None,
     }
-    return {"hand": hand, **none, "grip": grip}
+    return {"hand": hand, **none, **robot}
 
 
 def _grasp_scores(run: str, hand: str) -> dict:
@@ -352,11 +360,13 @@ def bench(
     progress: bool = True,
     grasp_eval: bool = False,
     grip: bool = True,
+    palm_clearance: float = CLEARANCE,
 ) -> dict:
     """Every recording under every source, the estimate read with ``estimate``; the report
     (module docstring)."""
     _check_sources(sources)
     estimate = (estimate or EstimateSettings()).check()
+    check_clearance(palm_clearance)
     if not recordings:
         raise TeleopError("grasp transfer needs at least one recording")
     log = None
@@ -373,14 +383,14 @@ def bench(
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
-            wanted = _settings(hand, source, estimate, grip)
+            wanted = _settings(hand, source, estimate, grip, palm_clearance)
             wanted["recording_sha256"] = digests[recording]  # a remade file is run again
             if (
                 row is None
                 or any(row.get(k) != v for k, v in wanted.items())
                 or (grasp_eval and row["success"] and "grasp_lift" not in row)
             ):
-                row = run_one(recording, hand, source, estimate, grasp_eval, grip)
+                row = run_one(recording, hand, source, estimate, grasp_eval, grip, palm_clearance)
                 row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
@@ -392,6 +402,7 @@ def bench(
         "separation": estimate.separation,
         "shape_confidence": estimate.shape_confidence,
         "contact_snap": estimate.contact_snap,
+        "palm_clearance": palm_clearance,
         "recordings": len(recordings),
         "sources": {s: summarise(r) for s, r in rows.items()},
         "runs": [r for s in sources for r in rows[s]],
@@ -438,6 +449,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
     b.add_argument(
+        "--palm-clearance",
+        type=float,
+        default=CLEARANCE,
+        metavar="M",
+        help="teleop.run --palm-clearance (0: off)",
+    )
+    b.add_argument(
         "--grasp-eval",
         action="store_true",
         help="score each lifted run's grasp with teleop.grasp_eval (about 10 s each)",
@@ -455,6 +473,7 @@ def main(argv: list[str] | None = None) -> int:
     # before any recording is made, even where the rows would be reused
     _check_sources(sources)
     estimate.check()
+    check_clearance(args.palm_clearance)
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
     reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
     ends = QUICK_END_COUNT if args.quick else END_COUNT
@@ -474,6 +493,7 @@ def main(argv: list[str] | None = None) -> int:
         not args.quiet,
         args.grasp_eval,
         not args.no_grip,
+        args.palm_clearance,
     )
     if args.json:
         print(json.dumps(report))

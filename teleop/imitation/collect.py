@@ -49,7 +49,7 @@ what a user of the dataset needs:
 - ``teleop_collect``: the source, hand, per-episode recording files / objects / replay success,
   the skipped recordings and why, the command, and ``run_settings``: how ``teleop.run``
   perceived the hand (for the estimate its ``separation``, ``shape_confidence`` and
-  ``contact_snap``).
+  ``contact_snap``) and its ``palm_clearance``.
 """
 
 from __future__ import annotations
@@ -84,9 +84,9 @@ SOURCES = ("estimate", "truth")
 PACKAGE = "aae-teleop"  # the distribution that registers the env (its gymnasium.envs entry point)
 
 
-# what teleop.run recorded of how it perceived the hand (the estimate's separation, shape hold
-# and contact snap), kept in the dataset's metadata
-RUN_SETTINGS = ("separation", "shape_confidence", "contact_snap")
+# what teleop.run recorded of its settings (how it perceived the hand: the estimate's
+# separation, shape hold and contact snap; and its palm clearance), kept in the dataset's metadata
+RUN_SETTINGS = ("separation", "shape_confidence", "contact_snap", "palm_clearance")
 
 
 def env_kwargs(hand: str) -> dict:

@@ -17,6 +17,7 @@ from gymnasium.envs.registration import EnvSpec
 
 from estimator.objects import load_object
 from teleop import TeleopError
+from teleop.clearance import MAX_SHIFT as CLEARANCE
 from teleop.cli import run as run_cli
 from teleop.envs import GRASP_ID
 from teleop.imitation import bc, collect, dataset_root, load_dataset, targets_to_actions
@@ -132,9 +133,10 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
         assert {"success", "object", "lift_m"} <= set(ep.infos)
     meta = ds.storage.metadata
     assert meta["algorithm_name"] == "teleop-replay" and meta["teleop_collect"]["source"] == "truth"
-    # how teleop.run perceived the hand: the truth takes no shape hold and no contact snap
+    # teleop.run's settings: the truth takes no shape hold and no contact snap
     settings = meta["teleop_collect"]["run_settings"]
-    assert set(settings) <= {"separation"}
+    assert set(settings) <= {"separation", "palm_clearance"}
+    assert settings["palm_clearance"] == CLEARANCE
     assert meta["code_permalink"] == AUTHOR["code_permalink"]
     assert meta["author"] == {AUTHOR["author"]} and meta["author_email"] == {AUTHOR["author_email"]}
     # what recovers the env: this package (it registers it) and the physics' version

@@ -81,9 +81,10 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     assert row["fingertip_tracking_mm"] < 5.0 and row["loop_fps"] > 0
     calls = []
 
-    def fake_run(rec, hand, source, estimate, grasp_eval, grip):
+    def fake_run(rec, hand, source, estimate, grasp_eval, grip, palm_clearance):
         calls.append((source, estimate.separation))
-        return {**row, **tr._settings(hand, source, estimate, grip), "source": source}
+        settings = tr._settings(hand, source, estimate, grip, palm_clearance)
+        return {**row, **settings, "source": source}
 
     monkeypatch.setattr(tr, "run_one", fake_run)
     out = tmp_path / "bench"
@@ -110,6 +111,8 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     snap_off = EstimateSettings(separation="none", contact_snap=0.0)
     tr.bench([copy], out=out, progress=False, estimate=snap_off)
     assert calls[5:] == [("estimate", "none")]  # another contact snap: the estimate alone
+    tr.bench([copy], out=out, progress=False, estimate=snap_off, palm_clearance=0.0)
+    assert calls[6:] == [("truth", "none"), ("estimate", "none")]  # the robot's: both again
 
 
 def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
@@ -127,6 +130,7 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
     [
         (["--shape-confidence", "2"], "--shape-confidence"),
         (["--contact-snap", "0.5"], "--contact-snap"),
+        (["--palm-clearance", "-1"], "--palm-clearance"),
         (["--separation", "grwo"], "grwo"),
     ],
 )
