@@ -6,7 +6,7 @@ are (``teleop.retarget``: fingertips at ``tip_scale`` 1). A robot hand larger th
 (quad16, 1.45 times) then has a palm that reaches where the human's fingers are: closing on a
 mug, its palm meets the mug and pushes it away before the fingers touch, and the human's
 fingertips never come near the simulated object (truth-driven, 28 of quad16's 63 failures on
-the seeded set never engaged the grip).
+the seeded set never engaged the grip; seen frame by frame on ``train/rec_013_mug_001``).
 
 Per frame (``PalmClearance``), while the grip (``teleop.grip``) is not engaged, each frame the
 hand's palm body (``[model] palm``) touches the object moves the hand ``STEP`` along the
@@ -27,7 +27,8 @@ On the 96 grasp recordings of the seeded set's version 3 (``python -m teleop.tra
 per frame), 42 with 7 cm, 44 with 7 cm at 8 mm per frame; keeping its knuckles off too (every
 robot body of no finger) 43. That variant left Adroit's truth-driven 88 and Shadow's 77 (76)
 as they were and cost Adroit's estimate-driven 3 of 45: its knuckles met the objects it then
-dropped.
+dropped. With the palm alone: Adroit 88 truth-driven and 45 estimate-driven, as without it;
+Shadow 76; the human hand 96.
 """
 
 from __future__ import annotations
