@@ -366,7 +366,8 @@ def _run(
 
 def lifts(rec, obj, hand: str) -> bool:
     """Whether ``hand`` driven by ``rec``'s true joints lifts ``obj`` (``grasp_success``):
-    the loop of ``run`` without video, keeping nothing."""
+    the loop of ``run`` without video, keeping nothing, and without the palm clearance: the
+    recordings' own hand has the human's palm, and the recordings a seed makes stay the same."""
     with tempfile.TemporaryDirectory() as folder:
         metrics = _run(
             rec,
@@ -378,6 +379,7 @@ def lifts(rec, obj, hand: str) -> bool:
             MIN_CONFIDENCE,
             False,
             obj=obj,
+            palm_clearance=0.0,
         )
     return bool(metrics["grasp_success"])
 
