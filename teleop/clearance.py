@@ -75,10 +75,13 @@ class PalmClearance:
 
     def __call__(self, joints: np.ndarray | None, engaged: bool) -> np.ndarray | None:
         """``joints`` (21, 3) world, all but the fingertips translated; ``engaged``: whether the
-        grip presses now. None (no hand) passes."""
+        grip presses now. None (no hand) and joints that are not finite (the retargeter holds
+        on them) pass."""
         if joints is None:
             return None
         joints = np.asarray(joints, dtype=np.float64)
+        if not np.isfinite(joints).all():
+            return joints
         pose = self.scene.object_pose()
         held = engaged or pose[2] - self.rest_height > RAISED
         if not held:

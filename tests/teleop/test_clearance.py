@@ -81,3 +81,5 @@ def test_the_shift_is_held_while_gripped_and_near_and_returns_when_far():
     far = clear(_hand(NEAR + 0.1), engaged=False)  # the hand left: it returns
     assert np.linalg.norm(far[0] - _hand(NEAR + 0.1)[0]) < STEP
     assert clear(None, engaged=False) is None
+    nan = np.full((21, 3), np.nan)
+    assert np.isnan(clear(nan, engaged=False)).all()
