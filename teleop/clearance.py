@@ -92,12 +92,16 @@ class PalmClearance:
                 norm = np.linalg.norm(self.shift)
                 if norm > self.max_shift:
                     self.shift *= self.max_shift / norm
-            elif self.proximity.distances(joints[list(TIPS)], pose).min() > NEAR:
+            elif self.shift.any() and self._far(joints, pose):
                 self.shift = (1 - ALPHA) * self.shift
         self.shifts.append(float(np.linalg.norm(self.shift)))
         out = joints.copy()
         out[self._moved] += self.shift
         return out
+
+    def _far(self, joints: np.ndarray, object_pose: np.ndarray) -> bool:
+        """Whether every fingertip is farther than ``NEAR`` from the object's surface."""
+        return bool(self.proximity.distances(joints[list(TIPS)], object_pose).min() > NEAR)
 
     def _palm_push(self) -> np.ndarray | None:
         """The unit mean normal, out of the object, of its contacts with the palm; None
