@@ -106,15 +106,18 @@ class PalmClearance:
     def _palm_push(self) -> np.ndarray | None:
         """The unit mean normal, out of the object, of its contacts with the palm; None
         without any."""
-        m = self.scene.model
-        normals = [
-            -sign * np.array(c.frame[:3])  # sign * frame[:3] points into the object
-            for _, c, geom, sign in self.scene.robot_object_contacts()
-            if int(m.geom_bodyid[geom]) == self._palm
-        ]
-        if not normals:
+        m, d = self.scene.model, self.scene.data
+        if d.ncon == 0:
             return None
-        mean = np.mean(normals, axis=0)
+        contact = d.contact
+        b1, b2 = m.geom_bodyid[contact.geom1], m.geom_bodyid[contact.geom2]
+        obj = self.scene.object
+        into_object = (b1 == self._palm) & (b2 == obj)  # the normal runs geom1 -> geom2
+        out_of_object = (b1 == obj) & (b2 == self._palm)
+        if not (into_object.any() or out_of_object.any()):
+            return None
+        normals = contact.frame[:, :3]
+        mean = normals[out_of_object].sum(axis=0) - normals[into_object].sum(axis=0)
         norm = np.linalg.norm(mean)
         return mean / norm if norm > 1e-9 else None
 

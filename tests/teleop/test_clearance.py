@@ -16,27 +16,36 @@ from teleop.clearance import MAX_SHIFT, NEAR, STEP, PalmClearance
 BOX = load_object("box_001", None)
 POSE = np.array([0.0, 0.0, 0.05, 1.0, 0.0, 0.0, 0.0])
 UP = np.array([0.0, 0.0, 1.0])
+TOP = POSE[2] + 0.02  # the scene's object: a 4 cm cube at POSE
 
 
 class _Scene:
-    """A robot of a palm and one finger body, whose object contacts the test sets."""
+    """A palm and a finger over a free cube, each put into it or away from it by the test."""
 
     def __init__(self):
         spec = mujoco.MjSpec()
+        cube = spec.worldbody.add_body(name="object", pos=POSE[:3])
+        cube.add_freejoint()
+        cube.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.02, 0.02, 0.02])
         for name in ("robot/palm", "robot/distal"):
-            spec.worldbody.add_body(name=name).add_geom(size=[0.01, 0, 0])
+            spec.worldbody.add_body(name=name, pos=[0, 0, 1]).add_geom(
+                type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.01, 0.01, 0.01]
+            )
         self.model = spec.compile()
+        self.data = mujoco.MjData(self.model)
+        self.object = self.model.body("object").id
         self.robot = SimpleNamespace(config=SimpleNamespace(palm="palm"))
-        self.touching: list[str] = []  # bodies touching the object from above
+        self.touch()
+
+    def touch(self, *bodies: str) -> None:
+        """``bodies`` 5 mm into the cube's top, the others far above it."""
+        for name in ("robot/palm", "robot/distal"):
+            z = TOP + 0.005 if name in bodies else 1.0
+            self.model.body(name).pos[:] = [0.0, 0.0, z]
+        mujoco.mj_forward(self.model, self.data)
 
     def object_pose(self):
         return POSE
-
-    def robot_object_contacts(self):
-        for i, body in enumerate(self.touching):
-            geom = int(self.model.body(body).geomadr[0])
-            # the normal, as its sign says, points into the object: down
-            yield i, SimpleNamespace(frame=np.r_[-UP, 0, 0, 0, 0, 0, 0]), geom, 1.0
 
 
 def _hand(height: float) -> np.ndarray:
@@ -47,7 +56,8 @@ def test_a_palm_contact_lifts_all_but_the_fingertips():
     scene = _Scene()
     clear = PalmClearance(scene, BOX, rest_height=POSE[2])
     joints = _hand(0.05)
-    scene.touching = ["robot/palm"]
+    scene.touch("robot/palm")
+    assert scene.data.ncon > 0
     out = clear(joints, engaged=False)
     moved = np.ones(21, dtype=bool)
     moved[list(TIPS)] = False
@@ -60,9 +70,10 @@ def test_a_finger_contact_does_not_count_and_the_shift_is_capped():
     """Fingers touch what they grasp: only the palm is kept off."""
     scene = _Scene()
     clear = PalmClearance(scene, BOX, rest_height=POSE[2])
-    scene.touching = ["robot/distal"]
+    scene.touch("robot/distal")
+    assert scene.data.ncon > 0
     assert clear(_hand(0.05), engaged=False)[0] == pytest.approx(_hand(0.05)[0])
-    scene.touching = ["robot/palm"]
+    scene.touch("robot/palm", "robot/distal")
     for _ in range(round(2 * MAX_SHIFT / STEP)):
         out = clear(_hand(0.05), engaged=False)
     assert out[0] - _hand(0.05)[0] == pytest.approx(MAX_SHIFT * UP)
@@ -71,11 +82,11 @@ def test_a_finger_contact_does_not_count_and_the_shift_is_capped():
 def test_the_shift_is_held_while_gripped_and_near_and_returns_when_far():
     scene = _Scene()
     clear = PalmClearance(scene, BOX, rest_height=POSE[2])
-    scene.touching = ["robot/palm"]
+    scene.touch("robot/palm")
     clear(_hand(0.05), engaged=False)
     held = clear(_hand(0.05), engaged=True)  # gripped: the contact no longer pushes
     assert held[0] - _hand(0.05)[0] == pytest.approx(STEP * UP)
-    scene.touching = []
+    scene.touch()
     near = clear(_hand(0.05), engaged=False)  # no contact, fingertips near: kept
     assert near[0] - _hand(0.05)[0] == pytest.approx(STEP * UP)
     far = clear(_hand(NEAR + 0.1), engaged=False)  # the hand left: it returns
