@@ -8,10 +8,11 @@ mug, its palm meets the mug and pushes it away before the fingers touch, and the
 fingertips never come near the simulated object (truth-driven, 28 of quad16's 63 failures on
 the seeded set never engaged the grip; seen frame by frame on ``train/rec_013_mug_001``).
 
-Per frame (``PalmClearance``), while the grip (``teleop.grip``) is not engaged, each frame the
+``PalmClearance``: while the grip (``teleop.grip``) is not engaged, each frame in which the
 hand's palm body (``[model] palm``) touches the object moves the hand ``STEP`` along the
 contacts' mean normal, out of the object, up to ``max_shift`` in all (``teleop.run
---palm-clearance``, default ``MAX_SHIFT``). The shift moves every joint but the fingertips, so
+--palm-clearance``, default ``MAX_SHIFT``). The shift moves every joint the retargeter is given
+but the fingertips, so
 that the palm frame moves and the fingertip targets stay where the human's fingertips are: the
 robot's fingers reach them from farther back. Without a palm contact the shift stays while a
 fingertip is within ``NEAR`` of the object, else returns by ``ALPHA`` of itself per frame; once
@@ -25,8 +26,8 @@ object but the robot's bodies under their servos.
 On the 96 grasp recordings of the seeded set's version 3 (``python -m teleop.transfer bench
 --sources truth``), quad16 lifted 33 without it, 44 with the palm kept off (4 cm at most, 4 mm
 per frame), 42 with 7 cm, 44 with 7 cm at 8 mm per frame; keeping its knuckles off too (every
-robot body of no finger) 43. That variant left Adroit's truth-driven 88 and Shadow's 77 (76)
-as they were and cost Adroit's estimate-driven 3 of 45: its knuckles met the objects it then
+robot body of no finger) 43; that variant left Adroit's truth-driven 88 as it was, gave Shadow
+76 (77 without) and cost Adroit's estimate-driven 3 of 45: its knuckles met the objects it then
 dropped. With the palm alone: Adroit 88 truth-driven and 45 estimate-driven, as without it;
 Shadow 76; the human hand 96.
 """
