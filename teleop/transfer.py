@@ -51,7 +51,7 @@ the table (``no_grasp``), the grasps of one end held there and their contact dis
 rate) over the grasp recordings, and one row per recording. Each finished run is appended to
 ``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped: a row is
 reused only for the same recording (``recording_sha256``, its bytes), hand, source and settings
-(checkpoint, separation, ``shape_confidence``, ``contact_snap``, grip).
+(checkpoint, separation, ``shape_confidence``, ``contact_snap``, grip, ``palm_clearance``).
 """
 
 from __future__ import annotations
