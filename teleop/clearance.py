@@ -16,8 +16,8 @@ but the fingertips, so
 that the palm frame moves and the fingertip targets stay where the human's fingertips are: the
 robot's fingers reach them from farther back. Without a palm contact the shift stays while a
 fingertip is within ``NEAR`` of the object, else returns by ``ALPHA`` of itself per frame; once
-the grip engages, or the object is ``RAISED`` off its rest, it is held: the hand carries the
-object as it took it. Fingers are not kept off: they touch what they grasp.
+the grip engages, or the object is ``teleop.snap.RAISED`` off its rest, it is held: the hand
+carries the object as it took it. Fingers are not kept off: they touch what they grasp.
 
 The human decides: the hand's shape, orientation and fingertips are the human's (or the
 estimate's); only the palm keeps off an object the human has not grasped. Nothing touches the
@@ -37,12 +37,12 @@ from __future__ import annotations
 import numpy as np
 
 from estimator.skeleton import TIPS
+from teleop.snap import RAISED, shift_figures  # RAISED: the object is carried, the shift held
 
 STEP = 0.004  # m per frame with a palm contact
 MAX_SHIFT = 0.04  # m
 NEAR = 0.06  # m: a fingertip this near the object's surface keeps the shift
 ALPHA = 0.2  # of the shift returned per frame, away from the object
-RAISED = 0.01  # m above its rest: the object is carried, the shift held
 
 
 def check_clearance(max_shift: float) -> float:
@@ -125,14 +125,7 @@ class PalmClearance:
     def figures(self) -> dict:
         """``frames_cleared`` (the frames a palm contact backed the hand off) and
         ``clearance_mm`` (the shift's mean and largest over the frames with a hand, mm)."""
-        shifts = 1000 * np.array(self.shifts) if self.shifts else np.zeros(1)
-        return {
-            "frames_cleared": self.frames,
-            "clearance_mm": {
-                "mean": round(float(shifts.mean()), 2),
-                "max": round(float(shifts.max()), 2),
-            },
-        }
+        return {"frames_cleared": self.frames, "clearance_mm": shift_figures(self.shifts)}
 
 
 __all__ = ["MAX_SHIFT", "STEP", "PalmClearance", "check_clearance"]

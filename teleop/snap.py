@@ -95,14 +95,13 @@ class ContactSnap:
     def figures(self) -> dict:
         """``frames_snapped`` (the frames that sought contact) and ``snap_shift_mm`` (the
         translation's mean and largest over the frames with a hand, mm)."""
-        shifts = 1000 * np.array(self.shifts) if self.shifts else np.zeros(1)
-        return {
-            "frames_snapped": self.frames,
-            "snap_shift_mm": {
-                "mean": round(float(shifts.mean()), 2),
-                "max": round(float(shifts.max()), 2),
-            },
-        }
+        return {"frames_snapped": self.frames, "snap_shift_mm": shift_figures(self.shifts)}
 
 
-__all__ = ["ALPHA", "MAX_SHIFT", "RAISED", "REACH", "SKIN", "ContactSnap"]
+def shift_figures(shifts: list[float]) -> dict:
+    """The ``mean`` and ``max`` (mm) of per-frame translations (m); 0 without any."""
+    mm = 1000 * np.array(shifts) if shifts else np.zeros(1)
+    return {"mean": round(float(mm.mean()), 2), "max": round(float(mm.max()), 2)}
+
+
+__all__ = ["ALPHA", "MAX_SHIFT", "RAISED", "REACH", "SKIN", "ContactSnap", "shift_figures"]
