@@ -37,7 +37,9 @@ lift             gravity on; the hand's palm frame is driven ``LIFT`` m up (mink
 disturbance      gravity off; a force of ``k`` m g along +x, -x, +y, -y, +z, -z in turn, each for
                  ``duration`` s from the set-up state (DexGraspBench / BODex: k = 10, 2 s):
                  success per direction when the object moved under 2 cm and turned under 15
-                 degrees; the grasp passes when all six do
+                 degrees in the palm's frame; the grasp passes when all six do. The hand's
+                 base is not fixed as in those benchmarks: the push moves the arm on its
+                 servos too (``palm_shift_m``; the object's own ``world_shift_m``)
 diverged         test -> why its simulation diverged (MuJoCo's instability warnings, which mean
                  it reset the data, or a state that is not finite); a diverged test fails
 ===============  ===============================================================================
@@ -432,6 +434,18 @@ def _moved(start: np.ndarray, end: np.ndarray) -> tuple[float, float]:
     return shift, turn
 
 
+def _in_palm(scene, palm: int) -> np.ndarray:
+    """The object's xyz + wxyz in the frame of the palm body ``palm``."""
+    d = scene.data
+    rotation = d.xmat[palm].reshape(3, 3)
+    xyz = rotation.T @ (d.xpos[scene.object] - d.xpos[palm])
+    inverse = np.empty(4)
+    mujoco.mju_negQuat(inverse, d.xquat[palm])
+    quat = np.empty(4)
+    mujoco.mju_mulQuat(quat, inverse, d.xquat[scene.object])
+    return np.r_[xyz, quat]
+
+
 def _lift_targets(setup: _Setup) -> np.ndarray:
     """Actuated targets that raise the palm frame by ``LIFT`` with the fingers kept."""
     import mink
@@ -467,6 +481,8 @@ def _lift_targets(setup: _Setup) -> np.ndarray:
 
 def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     """The measures of the module docstring for one grasp."""
+    from teleop.hands import PREFIX
+
     setup = _Setup(grasp)
     s = setup.scene
     pose0 = np.asarray(grasp.object_pose, dtype=np.float64)
@@ -516,18 +532,27 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     rise = float(s.object_pose()[2] - start_pose[2])
     lift_ok = bool(rise >= 0.8 * LIFT and s.contacts().count > 0 and "lift" not in diverged)
 
-    # disturbances
+    # disturbances: the object's motion in the palm's frame (the arm's servos give way too)
     outcomes = {}
     force = k * setup.mass * 9.81
+    palm = s.model.body(PREFIX + setup.config.palm).id
     for name, direction in DIRECTIONS.items():
         restore(gravity=False)
-        before = s.object_pose()
+        before, world_before = _in_palm(s, palm), s.object_pose()
+        palm_before = s.data.xpos[palm].copy()
         why = _run_for(s, duration, force * np.asarray(direction, dtype=np.float64))
         if why is not None:
             diverged[name] = why
-        shift, turn = _moved(before, s.object_pose())
+        shift, turn = _moved(before, _in_palm(s, palm))
+        world_shift, _ = _moved(world_before, s.object_pose())
         ok = bool(why is None and np.isfinite(shift) and shift < MAX_SHIFT and turn < MAX_TURN_DEG)
-        outcomes[name] = {"held": ok, "shift_m": round(shift, 4), "turn_deg": round(turn, 2)}
+        outcomes[name] = {
+            "held": ok,
+            "shift_m": round(shift, 4),
+            "turn_deg": round(turn, 2),
+            "world_shift_m": round(world_shift, 4),
+            "palm_shift_m": round(float(np.linalg.norm(s.data.xpos[palm] - palm_before)), 4),
+        }
     s.model.opt.gravity[:] = (0, 0, -9.81)
     if "settle" in diverged:  # every test started from a state MuJoCo reset: none counts
         lift_ok, q1, contacts, per_finger = False, 0.0, [], {}

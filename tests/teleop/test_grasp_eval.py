@@ -89,6 +89,38 @@ def test_an_untouched_object_fails_the_lift():
     assert not result["lift"]["success"] and not result["disturbance"]["success"]
 
 
+def test_the_disturbance_measures_the_object_in_the_palms_frame():
+    from teleop.grasp_eval import _in_palm, _moved, _Setup
+    from teleop.hands import PREFIX
+
+    setup = _Setup(_grasp_at([0.3, 0.3, 0.06, 1, 0, 0, 0]))
+    s = setup.scene
+    m, d = s.model, s.data
+    palm = m.body(PREFIX + setup.config.palm).id
+    mujoco.mj_forward(m, d)
+    before = _in_palm(s, palm)
+    t0, r0 = d.xpos[palm].copy(), d.xmat[palm].reshape(3, 3).copy()
+    object0 = d.xpos[s.object].copy(), d.xmat[s.object].reshape(3, 3).copy()
+    for joint, value in (("ARTx", 0.03), ("ARRz", 0.2)):  # the arm gives way
+        d.qpos[m.joint(PREFIX + joint).qposadr[0]] += value
+    mujoco.mj_forward(m, d)
+    t1, r1 = d.xpos[palm].copy(), d.xmat[palm].reshape(3, 3)
+    moved_palm = np.linalg.norm(t1 - t0)
+    assert moved_palm > 0.02
+    # an object still where it was in the world has moved in the palm's frame
+    assert _moved(before, _in_palm(s, palm))[0] > 0.02
+    # one carried along with the palm has not
+    carry = r1 @ r0.T
+    xyz = t1 + carry @ (object0[0] - t0)
+    quat = np.empty(4)
+    mujoco.mju_mat2Quat(quat, (carry @ object0[1]).ravel())
+    a = s.object_qpos
+    d.qpos[a : a + 7] = np.r_[xyz, quat]
+    mujoco.mj_forward(m, d)
+    shift, turn = _moved(before, _in_palm(s, palm))
+    assert shift < 1e-6 and turn < 1e-3
+
+
 # --- grasp files: one line naming the file; a file names only shipped hands ------------------
 
 
