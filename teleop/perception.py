@@ -31,6 +31,8 @@ import numpy as np
 from estimator.camera import Intrinsics, depth_mm_to_m, transform_points
 from estimator.errors import EstimatorError
 from teleop import TeleopError
+from teleop.carry import TAU as CARRY_TAU
+from teleop.carry import check_carry
 from teleop.snap import MAX_SHIFT
 
 if TYPE_CHECKING:
@@ -63,12 +65,14 @@ DEFAULT_RESAMPLES = 1
 class EstimateSettings:
     """How ``teleop.run`` reads the hand from depth and steadies it (its estimate options):
     the ``checkpoint`` (None: the shipped one), the hand-object ``separation``, the shape hold's
-    ``shape_confidence`` (0: off) and the contact snap's reach ``contact_snap`` (m; 0: off)."""
+    ``shape_confidence`` (0: off), the contact snap's reach ``contact_snap`` (m; 0: off) and
+    the carry smoothing's time constant ``carry_smoothing`` (s; 0: off)."""
 
     checkpoint: str | None = None
     separation: str = DEFAULT_SEPARATION
     shape_confidence: float = SHAPE_CONFIDENCE
     contact_snap: float = MAX_SHIFT
+    carry_smoothing: float = CARRY_TAU
 
     def check(self) -> EstimateSettings:
         """These settings, or a one-line TeleopError naming the option no run could take."""
@@ -77,6 +81,7 @@ class EstimateSettings:
             raise TeleopError(f"--shape-confidence must be in [0, 1], not {self.shape_confidence}")
         if not 0.0 <= self.contact_snap <= 0.1:
             raise TeleopError(f"--contact-snap must be in [0, 0.1] m, not {self.contact_snap}")
+        check_carry(self.carry_smoothing)
         return self
 
     def row(self) -> dict:
@@ -86,6 +91,7 @@ class EstimateSettings:
             "separation": self.separation,
             "shape_confidence": self.shape_confidence,
             "contact_snap": self.contact_snap,
+            "carry_smoothing": self.carry_smoothing,
         }
 
 

@@ -20,7 +20,9 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    two of its fingertips come near the simulated object, the estimated hand is moved, at most
    ``--contact-snap`` metres, to put them on its surface: ``teleop.snap``; where the robot's
    palm meets the object before the grip engages, the hand but its fingertips backs away, at
-   most ``--palm-clearance`` metres: ``teleop.clearance``, for either source); where
+   most ``--palm-clearance`` metres: ``teleop.clearance``, for either source; while the
+   grip presses and the object is carried, the estimated hand's shape is low-passed with time
+   constant ``--carry-smoothing`` seconds, its place not: ``teleop.carry``); where
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
@@ -57,11 +59,14 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     frames: how far it moved the hand), ``frames_cleared`` and
                     ``clearance_mm`` (``teleop.clearance.PalmClearance``: the frames the palm
                     met the object and backed off, and how far the hand was moved),
+                    ``frames_carry_smoothed`` (``teleop.carry.CarrySmoothing``: the
+                    estimates whose shape it smoothed while the robot carried the object),
                     ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
                     ContactPlaces``: how far, on the object, the robot's contacts are from
                     the human's fingertip contacts; with true joints and per-frame object
                     poses), and the settings (``separation`` when one is on,
-                    ``shape_confidence`` and ``contact_snap`` for the estimate;
+                    ``shape_confidence``, ``contact_snap`` and ``carry_smoothing`` for the
+                    estimate;
                     ``palm_clearance``);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
@@ -86,6 +91,8 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
+from teleop.carry import TAU as CARRY_TAU
+from teleop.carry import CarrySmoothing
 from teleop.clearance import MAX_SHIFT as CLEARANCE
 from teleop.clearance import PalmClearance, check_clearance
 from teleop.perception import (
@@ -138,6 +145,7 @@ def run(
     shape_confidence: float = SHAPE_CONFIDENCE,
     contact_snap: float = MAX_SHIFT,
     palm_clearance: float = CLEARANCE,
+    carry_smoothing: float = CARRY_TAU,
 ) -> dict:
     from teleop.recording import first_object_pose, load_recording, mesh_identity
 
@@ -146,7 +154,9 @@ def run(
     if not 0.0 <= min_confidence <= 1.0:  # NaN too: it would hold every frame
         raise TeleopError(f"--min-confidence must be in [0, 1], not {min_confidence}")
     # an unknown separation or a setting out of range fails before any work
-    estimate = EstimateSettings(checkpoint, separation, shape_confidence, contact_snap).check()
+    estimate = EstimateSettings(
+        checkpoint, separation, shape_confidence, contact_snap, carry_smoothing
+    ).check()
     check_clearance(palm_clearance)
     rec = load_recording(input_path)
     if rec.camera_to_world is None:
@@ -180,6 +190,7 @@ def run(
                 metrics["separation"] = separation
             metrics["shape_confidence"] = shape_confidence
             metrics["contact_snap"] = contact_snap
+            metrics["carry_smoothing"] = carry_smoothing
         if object_mesh is not None:  # what teleop.grasp_eval needs to score this run
             metrics["object_mesh"] = mesh_identity(object_mesh)
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=1) + "\n")
@@ -244,6 +255,11 @@ class _Stages:
             if obj is not None and palm_clearance > 0
             else None
         )
+        self.carry = (
+            CarrySmoothing(float(self.scene.object_start[2]), estimate.carry_smoothing)
+            if estimate.carry_smoothing > 0 and source == "estimate" and obj is not None
+            else None
+        )
 
     def step(self, t: int, dt: float):
         """Frame ``t``: (what was seen, the joints retargeted, the retargeting's result, the
@@ -255,9 +271,11 @@ class _Stages:
         joints = self.shape(seen.joints_world, seen.confidence)
         if self.snap is not None:
             joints = self.snap(joints, self.scene.object_pose())
+        engaged = self.gripper is not None and self.gripper.engaged_s is not None
         if self.clearance is not None:
-            engaged = self.gripper is not None and self.gripper.engaged_s is not None
             joints = self.clearance(joints, engaged)
+        if self.carry is not None:
+            joints = self.carry(joints, engaged, self.scene.object_pose(), dt)
         result = self.retargeter.step(joints, dt, seen.confidence)
         target = result.qpos[self.index]
         if self.gripper is not None:
@@ -278,6 +296,7 @@ class _Stages:
             "frames_shape_held": self.shape.frames,
         }
         out |= self.snap.figures() if self.snap is not None else {}
+        out |= self.carry.figures() if self.carry is not None else {}
         return out | (self.clearance.figures() if self.clearance is not None else {})
 
 
@@ -439,6 +458,14 @@ def main(argv: list[str] | None = None) -> int:
         help="a robot palm that meets the object before the grip engages backs away, at "
         f"most M metres, the fingertips kept (default {CLEARANCE}; 0: off)",
     )
+    p.add_argument(
+        "--carry-smoothing",
+        type=float,
+        default=CARRY_TAU,
+        metavar="S",
+        help="while the robot carries the object, the estimated hand's shape is low-passed "
+        f"with time constant S seconds, its place not (default {CARRY_TAU}; 0: off)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
     metrics = run(
@@ -457,6 +484,7 @@ def main(argv: list[str] | None = None) -> int:
         args.shape_confidence,
         args.contact_snap,
         args.palm_clearance,
+        args.carry_smoothing,
     )
     summary = {k: v for k, v in metrics.items() if k != "pose_error_mm"}
     if "pose_error_mm" in metrics:

@@ -51,7 +51,8 @@ the table (``no_grasp``), the grasps of one end held there and their contact dis
 rate) over the grasp recordings, and one row per recording. Each finished run is appended to
 ``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped: a row is
 reused only for the same recording (``recording_sha256``, its bytes), hand, source and settings
-(checkpoint, separation, ``shape_confidence``, ``contact_snap``, grip, ``palm_clearance``).
+(checkpoint, separation, ``shape_confidence``, ``contact_snap``, ``carry_smoothing``, grip,
+``palm_clearance``).
 """
 
 from __future__ import annotations
@@ -66,6 +67,7 @@ import numpy as np
 from tqdm import tqdm
 
 from teleop import TeleopError
+from teleop.carry import TAU as CARRY_TAU
 from teleop.clearance import MAX_SHIFT as CLEARANCE
 from teleop.clearance import check_clearance
 from teleop.perception import DEFAULT_SEPARATION, SHAPE_CONFIDENCE, EstimateSettings
@@ -146,6 +148,7 @@ def run_one(
             shape_confidence=estimate.shape_confidence,
             contact_snap=estimate.contact_snap,
             palm_clearance=palm_clearance,
+            carry_smoothing=estimate.carry_smoothing,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
@@ -227,6 +230,7 @@ def _settings(
         "separation": "none",
         "shape_confidence": None,
         "contact_snap": None,
+        "carry_smoothing": None,
     }
     return {"hand": hand, **none, **robot}
 
@@ -402,6 +406,7 @@ def bench(
         "separation": estimate.separation,
         "shape_confidence": estimate.shape_confidence,
         "contact_snap": estimate.contact_snap,
+        "carry_smoothing": estimate.carry_smoothing,
         "palm_clearance": palm_clearance,
         "recordings": len(recordings),
         "sources": {s: summarise(r) for s, r in rows.items()},
@@ -447,6 +452,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="M",
         help="the estimate's contact snap (teleop.run --contact-snap; 0: off)",
     )
+    b.add_argument(
+        "--carry-smoothing",
+        type=float,
+        default=CARRY_TAU,
+        metavar="S",
+        help="the estimate's carry smoothing (teleop.run --carry-smoothing; 0: off)",
+    )
     b.add_argument("--no-grip", action="store_true", help="teleop.run --no-grip")
     b.add_argument(
         "--palm-clearance",
@@ -468,7 +480,11 @@ def main(argv: list[str] | None = None) -> int:
 
     sources = tuple(s for s in args.sources.split(",") if s)
     estimate = EstimateSettings(
-        args.checkpoint, args.separation, args.shape_confidence, args.contact_snap
+        args.checkpoint,
+        args.separation,
+        args.shape_confidence,
+        args.contact_snap,
+        args.carry_smoothing,
     )
     # before any recording is made, even where the rows would be reused
     _check_sources(sources)

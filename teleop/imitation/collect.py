@@ -85,8 +85,15 @@ PACKAGE = "aae-teleop"  # the distribution that registers the env (its gymnasium
 
 
 # what teleop.run recorded of its settings (how it perceived the hand: the estimate's
-# separation, shape hold and contact snap; and its palm clearance), kept in the dataset's metadata
-RUN_SETTINGS = ("separation", "shape_confidence", "contact_snap", "palm_clearance")
+# separation, shape hold, contact snap and carry smoothing; and its palm clearance), kept in the
+# dataset's metadata
+RUN_SETTINGS = (
+    "separation",
+    "shape_confidence",
+    "contact_snap",
+    "carry_smoothing",
+    "palm_clearance",
+)
 
 
 def env_kwargs(hand: str) -> dict:

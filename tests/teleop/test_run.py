@@ -12,10 +12,11 @@ import pytest
 from estimator.objects import load_object
 from estimator.resources import asset_path
 from teleop import TeleopError
+from teleop.carry import TAU as CARRY_TAU
 from teleop.record_synthetic import record
 from teleop.recording import Recording, load_recording, save_recording
 from teleop.run import run
-from teleop.snap import MAX_SHIFT
+from teleop.snap import MAX_SHIFT, RAISED
 
 
 def test_synthetic_recording_follows_the_contract(short_recording):
@@ -102,6 +103,28 @@ def test_the_contact_snap_moves_the_estimate_near_the_object_and_only_the_estima
     assert np.abs(target_on - target_off).max() > 0.005  # the robot was sent elsewhere
     truth, _ = go("truth", source="truth")
     assert "frames_snapped" not in truth  # true joints are followed as they are
+
+
+def test_the_carry_smoothing_acts_while_the_estimate_driven_robot_carries(tmp_path):
+    demo = str(asset_path("recordings", "demo.npz"))
+
+    def go(name: str, **flags):
+        out = tmp_path / name
+        metrics = run(demo, "adroit", str(out), video=False, progress=False, **flags)
+        with np.load(out / "trajectory.npz") as t:
+            return metrics, t["robot_target"], t["object_pose"][:, 2]
+
+    (on, target_on, z), (off, target_off, _) = go("on"), go("off", carry_smoothing=0.0)
+    assert on["carry_smoothing"] == CARRY_TAU and off["carry_smoothing"] == 0.0
+    # it smooths the frames of the carry, those after the object rose, and no others
+    carried = int((z > z[0] + RAISED).sum())
+    assert on["grasp_success"] and 0 < on["frames_carry_smoothed"] <= carried
+    assert "frames_carry_smoothed" not in off
+    first = int(np.argmax(z > z[0] + RAISED))
+    np.testing.assert_array_equal(target_on[:first], target_off[:first])
+    assert np.abs(target_on - target_off).max() > 0.005
+    truth, _, _ = go("truth", source="truth")
+    assert "frames_carry_smoothed" not in truth  # true joints are followed as they are
 
 
 def test_truth_drives_the_robot_to_lift_the_mug(tmp_path):
@@ -250,6 +273,7 @@ def test_a_recording_cannot_make_the_run_read_a_file(meta, monkeypatch):
         ({"shape_confidence": -0.1}, "--shape-confidence must be in [0, 1]"),
         ({"contact_snap": float("nan")}, "--contact-snap must be in [0, 0.1] m"),
         ({"contact_snap": 0.5}, "--contact-snap must be in [0, 0.1] m"),
+        ({"carry_smoothing": -1.0}, "--carry-smoothing must be seconds >= 0"),
     ],
 )
 def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, message):

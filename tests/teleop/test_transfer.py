@@ -131,6 +131,7 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
         (["--shape-confidence", "2"], "--shape-confidence"),
         (["--contact-snap", "0.5"], "--contact-snap"),
         (["--palm-clearance", "-1"], "--palm-clearance"),
+        (["--carry-smoothing", "-1"], "--carry-smoothing"),
         (["--separation", "grwo"], "grwo"),
     ],
 )
