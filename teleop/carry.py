@@ -4,10 +4,11 @@ smoothed and its place is not.
 The estimate jitters from frame to frame (the input points are drawn anew each frame), and
 while the hand holds the object the IK turns that jitter of the fingers' keypoints into a
 jitter of the palm's orientation, since the fingertips, weighted more than the wrist, place
-the palm. Traced on estimate-driven runs that lifted the object 7-16 cm and dropped it before
-the end, the arm's rotation targets shook 16-92 mrad per frame squared (the RMS second
-difference over the close, lift and hold phases) against 0.1-1.6 truth-driven, and the grasp
-touched the object at fewer places.
+the palm. Over frames 55-90 (the grasp's last frames, the lift, the hold's first frames) of 12
+estimate-driven runs of the seeded set (9 that lifted the object 7-16 cm and dropped it before
+the end, 3 that held it), the arm's rotation targets shook 16-92 mrad per frame squared (their
+RMS second difference) against 0.1-1.6 driven by truth; the runs that dropped the object
+touched it at fewer places.
 
 Per frame (``CarrySmoothing``), while the grip presses (``teleop.grip``) and the object is
 ``teleop.snap.RAISED`` above its rest, the joints are their palm's position (the mean of the
@@ -19,6 +20,11 @@ the object is back on its rest, the joints pass as seen again.
 The human decides: the smoothing acts only on a grasp the grip already holds, a hand that opens
 lets the grip go (its release reads the joints the robot follows, and the offsets follow the
 opening within ``tau``), and nothing touches the object but the robot's fingers.
+
+On the 96 grasp recordings of the seeded set's version 3, estimate-driven Adroit lifts 53 with
+it against 45 without (8 gained, none lost; pushed before the grasp 7% and no-grasp objects left
+on the table 15 of 16 either way); ``tau`` 0.15 s lifts 51 and 0.6 s 52 (RESULTS.md "Grasp
+transfer on the seeded set"). It acts on the estimate only: true joints do not jitter.
 """
 
 from __future__ import annotations
