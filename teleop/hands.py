@@ -28,10 +28,14 @@ code. Its tables:
                ``finger_torque``: the most torque (N m) those finger servos exert (MuJoCo's
                actuator ``forcerange``, within the MJCF's own where it has one), so that a
                finger commanded deep inside the object presses it as a real finger's motor
-               would, not with its stiffness times the depth (default: the MJCF's limit).
+               would, not with its stiffness times the depth (default: the MJCF's limit);
+               ``skin_friction``: the sliding friction of the collision geoms of the palm body
+               and the fingers, from 0.5 to 1.5, the range of a real pad's (default: the
+               MJCF's; MuJoCo takes a contact's as the larger of its two geoms').
 ``[grip]``     ``squeeze`` (rad, default 0: off): once two of the human's fingertips touch the
-               object, the servo targets of the ``close`` joints (joint -> +1 or -1,
-               the direction that closes it) are moved that far past the retargeted pose, so
+               object, the servo targets of the ``close`` joints (joint -> a number in
+               [-1, 1] but 0: its sign the direction that closes the joint, its size the share
+               of ``squeeze``) are moved that far past the retargeted pose, so
                that a finger stopped by the object presses it (``teleop.grip``); ``engage``,
                ``release`` (m), ``ramp`` (s).
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
@@ -74,6 +78,7 @@ PREFIX = "robot/"
 PALM_SITE = "retarget_palm"
 FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
+SKIN_FRICTION = (0.5, 1.5)  # sim.skin_friction: the range of a real pad's sliding friction
 MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
 # The palm frame of a hand at work over the table, which the shipped hands are mounted for at
 # their reference pose: x (towards the fingers) along world +y, y along +x, z (out of the palm)
@@ -121,6 +126,7 @@ class HandConfig:
     finger_kp: float | None = None
     arm_kp_scale: float = 1.0
     finger_torque: float | None = None  # N m; None: the MJCF's limit
+    skin_friction: float | None = None  # sliding friction of the hand's geoms; None: the MJCF's
     grip: GripSettings = field(default_factory=lambda: GripSettings())
 
 
@@ -129,7 +135,7 @@ class GripSettings:
     """``[grip]`` (module docstring; ``teleop.grip``)."""
 
     squeeze: float = 0.0  # rad past the retargeted pose; 0: no grip
-    close: dict[str, float] = field(default_factory=dict)  # joint -> +1 / -1
+    close: dict[str, float] = field(default_factory=dict)  # joint -> signed share of squeeze
     engage: float = 0.015  # m, a human fingertip keypoint from the object's surface
     release: float = 0.04  # m
     ramp: float = 0.2  # s to the full squeeze
@@ -458,11 +464,12 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
     _known_keys(where, grip, "grip", set(GripSettings.__dataclass_fields__))
     close = grip.get("close", {})
     if not isinstance(close, dict) or not all(
-        v in (1, -1) and not isinstance(v, bool) for v in close.values()
+        is_finite_number(v) and 0 < abs(v) <= 1 for v in close.values()
     ):
         raise _fail(
             where,
-            "grip.close must be a table of joint = 1 or -1 (the direction that closes the joint)",
+            "grip.close must be a table of joint = a number in [-1, 0) or (0, 1]: its sign the"
+            " direction that closes the joint, its size the share of grip.squeeze it is pressed",
         )
     values = {}
     for key in ("squeeze", "engage", "release", "ramp"):
@@ -480,13 +487,20 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
 def _parse_sim(where: Path, sim: dict) -> dict:
     """``[sim]``: the ``HandConfig`` fields ``finger_kp``, ``arm_kp_scale`` and
     ``finger_torque``."""
-    keys = ("finger_kp", "arm_kp_scale", "finger_torque")
+    keys = ("finger_kp", "arm_kp_scale", "finger_torque", "skin_friction")
     _known_keys(where, sim, "sim", set(keys))
     values = {key: sim.get(key) for key in keys}
     values["arm_kp_scale"] = sim.get("arm_kp_scale", 1.0)
     for key, value in values.items():
         if value is not None and (not is_finite_number(value) or value <= 0):
             raise _fail(where, f"sim.{key} must be a number > 0, got {value!r}")
+    lo, hi = SKIN_FRICTION
+    if values["skin_friction"] is not None and not lo <= values["skin_friction"] <= hi:
+        raise _fail(
+            where,
+            f"sim.skin_friction must be from {lo} to {hi} (a real pad's sliding friction), "
+            f"got {values['skin_friction']!r}",
+        )
     return {key: None if value is None else float(value) for key, value in values.items()}
 
 

@@ -124,6 +124,8 @@ class RobotScene:
                 )
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
         self._stiffen(config.finger_kp, config.arm_kp_scale, config.finger_torque)
+        if config.skin_friction is not None:
+            self._set_skin_friction(config.skin_friction)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
         ids = np.array([a for a, _, _ in self.actuated], dtype=int)
         self._act = ids
@@ -163,6 +165,21 @@ class RobotScene:
                 continue
             m.actuator_gainprm[a, 0] *= ratio
             m.actuator_biasprm[a, :3] *= ratio
+
+    def _set_skin_friction(self, friction: float) -> None:
+        """The sliding friction of the collision geoms of the palm body and the fingers below
+        it (the hand's skin, not its arm); torsion and rolling stay the MJCF's. MuJoCo takes a
+        contact's friction as the larger of its two geoms'."""
+        m = self.model
+        palm = m.body(PREFIX + self.robot.config.palm).id
+        for g in range(m.ngeom):
+            body = int(m.geom_bodyid[g])
+            if not (m.geom_contype[g] or m.geom_conaffinity[g]):
+                continue
+            while body not in (0, palm):
+                body = int(m.body_parentid[body])
+            if body == palm:
+                m.geom_friction[g, 0] = friction
 
     @property
     def joint_names(self) -> list[str]:

@@ -35,7 +35,7 @@ def test_sim_servos_are_stiffened_as_the_toml_says_and_hold_the_same_targets(han
             )
 
         assert np.isclose(ctrl(raw, r), ctrl(m, a)), name
-    assert config.arm_kp_scale == 3.0
+    assert config.arm_kp_scale == {"adroit": 3.0, "shadow": 6.0}[hand]
 
 
 def test_finger_servos_exert_at_most_the_tomls_finger_torque(tmp_path):
@@ -60,3 +60,27 @@ def test_finger_servos_exert_at_most_the_tomls_finger_torque(tmp_path):
     force = np.abs(d.actuator_force[[scene.actuated[i][0] for i in fingers]])
     assert force.max() <= 0.1 + 1e-9 and force.max() > 0.099
     assert not m.actuator_forcelimited[[scene.actuated[i][0] for i in arm]].any()
+
+
+def test_skin_friction_sets_the_hands_geoms_and_leaves_the_arm_and_the_object(tmp_path):
+    toml = load_robot("adroit").config.source.read_text()
+    assert "\nskin_friction = " in toml
+    rough, bare = tmp_path / "rough.toml", tmp_path / "bare.toml"
+    rough.write_text(toml.replace("\nskin_friction = ", "\nskin_friction = 1.3  #"))
+    bare.write_text(toml.replace("\nskin_friction = ", "\n# skin_friction = "))
+    plain, scene = RobotScene(str(bare), settle=0.0), RobotScene(str(rough), settle=0.0)
+    assert plain.robot.config.skin_friction is None
+    m = scene.model
+    palm = m.body(PREFIX + scene.robot.config.palm).id
+
+    def in_hand(body):
+        while body not in (0, palm):
+            body = m.body_parentid[body]
+        return body == palm
+
+    colliding = (m.geom_contype > 0) | (m.geom_conaffinity > 0)
+    hand = np.array([in_hand(b) for b in m.geom_bodyid]) & colliding
+    assert hand.sum() > 10
+    assert np.allclose(m.geom_friction[hand, 0], 1.3)
+    assert np.allclose(m.geom_friction[~hand], plain.model.geom_friction[~hand])
+    assert np.allclose(m.geom_friction[hand, 1:], plain.model.geom_friction[hand, 1:])
