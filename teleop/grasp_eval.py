@@ -17,8 +17,10 @@ A ``--grasps`` file holds several: ``hand`` (a string), ``object`` (G,) names, `
 From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
 episode's step with the most fingers on the object.
 
-Each grasp is set up with the hand at its joints, the commanded targets on its servos (the
-squeeze the grasp was holding with) and gravity off; after ``SETTLE`` s:
+Each grasp is set up with the hand at its joints (those no servo drives, such as Shadow's distal
+joints, where the MJCF's couplings hold them: ``teleop.sim.RobotScene.set_actuated``), the
+commanded targets on its servos (the squeeze the grasp was holding with) and gravity off; after
+``SETTLE`` s:
 
 ===============  ===============================================================================
 penetration      the deepest robot-object interpenetration (m), at set-up
@@ -385,7 +387,7 @@ class _Setup:
     def reset(self, pose: np.ndarray, gravity: bool) -> None:
         s, m, d = self.scene, self.scene.model, self.scene.data
         mujoco.mj_resetData(m, d)
-        d.qpos[s.actuated_qpos] = self.qpos
+        s.set_actuated(self.qpos)
         a = s.object_qpos
         d.qpos[a : a + 7] = pose
         m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)

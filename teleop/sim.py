@@ -191,6 +191,16 @@ class RobotScene:
         """Their addresses in this scene's qpos."""
         return np.array([q for _, q, _ in self.actuated], dtype=int)
 
+    def set_actuated(self, qpos: np.ndarray) -> None:
+        """Put the actuated joints at ``qpos`` (``joint_names`` order) and the joints their
+        couplings tie to them where those hold them (``teleop.retarget.coupling.fill_coupled``):
+        the robot's whole state from the joints a trajectory records."""
+        from teleop.retarget.coupling import fill_coupled
+
+        d = self.data
+        d.qpos[self.actuated_qpos] = qpos
+        d.qpos[:] = fill_coupled(self.model, d.qpos, self.actuated_qpos)
+
     def qpos_index(self, ik_model: mujoco.MjModel) -> np.ndarray:
         """Where each actuated joint sits in ``ik_model``'s qpos (same names)."""
         out = []

@@ -84,6 +84,28 @@ def coupling_violation(coupled: list[Coupling], qpos: np.ndarray) -> np.ndarray:
     return np.maximum(0.0, np.maximum(lo - length, length - hi)) if coupled else np.zeros(0)
 
 
+def fill_coupled(model: mujoco.MjModel, qpos: np.ndarray, driven: np.ndarray) -> np.ndarray:
+    """``qpos`` with each joint that no servo drives (its qpos address not in ``driven``) and
+    that one coupling ties to driven joints set where that coupling holds it: its tendon at
+    the middle of its range, within the joint's own range. Shadow's distal joints (J0) have
+    no servo and follow the middle ones (J1) through ``T_*J1c``: a state that names only the
+    driven joints leaves them straight, into whatever the finger holds."""
+    out = np.array(qpos, dtype=np.float64)
+    driven = set(int(a) for a in driven)
+    for c in couplings(model):
+        free = [i for i, a in enumerate(c.qpos) if int(a) not in driven]
+        if len(free) != 1 or abs(c.coef[free[0]]) < 1e-12:
+            continue
+        i = free[0]
+        rest = sum(c.coef[k] * out[c.qpos[k]] for k in range(len(c.qpos)) if k != i)
+        q = (0.5 * (c.lo + c.hi) - rest) / c.coef[i]
+        joint = int(np.flatnonzero(model.jnt_qposadr == c.qpos[i])[0])
+        if model.jnt_limited[joint]:
+            q = float(np.clip(q, *model.jnt_range[joint]))
+        out[c.qpos[i]] = q
+    return out
+
+
 class TendonLimit(mink.Limit):
     """mink inequality rows keeping every binding fixed tendon of ``model`` in its range.
 

@@ -72,3 +72,29 @@ def test_streamed_retargeting_keeps_every_coupling(hand):
         assert r.coupling_errors_deg().max() <= 0.5
     r.solve(stream[-1])
     assert r.coupling_violations() == 0
+
+
+@pytest.mark.parametrize("hand", ["shadow", "adroit"])
+def test_a_state_of_the_actuated_joints_puts_the_coupled_ones_where_the_coupling_holds(hand):
+    """Shadow's distal joints have no servo: a grasp set up from its actuated joints alone would
+    hold them straight, its fingertips through what they held (``RobotScene.set_actuated``)."""
+    from teleop.sim import RobotScene
+
+    scene = RobotScene(hand, settle=0.0)
+    m, d = scene.model, scene.data
+    coupled = couplings(m)
+    names = scene.joint_names
+    q = d.qpos[scene.actuated_qpos].copy()
+    for i, name in enumerate(names):
+        if name.endswith("J1") and name.split("/")[-1].removeprefix("robot0:")[:2] != "TH":
+            q[i] = 1.0  # the middle joints bent; the distal ones must follow
+    d.qpos[:] = 0.0
+    scene.set_actuated(q)
+    np.testing.assert_allclose(d.qpos[scene.actuated_qpos], q)
+    distal = [c.qpos[0] for c in coupled]
+    if hand == "shadow":  # J0 has no servo: set from J1 by the coupling
+        assert np.all(coupling_violation(coupled, d.qpos) < 1e-9)
+        np.testing.assert_allclose(d.qpos[distal], 1.0 * 0.00805 / 0.00705)
+    else:  # Adroit's J0 has a servo of its own: kept as given
+        assert set(distal) <= set(scene.actuated_qpos)
+        np.testing.assert_allclose(d.qpos[distal], 0.0)
