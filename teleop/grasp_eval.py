@@ -13,14 +13,15 @@ contacts (the latest of ties), or ``--frame K``. A run of a mesh object (``teleo
 that file while its content is unchanged, or with ``--object-mesh FILE`` of the same content.
 A ``--grasps`` file holds several: ``hand`` (a string), ``object`` (G,) names, ``object_pose``
 (G, 7) xyz + wxyz, ``robot_joint_names`` (n,), ``robot_qpos`` (G, n) and optionally
-``robot_target`` (G, n) (default: ``robot_qpos``).
+``robot_target`` (G, n) (default: ``robot_qpos``), and ``robot_passive_joint_names`` (p,) with
+``robot_passive_qpos`` (G, p), the joints no servo drives, as a run's trajectory has them.
 From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
 episode's step with the most fingers on the object.
 
 Each grasp is set up with the hand at its joints (those no servo drives, such as Shadow's distal
-joints, where the MJCF's couplings hold them: ``teleop.sim.RobotScene.set_actuated``), the
-commanded targets on its servos (the squeeze the grasp was holding with) and gravity off; after
-``SETTLE`` s:
+joints, as the grasp recorded them, else where the MJCF's couplings hold them:
+``teleop.sim.RobotScene.set_actuated``), the commanded targets on its servos (the squeeze the
+grasp was holding with) and gravity off; after ``SETTLE`` s:
 
 ===============  ===============================================================================
 penetration      the deepest robot-object interpenetration (m), at set-up
@@ -90,6 +91,7 @@ class Grasp:
     target: np.ndarray  # (n,) commanded
     source: str  # where it came from (file and frame)
     object_mesh: str | None = None  # the mesh file of a mesh object (``teleop.run --object-mesh``)
+    passive: tuple[tuple[str, float], ...] = ()  # joints no servo drives: (name, value) as held
 
 
 # ---------------------------------------------------------------------------------------------
@@ -172,7 +174,27 @@ def _check_grasp_arrays(source: str | Path, data: dict, frames: int | None = Non
             )
     if not np.isfinite(data["robot_qpos"]).all():
         raise TeleopError(f"{source}: robot_qpos: non-finite values")
+    if ("robot_passive_qpos" in data) != ("robot_passive_joint_names" in data):
+        raise TeleopError(f"{source}: robot_passive_qpos and robot_passive_joint_names go together")
+    if "robot_passive_qpos" in data:
+        names, qpos = data["robot_passive_joint_names"], data["robot_passive_qpos"]
+        if names.ndim != 1 or (len(names) and names.dtype.kind != "U"):
+            raise TeleopError(f"{source}: robot_passive_joint_names must be a 1-d array of strings")
+        if qpos.shape != (g, len(names)) or qpos.dtype.kind != "f" or not np.isfinite(qpos).all():
+            raise TeleopError(
+                f"{source}: robot_passive_qpos must be finite floats of shape {(g, len(names))}"
+            )
     return g
+
+
+def _passive(data: dict, i: int) -> tuple[tuple[str, float], ...]:
+    """Grasp ``i``'s passive joints, (name, value), where the file has them."""
+    if "robot_passive_qpos" not in data:
+        return ()
+    names = data["robot_passive_joint_names"]
+    return tuple(
+        (str(n), float(v)) for n, v in zip(names, data["robot_passive_qpos"][i], strict=True)
+    )
 
 
 def grasp_from_run(
@@ -214,6 +236,7 @@ def grasp_from_run(
         traj.get("robot_target", traj["robot_qpos"])[frame],
         f"{folder}#{frame}",
         mesh,
+        _passive(traj, frame),
     )
 
 
@@ -292,6 +315,7 @@ def load_grasps(path: str | Path, hand: str | None = None) -> list[Grasp]:
             data["robot_qpos"][i],
             target[i],
             f"{path}#{i}",
+            passive=_passive(data, i),
         )
         for i in range(g)
     ]
@@ -374,6 +398,7 @@ class _Setup:
             )
         order = [grasp.joint_names.index(n) for n in names]
         self.qpos, self.target = grasp.qpos[order], grasp.target[order]
+        self.passive = dict(grasp.passive)
         m = self.scene.model
         self.config = self.scene.robot.config
         self.mass = float(m.body_subtreemass[self.scene.object])
@@ -387,7 +412,7 @@ class _Setup:
     def reset(self, pose: np.ndarray, gravity: bool) -> None:
         s, m, d = self.scene, self.scene.model, self.scene.data
         mujoco.mj_resetData(m, d)
-        s.set_actuated(self.qpos)
+        s.set_actuated(self.qpos, self.passive)
         a = s.object_qpos
         d.qpos[a : a + 7] = pose
         m.opt.gravity[:] = (0, 0, -9.81) if gravity else (0, 0, 0)

@@ -42,7 +42,8 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
 ``trajectory.npz``  per frame: ``joints`` (T,21,3) estimated, camera frame (NaN when none),
                     ``confidence`` (T,), ``held`` (T,), ``robot_qpos`` (T,n) the actuated
                     joints as simulated and ``robot_target`` (T,n) as commanded (names in
-                    ``robot_joint_names``),
+                    ``robot_joint_names``), ``robot_passive_qpos`` (T,p) the joints no servo
+                    drives (Shadow's distal ones; names in ``robot_passive_joint_names``),
                     ``object_pose`` (T,7), ``contacts`` (T,), ``diverged`` (T,) the frame's
                     step diverged (its state is the last good one), ``timestamps`` (T,)
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),

@@ -191,15 +191,34 @@ class RobotScene:
         """Their addresses in this scene's qpos."""
         return np.array([q for _, q, _ in self.actuated], dtype=int)
 
-    def set_actuated(self, qpos: np.ndarray) -> None:
-        """Put the actuated joints at ``qpos`` (``joint_names`` order) and the joints their
-        couplings tie to them where those hold them (``teleop.retarget.coupling.fill_coupled``):
-        the robot's whole state from the joints a trajectory records."""
+    @property
+    def passive_joints(self) -> list[tuple[int, str]]:
+        """(qpos address, name) of the robot's hinge and slide joints that no servo drives
+        (Shadow's distal joints, which its MJCF couples to the middle ones by tendons)."""
+        m = self.model
+        driven = set(self.actuated_qpos.tolist())
+        return [
+            (int(m.jnt_qposadr[j]), m.joint(j).name)
+            for j in range(m.njnt)
+            if m.joint(j).name.startswith(PREFIX)
+            and int(m.jnt_type[j])
+            in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+            and int(m.jnt_qposadr[j]) not in driven
+        ]
+
+    def set_actuated(self, qpos: np.ndarray, passive: dict[str, float] | None = None) -> None:
+        """Put the actuated joints at ``qpos`` (``joint_names`` order) and the passive ones
+        (``passive_joints``) at ``passive`` (name -> value) where it names them, else where
+        the couplings that tie them to the actuated ones hold them
+        (``teleop.retarget.coupling.fill_coupled``)."""
         from teleop.retarget.coupling import fill_coupled
 
         d = self.data
         d.qpos[self.actuated_qpos] = qpos
         d.qpos[:] = fill_coupled(self.model, d.qpos, self.actuated_qpos)
+        for address, name in self.passive_joints:
+            if passive and name in passive:
+                d.qpos[address] = passive[name]
 
     def qpos_index(self, ik_model: mujoco.MjModel) -> np.ndarray:
         """Where each actuated joint sits in ``ik_model``'s qpos (same names)."""

@@ -62,6 +62,8 @@ class Trajectory:
         self.gaps = np.full((frames, 2), np.nan)  # m, ``tracking_gaps`` after each step
         self.loop_s = self.render_s = 0.0
         self._robot_qpos = scene.actuated_qpos
+        self._passive = scene.passive_joints
+        self.robot_passive_qpos = np.zeros((frames, len(self._passive)))
 
     def add(
         self,
@@ -87,6 +89,7 @@ class Trajectory:
         self.gaps[t] = gaps
         scene = self.scene
         self.robot_qpos[t] = scene.data.qpos[self._robot_qpos]
+        self.robot_passive_qpos[t] = scene.data.qpos[[a for a, _ in self._passive]]
         self.object_pose[t] = scene.object_pose()
         self.contacts[t] = scene.contacts().count
 
@@ -102,6 +105,8 @@ class Trajectory:
                 "robot_qpos": self.robot_qpos,
                 "robot_target": self.robot_target,
                 "robot_joint_names": np.array(self.scene.joint_names),
+                "robot_passive_qpos": self.robot_passive_qpos,
+                "robot_passive_joint_names": np.array([n for _, n in self._passive], dtype=str),
                 "object_pose": self.object_pose,
                 "contacts": self.contacts,
                 "diverged": self.diverged,

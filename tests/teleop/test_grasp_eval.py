@@ -144,6 +144,14 @@ BAD_GRASPS = {
     "NaN joints": ({"robot_qpos": np.full((2, 3), np.nan)}, "robot_qpos: non-finite"),
     "numbered joint names": ({"robot_joint_names": np.arange(3)}, "robot_joint_names must be"),
     "one object name": ({"object": np.array("box_001")}, "object must be a 1-d array"),
+    "passive joints without names": (
+        {"robot_passive_qpos": np.zeros((2, 1))},
+        "robot_passive_qpos and robot_passive_joint_names go together",
+    ),
+    "passive joints of other grasps": (
+        {"robot_passive_qpos": np.zeros((3, 1)), "robot_passive_joint_names": np.array(["p"])},
+        "robot_passive_qpos must be finite floats of shape (2, 1)",
+    ),
 }
 
 
@@ -311,3 +319,30 @@ def test_a_mesh_run_is_scored_with_the_mesh_it_grasped(tmp_path):
     (run / "metrics.json").write_text(json.dumps({**metrics, "object_mesh": None}))
     with pytest.raises(TeleopError, match="grasped a procedural object, not a mesh"):
         grasp_from_run(run, object_mesh=str(moved))
+
+
+def test_a_shadow_grasp_is_set_up_with_its_distal_joints_as_the_run_held_them(
+    tmp_path, short_recording
+):
+    """Shadow's distal joints have no servo, so the run records them beside the actuated ones,
+    and the grasp's set-up puts the whole hand where the run had it."""
+    from teleop.grasp_eval import _Setup
+    from teleop.run import run
+
+    out = tmp_path / "run"
+    run(short_recording, hand="shadow", out=out, video=False, source="truth", progress=False)
+    traj = np.load(out / "trajectory.npz")
+    names = list(traj["robot_passive_joint_names"])
+    assert len(names) == 4 and all(n.endswith("J0") for n in names)
+    grasp = grasp_from_run(out, frame=len(traj["contacts"]) - 1)
+    assert dict(grasp.passive) == pytest.approx(
+        dict(zip(names, traj["robot_passive_qpos"][-1], strict=True))
+    )
+    setup = _Setup(grasp)
+    setup.reset(np.asarray(grasp.object_pose), gravity=False)
+    s = setup.scene
+    np.testing.assert_allclose(s.data.qpos[s.actuated_qpos], traj["robot_qpos"][-1])
+    np.testing.assert_allclose(
+        s.data.qpos[[a for a, _ in s.passive_joints]], traj["robot_passive_qpos"][-1]
+    )
+    assert max(abs(traj["robot_passive_qpos"][-1])) > 0.05  # the fingers were bent
