@@ -31,7 +31,11 @@ code. Its tables:
                would, not with its stiffness times the depth (default: the MJCF's limit);
                ``skin_friction``: the sliding friction of the collision geoms of the palm body
                and the fingers, from 0.5 to 1.5, the range of a real pad's (default: the
-               MJCF's; MuJoCo takes a contact's as the larger of its two geoms').
+               MJCF's; MuJoCo takes a contact's as the larger of its two geoms');
+               ``skin_timeconst``: the time constant (s) of the same geoms' contacts (their
+               ``solref``; MuJoCo averages a contact's over its two geoms; at least two of the
+               scene's timesteps), how stiff the skin is: the objects' is 0.004 s, the
+               MJCFs' 0.02 (default: the MJCF's).
 ``[grip]``     ``squeeze`` (rad, default 0: off): once two of the human's fingertips touch the
                object, the servo targets of the ``close`` joints (joint -> a number in
                [-1, 1] but 0: its sign the direction that closes the joint, its size the share
@@ -127,6 +131,7 @@ class HandConfig:
     arm_kp_scale: float = 1.0
     finger_torque: float | None = None  # N m; None: the MJCF's limit
     skin_friction: float | None = None  # sliding friction of the hand's geoms; None: the MJCF's
+    skin_timeconst: float | None = None  # s, the hand's geoms' contact solref; None: the MJCF's
     grip: GripSettings = field(default_factory=lambda: GripSettings())
 
 
@@ -487,7 +492,7 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
 def _parse_sim(where: Path, sim: dict) -> dict:
     """``[sim]``: the ``HandConfig`` fields ``finger_kp``, ``arm_kp_scale`` and
     ``finger_torque``."""
-    keys = ("finger_kp", "arm_kp_scale", "finger_torque", "skin_friction")
+    keys = ("finger_kp", "arm_kp_scale", "finger_torque", "skin_friction", "skin_timeconst")
     _known_keys(where, sim, "sim", set(keys))
     values = {key: sim.get(key) for key in keys}
     values["arm_kp_scale"] = sim.get("arm_kp_scale", 1.0)

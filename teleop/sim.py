@@ -124,8 +124,7 @@ class RobotScene:
                 )
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
         self._stiffen(config.finger_kp, config.arm_kp_scale, config.finger_torque)
-        if config.skin_friction is not None:
-            self._set_skin_friction(config.skin_friction)
+        self._set_skin(config.skin_friction, config.skin_timeconst)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
         ids = np.array([a for a, _, _ in self.actuated], dtype=int)
         self._act = ids
@@ -166,11 +165,17 @@ class RobotScene:
             m.actuator_gainprm[a, 0] *= ratio
             m.actuator_biasprm[a, :3] *= ratio
 
-    def _set_skin_friction(self, friction: float) -> None:
-        """The sliding friction of the collision geoms of the palm body and the fingers below
-        it (the hand's skin, not its arm); torsion and rolling stay the MJCF's. MuJoCo takes a
-        contact's friction as the larger of its two geoms'."""
+    def _set_skin(self, friction: float | None, timeconst: float | None) -> None:
+        """The sliding friction and the contact time constant (``solref[0]``) of the collision
+        geoms of the palm body and the fingers below it (the hand's skin, not its arm), where
+        the TOML sets them; torsion, rolling and damping ratio stay the MJCF's. MuJoCo takes a
+        contact's friction as the larger of its two geoms' and its solref as their mean."""
         m = self.model
+        if timeconst is not None and timeconst < 2 * m.opt.timestep:
+            raise TeleopError(
+                f"{self.robot.config.source}: sim.skin_timeconst {timeconst} s is under two of "
+                f"the scene's timesteps ({2 * m.opt.timestep} s): the contacts would not resolve"
+            )
         palm = m.body(PREFIX + self.robot.config.palm).id
         for g in range(m.ngeom):
             body = int(m.geom_bodyid[g])
@@ -178,8 +183,12 @@ class RobotScene:
                 continue
             while body not in (0, palm):
                 body = int(m.body_parentid[body])
-            if body == palm:
+            if body != palm:
+                continue
+            if friction is not None:
                 m.geom_friction[g, 0] = friction
+            if timeconst is not None:
+                m.geom_solref[g, 0] = timeconst
 
     @property
     def joint_names(self) -> list[str]:

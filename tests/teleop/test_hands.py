@@ -95,6 +95,7 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (("scale = 1.0", "scale = 1.0\n[sim]\nfinger_torque = -1"), "sim.finger_torque must be"),
         (("scale = 1.0", "scale = 1.0\n[sim]\narm_kp = 3"), "unknown sim keys ['arm_kp']"),
         (("scale = 1.0", "scale = 1.0\n[sim]\nskin_friction = 3"), "sim.skin_friction must be"),
+        (("scale = 1.0", "scale = 1.0\n[sim]\nskin_timeconst = 0"), "sim.skin_timeconst must be"),
         (("scale = 1.0", "scale = 1.0\n[sim]\nskin_friction = 0.1"), "a real pad's"),
         (("scale = 1.0", "scale = 1.0\n[grip]\nsqueeze = 0.3"), "grip.squeeze needs grip.close"),
         (("scale = 1.0", "scale = 1.0\n[grip]\nclose = { j = 2 }"), "grip.close must be"),
@@ -212,6 +213,7 @@ PLAUSIBLE_KEYS = [
     "arm_kp_scale",
     "finger_torque",
     "skin_friction",
+    "skin_timeconst",
     "name",
 ]
 PLAUSIBLE_VALUES = st.sampled_from(

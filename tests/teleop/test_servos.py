@@ -2,6 +2,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from teleop import TeleopError
 from teleop.hands import PREFIX, load_robot
 from teleop.sim import RobotScene
 
@@ -84,3 +85,21 @@ def test_skin_friction_sets_the_hands_geoms_and_leaves_the_arm_and_the_object(tm
     assert np.allclose(m.geom_friction[hand, 0], 1.3)
     assert np.allclose(m.geom_friction[~hand], plain.model.geom_friction[~hand])
     assert np.allclose(m.geom_friction[hand, 1:], plain.model.geom_friction[hand, 1:])
+
+
+def test_skin_timeconst_sets_the_hands_contacts_and_refuses_what_the_timestep_cannot_resolve(
+    tmp_path,
+):
+    toml = load_robot("adroit").config.source.read_text()
+    stiff = tmp_path / "stiff.toml"
+    stiff.write_text(toml.replace("[sim]\n", "[sim]\nskin_timeconst = 0.005\n", 1))
+    plain, scene = RobotScene("adroit", settle=0.0), RobotScene(str(stiff), settle=0.0)
+    changed = ~np.isclose(scene.model.geom_solref[:, 0], plain.model.geom_solref[:, 0])
+    assert changed.sum() > 10 and np.allclose(scene.model.geom_solref[changed, 0], 0.005)
+    assert np.allclose(scene.model.geom_solref[:, 1], plain.model.geom_solref[:, 1])
+    bodies = {scene.model.body(b).name for b in scene.model.geom_bodyid[changed]}
+    assert all(b.startswith(PREFIX) for b in bodies) and PREFIX + "palm" in bodies
+    soft = tmp_path / "soft.toml"
+    soft.write_text(toml.replace("[sim]\n", "[sim]\nskin_timeconst = 0.001\n", 1))
+    with pytest.raises(TeleopError, match=r"soft\.toml: sim\.skin_timeconst 0\.001 s is under two"):
+        RobotScene(str(soft), settle=0.0)
