@@ -21,10 +21,11 @@ The human decides: the smoothing acts only on a grasp the grip already holds, a 
 lets the grip go (its release reads the joints the robot follows, and the offsets follow the
 opening within ``tau``), and nothing touches the object but the robot's fingers.
 
-On the 96 grasp recordings of the seeded set's version 3, estimate-driven Adroit lifts 53 with
-it against 45 without (8 gained, none lost; pushed before the grasp 7% and no-grasp objects left
-on the table 15 of 16 either way); ``tau`` 0.15 s lifts 51 and 0.6 s 52 (RESULTS.md "Grasp
-transfer on the seeded set"). It acts on the estimate only: true joints do not jitter.
+On the 96 grasp recordings of the seeded set's version 3, estimate-driven Adroit lifts 59 with
+it against 48 without (pushed before the grasp 6% and no-grasp objects left on the table 15 of
+16 either way); with the MJCF's skin, 53 against 45 (8 gained, none lost), and ``tau`` 0.15 s
+lifts 51 and 0.6 s 52 (RESULTS.md "Grasp transfer on the seeded set"). It acts on the estimate
+only: true joints do not jitter.
 """
 
 from __future__ import annotations

@@ -16,10 +16,11 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   robot follows (``teleop.run``: after the shape hold and the contact snap, which carries the
   object with its translation held), so that an estimate drifting off an object the robot
   carries does not drop it while the followed hand stays closed on it. While engaged, the
-  servo targets of the hand's ``close`` joints move ``squeeze`` radians past the retargeted
-  pose in the direction that closes them, ramped in over ``ramp`` seconds: a finger the object
-  stops presses it with its servo's stiffness times that offset, capped by the servo's force
-  limit. A finger that touches nothing closes a little further in the air.
+  servo targets of the hand's ``close`` joints move ``squeeze`` radians (times each joint's
+  share) past the retargeted pose in the direction that closes them, ramped in over ``ramp``
+  seconds: a finger the object stops presses it with its servo's stiffness times that offset,
+  capped by the servo's force limit. A finger that touches nothing closes a little further in
+  the air.
 
 The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
 surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
