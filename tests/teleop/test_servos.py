@@ -91,15 +91,18 @@ def test_skin_timeconst_sets_the_hands_contacts_and_refuses_what_the_timestep_ca
     tmp_path,
 ):
     toml = load_robot("adroit").config.source.read_text()
-    stiff = tmp_path / "stiff.toml"
-    stiff.write_text(toml.replace("[sim]\n", "[sim]\nskin_timeconst = 0.005\n", 1))
-    plain, scene = RobotScene("adroit", settle=0.0), RobotScene(str(stiff), settle=0.0)
+    assert "\nskin_timeconst = " in toml
+    stiff, bare = tmp_path / "stiff.toml", tmp_path / "bare.toml"
+    stiff.write_text(toml.replace("\nskin_timeconst = ", "\nskin_timeconst = 0.005  #"))
+    bare.write_text(toml.replace("\nskin_timeconst = ", "\n# skin_timeconst = "))
+    plain, scene = RobotScene(str(bare), settle=0.0), RobotScene(str(stiff), settle=0.0)
+    assert plain.robot.config.skin_timeconst is None
     changed = ~np.isclose(scene.model.geom_solref[:, 0], plain.model.geom_solref[:, 0])
     assert changed.sum() > 10 and np.allclose(scene.model.geom_solref[changed, 0], 0.005)
     assert np.allclose(scene.model.geom_solref[:, 1], plain.model.geom_solref[:, 1])
     bodies = {scene.model.body(b).name for b in scene.model.geom_bodyid[changed]}
     assert all(b.startswith(PREFIX) for b in bodies) and PREFIX + "palm" in bodies
     soft = tmp_path / "soft.toml"
-    soft.write_text(toml.replace("[sim]\n", "[sim]\nskin_timeconst = 0.001\n", 1))
+    soft.write_text(toml.replace("\nskin_timeconst = ", "\nskin_timeconst = 0.001  #"))
     with pytest.raises(TeleopError, match=r"soft\.toml: sim\.skin_timeconst 0\.001 s is under two"):
         RobotScene(str(soft), settle=0.0)
