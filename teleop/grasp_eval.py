@@ -399,6 +399,12 @@ class _Setup:
         order = [grasp.joint_names.index(n) for n in names]
         self.qpos, self.target = grasp.qpos[order], grasp.target[order]
         self.passive = dict(grasp.passive)
+        unknown = sorted(set(self.passive) - {n for _, n in self.scene.passive_joints})
+        if unknown:
+            raise TeleopError(
+                f"{grasp.source}: passive joints {unknown[:4]} are not joints of hand "
+                f"{grasp.hand} that no servo drives"
+            )
         m = self.scene.model
         self.config = self.scene.robot.config
         self.mass = float(m.body_subtreemass[self.scene.object])

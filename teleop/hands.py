@@ -490,8 +490,8 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
 
 
 def _parse_sim(where: Path, sim: dict) -> dict:
-    """``[sim]``: the ``HandConfig`` fields ``finger_kp``, ``arm_kp_scale`` and
-    ``finger_torque``."""
+    """``[sim]``: the ``HandConfig`` fields ``finger_kp``, ``arm_kp_scale``,
+    ``finger_torque``, ``skin_friction`` and ``skin_timeconst``."""
     keys = ("finger_kp", "arm_kp_scale", "finger_torque", "skin_friction", "skin_timeconst")
     _known_keys(where, sim, "sim", set(keys))
     values = {key: sim.get(key) for key in keys}

@@ -146,10 +146,8 @@ class RobotScene:
         m = self.model
         palm = m.body(PREFIX + self.robot.config.palm).id
         for a, _, _ in self.actuated:
-            own = body = m.jnt_bodyid[m.actuator_trnid[a, 0]]
-            while body not in (0, palm):
-                body = m.body_parentid[body]
-            finger = body == palm and own != palm
+            own = int(m.jnt_bodyid[m.actuator_trnid[a, 0]])
+            finger = own != palm and self._in_hand(own)
             if finger and finger_torque is not None:  # within the MJCF's own limit, if any
                 lo, hi = (
                     m.actuator_forcerange[a] if m.actuator_forcelimited[a] else (-np.inf, np.inf)
@@ -165,25 +163,31 @@ class RobotScene:
             m.actuator_gainprm[a, 0] *= ratio
             m.actuator_biasprm[a, :3] *= ratio
 
+    def _in_hand(self, body: int) -> bool:
+        """Whether ``body`` is the palm body or below it (not the arm or base above it)."""
+        m = self.model
+        palm = m.body(PREFIX + self.robot.config.palm).id
+        while body not in (0, palm):
+            body = int(m.body_parentid[body])
+        return body == palm
+
     def _set_skin(self, friction: float | None, timeconst: float | None) -> None:
         """The sliding friction and the contact time constant (``solref[0]``) of the collision
         geoms of the palm body and the fingers below it (the hand's skin, not its arm), where
         the TOML sets them; torsion, rolling and damping ratio stay the MJCF's. MuJoCo takes a
         contact's friction as the larger of its two geoms' and its solref as their mean."""
         m = self.model
+        if friction is None and timeconst is None:
+            return
         if timeconst is not None and timeconst < 2 * m.opt.timestep:
             raise TeleopError(
                 f"{self.robot.config.source}: sim.skin_timeconst {timeconst} s is under two of "
                 f"the scene's timesteps ({2 * m.opt.timestep} s): the contacts would not resolve"
             )
-        palm = m.body(PREFIX + self.robot.config.palm).id
         for g in range(m.ngeom):
-            body = int(m.geom_bodyid[g])
             if not (m.geom_contype[g] or m.geom_conaffinity[g]):
                 continue
-            while body not in (0, palm):
-                body = int(m.body_parentid[body])
-            if body != palm:
+            if not self._in_hand(int(m.geom_bodyid[g])):
                 continue
             if friction is not None:
                 m.geom_friction[g, 0] = friction

@@ -63,6 +63,7 @@ class Trajectory:
         self.loop_s = self.render_s = 0.0
         self._robot_qpos = scene.actuated_qpos
         self._passive = scene.passive_joints
+        self._passive_qpos = np.array([a for a, _ in self._passive], dtype=int)
         self.robot_passive_qpos = np.zeros((frames, len(self._passive)))
 
     def add(
@@ -89,7 +90,7 @@ class Trajectory:
         self.gaps[t] = gaps
         scene = self.scene
         self.robot_qpos[t] = scene.data.qpos[self._robot_qpos]
-        self.robot_passive_qpos[t] = scene.data.qpos[[a for a, _ in self._passive]]
+        self.robot_passive_qpos[t] = scene.data.qpos[self._passive_qpos]
         self.object_pose[t] = scene.object_pose()
         self.contacts[t] = scene.contacts().count
 

@@ -346,3 +346,11 @@ def test_a_shadow_grasp_is_set_up_with_its_distal_joints_as_the_run_held_them(
         s.data.qpos[[a for a, _ in s.passive_joints]], traj["robot_passive_qpos"][-1]
     )
     assert max(abs(traj["robot_passive_qpos"][-1])) > 0.05  # the fingers were bent
+
+
+def test_a_grasp_naming_passive_joints_the_hand_lacks_is_one_line():
+    from dataclasses import replace
+
+    grasp = replace(_grasp_at([0.3, 0.3, 0.06, 1, 0, 0, 0]), passive=(("robot/FFJ9", 0.1),))
+    with pytest.raises(TeleopError, match=r"test: passive joints \['robot/FFJ9'\] are not"):
+        evaluate(grasp, duration=0.2)
