@@ -1,3 +1,7 @@
+from __future__ import annotations
+
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -63,12 +67,19 @@ def test_finger_servos_exert_at_most_the_tomls_finger_torque(tmp_path):
     assert not m.actuator_forcelimited[[scene.actuated[i][0] for i in arm]].any()
 
 
-def test_skin_friction_sets_the_hands_geoms_and_leaves_the_arm_and_the_object(tmp_path):
+def _adroit_with(tmp_path, key: str, value: str | None) -> Path:
+    """A copy of Adroit's TOML whose ``[sim] key`` line reads ``value`` (``None``: gone)."""
     toml = load_robot("adroit").config.source.read_text()
-    assert "\nskin_friction = " in toml
-    rough, bare = tmp_path / "rough.toml", tmp_path / "bare.toml"
-    rough.write_text(toml.replace("\nskin_friction = ", "\nskin_friction = 1.3  #"))
-    bare.write_text(toml.replace("\nskin_friction = ", "\n# skin_friction = "))
+    assert f"\n{key} = " in toml
+    path = tmp_path / f"{key}-{value}.toml"
+    line = f"\n# {key} = " if value is None else f"\n{key} = {value}  #"
+    path.write_text(toml.replace(f"\n{key} = ", line))
+    return path
+
+
+def test_skin_friction_sets_the_hands_geoms_and_leaves_the_arm_and_the_object(tmp_path):
+    bare = _adroit_with(tmp_path, "skin_friction", None)
+    rough = _adroit_with(tmp_path, "skin_friction", "1.3")
     plain, scene = RobotScene(str(bare), settle=0.0), RobotScene(str(rough), settle=0.0)
     assert plain.robot.config.skin_friction is None
     m = scene.model
@@ -90,11 +101,8 @@ def test_skin_friction_sets_the_hands_geoms_and_leaves_the_arm_and_the_object(tm
 def test_skin_timeconst_sets_the_hands_contacts_and_refuses_what_the_timestep_cannot_resolve(
     tmp_path,
 ):
-    toml = load_robot("adroit").config.source.read_text()
-    assert "\nskin_timeconst = " in toml
-    stiff, bare = tmp_path / "stiff.toml", tmp_path / "bare.toml"
-    stiff.write_text(toml.replace("\nskin_timeconst = ", "\nskin_timeconst = 0.005  #"))
-    bare.write_text(toml.replace("\nskin_timeconst = ", "\n# skin_timeconst = "))
+    bare = _adroit_with(tmp_path, "skin_timeconst", None)
+    stiff = _adroit_with(tmp_path, "skin_timeconst", "0.005")
     plain, scene = RobotScene(str(bare), settle=0.0), RobotScene(str(stiff), settle=0.0)
     assert plain.robot.config.skin_timeconst is None
     changed = ~np.isclose(scene.model.geom_solref[:, 0], plain.model.geom_solref[:, 0])
@@ -102,7 +110,6 @@ def test_skin_timeconst_sets_the_hands_contacts_and_refuses_what_the_timestep_ca
     assert np.allclose(scene.model.geom_solref[:, 1], plain.model.geom_solref[:, 1])
     bodies = {scene.model.body(b).name for b in scene.model.geom_bodyid[changed]}
     assert all(b.startswith(PREFIX) for b in bodies) and PREFIX + "palm" in bodies
-    soft = tmp_path / "soft.toml"
-    soft.write_text(toml.replace("\nskin_timeconst = ", "\nskin_timeconst = 0.001  #"))
-    with pytest.raises(TeleopError, match=r"soft\.toml: sim\.skin_timeconst 0\.001 s is under two"):
+    soft = _adroit_with(tmp_path, "skin_timeconst", "0.001")
+    with pytest.raises(TeleopError, match=rf"{soft.name}: sim\.skin_timeconst 0\.001 s is under"):
         RobotScene(str(soft), settle=0.0)
