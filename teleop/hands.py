@@ -80,6 +80,7 @@ from teleop import TeleopError, is_finite_number
 
 PREFIX = "robot/"
 PALM_SITE = "retarget_palm"
+SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 SKIN_FRICTION = (0.5, 1.5)  # sim.skin_friction: the range of a real pad's sliding friction

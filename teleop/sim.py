@@ -28,6 +28,7 @@ import numpy as np
 from teleop import TeleopError
 from teleop.hands import (
     PREFIX,
+    SCALAR_JOINTS,
     HandConfig,
     RobotHand,
     build_scene_spec,
@@ -123,6 +124,16 @@ class RobotScene:
                     "affine position servo; teleop drives joints by position"
                 )
             self.actuated.append((a, int(m.jnt_qposadr[j]), m.joint(j).name))
+        driven = {q for _, q, _ in self.actuated}
+        # (qpos address, name) of the robot's hinge and slide joints that no servo drives
+        # (Shadow's distal joints, which its MJCF couples to the middle ones by tendons)
+        self.passive_joints: list[tuple[int, str]] = [
+            (int(m.jnt_qposadr[j]), m.joint(j).name)
+            for j in range(m.njnt)
+            if m.joint(j).name.startswith(PREFIX)
+            and int(m.jnt_type[j]) in SCALAR_JOINTS
+            and int(m.jnt_qposadr[j]) not in driven
+        ]
         self._stiffen(config.finger_kp, config.arm_kp_scale, config.finger_torque)
         self._set_skin(config.skin_friction, config.skin_timeconst)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
@@ -203,21 +214,6 @@ class RobotScene:
     def actuated_qpos(self) -> np.ndarray:
         """Their addresses in this scene's qpos."""
         return np.array([q for _, q, _ in self.actuated], dtype=int)
-
-    @property
-    def passive_joints(self) -> list[tuple[int, str]]:
-        """(qpos address, name) of the robot's hinge and slide joints that no servo drives
-        (Shadow's distal joints, which its MJCF couples to the middle ones by tendons)."""
-        m = self.model
-        driven = set(self.actuated_qpos.tolist())
-        return [
-            (int(m.jnt_qposadr[j]), m.joint(j).name)
-            for j in range(m.njnt)
-            if m.joint(j).name.startswith(PREFIX)
-            and int(m.jnt_type[j])
-            in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
-            and int(m.jnt_qposadr[j]) not in driven
-        ]
 
     def set_actuated(self, qpos: np.ndarray, passive: dict[str, float] | None = None) -> None:
         """Put the actuated joints at ``qpos`` (``joint_names`` order) and the passive ones

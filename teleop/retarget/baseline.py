@@ -6,7 +6,8 @@ import mujoco
 import numpy as np
 
 from teleop import TeleopError
-from teleop.retarget.retargeter import SCALAR_JOINTS, Retargeter
+from teleop.hands import SCALAR_JOINTS
+from teleop.retarget.retargeter import Retargeter
 
 
 def qpos_bounds(model: mujoco.MjModel) -> tuple[np.ndarray, np.ndarray]:

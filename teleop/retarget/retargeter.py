@@ -15,6 +15,7 @@ from teleop import TeleopError
 from teleop.hands import (
     FRAME_JOINTS,
     PREFIX,
+    SCALAR_JOINTS,
     SCALE_CHAIN,
     RobotHand,
     load_robot,
@@ -29,7 +30,6 @@ from teleop.retarget.one_euro import OneEuroFilter
 SOLVER = "daqp"
 SOLVE_DT = 0.05  # s per iteration of ``Retargeter.solve``
 THUMB_TIP = FINGER_CHAINS["thumb"][-1]
-SCALAR_JOINTS = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
 COLLISION_BIT = 1 << 3  # a contype/conaffinity bit of the IK model only
 
 
