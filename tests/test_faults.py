@@ -87,7 +87,7 @@ def _alive(pid: int) -> bool:
 
 def _kill(proc: subprocess.Popen) -> None:
     """SIGKILL the command (only it: what it started is orphaned, not killed), then wait until
-    those orphans have ended too (pool workers finish their shard, ffmpeg its file)."""
+    those orphans have ended too (pool workers see their parent gone, ffmpeg ends its file)."""
     assert proc.poll() is None, "the command finished before it could be killed"
     orphans = _descendants(proc.pid)
     os.kill(proc.pid, signal.SIGKILL)
@@ -155,6 +155,41 @@ def test_killed_generation_leaves_whole_shards_and_resumes_to_the_same_bytes(tmp
     reference = tmp_path / "uninterrupted"
     _run(command(reference, workers=1))
     assert _folder_bytes(out) == _folder_bytes(reference)
+
+
+def _workers(pid: int) -> list[int]:
+    """The spawned pool workers below ``pid`` (not multiprocessing's resource tracker)."""
+    found = []
+    for p in _descendants(pid):
+        try:
+            cmdline = Path(f"/proc/{p}/cmdline").read_bytes()
+        except OSError:
+            continue
+        if b"spawn_main" in cmdline:
+            found.append(p)
+    return found
+
+
+def test_a_killed_generation_worker_ends_the_run_with_one_line_and_a_rerun_resumes(tmp_path):
+    out = tmp_path / "out"
+    args = ["estimator.synth", "generate", "--count", "480", "--shard-size", "4"]
+    args += ["--points", "64", "--seed", "7", "--workers", "2", "--out", str(out), "--quiet"]
+    proc = _start(args, stderr=subprocess.PIPE)
+    _wait_until(lambda: out.is_dir() and list_shards(out), "first shard", proc)
+    workers = _workers(proc.pid)
+    assert workers, "no pool worker found"
+    os.kill(workers[0], signal.SIGKILL)  # the OOM killer's way: the run itself is not told
+    try:
+        assert proc.wait(WAIT) != 0
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f"the run still waits for its killed worker after {WAIT:.0f} s")
+    lines = proc.stderr.read().decode().strip().splitlines()
+    assert len(lines) == 1 and "a worker process died" in lines[0], lines
+    kept = len(list_shards(out))
+    assert 1 <= kept < 120
+    printed = _run(args[:-4] + ["1", "--out", str(out), "--quiet"])
+    assert f"{120 - kept} shards written, {kept} kept" in printed
 
 
 def test_killed_training_keeps_a_loadable_checkpoint_and_resumes_to_the_same_weights(tmp_path):

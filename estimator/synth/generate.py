@@ -17,10 +17,14 @@ holds the config, and ``generate`` refuses to resume a folder made with another.
 
 from __future__ import annotations
 
+import atexit
 import json
 import multiprocessing as mp
 import os
+import threading
 import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,24 +48,35 @@ def make_sampler(config: GenerateConfig) -> ShardMaker:
 # ---------------------------------------------------------------------------------------------
 # Worker processes.
 
+PARENT_POLL = 0.5  # s: how often a worker checks that the run that started it still runs
 _WORKER: ShardMaker | None = None
 _WORKER_OUT: Path | None = None
 _WORKER_ERROR: EstimatorError | None = None
 
 
-def _init_worker(config: GenerateConfig, out: Path) -> None:
+def _init_worker(config: GenerateConfig, out: Path, parent: int) -> None:
     global _WORKER, _WORKER_OUT, _WORKER_ERROR
+    threading.Thread(target=_exit_with_parent, args=(parent,), daemon=True).start()
     # One software-rasteriser thread per worker: the workers already fill the cores.
     os.environ.setdefault("LP_NUM_THREADS", "1")
     _WORKER_OUT = out
     try:
         _WORKER = make_sampler(config)
+        atexit.register(_WORKER.close)  # its renderer, before the interpreter tears down GL
     except Exception as e:  # reported by the first task instead of a pool respawning forever
         _WORKER_ERROR = (
             e
             if isinstance(e, EstimatorError)
             else EstimatorError(f"worker start-up failed: {type(e).__name__}: {e}")
         )
+
+
+def _exit_with_parent(parent: int) -> None:
+    """End this worker once the process that started it is gone (killed, say): an orphaned
+    worker would wait for work forever. A shard it was writing stays a hidden temporary."""
+    while os.getppid() == parent:
+        time.sleep(PARENT_POLL)
+    os._exit(1)
 
 
 def _work(shard: int) -> tuple[int, int]:
@@ -71,6 +86,34 @@ def _work(shard: int) -> tuple[int, int]:
     arrays = _WORKER.make_shard(shard)
     write_npz(_WORKER_OUT / shard_name(_WORKER.config.kind, shard), arrays)
     return shard, len(arrays["points"])
+
+
+def _generate_in_workers(
+    config: GenerateConfig, out: Path, pending: list[int], workers: int, bar
+) -> int:
+    """Shards ``pending`` made by ``workers`` processes; the samples made. A worker that dies
+    (killed, out of memory, a crash in the renderer) fails the run with one line instead of
+    leaving it waiting for the shard; the shards written so far are kept for a rerun."""
+    made = shards = 0
+    ctx = mp.get_context("spawn")  # a fresh GL context per worker
+    pool = ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_init_worker, initargs=(config, out, os.getpid())
+    )
+    try:
+        for done in as_completed([pool.submit(_work, k) for k in pending]):
+            _, n = done.result()
+            made, shards = made + n, shards + 1
+            bar.update(n)
+    except BrokenProcessPool:
+        raise EstimatorError(
+            f"{out}: a worker process died before finishing its shard; the {shards} shards "
+            "it made are kept: rerun to resume"
+        ) from None
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)  # workers finish the shard they are on
+        raise
+    pool.shutdown()
+    return made
 
 
 def _remove_temporaries(out: Path) -> None:
@@ -162,17 +205,7 @@ def generate(
                     made += len(arrays["points"])
                     bar.update(len(arrays["points"]))
         else:
-            ctx = mp.get_context("spawn")  # a fresh GL context per worker
-            with ctx.Pool(
-                min(workers, len(pending)), initializer=_init_worker, initargs=(config, out)
-            ) as pool:
-                try:
-                    for _, n in pool.imap_unordered(_work, pending):
-                        made += n
-                        bar.update(n)
-                except BaseException:
-                    pool.terminate()
-                    raise
+            made = _generate_in_workers(config, out, pending, min(workers, len(pending)), bar)
     finally:
         bar.close()
         _remove_temporaries(out)
