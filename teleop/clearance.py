@@ -24,13 +24,14 @@ estimate's); only the palm keeps off an object the human has not grasped. Nothin
 object but the robot's bodies under their servos.
 
 On the 96 grasp recordings of the seeded set's version 3 (``python -m teleop.transfer bench
---sources truth``), with the skin and grip its TOML has now, quad16 lifts 42 without it and 59
-with it; with the MJCF's skin and the default grip, 33 without it, 44 with the palm kept off
-(4 cm at most, 4 mm per frame), 42 with 7 cm, 44 with 7 cm at 8 mm per frame; keeping its
-knuckles off too (every robot body of no finger) 43; that variant left Adroit's truth-driven 88
-as it was, gave Shadow 76 (77 without) and cost Adroit's estimate-driven 3 of 45: its knuckles
-met the objects it then dropped. With the palm alone: Adroit 88 truth-driven and 45
-estimate-driven, as without it; Shadow 76; the human hand 96.
+--sources truth``), with the skin, servos and grip its TOML has now, quad16 lifts 38 without it
+and 66 with it (at its MJCF's finger servos, 42 and 59); with the MJCF's skin and the default
+grip, 33 without it, 44 with the palm kept off (4 cm at most, 4 mm per frame), 42 with 7 cm, 44
+with 7 cm at 8 mm per frame; keeping its knuckles off too (every robot body of no finger) 43;
+that variant left Adroit's truth-driven 88 as it was, gave Shadow 76 (77 without) and cost
+Adroit's estimate-driven 3 of 45: its knuckles met the objects it then dropped. With the palm
+alone: Adroit 88 truth-driven and 45 estimate-driven, as without it; Shadow 76; the human hand
+96.
 """
 
 from __future__ import annotations
