@@ -105,9 +105,10 @@ def _generate_in_workers(
             made, shards = made + n, shards + 1
             bar.update(n)
     except BrokenProcessPool:
+        pool.shutdown(wait=False, cancel_futures=True)
         raise EstimatorError(
-            f"{out}: a worker process died before finishing its shard; the {shards} shards "
-            "it made are kept: rerun to resume"
+            f"{out}: a worker process died before finishing its shard; the shards written are "
+            f"kept ({shards} by this run): rerun to resume"
         ) from None
     except BaseException:
         pool.shutdown(wait=False, cancel_futures=True)  # workers finish the shard they are on
