@@ -20,7 +20,9 @@ code. Its tables:
 ``[retarget]`` ``scale`` (a number, or ``"auto"``: robot index-finger length over the human's)
                for the keypoints' offsets from the wrist; ``tip_scale`` for the fingertips'
                (default 1: the robot touches where the human touched; ``"scale"``: as the
-               rest); task weights, pinch distances, velocity limit, iterations per frame.
+               rest); task weights, pinch distances, velocity limit, iterations per frame;
+               ``palm_margin`` (m, default 0: off): in the teleop loop, the IK keeps the palm
+               body this far from the object until the grip engages.
 ``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
                the palm body in simulation, where the MJCF's are too weak to hold an object;
                ``arm_kp_scale``: a factor on the stiffness of the servos on the palm body and
@@ -91,6 +93,9 @@ MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
 PALM_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 
 
+MAX_PALM_MARGIN = 0.05  # m
+
+
 @dataclass(frozen=True)
 class RetargetSettings:
     """Weights and limits of the retargeting problem (see ``teleop.retarget``)."""
@@ -110,6 +115,9 @@ class RetargetSettings:
     damping: float = 1e-2  # Levenberg-Marquardt term: 1e-3 let thumb joints chatter
     velocity_limit: float = 10.0  # rad/s (m/s for slide joints) in streaming
     iterations: int = 1  # IK iterations per streamed frame (warm-started)
+    # m: in the teleop loop, the least distance the IK keeps between the palm body's collision
+    # geoms and the object until the grip engages (0: none; ``teleop.retarget``)
+    palm_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -435,6 +443,12 @@ def _parse_retarget(where: Path, table: dict, keypoints: dict[int, str]) -> Reta
     for key, value in rt.items():
         if not is_finite_number(value) or value < 0:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
+    if rt.get("palm_margin", 0.0) > MAX_PALM_MARGIN:
+        raise _fail(
+            where,
+            f"retarget.palm_margin must be at most {MAX_PALM_MARGIN} m (a palm kept farther "
+            f"off cannot reach what its fingers grasp), got {rt['palm_margin']!r}",
+        )
     return RetargetSettings(
         scale=None if scale is None else float(scale),
         tip_scale=None if tip_scale is None else float(tip_scale),
@@ -722,6 +736,14 @@ def _check_grip_joints(model: mujoco.MjModel, config: HandConfig) -> None:
 def _cached(name: str) -> RobotHand:
     config = load_hand(name)
     return robot_from_spec(config, build_scene_spec(config))
+
+
+def robot_with_object(config: HandConfig, obj, body: str = "object") -> RobotHand:
+    """The hand's scene with ``obj`` (an ``estimator.objects.SynthObject``) added as a mocap
+    body ``body`` that collides with nothing: the IK's obstacle (``Retargeter(obstacle=)``)."""
+    spec = build_scene_spec(config)
+    obj.add_to_spec(spec, body, mocap=True, collide=False)
+    return robot_from_spec(config, spec)
 
 
 def load_robot(name: str | Path) -> RobotHand:

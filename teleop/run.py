@@ -22,7 +22,9 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    palm meets the object before the grip engages, the hand but its fingertips backs away, at
    most ``--palm-clearance`` metres: ``teleop.clearance``, for either source; while the
    grip presses and the object is carried, the estimated hand's shape is low-passed with time
-   constant ``--carry-smoothing`` seconds, its place not: ``teleop.carry``); where
+   constant ``--carry-smoothing`` seconds, its place not: ``teleop.carry``; a hand with
+   ``[retarget] palm_margin`` has the IK keep its palm that far off the simulated object
+   until the grip engages); where
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
@@ -62,13 +64,14 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     met the object and backed off, and how far the hand was moved),
                     ``frames_carry_smoothed`` (``teleop.carry.CarrySmoothing``: the
                     estimates whose shape it smoothed while the robot carried the object),
-                    ``contact_distance_mm`` and ``contact_frames`` (``teleop.grip.
-                    ContactPlaces``: how far, on the object, the robot's contacts are from
-                    the human's fingertip contacts; with true joints and per-frame object
-                    poses), and the settings (``separation`` when one is on,
-                    ``shape_confidence``, ``contact_snap`` and ``carry_smoothing`` for the
-                    estimate;
-                    ``palm_clearance``);
+                    ``frames_palm_kept_off`` (a hand with ``[retarget] palm_margin``: the
+                    frames whose IK pose had the palm within ``KEPT_OFF_NEAR`` of its
+                    margin from the object), ``contact_distance_mm`` and
+                    ``contact_frames`` (``teleop.grip.ContactPlaces``: how far, on the
+                    object, the robot's contacts are from the human's fingertip contacts;
+                    with true joints and per-frame object poses), and the settings
+                    (``separation`` when one is on, ``shape_confidence``, ``contact_snap``
+                    and ``carry_smoothing`` for the estimate; ``palm_clearance``);
                     with ``--object-mesh``, ``object_mesh``: the file's absolute ``path``
                     and ``sha256``, by which ``teleop.grasp_eval --run`` finds it again
 ==================  ==========================================================================
@@ -102,7 +105,9 @@ from teleop.perception import (
     SHAPE_CONFIDENCE,
     EstimateSettings,
 )
-from teleop.snap import MAX_SHIFT
+from teleop.snap import MAX_SHIFT, RAISED
+
+KEPT_OFF_NEAR = 0.005  # m: a palm within its margin and this of the object counts as kept off
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
 # no hand explains) read 0.2-0.3 at about 20 mm error; frames read 0.06-0.10 at about 40 mm.
@@ -219,7 +224,7 @@ class _Stages:
         palm_clearance: float = CLEARANCE,
     ):
         from teleop.grip import Grip
-        from teleop.hands import load_robot
+        from teleop.hands import load_robot, robot_with_object
         from teleop.perception import Perception, ShapeHold
         from teleop.recording import first_object_pose
         from teleop.retarget import Retargeter
@@ -237,7 +242,14 @@ class _Stages:
         )
         self.scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
         robot = load_robot(hand)
-        self.retargeter = Retargeter(robot, min_confidence=min_confidence)
+        # the hand's palm kept off the object by the IK until the grip engages
+        self.keep_off = robot.config.retarget.palm_margin > 0 and obj is not None
+        if self.keep_off:
+            robot = robot_with_object(robot.config, obj)
+        self.retargeter = Retargeter(
+            robot, min_confidence=min_confidence, obstacle="object" if self.keep_off else None
+        )
+        self.frames_palm_kept_off = 0  # frames the IK held the palm near its margin
         self.index = self.scene.qpos_index(robot.model)  # retargeter qpos -> scene joint order
         settings = robot.config.grip
         self.gripper = (
@@ -277,7 +289,14 @@ class _Stages:
             joints = self.clearance(joints, engaged)
         if self.carry is not None:
             joints = self.carry(joints, engaged, self.scene.object_pose(), dt)
+        if self.keep_off:
+            pose = self.scene.object_pose()
+            carried = pose[2] - self.scene.object_start[2] > RAISED
+            self.retargeter.keep_off(None if engaged or carried else pose)
         result = self.retargeter.step(joints, dt, seen.confidence)
+        gap = self.retargeter.palm_gap() if self.keep_off else None
+        if gap is not None and gap < self.retargeter.settings.palm_margin + KEPT_OFF_NEAR:
+            self.frames_palm_kept_off += 1
         target = result.qpos[self.index]
         if self.gripper is not None:
             press = (
@@ -296,6 +315,8 @@ class _Stages:
             "grip_frames": self.gripper.frames_engaged if self.gripper is not None else 0,
             "frames_shape_held": self.shape.frames,
         }
+        if self.keep_off:
+            out["frames_palm_kept_off"] = self.frames_palm_kept_off
         out |= self.snap.figures() if self.snap is not None else {}
         out |= self.carry.figures() if self.carry is not None else {}
         return out | (self.clearance.figures() if self.clearance is not None else {})

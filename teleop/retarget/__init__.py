@@ -27,7 +27,9 @@ limits         joint limits, each drawn in by the joint's limit ``margin`` (MuJo
                the simulated hand, which enforces them, can reach the IK's pose; in
                streaming also a velocity limit (``velocity_limit``); and mink's
                collision-avoidance limit between the collision geoms of different fingers
-               and between the fingers and the table.
+               and between the fingers and the table; in the teleop loop, for a hand with
+               ``palm_margin``, also between the palm body and the simulated object until
+               the grip engages (``Retargeter(obstacle=)``, ``keep_off``).
 ============== ==============================================================================
 
 Input filtering: the one-euro filter (Casiez et al., CHI 2012) per coordinate, with cutoff

@@ -31,6 +31,7 @@ SOLVER = "daqp"
 SOLVE_DT = 0.05  # s per iteration of ``Retargeter.solve``
 THUMB_TIP = FINGER_CHAINS["thumb"][-1]
 COLLISION_BIT = 1 << 3  # a contype/conaffinity bit of the IK model only
+OBSTACLE_GAIN = 0.5  # of the gap to the obstacle the palm may close per IK iteration
 
 
 @dataclass
@@ -50,13 +51,18 @@ class Retargeter:
         min_confidence: float = 0.3,
         filter: OneEuroFilter | None = None,
         collisions: bool = True,
+        obstacle: str | None = None,
     ):
+        """``obstacle``: a mocap body of ``robot``'s model (the object, added to its scene
+        spec: ``teleop.hands.robot_from_spec``) that the palm body keeps ``palm_margin`` from
+        while ``keep_off`` has given it a pose."""
         self.robot = robot if isinstance(robot, RobotHand) else load_robot(robot)
         self.config = self.robot.config
         self.settings = self.config.retarget
         self.min_confidence = min_confidence
         self.filter = filter if filter is not None else OneEuroFilter()
         self.model = self._ik_model(collisions)
+        self._obstacle, self._keep_off = self._obstacle_limit(obstacle), False
         self.configuration = mink.Configuration(self.model)
         s = self.settings
         kp = self.robot.keypoint_sites
@@ -157,6 +163,70 @@ class Retargeter:
                 model.jnt_range[j] = lo + margin, hi - margin
         return model
 
+    def _obstacle_limit(self, body_name: str | None):
+        """(mocap index, mink's collision limit between the palm body's geoms and the body's),
+        or None without an obstacle."""
+        if body_name is None:
+            return None
+        m = self.model
+        body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
+        if body < 0 or m.body_mocapid[body] < 0:
+            raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the palm off")
+        palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
+        own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
+        palm_geoms = [
+            g
+            for g in range(m.ngeom)
+            if m.geom_bodyid[g] == palm and (m.geom_contype[g] or m.geom_conaffinity[g])
+        ]
+        for g in own + palm_geoms:
+            m.geom_contype[g] |= COLLISION_BIT
+            m.geom_conaffinity[g] |= COLLISION_BIT
+        margin = self.settings.palm_margin
+        limit = mink.CollisionAvoidanceLimit(
+            m,
+            [(palm_geoms, own)],
+            minimum_distance_from_collisions=margin,
+            collision_detection_distance=margin + 0.03,
+        )
+        return int(m.body_mocapid[body]), limit
+
+    def keep_off(self, pose: np.ndarray | None) -> None:
+        """Keep the palm ``palm_margin`` off the obstacle at ``pose`` (xyz + wxyz, world) from
+        the next frame on; None: no longer (the grip has engaged: the palm may touch what the
+        hand holds)."""
+        if self._obstacle is None:
+            return
+        self._keep_off = pose is not None
+        if pose is not None:
+            d = self.configuration.data
+            d.mocap_pos[self._obstacle[0]] = pose[:3]
+            d.mocap_quat[self._obstacle[0]] = pose[3:]
+            self.configuration.update()
+
+    def palm_gap(self) -> float | None:
+        """The least distance (m) between the palm body's geoms and the obstacle's at the
+        current configuration, up to 0.2 m (negative: inside); None while not keeping off."""
+        if not self._keep_off:
+            return None
+        m, d = self.model, self.configuration.data
+        fromto = np.zeros(6)
+        return min(
+            mujoco.mj_geomDistance(m, d, a, b, 0.2, fromto)
+            for a, b in self._obstacle[1].geom_id_pairs
+        )
+
+    def _limits(self, dt: float) -> list:
+        """The limits of an iteration of ``dt`` seconds."""
+        if not self._keep_off:
+            return self._limits_step
+        # mink's collision limit bounds the QP's step (a displacement, dq) by its gain times the
+        # remaining gap over dt, a velocity: at 1/30 s the palm could close 25 times the gap in
+        # one step. Its gain times dt makes the bound the displacement it means.
+        limit = self._obstacle[1]
+        limit.gain = OBSTACLE_GAIN * dt
+        return [*self._limits_step, limit]
+
     def reset(self, qpos: np.ndarray | None = None) -> None:
         """Start a new stream from ``qpos`` (default: the model's reference pose)."""
         q = self.model.qpos0 if qpos is None else np.asarray(qpos, dtype=np.float64)
@@ -253,7 +323,7 @@ class Retargeter:
                 dt / n,
                 SOLVER,
                 damping=self.settings.damping,
-                limits=self._limits_step,
+                limits=self._limits(dt / n),
             )
             self.configuration.integrate_inplace(v, dt / n)
         self.last = RetargetResult(self.configuration.q.copy(), held=False, iterations=n)
@@ -285,7 +355,7 @@ class Retargeter:
                 SOLVE_DT,
                 SOLVER,
                 damping=self.settings.damping,
-                limits=self._limits_step,
+                limits=self._limits(SOLVE_DT),
             )
             self.configuration.integrate_inplace(v, SOLVE_DT)
             if np.linalg.norm(v) * SOLVE_DT < tolerance:

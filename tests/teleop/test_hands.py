@@ -86,6 +86,8 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (('file = "h.xml"', 'file = "h.xml"\neulr = [0, 0, 0]'), "unknown model keys ['eulr']"),
         (("scale = 1.0", "scale = true"), "retarget.scale must be"),
         (("scale = 1.0", "scale = 1.0\niterations = 1000000"), "retarget.iterations must be"),
+        (("scale = 1.0", "scale = 1.0\npalm_margin = -0.01"), "retarget.palm_margin must be"),
+        (("scale = 1.0", "scale = 1.0\npalm_margin = 0.2"), "cannot reach what its fingers"),
         (("scale = 1.0", "scale = 1.0\n[collision]\nfingers = 3"), "collision.fingers must be"),
         (("scale = 1.0", 'scale = 1.0\n[collision]\nmargin = "x"'), "collision.margin must be"),
         (("scale = 1.0", 'scale = 1.0\n[collision]\ntable = "no"'), "collision.table must be"),

@@ -205,3 +205,46 @@ def test_every_pair_of_configured_fingers_is_kept_apart_whatever_the_table_order
     n = len(fingers)
     assert len(found) == n * (n - 1) // 2 + robot.config.table_collision  # + fingers vs table
     assert pairs(reordered) == found
+
+
+def _palm_gap(r: Retargeter) -> float:
+    """The least distance (m) between the palm body's geoms and the obstacle's, at the
+    retargeter's configuration (negative: inside)."""
+    m, d = r.model, r.configuration.data
+    palm = m.body("robot/" + r.config.palm).id
+    obstacle = m.body("object").id
+    palm_geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == palm and m.geom_contype[g]]
+    own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == obstacle]
+    fromto = np.zeros(6)
+    return min(mujoco.mj_geomDistance(m, d, a, b, 0.2, fromto) for a in palm_geoms for b in own)
+
+
+def test_the_ik_keeps_the_palm_off_the_object_until_told_not_to(human):
+    """``[retarget] palm_margin``: a human hand that lowers 5 cm onto a box takes quad16's big
+    palm into it, unless the IK has the box as an obstacle."""
+    from dataclasses import replace
+
+    from estimator.objects import load_object
+    from teleop.hands import robot_with_object
+
+    config = load_robot("quad16").config
+    config = replace(config, retarget=replace(config.retarget, palm_margin=0.005))
+    robot = robot_with_object(config, load_object("box_001", None))
+    above = _pose(robot, human, family_angles("open").tolist() + [0, 0])
+    lowered = above - [0.0, 0.0, 0.05]
+    probe = Retargeter(robot, obstacle="object")
+    probe.solve(above)
+    palm = probe.configuration.data.xpos[probe.model.body("robot/" + config.palm).id]
+    box = np.r_[palm - [0.0, 0.0, 0.06], 1.0, 0.0, 0.0, 0.0]  # under the palm, clear of it
+    gaps = {}
+    for keep in (True, False):
+        r = Retargeter(robot, obstacle="object")
+        r.solve(above)
+        r.keep_off(box)  # poses the obstacle, for the gap's measure too
+        assert _palm_gap(r) > 0.01
+        r.keep_off(box if keep else None)
+        for _ in range(60):
+            r.step(lowered, 1 / 30)
+        gaps[keep] = _palm_gap(r)
+    assert gaps[True] > 0.004, gaps  # the margin, to the solver's tolerance
+    assert gaps[False] < 0.0, gaps  # the same motion without it goes in
