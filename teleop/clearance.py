@@ -24,10 +24,13 @@ estimate's); only the palm keeps off an object the human has not grasped. Nothin
 object but the robot's bodies under their servos.
 
 On the 96 grasp recordings of the seeded set's version 3 (``python -m teleop.transfer bench
---sources truth``), with the skin, servos and grip its TOML has now, quad16 lifts 38 without it
-and 66 with it (at its MJCF's finger servos, 42 and 59); with the MJCF's skin and the default
-grip, 33 without it, 44 with the palm kept off (4 cm at most, 4 mm per frame), 42 with 7 cm, 44
-with 7 cm at 8 mm per frame; keeping its knuckles off too (every robot body of no finger) 43;
+--sources truth``), with the skin, servos and grip its TOML has now but without its palm margin
+(``[retarget] palm_margin``: its IK keeps the palm off the object, and with it quad16 lifts 67
+whether the clearance is on or off: it never acts), quad16 lifts 39 without it and 61 with it
+(at its MJCF's finger servos and a 2 cm grip engagement, 42 and 59); with the MJCF's skin and
+the default grip, 33 without it, 44 with the palm kept off (4 cm at most, 4 mm per frame), 42
+with 7 cm, 44 with 7 cm at 8 mm per frame; keeping its knuckles off too (every robot body of no
+finger) 43;
 that variant left Adroit's truth-driven 88 as it was, gave Shadow 76 (77 without) and cost
 Adroit's estimate-driven 3 of 45: its knuckles met the objects it then dropped. With the palm
 alone: Adroit 88 truth-driven and 45 estimate-driven, as without it; Shadow 76; the human hand

@@ -179,6 +179,7 @@ def run_one(
         "grip_frames": m.get("grip_frames", 0),
         "frames_snapped": m.get("frames_snapped", 0),
         "frames_cleared": m.get("frames_cleared", 0),
+        "frames_palm_kept_off": m.get("frames_palm_kept_off", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
         **end,
         **scored,

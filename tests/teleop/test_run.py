@@ -289,24 +289,20 @@ def test_nonsense_thresholds_are_refused_before_anything_runs(tmp_path, flags, m
     assert not (tmp_path / "out").exists()
 
 
-def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_recording, tmp_path):
-    """``[retarget] palm_margin``: until the grip engages, every IK pose of the loop has the
-    palm that far from the simulated object, where it is."""
-    import shutil
-
+def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_recording):
+    """quad16's ``[retarget] palm_margin``: until the grip engages, every IK pose of the loop
+    has the palm that far from the simulated object, where it is."""
+    from teleop.hands import load_hand
     from teleop.perception import EstimateSettings
     from teleop.recording import recorded_object
     from teleop.run import _Stages
 
-    hands = asset_path("hands")
-    shutil.copytree(hands / "quad16", tmp_path / "quad16")
-    toml = (hands / "quad16.toml").read_text()
-    assert "\npalm_margin" not in toml
-    hand = tmp_path / "quad16.toml"
-    hand.write_text(toml.replace("[retarget]\n", "[retarget]\npalm_margin = 0.005\n", 1))
+    margin = load_hand("quad16").retarget.palm_margin
+    assert margin > 0
     rec = load_recording(short_recording)
-    obj = recorded_object(rec.meta)
-    stages = _Stages(rec, str(hand), "truth", EstimateSettings(), 0.3, True, obj)
+    stages = _Stages(
+        rec, "quad16", "truth", EstimateSettings(), 0.3, True, recorded_object(rec.meta)
+    )
     gaps = []
     for t in range(len(rec.depth)):
         stages.step(t, 1 / 30)
@@ -314,5 +310,5 @@ def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_record
         if gap is not None:
             gaps.append(gap)
     assert stages.gripper.frames_engaged > 0  # the grasp engaged the grip: the limit went off
-    assert len(gaps) < len(rec.depth) and min(gaps) > 0.004, gaps  # the margin, to tolerance
+    assert len(gaps) < len(rec.depth) and min(gaps) > margin - 0.001, gaps
     assert stages.figures()["frames_palm_kept_off"] > 0  # it came near: the limit acted
