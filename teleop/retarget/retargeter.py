@@ -105,6 +105,8 @@ class Retargeter:
         if self.tendons.couplings:
             self._limits_step.append(self.tendons)
         if collisions and self.collision_pairs:
+            # mink's bound as it is: gain x gap / dt on a step of dt (``_limits`` says why that
+            # is looser than it reads); the shipped hands' figures were measured with it
             self._limits_step.append(
                 mink.CollisionAvoidanceLimit(
                     self.model,
