@@ -87,13 +87,11 @@ FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 SKIN_FRICTION = (0.5, 1.5)  # sim.skin_friction: the range of a real pad's sliding friction
 MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
+MAX_PALM_MARGIN = 0.05  # m, retarget.palm_margin
 # The palm frame of a hand at work over the table, which the shipped hands are mounted for at
 # their reference pose: x (towards the fingers) along world +y, y along +x, z (out of the palm)
 # down (``teleop.retarget.bench``'s mount check).
 PALM_DOWN = np.column_stack([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-
-
-MAX_PALM_MARGIN = 0.05  # m
 
 
 @dataclass(frozen=True)

@@ -294,7 +294,7 @@ class _Stages:
             carried = pose[2] - self.scene.object_start[2] > RAISED
             self.retargeter.keep_off(None if engaged or carried else pose)
         result = self.retargeter.step(joints, dt, seen.confidence)
-        gap = self.retargeter.palm_gap() if self.keep_off else None
+        gap = self.retargeter.palm_gap()  # None unless it keeps the palm off now
         if gap is not None and gap < self.retargeter.settings.palm_margin + KEPT_OFF_NEAR:
             self.frames_palm_kept_off += 1
         target = result.qpos[self.index]

@@ -34,6 +34,22 @@ COLLISION_BIT = 1 << 3  # a contype/conaffinity bit of the IK model only
 OBSTACLE_GAIN = 0.5  # of the gap to the obstacle the palm may close per IK iteration
 
 
+def _colliding_geoms(model: mujoco.MjModel, body: int) -> list[int]:
+    """The geoms of ``body`` that take part in collisions."""
+    return [
+        g
+        for g in range(model.ngeom)
+        if model.geom_bodyid[g] == body and (model.geom_contype[g] or model.geom_conaffinity[g])
+    ]
+
+
+def _mark(model: mujoco.MjModel, geoms: list[int]) -> None:
+    """Put ``geoms`` in the IK model's own collision bit, where mink's limits see them."""
+    for g in geoms:
+        model.geom_contype[g] |= COLLISION_BIT
+        model.geom_conaffinity[g] |= COLLISION_BIT
+
+
 @dataclass
 class RetargetResult:
     qpos: np.ndarray  # the robot model's qpos (nq,)
@@ -135,12 +151,7 @@ class Retargeter:
                     raise TeleopError(
                         f"{self.config.source}: collision.fingers.{finger}: no body {name!r}"
                     )
-                ids += [
-                    g
-                    for g in range(model.ngeom)
-                    if model.geom_bodyid[g] == body
-                    and (model.geom_contype[g] or model.geom_conaffinity[g])
-                ]
+                ids += _colliding_geoms(model, body)
             fingers.append(ids)
         # every finger against every other, whatever the order of the TOML table
         pairs = [(a, b) for i, a in enumerate(fingers) for b in fingers[i + 1 :] if a and b]
@@ -149,11 +160,8 @@ class Retargeter:
             tips = [g for f in fingers for g in f]
             if table >= 0 and tips:
                 pairs.append((tips, [table]))
-                model.geom_contype[table] |= COLLISION_BIT
-                model.geom_conaffinity[table] |= COLLISION_BIT
-        for g in (g for f in fingers for g in f):
-            model.geom_contype[g] |= COLLISION_BIT
-            model.geom_conaffinity[g] |= COLLISION_BIT
+                _mark(model, [table])
+        _mark(model, [g for f in fingers for g in f])
         # (geoms, geoms) pairs mink keeps apart; empty without collisions
         self.collision_pairs = pairs if collisions else []
         # The simulator's limit constraint holds a joint ``margin`` inside its range (Adroit's
@@ -175,15 +183,9 @@ class Retargeter:
         if body < 0 or m.body_mocapid[body] < 0:
             raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the palm off")
         palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
-        own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]
-        palm_geoms = [
-            g
-            for g in range(m.ngeom)
-            if m.geom_bodyid[g] == palm and (m.geom_contype[g] or m.geom_conaffinity[g])
-        ]
-        for g in own + palm_geoms:
-            m.geom_contype[g] |= COLLISION_BIT
-            m.geom_conaffinity[g] |= COLLISION_BIT
+        own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]  # it collides with none
+        palm_geoms = _colliding_geoms(m, palm)
+        _mark(m, own + palm_geoms)
         margin = self.settings.palm_margin
         limit = mink.CollisionAvoidanceLimit(
             m,
