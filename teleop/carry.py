@@ -36,7 +36,7 @@ import numpy as np
 
 from estimator.skeleton import PALM
 from teleop import TeleopError
-from teleop.snap import RAISED
+from teleop.snap import raised
 
 TAU = 0.3  # s: the default time constant (teleop.run --carry-smoothing)
 
@@ -61,7 +61,7 @@ class CarrySmoothing:
     def __call__(
         self, joints: np.ndarray | None, engaged: bool, object_pose: np.ndarray, dt: float
     ) -> np.ndarray | None:
-        carried = engaged and object_pose[2] - self.rest_height > RAISED
+        carried = engaged and raised(object_pose, self.rest_height)
         if joints is None or not carried or not np.isfinite(joints).all():
             self._offsets = None
             return joints

@@ -42,7 +42,7 @@ from __future__ import annotations
 import numpy as np
 
 from estimator.skeleton import TIPS
-from teleop.snap import RAISED, shift_figures  # RAISED: the object is carried, the shift held
+from teleop.snap import raised, shift_figures
 
 STEP = 0.004  # m per frame with a palm contact
 MAX_SHIFT = 0.04  # m
@@ -89,7 +89,7 @@ class PalmClearance:
         if not np.isfinite(joints).all():
             return joints
         pose = self.scene.object_pose()
-        held = engaged or pose[2] - self.rest_height > RAISED
+        held = engaged or raised(pose, self.rest_height)
         if not held:
             push = self._palm_push()
             if push is not None:

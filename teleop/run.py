@@ -105,7 +105,7 @@ from teleop.perception import (
     SHAPE_CONFIDENCE,
     EstimateSettings,
 )
-from teleop.snap import MAX_SHIFT, RAISED
+from teleop.snap import MAX_SHIFT, raised
 
 KEPT_OFF_NEAR = 0.005  # m: a palm within its margin and this of the object counts as kept off
 
@@ -291,7 +291,7 @@ class _Stages:
             joints = self.carry(joints, engaged, self.scene.object_pose(), dt)
         if self.keep_off:
             pose = self.scene.object_pose()
-            carried = pose[2] - self.scene.object_start[2] > RAISED
+            carried = raised(pose, self.scene.object_start[2])
             self.retargeter.keep_off(None if engaged or carried else pose)
         result = self.retargeter.step(joints, dt, seen.confidence)
         gap = self.retargeter.palm_gap()  # None unless it keeps the palm off now

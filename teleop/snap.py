@@ -44,6 +44,12 @@ MAX_SHIFT = 0.04  # m: the default most the hand is moved (teleop.run --contact-
 RAISED = 0.01  # m above its rest: the object is carried, the translation held
 
 
+def raised(object_pose: np.ndarray, rest_height: float) -> bool:
+    """Whether the object (its pose, xyz first, world) is more than ``RAISED`` above the
+    height it rested at: something carries it."""
+    return bool(object_pose[2] - rest_height > RAISED)
+
+
 class ContactSnap:
     """The hand's joints moved onto the object's surface (module docstring). ``frames`` counts
     the frames that sought contact (two or more keypoints near, the object not carried);
@@ -63,7 +69,7 @@ class ContactSnap:
     def __call__(self, joints: np.ndarray | None, object_pose: np.ndarray) -> np.ndarray | None:
         """``joints`` (21, 3) world, translated; None (no hand) passes, and lets the snap go
         unless the object is carried."""
-        carried = object_pose[2] - self.rest_height > RAISED  # the hand's place on it is set
+        carried = raised(object_pose, self.rest_height)  # the hand's place on it is set
         if joints is None:
             if not carried:
                 self.shift = np.zeros(3)
@@ -104,4 +110,13 @@ def shift_figures(shifts: list[float]) -> dict:
     return {"mean": round(float(mm.mean()), 2), "max": round(float(mm.max()), 2)}
 
 
-__all__ = ["ALPHA", "MAX_SHIFT", "RAISED", "REACH", "SKIN", "ContactSnap", "shift_figures"]
+__all__ = [
+    "ALPHA",
+    "MAX_SHIFT",
+    "RAISED",
+    "REACH",
+    "SKIN",
+    "ContactSnap",
+    "raised",
+    "shift_figures",
+]
