@@ -25,10 +25,13 @@ must lift the object and still hold it at the end (``lifted_when_replayed``; ``G
 only holds it against gravity for a moment with the palm fixed, and many of the grasps it passes
 slip out of a hand that lifts them). The search (``plan_grasp``) first tries the grasp families
 that suit the object's size with the object turned at random in the hand, then every family with
-the object turned as it rests on the table under a palm-down hand. With ``--grasp-at end`` the
-grasp takes a long object (its longest side at least ``ELONGATED`` times its next) by one of its
-ends (``END_REACH``, ``END_HELD``), and ``meta`` says where: ``grasp_point``, the mean of its
-fingertips in the object's frame (metres). Then, at 30 Hz:
+the object turned as it rests on the table under a palm-down hand, then those again with the
+table under the object in the grasp simulation, so that the fingers stop on it instead of closing
+under a flat object. A procedural object rests on the faces it is built on; a mesh on the faces
+of its convex hull that its centre of mass stands over, likeliest first (``rest_poses``). With
+``--grasp-at end`` the grasp takes a long object (its longest side at least ``ELONGATED`` times
+its next) by one of its ends (``END_REACH``, ``END_HELD``), and ``meta`` says where:
+``grasp_point``, the mean of its fingertips in the object's frame (metres). Then, at 30 Hz:
 
 =========  ====================================================================================
 approach   from 12 cm behind and 16 cm above, the hand opens and moves over the object
@@ -102,7 +105,10 @@ REST_POSES = (
     np.eye(3),
     np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0]]),
     np.array([[0, 0, 1], [0, 1, 0], [-1, 0, 0]]),
-)  # as built, on one side, another
+)  # a procedural object's rests: as built, on one side, another
+MESH_REST_POSES = 6  # a mesh object's likeliest rests that the grasp search tries
+ROUNDS = 3  # of the grasp search (``plan_grasp``)
+UNDER_TABLE = 0.006  # m: how far a placed hand's capsule may reach below the table top
 
 
 @dataclass(frozen=True)
@@ -168,13 +174,30 @@ def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
     return True
 
 
-def _placements(in_hand: np.ndarray, frame: np.ndarray):
+def rest_poses(obj) -> tuple[np.ndarray, ...]:
+    """The rotations (world from object, before a turn about the vertical) in which ``obj``
+    may rest on the table: a procedural object's ``REST_POSES``, the faces it is built on; a
+    mesh object's ``MESH_REST_POSES`` likeliest rests, its convex hull's faces that its centre
+    of mass stands over (``trimesh.poses.compute_stable_poses``, likeliest first: the hull is
+    what MuJoCo's contacts see, and a mesh's frame as built need not stand on anything)."""
+    if obj.category != "mesh":
+        return REST_POSES
+    import trimesh
+
+    hull = trimesh.convex.convex_hull(np.concatenate([m.vertices for m in obj.meshes]))
+    volumes = np.array([m.volume for m in obj.meshes])
+    centre = volumes @ np.array([m.center_mass for m in obj.meshes]) / volumes.sum()
+    transforms, _ = trimesh.poses.compute_stable_poses(hull, center_mass=centre)
+    return tuple(t[:3, :3] for t in transforms[:MESH_REST_POSES]) or REST_POSES
+
+
+def _placements(in_hand: np.ndarray, frame: np.ndarray, rests: tuple[np.ndarray, ...]):
     """(world_from_palm-body, world_from_object) rotations of a grasp (``in_hand``: the
-    object's rotation in the palm body; ``frame``: the palm frame there): per rest pose, the
-    turn about the vertical nearest palm-down, fingers along +y; nearest first, those within
-    ``MAX_PALM_OFFSET``."""
+    object's rotation in the palm body; ``frame``: the palm frame there): per rest pose of
+    ``rests``, the turn about the vertical nearest palm-down, fingers along +y; nearest first,
+    those within ``MAX_PALM_OFFSET``."""
     found = []
-    for rest in REST_POSES:
+    for rest in rests:
         best = None
         for yaw in np.linspace(-np.pi, np.pi, 72, endpoint=False):
             world_obj_rot = _rot([0, 0, 1], yaw) @ rest
@@ -230,9 +253,12 @@ def plan_grasp(
 
     First ``attempts`` grasps of the families that suit the object's size, the object turned
     at random in the hand (``GraspSimulator``); if none is placed, ``attempts`` more of
-    ``PLACED_FAMILIES`` in turn, the object turned in the hand as one of ``REST_POSES`` is
-    under a palm-down hand, fingers along +y, at a random turn about the vertical.
-    ``accept(plan)``: a last test of a placed grasp (``record``: ``lifted_when_replayed``)."""
+    ``PLACED_FAMILIES`` in turn, the object turned in the hand as one of its ``rest_poses`` is
+    under a palm-down hand, fingers along +y, at a random turn about the vertical; if none is
+    placed, ``attempts`` more as the second round, with the table under the object while the
+    fingers close (``GraspSimulator``'s ``table``: they stop on it instead of closing under a
+    flat object). ``accept(plan)``: a last test of a placed grasp (``record``:
+    ``lifted_when_replayed``)."""
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
 
@@ -242,19 +268,25 @@ def plan_grasp(
     sim, hand = GraspSimulator(cache_size=1), HandModel()
     counts = dict.fromkeys(("held", "tried", "under_table", "fell", "dropped", "elsewhere"), 0)
     palm_down = WANTED_PALM @ _open_palm_frame(hand).T  # world_from_palm-body, palm down
-    for k in range(2 * attempts):
-        family = rotation = side = point = None
-        if k >= attempts:  # the second round
+    rests = rest_poses(obj)
+    up = palm_down.T @ np.array([0.0, 0.0, 1.0])  # the world's up in the palm body's frame
+    for k in range(ROUNDS * attempts):
+        family = rotation = side = point = table = None
+        if k >= attempts:  # the second and third rounds
             family = PLACED_FAMILIES[k % len(PLACED_FAMILIES)]
-            rest = REST_POSES[(k // len(PLACED_FAMILIES)) % len(REST_POSES)]
+            rest = rests[(k // len(PLACED_FAMILIES)) % len(rests)]
             rotation = palm_down.T @ _rot([0, 0, 1], rng.uniform(-np.pi, np.pi)) @ rest
+        if k >= 2 * attempts:  # the third round: on the table
+            table = up
         if ends is not None:
             centre, direction, half = ends
             side = float(rng.choice([-1.0, 1.0]))
             point = centre + side * END_REACH * half * direction
-        grasp, _ = sim.grasp(obj, HandShape(), rng, family, point, rotation)
+        grasp, _ = sim.grasp(obj, HandShape(), rng, family, point, rotation, table)
         plan = (
-            _place(obj, grasp, hand, rng, rest_seconds, side, counts, accept)
+            _place(
+                obj, grasp, hand, rng, rest_seconds, side, counts, accept, rests, table is not None
+            )
             if grasp.held
             else None
         )
@@ -266,7 +298,7 @@ def plan_grasp(
     raise TeleopError(
         f"no grasp of {obj.name}{where} held with the palm down, the object "
         f"resting on the table and the human hand lifting it: {c['held']} of "
-        f"{2 * attempts} simulated grasps held{nearer}, {c['tried']} placements "
+        f"{ROUNDS * attempts} simulated grasps held{nearer}, {c['tried']} placements "
         f"of them tried ({c['under_table']} with fingers under the table, "
         f"{c['fell']} where the object does not rest, {c['dropped']} dropped when "
         "replayed); try another --seed or object"
@@ -292,9 +324,18 @@ def _place(
     side: float | None,
     counts: dict,
     accept=None,
+    rests: tuple[np.ndarray, ...] = REST_POSES,
+    on_table: bool = False,
 ) -> Plan | None:
-    """The held ``grasp`` set down palm down on the table (``plan_grasp``), or None (why, in
-    ``counts``); ``side``: the end an end grasp must hold; ``accept``: ``plan_grasp``'s."""
+    """The held ``grasp`` set down palm down on the table (``plan_grasp``) in one of
+    ``rests`` (``rest_poses``), or None (why, in ``counts``); ``side``: the end an end grasp
+    must hold; ``accept``: ``plan_grasp``'s; ``on_table``: the grasp was closed on the table
+    (``plan_grasp``'s third round).
+
+    A hand reaches under the table when a capsule goes more than ``UNDER_TABLE`` below it: in
+    the first two rounds every capsule is taken at the thickest's radius (the palm's, 21.5 mm:
+    a fingertip must stay 8 mm clear), which the seeded recordings were made with; in the
+    third, whose fingers the table stopped, each at its own."""
     from estimator.skeleton import JOINT_INDEX, TIPS
     from estimator.synth.prior import FAMILY_NAMES
 
@@ -316,7 +357,7 @@ def _place(
     # The object rests upright or on a side, turned about the vertical so that the hand comes
     # as near palm-down, fingers forward as it can; each rest pose's best turn is tried,
     # nearest first, and those too far from palm-down are rejected.
-    placements = _placements(in_hand[:3, :3], frame)
+    placements = _placements(in_hand[:3, :3], frame, rests)
     xy = rng.uniform(-0.03, 0.03, 2) if placements else None  # where on the table
     for hand_rot, world_obj_rot in placements:
         counts["tried"] += 1
@@ -325,7 +366,8 @@ def _place(
         hand_pos = obj_pos - hand_rot @ in_hand[:3, 3]
         hand.set_pose(grasp.angles, hand_pos, quat_from_matrix(hand_rot))
         start, end, radius = hand.capsules_world()
-        if min(start[:, 2].min(), end[:, 2].min()) - radius.max() < -0.006:
+        lowest = np.minimum(start[:, 2], end[:, 2]) - (radius if on_table else radius.max())
+        if lowest.min() < -UNDER_TABLE:
             counts["under_table"] += 1
             continue
         obj_quat = quat_from_matrix(world_obj_rot)

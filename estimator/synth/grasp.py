@@ -18,6 +18,11 @@ A grasp:
    ``hold_time``: the grasp holds if the object moves less than ``max_slip`` and still touches the
    hand, and the deepest hand-object penetration stays under ``max_penetration``.
 
+Given a ``table`` (the world's up in the hand frame: a grasp of an object resting under the
+hand), a plane under the object's lowest point stops the closing fingers and the object as a
+table would, so that the fingers take a flat object by its sides instead of closing under it;
+the hold test (4) runs without it.
+
 ``GraspSimulator`` keeps one compiled model per object (hand + object + a movable depth camera)
 and reshapes the hand in place, as ``HandModel`` does.
 """
@@ -26,7 +31,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Final, NamedTuple
 
 import mujoco
 import numpy as np
@@ -100,10 +105,21 @@ class GraspResult(NamedTuple):
     reason: str  # why it failed, "" when held
 
 
+TABLE_CONTYPE: Final = 4  # the grasp's table: the hand and the object collide with it
+
+
 class _ObjectScene:
-    def __init__(self, obj: SynthObject):
+    def __init__(self, obj: SynthObject, table: bool = False):
         spec = build_hand_spec(free_wrist=False)
         obj.add_to_spec(spec)
+        if table:  # a mocap body: MuJoCo's broadphase follows it where it is put
+            spec.worldbody.add_body(name="table", mocap=True).add_geom(
+                name="table",
+                type=mujoco.mjtGeom.mjGEOM_PLANE,
+                size=[1.0, 1.0, 0.01],
+                contype=TABLE_CONTYPE,  # off (below) until ``GraspSimulator.grasp`` sets it
+                conaffinity=0,
+            )
         add_depth_camera(spec)
         spec.option.gravity = [0.0, 0.0, 0.0]
         self.hand = HandModel(spec=spec)
@@ -123,6 +139,9 @@ class _ObjectScene:
             ]
         )
         self.object_vertices = np.concatenate([mesh.vertices for mesh in obj.meshes])
+        self.table = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "table") if table else None
+        if self.table is not None:  # (compiled on, so that its body passes MuJoCo's filter)
+            m.geom_contype[self.table] = 0
 
 
 class GraspSimulator:
@@ -133,9 +152,10 @@ class GraspSimulator:
         self._scenes: OrderedDict[str, _ObjectScene] = OrderedDict()
         self._cache_size = cache_size
 
-    def scene(self, obj: SynthObject) -> _ObjectScene:
-        scene = self._scenes.pop(obj.name, None) or _ObjectScene(obj)
-        self._scenes[obj.name] = scene
+    def scene(self, obj: SynthObject, table: bool = False) -> _ObjectScene:
+        key = (obj.name, table)
+        scene = self._scenes.pop(key, None) or _ObjectScene(obj, table)
+        self._scenes[key] = scene
         while len(self._scenes) > self._cache_size:
             self._scenes.popitem(last=False)
         return scene
@@ -148,12 +168,15 @@ class GraspSimulator:
         family: str | None = None,
         grasp_point: np.ndarray | None = None,
         rotation: np.ndarray | None = None,
+        table: np.ndarray | None = None,
     ) -> tuple[GraspResult, _ObjectScene]:
         """One grasp (module docstring); ``grasp_point``: where on the object (its own frame,
         metres) the hand takes it, None for where the family puts it; ``rotation``: the
-        object's (3, 3) in the hand frame, None for the family's (``_object_rotation``)."""
+        object's (3, 3) in the hand frame, None for the family's (``_object_rotation``);
+        ``table``: the world's up (3,) in the hand frame, a table under the object while the
+        fingers close."""
         cfg = self.config
-        scene = self.scene(obj)
+        scene = self.scene(obj, table is not None)
         m, d, hand = scene.model, scene.data, scene.hand
         hand.set_shape(shape)
         family = family or choose_family(obj, rng)
@@ -188,6 +211,8 @@ class GraspSimulator:
             d.qpos[qa + 2] += 0.002
         else:
             return self._fail(family, scene, "object cannot be placed"), scene
+        if table is not None and not self._set_table(scene, table, rotation, d.qpos[qa : qa + 3]):
+            return self._fail(family, scene, "the open hand reaches under the table"), scene
 
         steps_close = int(cfg.close_time / m.opt.timestep)
         steps_settle = int(cfg.settle_time / m.opt.timestep)
@@ -205,6 +230,8 @@ class GraspSimulator:
         if self._hand_contacts(scene) < 2:
             return self._fail(family, scene, "fingers did not close on the object"), scene
         before = d.xpos[scene.object_body].copy()
+        if scene.table is not None:  # the hold test pulls the object off the table's side
+            m.geom_contype[scene.table] = 0
         m.opt.gravity[:] = (0.0, 0.0, cfg.gravity)  # +z: away from the palm
         for k in range(int(cfg.hold_time / m.opt.timestep)):
             mujoco.mj_step(m, d)
@@ -229,6 +256,25 @@ class GraspSimulator:
         ), scene
 
     # -- helpers ------------------------------------------------------------------------------
+    @staticmethod
+    def _set_table(
+        scene: _ObjectScene, up: np.ndarray, rotation: np.ndarray, position: np.ndarray
+    ) -> bool:
+        """Put the table plane under the object placed at ``rotation``, ``position`` (the hand
+        frame), its normal ``up``; False when the open hand already reaches under it."""
+        m, d = scene.model, scene.data
+        up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+        lowest = scene.object_vertices @ rotation.T + position
+        g = scene.table
+        mocap = m.body_mocapid[m.geom_bodyid[g]]
+        d.mocap_pos[mocap] = lowest[np.argmin(lowest @ up)]
+        mujoco.mju_quatZ2Vec(d.mocap_quat[mocap], up)
+        m.geom_contype[g] = TABLE_CONTYPE
+        mujoco.mj_forward(m, d)
+        n = d.ncon
+        on_table = (d.contact.geom[:n] == g).any(axis=1)
+        return not np.any(d.contact.dist[:n][on_table] < -1e-3)
+
     @staticmethod
     def _object_rotation(family: str, obj: SynthObject, rng: np.random.Generator) -> np.ndarray:
         """Power grasps lay the object's long axis across the palm (hand x); the rest turn it
@@ -282,6 +328,8 @@ class GraspSimulator:
         bodies = scene.model.geom_bodyid[geoms]
         on_object = bodies == scene.object_body
         pair = on_object[:, 0] != on_object[:, 1]
+        if scene.table is not None:  # the table is not the hand
+            pair &= ~(geoms == scene.table).any(axis=1)
         hand_body = np.where(on_object[:, 0], bodies[:, 1], bodies[:, 0])
         return d.contact.dist[:n][pair], hand_body[pair]
 

@@ -28,6 +28,21 @@ def test_an_object_rests_only_where_a_nudge_does_not_make_it_fall(name, expected
     assert [_rests(obj, *_set_down(obj, rest), seconds=3.7) for rest in REST_POSES] == expected
 
 
+def test_a_mesh_is_set_down_on_the_faces_it_rests_on_not_as_it_was_built(tmp_path):
+    import trimesh
+
+    from teleop.record_synthetic import rest_poses
+
+    tilted = trimesh.creation.box((0.05, 0.07, 0.09))
+    tilted.apply_transform(trimesh.transformations.euler_matrix(0.5, 0.3, 0.0))
+    tilted.export(tmp_path / "tilted.stl")
+    obj = load_object(None, tmp_path / "tilted.stl")
+    rests = rest_poses(obj)
+    assert not _rests(obj, *_set_down(obj, np.eye(3)), seconds=2.0)  # built on an edge
+    assert len(rests) == 6 and all(_rests(obj, *_set_down(obj, r), seconds=2.0) for r in rests)
+    assert rest_poses(load_object("ring_021", None)) is REST_POSES
+
+
 def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(
     tmp_path, monkeypatch, tiny
 ):
@@ -104,14 +119,14 @@ def test_a_grasp_search_that_fails_says_what_it_tried(tmp_path):
     with pytest.raises(TeleopError) as caught:
         plan_grasp(load_object(None, tmp_path / "plate.stl"), np.random.default_rng(0), attempts=10)
     counts = re.search(
-        r"(\d+) of 20 simulated grasps held, (\d+) placements of them tried "
+        r"(\d+) of 30 simulated grasps held, (\d+) placements of them tried "
         r"\((\d+) with fingers under the table, (\d+) where the object does not "
         r"rest, (\d+) dropped when replayed\)",
         str(caught.value),
     )
     assert counts, str(caught.value)
     held, tried, under, fell, dropped = map(int, counts.groups())
-    assert tried == under + fell + dropped and held <= 20
+    assert tried == under + fell + dropped and held <= 30
 
 
 def test_a_grasp_is_recorded_only_if_the_human_hand_lifts_the_object_with_it():

@@ -93,3 +93,34 @@ def test_test_split_objects_only(tmp_path):
     with make_sampler(config) as sampler:
         s = sampler.sample(sample_rng(1, 0, 0))
         assert sampler.library.get(sampler.names[s["object_id"]]).split == "test"
+
+
+def test_a_table_under_the_object_stops_the_fingers_that_would_close_under_it(tmp_path):
+    import trimesh
+
+    from estimator.objects import load_object
+
+    trimesh.creation.box((0.06, 0.08, 0.025)).export(tmp_path / "slab.stl")
+    slab = load_object(None, tmp_path / "slab.stl")
+    up = np.array([0.0, 0.0, -1.0])  # the palm faces down onto the slab lying flat
+    hand, sim = HandModel(), GraspSimulator()
+
+    def below_the_slab(table) -> float:
+        """How far (m) the lowest finger capsule reaches past the slab's underside."""
+        result, scene = sim.grasp(
+            slab,
+            HandShape(),
+            np.random.default_rng(0),
+            "spherical",
+            rotation=np.eye(3),
+            table=table,
+        )
+        rot = np.empty(9)
+        mujoco.mju_quat2Mat(rot, result.object_pose[3:])
+        underside = (scene.object_vertices @ rot.reshape(3, 3).T + result.object_pose[:3]) @ up
+        hand.set_pose(result.angles)
+        start, end, radius = hand.capsules_world()
+        return float(underside.min() - (np.minimum(start @ up, end @ up) - radius).min())
+
+    assert below_the_slab(None) > 0.02  # the fingers wrap under a slab in the air
+    assert below_the_slab(up) < 0.002  # on a table they stop on it
