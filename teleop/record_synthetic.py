@@ -108,6 +108,10 @@ REST_POSES = (
 )  # a procedural object's rests: as built, on one side, another
 MESH_REST_POSES = 6  # a mesh object's likeliest rests that the grasp search tries
 ROUNDS = 3  # of the grasp search (``plan_grasp``)
+# The seeded sets' search (``teleop.recording_sets``, ``teleop.imitation.make_recordings``): their
+# recordings were made with the first two rounds, and a third would change which of their
+# attempts find a grasp, and so the sets.
+SET_ROUNDS = 2
 UNDER_TABLE = 0.006  # m: how far a placed hand's capsule may reach below the table top
 
 
@@ -246,6 +250,7 @@ def plan_grasp(
     rest_seconds: float = 3.5,
     at: str = "middle",
     accept=None,
+    rounds: int = ROUNDS,
 ) -> Plan:
     """A held grasp of ``obj``, palm down and fingers along +y, whose object rests on the
     table (``_rests`` for ``rest_seconds``, a recording's length and more) and whose hand
@@ -257,8 +262,8 @@ def plan_grasp(
     under a palm-down hand, fingers along +y, at a random turn about the vertical; if none is
     placed, ``attempts`` more as the second round, with the table under the object while the
     fingers close (``GraspSimulator``'s ``table``: they stop on it instead of closing under a
-    flat object). ``accept(plan)``: a last test of a placed grasp (``record``:
-    ``lifted_when_replayed``)."""
+    flat object); ``rounds``: how many of the three. ``accept(plan)``: a last test of a placed
+    grasp (``record``: ``lifted_when_replayed``)."""
     from estimator.synth.grasp import GraspSimulator
     from estimator.synth.hand import HandModel, HandShape
 
@@ -270,7 +275,7 @@ def plan_grasp(
     palm_down = WANTED_PALM @ _open_palm_frame(hand).T  # world_from_palm-body, palm down
     rests = rest_poses(obj)
     up = palm_down.T @ np.array([0.0, 0.0, 1.0])  # the world's up in the palm body's frame
-    for k in range(ROUNDS * attempts):
+    for k in range(rounds * attempts):
         family = rotation = side = point = table = None
         if k >= attempts:  # the second and third rounds
             family = PLACED_FAMILIES[k % len(PLACED_FAMILIES)]
@@ -298,7 +303,7 @@ def plan_grasp(
     raise TeleopError(
         f"no grasp of {obj.name}{where} held with the palm down, the object "
         f"resting on the table and the human hand lifting it: {c['held']} of "
-        f"{ROUNDS * attempts} simulated grasps held{nearer}, {c['tried']} placements "
+        f"{rounds * attempts} simulated grasps held{nearer}, {c['tried']} placements "
         f"of them tried ({c['under_table']} with fingers under the table, "
         f"{c['fell']} where the object does not rest, {c['dropped']} dropped when "
         "replayed); try another --seed or object"
@@ -458,9 +463,10 @@ def record(
     time_scale: float = 1.0,
     grasp: bool = True,
     at: str = "middle",
+    rounds: int = ROUNDS,
 ):
-    """Render the recording (``grasp=False``: ``--no-grasp``; ``at``: ``--grasp-at``);
-    returns a ``teleop.recording.Recording``."""
+    """Render the recording (``grasp=False``: ``--no-grasp``; ``at``: ``--grasp-at``;
+    ``rounds``: ``plan_grasp``'s); returns a ``teleop.recording.Recording``."""
     from estimator.synth.hand import HandModel, build_hand_spec
     from estimator.synth.render import DepthNoise, DepthRenderer, add_depth_camera
     from teleop.recording import Recording
@@ -473,6 +479,7 @@ def record(
         rest_seconds=seconds + 0.5,
         at=at,
         accept=(lambda plan: lifted_when_replayed(obj, plan)) if grasp else None,
+        rounds=rounds,
     )
     frames = trajectory(plan, lift, time_scale, grasp)
     centre = plan.hand_pos + plan.hand_rot @ np.array([0.0, 0.05, 0.0])

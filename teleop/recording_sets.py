@@ -112,7 +112,7 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
     from estimator.objects import ObjectLibrary
     from teleop.cli import ERRORS
     from teleop.imitation.make_recordings import attempts
-    from teleop.record_synthetic import record
+    from teleop.record_synthetic import SET_ROUNDS, record
     from teleop.recording import save_recording
 
     folder.mkdir(parents=True, exist_ok=True)
@@ -137,7 +137,11 @@ def _made(folder: Path, split: str, count: int, seed: int, bar) -> list[Path]:
             continue
         try:
             rec = record(
-                library.get(name), attempt_seed, grasp=not reach, at="end" if end else "middle"
+                library.get(name),
+                attempt_seed,
+                grasp=not reach,
+                at="end" if end else "middle",
+                rounds=SET_ROUNDS,
             )
         except ERRORS as e:
             skipped.append({"object": name, "seed": attempt_seed, "error": str(e)})

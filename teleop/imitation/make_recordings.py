@@ -4,7 +4,8 @@
 
 Objects are the split's (``ObjectLibrary.procedural().names(split)``, ``estimator.objects``)
 in an order shuffled by ``--seed``, one per recording; attempt ``i`` records object ``i`` of that
-order (cycling) with recording seed ``seed + i`` (``teleop.record_synthetic.record``). An
+order (cycling) with recording seed ``seed + i`` (``teleop.record_synthetic.record``, with the
+grasp search's first ``SET_ROUNDS`` rounds, as the sets it has made were). An
 object/seed whose grasp cannot be planned (a TeleopError) is skipped and the next attempt made,
 up to ``6 * count + 10`` attempts. Files are ``rec_NNN_<object>.npz``; ``index.json`` lists them
 with their objects and seeds, the skipped attempts and the command.
@@ -49,7 +50,7 @@ def make_recordings(
     command: str | None = None,
 ) -> dict:
     from estimator.objects import SPLITS, ObjectLibrary
-    from teleop.record_synthetic import record
+    from teleop.record_synthetic import SET_ROUNDS, record
     from teleop.recording import save_recording
 
     if count < 1:
@@ -79,7 +80,13 @@ def make_recordings(
             if len(written) == count:
                 break
             try:
-                rec = record(library.get(name), rec_seed, noise=noise, time_scale=time_scale)
+                rec = record(
+                    library.get(name),
+                    rec_seed,
+                    noise=noise,
+                    time_scale=time_scale,
+                    rounds=SET_ROUNDS,
+                )
             except ERRORS as e:
                 skipped.append({"object": name, "seed": rec_seed, "error": str(e)})
                 bar.set_postfix(skipped=len(skipped))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 from teleop import TeleopError
+from teleop.record_synthetic import SET_ROUNDS
 from teleop.recording_sets import seeded_set, set_name
 
 
@@ -17,6 +18,8 @@ def test_the_set_is_made_once_resumes_and_notes_what_failed(tmp_path, monkeypatc
 
     def record(obj, seed, *args, **kwargs):
         made.append(seed)
+        # the search the set was made with: a third round would change which attempts succeed
+        assert kwargs["rounds"] == SET_ROUNDS == 2
         if seed % 3 == 1:
             raise TeleopError(f"no grasp of {obj.name}")
         return tiny()
