@@ -113,6 +113,9 @@ ROUNDS = 3  # of the grasp search (``plan_grasp``)
 # attempts find a grasp, and so the sets.
 SET_ROUNDS = 2
 UNDER_TABLE = 0.006  # m: how far a placed hand's capsule may reach below the table top
+# Raised whenever the grasp search would find other grasps for a mesh: a folder's coverage made
+# by another version is not resumed (``record_folder``).
+SEARCH_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -585,9 +588,10 @@ def record_folder(
     (what ``coverage.json`` holds, rewritten after each mesh). ``options`` go to ``record``.
 
     A mesh is named by its path in ``folder``, ``/`` as ``__`` (``ObjectLibrary.from_folder``'s
-    names). A rerun into the same ``out`` with the same seeds and options keeps each mesh's row
-    (a recording still there, or the failures, which seeded attempts would repeat); other
-    options are refused, so that one folder never mixes recordings made differently."""
+    names). A rerun into the same ``out`` with the same seeds, options and grasp search
+    (``SEARCH_VERSION``) keeps each mesh's row (a recording still there, or the failures, which
+    seeded attempts would repeat); others are refused, so that one folder never mixes
+    recordings made differently."""
     import json
 
     from tqdm import tqdm
@@ -603,13 +607,21 @@ def record_folder(
     if out.suffix == ".npz" or out.is_file():
         raise TeleopError(f"--out {out}: a folder of meshes is recorded into a folder, not a file")
     ensure_writable_dir(out)
-    settings = {"seeds": list(range(seed, seed + seeds)), "options": options}
+    settings = {
+        "seeds": list(range(seed, seed + seeds)),
+        "options": options,
+        "search": SEARCH_VERSION,
+    }
     index = out / "coverage.json"
     before = {}
     if index.is_file():
         try:
             previous = json.loads(index.read_text())
-            made = {"seeds": previous["seeds"], "options": previous["options"]}
+            made = {
+                "seeds": previous["seeds"],
+                "options": previous["options"],
+                "search": previous.get("search"),
+            }
             rows = previous["per_mesh"]
         except (OSError, ValueError, KeyError, TypeError) as e:
             raise TeleopError(

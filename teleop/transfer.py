@@ -6,15 +6,20 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
     python -m teleop.transfer bench --sources estimate --separation grow
     python -m teleop.transfer bench --sources estimate --shape-confidence 0
     python -m teleop.transfer bench --sources estimate --contact-snap 0
+    python -m teleop.transfer bench --objects meshes/ --sources truth    # the set and meshes
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
 each are ``teleop.perception_eval``'s, the first 16 of the set's no-grasp recordings (kind
 ``reach``: the hand reaches and withdraws open) and the first 16 of its grasps of one end of a
-long object (kind ``end``). ``--quick`` takes the first 4 of each split and 2 of each kind. A
-recording must name a procedural object (a mesh object needs ``teleop.run --object-mesh``);
-one whose meta says ``"intent": "reach"`` is a no-grasp recording, one with a ``grasp_point``
-a grasp of one end.
+long object (kind ``end``). ``--quick`` takes the first 4 of each split and 2 of each kind.
+``--objects DIR`` adds a folder of meshes (OBJ/STL/PLY): each mesh recorded once
+(``record_synthetic``'s folder mode, its first of 3 seeds that finds a grasp) into the cache
+(``objects-<digest>``, the digest of the folder's mesh files, their names and bytes, and of the
+grasp search's version), its runs given the mesh (``teleop.run --object-mesh``), their rows of
+category ``mesh`` and split ``user``, and the report's ``objects`` the coverage (meshes,
+recorded). Any other recording must name a procedural object; one whose meta says
+``"intent": "reach"`` is a no-grasp recording, one with a ``grasp_point`` a grasp of one end.
 
 Per run (``teleop.run`` without video), the figures are read from its ``metrics.json`` and
 ``trajectory.npz``:
@@ -112,19 +117,22 @@ def run_one(
     grasp_eval: bool = False,
     grip: bool = True,
     palm_clearance: float = CLEARANCE,
+    object_mesh: Path | None = None,
 ) -> dict:
-    """One ``teleop.run`` of ``recording`` (no video; ``estimate`` for the estimate): the row of
-    the report; with ``grasp_eval``, a lifted run's grasp scored by ``teleop.grasp_eval``."""
+    """One ``teleop.run`` of ``recording`` (no video; ``estimate`` for the estimate;
+    ``object_mesh``: the mesh of a mesh object): the row of the report; with ``grasp_eval``, a
+    lifted run's grasp scored by ``teleop.grasp_eval``."""
     estimate = estimate or EstimateSettings()
     from teleop.recording import load_recording, recorded_object
     from teleop.run import run
 
     meta = load_recording(recording).meta
-    target = recorded_object(meta)
+    mesh = None if object_mesh is None else str(object_mesh)
+    target = recorded_object(meta, mesh)
     if target is None:
         raise TeleopError(
-            f"{recording}: names no procedural object to grasp (a mesh object is "
-            "scored with teleop.run --object-mesh)"
+            f"{recording}: names no procedural object to grasp (recordings of meshes come "
+            "from --objects DIR)"
         )
     obj = meta.get("object") if isinstance(meta.get("object"), dict) else {}
     reach = meta.get("intent") == "reach"
@@ -149,6 +157,7 @@ def run_one(
             contact_snap=estimate.contact_snap,
             palm_clearance=palm_clearance,
             carry_smoothing=estimate.carry_smoothing,
+            object_mesh=mesh,
         )
         with np.load(f"{tmp}/run/trajectory.npz") as z:
             object_pose = z["object_pose"]
@@ -348,6 +357,54 @@ def _done(log: Path | None) -> dict[tuple[str, str], dict]:
     return rows
 
 
+def object_recordings(
+    folders: list[str], progress: bool = True
+) -> tuple[list[Path], dict[Path, Path], list[dict]]:
+    """The recordings of each folder of meshes (module docstring), each recording's mesh,
+    and per folder its coverage (folder, meshes, recorded)."""
+    import hashlib
+
+    from estimator.objects import mesh_name
+    from estimator.resources import cache_path
+    from teleop.record_synthetic import SEARCH_VERSION, record_folder
+
+    files: list[Path] = []
+    meshes: dict[Path, Path] = {}
+    coverage = []
+    for folder, found in _mesh_files(folders).items():
+        digest = hashlib.sha256(f"search {SEARCH_VERSION}".encode())
+        for p in found:
+            digest.update(p.relative_to(folder).as_posix().encode() + b"\0" + p.read_bytes())
+        out = cache_path("recordings", f"objects-{digest.hexdigest()[:16]}")
+        made = record_folder(folder, out, progress=progress)
+        for row in made["per_mesh"]:
+            if row["recorded"]:
+                recording = out / f"{mesh_name(row['mesh'])}.npz"
+                files.append(recording)
+                meshes[recording] = folder / row["mesh"]
+        coverage.append(
+            {"folder": str(folder), "meshes": made["meshes"], "recorded": made["recorded"]}
+        )
+    return files, meshes, coverage
+
+
+def _mesh_files(folders: list[str]) -> dict[Path, list[Path]]:
+    """Each folder of ``--objects`` and its mesh files, searched recursively; a one-line
+    error for a folder that is not one or holds none."""
+    from estimator.objects import MESH_SUFFIXES
+
+    found = {}
+    for folder in map(Path, folders):
+        if not folder.is_dir():
+            raise TeleopError(f"--objects {folder}: no such folder")
+        found[folder] = sorted(
+            p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES and p.is_file()
+        )
+        if not found[folder]:
+            raise TeleopError(f"--objects {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
+    return found
+
+
 def _check_sources(sources: tuple[str, ...]) -> None:
     unknown = [s for s in sources if s not in SOURCES]
     if unknown or not sources:
@@ -366,9 +423,12 @@ def bench(
     grasp_eval: bool = False,
     grip: bool = True,
     palm_clearance: float = CLEARANCE,
+    meshes: dict[Path, Path] | None = None,
 ) -> dict:
-    """Every recording under every source, the estimate read with ``estimate``; the report
-    (module docstring)."""
+    """Every recording under every source, the estimate read with ``estimate`` (``meshes``:
+    the mesh of each recording of a mesh object, ``object_recordings``); the report (module
+    docstring)."""
+    meshes = meshes or {}
     _check_sources(sources)
     estimate = (estimate or EstimateSettings()).check()
     check_clearance(palm_clearance)
@@ -395,7 +455,16 @@ def bench(
                 or any(row.get(k) != v for k, v in wanted.items())
                 or (grasp_eval and row["success"] and "grasp_lift" not in row)
             ):
-                row = run_one(recording, hand, source, estimate, grasp_eval, grip, palm_clearance)
+                row = run_one(
+                    recording,
+                    hand,
+                    source,
+                    estimate,
+                    grasp_eval,
+                    grip,
+                    palm_clearance,
+                    object_mesh=meshes.get(recording),
+                )
                 row["recording_sha256"] = wanted["recording_sha256"]
                 if log is not None:
                     with log.open("a") as f:
@@ -427,6 +496,14 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         default=None,
         help="recordings or folders of them (default: the seeded set)",
+    )
+    b.add_argument(
+        "--objects",
+        nargs="+",
+        default=None,
+        metavar="DIR",
+        help="folders of meshes (OBJ/STL/PLY) added to the set: each mesh recorded once into the "
+        "cache (record_synthetic's folder mode)",
     )
     b.add_argument(
         "--quick",
@@ -491,6 +568,7 @@ def main(argv: list[str] | None = None) -> int:
     _check_sources(sources)
     estimate.check()
     check_clearance(args.palm_clearance)
+    _mesh_files(args.objects or [])
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
     reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
     ends = QUICK_END_COUNT if args.quick else END_COUNT
@@ -501,8 +579,9 @@ def main(argv: list[str] | None = None) -> int:
             {"train": count, "test": count, REACH: reach, END: ends}, progress=not args.quiet
         )
     )
+    extra, meshes, coverage = object_recordings(args.objects or [], progress=not args.quiet)
     report = bench(
-        files,
+        files + extra,
         args.hand,
         sources,
         args.out,
@@ -511,7 +590,10 @@ def main(argv: list[str] | None = None) -> int:
         args.grasp_eval,
         not args.no_grip,
         args.palm_clearance,
+        meshes,
     )
+    if coverage:
+        report["objects"] = coverage
     if args.json:
         print(json.dumps(report))
     else:
@@ -525,6 +607,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"held there {end['held_there']}/{end['runs']}; tracking "
                 f"palm {s['palm_tracking_mm']} mm, fingertips {s['fingertip_tracking_mm']} mm"
             )
+        for c in coverage:
+            print(f"objects {c['folder']}: {c['recorded']} of {c['meshes']} meshes recorded")
     return 0
 
 

@@ -90,6 +90,11 @@ def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(
     assert json.loads((out / "coverage.json").read_text())["per_mesh"] == coverage["per_mesh"]
     with pytest.raises(TeleopError, match=r"holds recordings made with .*use another --out"):
         main(args + ["--no-grasp"])
+    older = tmp_path / "older"  # a coverage made by an earlier grasp search is not resumed
+    older.mkdir()
+    (older / "coverage.json").write_text(json.dumps({**coverage, "search": 1}))
+    with pytest.raises(TeleopError, match=r"'search': 1}, not .*'search': 2}; use another --out"):
+        main([*args[:3], str(older), *args[4:]])
     with pytest.raises(TeleopError, match=r"recorded into a folder, not a file"):
         main(["--object-mesh", str(meshes), "--out", str(tmp_path / "r.npz")])
     with pytest.raises(TeleopError, match=re.escape("no .obj/.stl/.ply files")):

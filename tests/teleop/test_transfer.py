@@ -81,7 +81,7 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     assert row["fingertip_tracking_mm"] < 5.0 and row["loop_fps"] > 0
     calls = []
 
-    def fake_run(rec, hand, source, estimate, grasp_eval, grip, palm_clearance):
+    def fake_run(rec, hand, source, estimate, grasp_eval, grip, palm_clearance, object_mesh):
         calls.append((source, estimate.separation))
         settings = tr._settings(hand, source, estimate, grip, palm_clearance)
         return {**row, **settings, "source": source}
@@ -115,6 +115,41 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     assert calls[6:] == [("truth", "none"), ("estimate", "none")]  # the robot's: both again
 
 
+def test_a_folder_of_meshes_is_recorded_once_and_run_with_its_meshes(
+    short_recording, tmp_path, monkeypatch, capsys
+):
+    import trimesh
+
+    import teleop.record_synthetic as rs
+
+    monkeypatch.setenv("HOME", str(tmp_path))  # the cache
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    trimesh.creation.box(extents=(0.05, 0.08, 0.05)).export(meshes / "brick.obj")
+    recorded, real = [], rs.record
+
+    def quick(obj, seed, **options):  # the recording at a third of its length
+        recorded.append(obj.name)
+        return real(obj, seed, time_scale=0.3, **options)
+
+    monkeypatch.setattr(rs, "record", quick)
+    args = ["bench", "--recordings", str(short_recording), "--objects", str(meshes)]
+    args += ["--sources", "truth", "--json", "--quiet"]
+    assert tr.main(args) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["objects"] == [{"folder": str(meshes), "meshes": 1, "recorded": 1}]
+    brick = next(r for r in report["runs"] if r["object"] == "brick")
+    assert (brick["category"], brick["split"]) == ("mesh", "user")
+    assert report["recordings"] == 2 and recorded == ["brick"]
+    assert tr.main(args) == 0 and recorded == ["brick"]  # recorded once, into the cache
+    again = json.loads(capsys.readouterr().out)["runs"]
+    assert [(r["object"], r["lift_m"]) for r in again] == [
+        (r["object"], r["lift_m"]) for r in report["runs"]
+    ]
+    (meshes / "brick.obj").write_bytes((meshes / "brick.obj").read_bytes() + b"\n")
+    assert tr.main(args) == 0 and recorded == ["brick", "brick"]  # another mesh: anew
+
+
 def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
     assert run_cli(tr.main, ["bench", "--recordings", str(tmp_path / "none.npz")]) == 1
     assert "no such file or folder" in capsys.readouterr().err
@@ -133,6 +168,7 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
         (["--palm-clearance", "-1"], "--palm-clearance"),
         (["--carry-smoothing", "-1"], "--carry-smoothing"),
         (["--separation", "grwo"], "grwo"),
+        (["--objects", "/no/such/meshes"], "--objects /no/such/meshes: no such folder"),
     ],
 )
 def test_a_bad_setting_fails_before_the_seeded_set_is_made(monkeypatch, capsys, flags, said):
