@@ -7,6 +7,7 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
     python -m teleop.transfer bench --sources estimate --shape-confidence 0
     python -m teleop.transfer bench --sources estimate --contact-snap 0
     python -m teleop.transfer bench --objects meshes/ --sources truth    # the set and meshes
+    python -m teleop.transfer bench --objects meshes/ --no-set           # the meshes alone
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
@@ -506,6 +507,11 @@ def main(argv: list[str] | None = None) -> int:
         "cache (record_synthetic's folder mode)",
     )
     b.add_argument(
+        "--no-set",
+        action="store_true",
+        help="leave the seeded set out: the --objects meshes alone",
+    )
+    b.add_argument(
         "--quick",
         action="store_true",
         help=f"the first {QUICK_COUNT} recordings of each split of the seeded set",
@@ -569,12 +575,16 @@ def main(argv: list[str] | None = None) -> int:
     estimate.check()
     check_clearance(args.palm_clearance)
     _mesh_files(args.objects or [])
+    if args.no_set and (args.recordings or not args.objects):
+        raise TeleopError("--no-set leaves the seeded set out of --objects: give --objects alone")
     count = QUICK_COUNT if args.quick else DEFAULT_COUNT
     reach = QUICK_REACH_COUNT if args.quick else REACH_COUNT
     ends = QUICK_END_COUNT if args.quick else END_COUNT
     files = (
         recording_files(args.recordings)
         if args.recordings
+        else []
+        if args.no_set
         else seeded_set(
             {"train": count, "test": count, REACH: reach, END: ends}, progress=not args.quiet
         )

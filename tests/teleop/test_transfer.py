@@ -169,6 +169,7 @@ def test_bad_sources_and_recordings_are_one_line(tmp_path, capsys):
         (["--carry-smoothing", "-1"], "--carry-smoothing"),
         (["--separation", "grwo"], "grwo"),
         (["--objects", "/no/such/meshes"], "--objects /no/such/meshes: no such folder"),
+        (["--no-set"], "--no-set leaves the seeded set out of --objects"),
     ],
 )
 def test_a_bad_setting_fails_before_the_seeded_set_is_made(monkeypatch, capsys, flags, said):
