@@ -272,8 +272,9 @@ class GraspSimulator:
         m.geom_contype[g] = TABLE_CONTYPE
         mujoco.mj_forward(m, d)
         n = d.ncon
-        on_table = (d.contact.geom[:n] == g).any(axis=1)
-        return not np.any(d.contact.dist[:n][on_table] < -1e-3)
+        geoms = d.contact.geom[:n]
+        hand_on_table = (geoms == g).any(axis=1) & ~np.isin(geoms, scene.object_geoms).any(axis=1)
+        return not np.any(d.contact.dist[:n][hand_on_table] < -1e-3)
 
     @staticmethod
     def _object_rotation(family: str, obj: SynthObject, rng: np.random.Generator) -> np.ndarray:
