@@ -115,7 +115,7 @@ SET_ROUNDS = 2
 UNDER_TABLE = 0.006  # m: how far a placed hand's capsule may reach below the table top
 # Raised whenever the grasp search would find other grasps for a mesh: a folder's coverage made
 # by another version is not resumed (``record_folder``).
-SEARCH_VERSION = 2
+SEARCH_VERSION = 3
 
 
 @dataclass(frozen=True)

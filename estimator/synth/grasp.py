@@ -21,7 +21,8 @@ A grasp:
 Given a ``table`` (the world's up in the hand frame: a grasp of an object resting under the
 hand), a plane under the object's lowest point stops the closing fingers and the object as a
 table would, so that the fingers take a flat object by its sides instead of closing under it;
-the hold test (4) runs without it.
+the hold test (4) runs without it, and the grasp returned is the one the table left (without
+it the fingers it stopped close on under the object, where a table would keep them).
 
 ``GraspSimulator`` keeps one compiled model per object (hand + object + a movable depth camera)
 and reshapes the hand in place, as ``HandModel`` does.
@@ -230,6 +231,7 @@ class GraspSimulator:
         if self._hand_contacts(scene) < 2:
             return self._fail(family, scene, "fingers did not close on the object"), scene
         before = d.xpos[scene.object_body].copy()
+        closed = d.qpos[hand.qpos_adr].copy(), d.qpos[qa : qa + 7].copy()
         if scene.table is not None:  # the hold test pulls the object off the table's side
             m.geom_contype[scene.table] = 0
         m.opt.gravity[:] = (0.0, 0.0, cfg.gravity)  # +z: away from the palm
@@ -244,6 +246,8 @@ class GraspSimulator:
         contacts = self._hand_contacts(scene)
         angles = d.qpos[hand.qpos_adr].copy()
         pose = d.qpos[qa : qa + 7].copy()
+        if scene.table is not None:  # the grasp as the table left it (module docstring)
+            angles, pose = closed
         reason = ""
         if not np.all(np.isfinite(d.qpos)):
             reason = "simulation diverged"

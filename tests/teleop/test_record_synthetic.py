@@ -93,7 +93,7 @@ def test_a_folder_of_meshes_is_recorded_with_the_first_seed_that_grasps(
     older = tmp_path / "older"  # a coverage made by an earlier grasp search is not resumed
     older.mkdir()
     (older / "coverage.json").write_text(json.dumps({**coverage, "search": 1}))
-    with pytest.raises(TeleopError, match=r"'search': 1}, not .*'search': 2}; use another --out"):
+    with pytest.raises(TeleopError, match=r"'search': 1}, not .*'search': 3}; use another --out"):
         main([*args[:3], str(older), *args[4:]])
     with pytest.raises(TeleopError, match=r"recorded into a folder, not a file"):
         main(["--object-mesh", str(meshes), "--out", str(tmp_path / "r.npz")])
