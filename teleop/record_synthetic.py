@@ -581,6 +581,19 @@ def lifted_when_replayed(obj, plan: Plan) -> bool:
     return lifts(rec, obj, REPLAY_HAND)
 
 
+def mesh_files(folder: Path, option: str) -> list[Path]:
+    """The mesh files (OBJ/STL/PLY) under ``folder``, searched recursively, sorted; a one-line
+    error, naming the command-line ``option`` that gave it, for a folder with none."""
+    from estimator.objects import MESH_SUFFIXES
+
+    files = sorted(
+        p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES and p.is_file()
+    )
+    if not files:
+        raise TeleopError(f"{option} {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
+    return files
+
+
 def record_folder(
     folder: Path, out: Path, seed: int = 0, seeds: int = 3, progress: bool = True, **options
 ) -> dict:
@@ -597,13 +610,9 @@ def record_folder(
     from tqdm import tqdm
 
     from estimator.io import atomic_write, ensure_writable_dir
-    from estimator.objects import MESH_SUFFIXES, mesh_name
+    from estimator.objects import mesh_name
 
-    files = sorted(
-        p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES and p.is_file()
-    )
-    if not files:
-        raise TeleopError(f"--object-mesh {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
+    files = mesh_files(folder, "--object-mesh")
     if out.suffix == ".npz" or out.is_file():
         raise TeleopError(f"--out {out}: a folder of meshes is recorded into a folder, not a file")
     ensure_writable_dir(out)

@@ -392,17 +392,13 @@ def object_recordings(
 def _mesh_files(folders: list[str]) -> dict[Path, list[Path]]:
     """Each folder of ``--objects`` and its mesh files, searched recursively; a one-line
     error for a folder that is not one or holds none."""
-    from estimator.objects import MESH_SUFFIXES
+    from teleop.record_synthetic import mesh_files
 
     found = {}
     for folder in map(Path, folders):
         if not folder.is_dir():
             raise TeleopError(f"--objects {folder}: no such folder")
-        found[folder] = sorted(
-            p for p in folder.rglob("*") if p.suffix.lower() in MESH_SUFFIXES and p.is_file()
-        )
-        if not found[folder]:
-            raise TeleopError(f"--objects {folder}: no {'/'.join(MESH_SUFFIXES)} files in it")
+        found[folder] = mesh_files(folder, "--objects")
     return found
 
 
