@@ -193,7 +193,11 @@ def rest_poses(obj) -> tuple[np.ndarray, ...]:
 
     hull = trimesh.convex.convex_hull(np.concatenate([m.vertices for m in obj.meshes]))
     volumes = np.array([m.volume for m in obj.meshes])
-    centre = volumes @ np.array([m.center_mass for m in obj.meshes]) / volumes.sum()
+    centre = (
+        volumes @ np.array([m.center_mass for m in obj.meshes]) / volumes.sum()
+        if volumes.sum() > 0
+        else hull.centroid  # parts without volume: their hull's centre
+    )
     transforms, _ = trimesh.poses.compute_stable_poses(hull, center_mass=centre)
     return tuple(t[:3, :3] for t in transforms[:MESH_REST_POSES]) or REST_POSES
 
