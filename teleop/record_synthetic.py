@@ -10,8 +10,8 @@ Given a folder of meshes (OBJ/STL/PLY, searched recursively), each mesh is recor
 ``--out``'s folder as ``<name>.npz`` (its path in the folder, ``/`` as ``__``) with the first of
 ``--seeds`` seeds (from ``--seed``) that finds a grasp, and ``coverage.json`` there lists every
 mesh: the seed that worked, or why none did (per seed: how many simulated grasps held, how many
-placements were tried and why they failed). A rerun with the same settings keeps every mesh's
-row and records only the recordings that are missing.
+placements were tried and why they failed). A rerun with the same settings and grasp search
+(``SEARCH_VERSION``) keeps every mesh's row and records only the recordings that are missing.
 
 The world is the table's frame (top at z = 0, origin at its centre). The synthetic human hand
 (``estimator.synth``) is given a grasp that holds the object in physics (``GraspSimulator``),
