@@ -14,14 +14,17 @@ that file while its content is unchanged, or with ``--object-mesh FILE`` of the 
 A ``--grasps`` file holds several: ``hand`` (a string), ``object`` (G,) names, ``object_pose``
 (G, 7) xyz + wxyz, ``robot_joint_names`` (n,), ``robot_qpos`` (G, n) and optionally
 ``robot_target`` (G, n) (default: ``robot_qpos``), and ``robot_passive_joint_names`` (p,) with
-``robot_passive_qpos`` (G, p), the joints no servo drives, as a run's trajectory has them.
+``robot_passive_qpos`` (G, p), the joints no servo drives, as a run's trajectory has them, and
+``grip`` (G,), how far the finger servos were moved to the grip's stiffness and force limit (0
+to 1, default 0; a run's trajectory has it per frame).
 From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
 episode's step with the most fingers on the object.
 
 Each grasp is set up with the hand at its joints (those no servo drives, such as Shadow's distal
 joints, as the grasp recorded them, else where the MJCF's couplings hold them:
 ``teleop.sim.RobotScene.set_actuated``), the commanded targets on its servos (the squeeze the
-grasp was holding with) and gravity off; after ``SETTLE`` s:
+grasp was holding with), its finger servos at the stiffness and force limit they held with
+(``[grip]``) and gravity off; after ``SETTLE`` s:
 
 ===============  ===============================================================================
 penetration      the deepest robot-object interpenetration (m), at set-up
@@ -92,6 +95,7 @@ class Grasp:
     source: str  # where it came from (file and frame)
     object_mesh: str | None = None  # the mesh file of a mesh object (``teleop.run --object-mesh``)
     passive: tuple[tuple[str, float], ...] = ()  # joints no servo drives: (name, value) as held
+    grip: float = 0.0  # the finger servos' level, as held (``teleop.sim.FingerServos``)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -174,6 +178,13 @@ def _check_grasp_arrays(source: str | Path, data: dict, frames: int | None = Non
             )
     if not np.isfinite(data["robot_qpos"]).all():
         raise TeleopError(f"{source}: robot_qpos: non-finite values")
+    grip = data.get("grip")
+    if grip is not None and (
+        grip.shape != (g,)
+        or grip.dtype.kind != "f"
+        or not (np.isfinite(grip) & (grip >= 0) & (grip <= 1)).all()
+    ):
+        raise TeleopError(f"{source}: grip must be floats from 0 to 1 of shape {(g,)}")
     if ("robot_passive_qpos" in data) != ("robot_passive_joint_names" in data):
         raise TeleopError(f"{source}: robot_passive_qpos and robot_passive_joint_names go together")
     if "robot_passive_qpos" in data:
@@ -195,6 +206,11 @@ def _passive(data: dict, i: int) -> tuple[tuple[str, float], ...]:
     return tuple(
         (str(n), float(v)) for n, v in zip(names, data["robot_passive_qpos"][i], strict=True)
     )
+
+
+def _grip(data: dict, i: int) -> float:
+    """Grasp ``i``'s finger servo level, where the file has it (else 0: their own)."""
+    return float(data["grip"][i]) if "grip" in data else 0.0
 
 
 def grasp_from_run(
@@ -237,6 +253,7 @@ def grasp_from_run(
         f"{folder}#{frame}",
         mesh,
         _passive(traj, frame),
+        _grip(traj, frame),
     )
 
 
@@ -316,6 +333,7 @@ def load_grasps(path: str | Path, hand: str | None = None) -> list[Grasp]:
             target[i],
             f"{path}#{i}",
             passive=_passive(data, i),
+            grip=_grip(data, i),
         )
         for i in range(g)
     ]
@@ -389,6 +407,7 @@ class _Setup:
         except EstimatorError as e:
             raise TeleopError(str(e)) from None
         self.scene = RobotScene(grasp.hand, self.obj, np.asarray(grasp.object_pose), settle=0.0)
+        self.scene.finger_servos.set(grasp.grip)
         names = self.scene.joint_names
         missing = [n for n in grasp.joint_names if n not in names]
         if missing or len(grasp.joint_names) != len(names):

@@ -20,7 +20,9 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   share) past the retargeted pose in the direction that closes them, ramped in over ``ramp``
   seconds: a finger the object stops presses it with its servo's stiffness times that offset,
   capped by the servo's force limit. A finger that touches nothing closes a little further in
-  the air.
+  the air. A hand whose ``[grip]`` sets ``finger_kp`` or ``finger_torque`` has its finger
+  servos moved to that stiffness and force limit with the same ramp (``level``;
+  ``teleop.sim.FingerServos``), and back when the grip lets go.
 
 The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
 surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
@@ -164,6 +166,7 @@ class Grip:
         self._direction = np.array([settings.close.get(n, 0.0) for n in names])
         self.engaged_s: float | None = None  # seconds engaged; None when not
         self.frames_engaged = 0
+        self.level = 0.0  # of the full press, 0 while not engaged (the ramp)
         self._last = np.zeros_like(self._direction)
 
     def hold(self) -> np.ndarray:
@@ -193,12 +196,13 @@ class Grip:
             if (self._distances(kept, object_pose) < s.release).sum() < 2:
                 self.engaged_s = None
         if self.engaged_s is None:
+            self.level = 0.0
             self._last = np.zeros_like(self._direction)
             return self._last
         self.engaged_s += dt
         self.frames_engaged += 1
-        ramp = 1.0 if s.ramp <= 0 else min(1.0, self.engaged_s / s.ramp)
-        self._last = ramp * s.squeeze * self._direction
+        self.level = 1.0 if s.ramp <= 0 else min(1.0, self.engaged_s / s.ramp)
+        self._last = self.level * s.squeeze * self._direction
         return self._last
 
     def _distances(self, joints_world: np.ndarray, object_pose: np.ndarray) -> np.ndarray:

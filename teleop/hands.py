@@ -43,7 +43,11 @@ code. Its tables:
                [-1, 1] but 0: its sign the direction that closes the joint, its size the share
                of ``squeeze``) are moved that far past the retargeted pose, so
                that a finger stopped by the object presses it (``teleop.grip``); ``engage``,
-               ``release`` (m), ``ramp`` (s).
+               ``release`` (m), ``ramp`` (s); ``finger_kp`` (N m/rad) and ``finger_torque``
+               (N m, within the MJCF's limit): the finger servos' stiffness and force limit
+               while the grip presses, ramped in with the press (default: ``[sim]``'s: a
+               compliant finger that closes without shoving the object, a firm one once it
+               holds).
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
                finger's; ``table``: whether they also keep off the table; ``margin`` (m).
 =============  ===================================================================================
@@ -151,6 +155,8 @@ class GripSettings:
     engage: float = 0.015  # m, a human fingertip keypoint from the object's surface
     release: float = 0.04  # m
     ramp: float = 0.2  # s to the full squeeze
+    finger_kp: float | None = None  # N m/rad of the finger servos while pressing; None: [sim]'s
+    finger_torque: float | None = None  # N m, their force limit then; None: [sim]'s
 
 
 def hands_dir() -> Path:
@@ -499,6 +505,11 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
         raise _fail(where, "grip.squeeze needs grip.close: the joints it closes")
     if values["release"] < values["engage"]:
         raise _fail(where, "grip.release must be at least grip.engage")
+    for key in ("finger_kp", "finger_torque"):
+        value = grip.get(key)
+        if value is not None and (not is_finite_number(value) or value <= 0):
+            raise _fail(where, f"grip.{key} must be a number > 0, got {value!r}")
+        values[key] = None if value is None else float(value)
     return GripSettings(close={str(k): float(v) for k, v in close.items()}, **values)
 
 

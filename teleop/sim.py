@@ -72,6 +72,60 @@ class Contacts:
     force: float  # N, summed normal force
 
 
+def _force_limits(model: mujoco.MjModel, actuators: np.ndarray) -> np.ndarray:
+    """(n, 2) the actuators' force ranges, infinite where they have none."""
+    limited = model.actuator_forcelimited[actuators].astype(bool)[:, None]
+    return np.where(limited, model.actuator_forcerange[actuators], [-np.inf, np.inf])
+
+
+class FingerServos:
+    """The finger servos' stiffness and force limit between their own (``[sim]``, ``level``
+    0) and the grip's (``[grip] finger_kp`` and ``finger_torque``, ``level`` 1), linearly
+    between: compliant fingers close on the object without shoving it, firm ones hold it.
+    Gain and bias scale together, so that the ``ctrl`` holding a joint stays the same; the
+    grip's force limit stays within the MJCF's (``mjcf_limits``)."""
+
+    def __init__(self, model: mujoco.MjModel, actuators: np.ndarray, mjcf_limits, grip):
+        self.model, self.ids = model, actuators
+        self.gain = model.actuator_gainprm[actuators, 0].copy()
+        self.bias = model.actuator_biasprm[actuators, :3].copy()
+        self.limits = _force_limits(model, actuators)
+        self.active = grip.finger_kp is not None or grip.finger_torque is not None
+        self.ratio = (
+            np.ones(len(actuators))
+            if grip.finger_kp is None
+            else grip.finger_kp / np.abs(self.bias[:, 1])
+        )
+        t = grip.finger_torque
+        self.grip_limits = (
+            self.limits
+            if t is None
+            else np.stack([np.maximum(mjcf_limits[:, 0], -t), np.minimum(mjcf_limits[:, 1], t)], 1)
+        )
+        self.level = 0.0
+
+    def set(self, level: float) -> None:
+        """Put the servos ``level`` (0 to 1) of the way to the grip's settings."""
+        level = float(np.clip(level, 0.0, 1.0))
+        if not self.active or level == self.level:
+            self.level = level
+            return
+        m, ids = self.model, self.ids
+        k = 1.0 + level * (self.ratio - 1.0)
+        m.actuator_gainprm[ids, 0] = self.gain * k
+        m.actuator_biasprm[ids, :3] = self.bias * k[:, None]
+        both = np.isfinite(self.limits) & np.isfinite(self.grip_limits)
+        start, end = np.where(both, self.limits, 0.0), np.where(both, self.grip_limits, 0.0)
+        # a servo without a force limit of its own takes the grip's once it presses
+        limits = np.where(
+            both, start + level * (end - start), self.grip_limits if level > 0 else self.limits
+        )
+        finite = np.isfinite(limits).all(axis=1)
+        m.actuator_forcerange[ids] = np.where(finite[:, None], limits, 0.0)
+        m.actuator_forcelimited[ids] = finite
+        self.level = level
+
+
 class RobotScene:
     """See the module docstring."""
 
@@ -134,7 +188,10 @@ class RobotScene:
             and int(m.jnt_type[j]) in SCALAR_JOINTS
             and int(m.jnt_qposadr[j]) not in driven
         ]
+        fingers = self._finger_actuators()
+        mjcf_limits = _force_limits(m, fingers)  # before [sim] narrows them
         self._stiffen(config.finger_kp, config.arm_kp_scale, config.finger_torque)
+        self.finger_servos = FingerServos(m, fingers, mjcf_limits, config.grip)
         self._set_skin(config.skin_friction, config.skin_timeconst)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
         ids = np.array([a for a, _, _ in self.actuated], dtype=int)
@@ -148,6 +205,20 @@ class RobotScene:
         self.max_object_speed = MAX_OBJECT_SPEED  # m/s: a faster object is a divergence
         self.reset(object_pose, settle)
 
+    def _finger_actuators(self) -> np.ndarray:
+        """The servos of the joints below the palm body (the fingers')."""
+        m = self.model
+        palm = m.body(PREFIX + self.robot.config.palm).id
+        owner = [int(m.jnt_bodyid[m.actuator_trnid[a, 0]]) for a, _, _ in self.actuated]
+        return np.array(
+            [
+                a
+                for (a, _, _), own in zip(self.actuated, owner, strict=True)
+                if own != palm and self._in_hand(own)
+            ],
+            dtype=int,
+        )
+
     def _stiffen(
         self, finger_kp: float | None, arm_scale: float, finger_torque: float | None
     ) -> None:
@@ -155,10 +226,9 @@ class RobotScene:
         ``finger_torque``; those on the palm body and above it their stiffness times
         ``arm_scale``. Equilibria stay where they were."""
         m = self.model
-        palm = m.body(PREFIX + self.robot.config.palm).id
+        fingers = set(self._finger_actuators().tolist())
         for a, _, _ in self.actuated:
-            own = int(m.jnt_bodyid[m.actuator_trnid[a, 0]])
-            finger = own != palm and self._in_hand(own)
+            finger = a in fingers
             if finger and finger_torque is not None:  # within the MJCF's own limit, if any
                 lo, hi = (
                     m.actuator_forcerange[a] if m.actuator_forcelimited[a] else (-np.inf, np.inf)
@@ -246,6 +316,7 @@ class RobotScene:
             a = self.object_qpos
             d.qpos[a : a + 7] = object_pose
         self.set_targets(d.qpos[[q for _, q, _ in self.actuated]])
+        self.finger_servos.set(0.0)
         mujoco.mj_forward(m, d)
         if settle > 0:
             mujoco.mj_step(m, d, nstep=max(1, int(settle / m.opt.timestep)))

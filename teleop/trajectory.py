@@ -58,6 +58,7 @@ class Trajectory:
         self.object_pose = np.full((frames, 7), np.nan)
         self.contacts = np.zeros(frames, np.int32)
         self.diverged = np.zeros(frames, bool)
+        self.grip = np.zeros(frames, np.float32)  # the finger servos' level (FingerServos)
         self.tip_errors: list[float] = []  # m, the frames the retargeter followed
         self.gaps = np.full((frames, 2), np.nan)  # m, ``tracking_gaps`` after each step
         self.loop_s = self.render_s = 0.0
@@ -93,6 +94,7 @@ class Trajectory:
         self.robot_passive_qpos[t] = scene.data.qpos[self._passive_qpos]
         self.object_pose[t] = scene.object_pose()
         self.contacts[t] = scene.contacts().count
+        self.grip[t] = scene.finger_servos.level
 
     def save(self, path: str | Path, timestamps: np.ndarray) -> None:
         """``trajectory.npz``."""
@@ -111,6 +113,7 @@ class Trajectory:
                 "object_pose": self.object_pose,
                 "contacts": self.contacts,
                 "diverged": self.diverged,
+                "grip": self.grip,
             },
             compress=True,
         )

@@ -267,7 +267,10 @@ class GraspImitationEnv(gymnasium.Env):
     of its 5 N m/rad finger servos, costs a solver row per joint) and contacts with the table
     on the table's terms: sliding friction only (``TABLE_CONDIM``) and MuJoCo's default contact
     softness (solref 0.02 s; the objects ask for 0.004 s, which MuJoCo raises to two physics
-    steps, 11 ms, anyway). Robot-object contacts keep the objects' torsional friction.
+    steps, 11 ms, anyway). Robot-object contacts keep the objects' torsional friction. The
+    finger servos are the hand's own (``[sim]``): the env has no grip, so a hand whose ``[grip]``
+    stiffens them while it presses (quad16) keeps its closing stiffness throughout; an action
+    is the servo targets.
     Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md succeed at this
     setting.
 

@@ -152,6 +152,10 @@ BAD_GRASPS = {
         {"robot_passive_qpos": np.zeros((3, 1)), "robot_passive_joint_names": np.array(["p"])},
         "robot_passive_qpos must be finite floats of shape (2, 1)",
     ),
+    "a grip past the grip's servos": (
+        {"grip": np.array([0.5, 1.5])},
+        "grip must be floats from 0 to 1 of shape (2,)",
+    ),
 }
 
 
@@ -354,3 +358,25 @@ def test_a_grasp_naming_passive_joints_the_hand_lacks_is_one_line():
     grasp = replace(_grasp_at([0.3, 0.3, 0.06, 1, 0, 0, 0]), passive=(("robot/FFJ9", 0.1),))
     with pytest.raises(TeleopError, match=r"test: passive joints \['robot/FFJ9'\] are not"):
         evaluate(grasp, duration=0.2)
+
+
+def test_a_grasp_is_scored_with_the_finger_servos_it_held_with(tmp_path, short_recording):
+    """quad16's finger servos stiffen while its grip presses: the run records how far, frame by
+    frame, and a grasp of the run is set up with them."""
+    from teleop.grasp_eval import _Setup
+    from teleop.run import run
+
+    out = tmp_path / "run"
+    metrics = run(
+        short_recording, hand="quad16", out=out, video=False, source="truth", progress=False
+    )
+    traj = np.load(out / "trajectory.npz")
+    grip = traj["grip"]
+    assert metrics["grip_frames"] == int((grip > 0).sum()) > 0
+    assert grip.max() == pytest.approx(1.0) and grip[0] == 0.0
+    frame = int(np.argmax(grip))
+    setup = _Setup(grasp_from_run(out, frame=frame))
+    ids = setup.scene.finger_servos.ids
+    assert np.allclose(-setup.scene.model.actuator_biasprm[ids, 1], 24.0)
+    first = _Setup(grasp_from_run(out, frame=0))
+    assert np.allclose(-first.scene.model.actuator_biasprm[ids, 1], 12.0)

@@ -107,3 +107,16 @@ def test_contact_places_are_compared_in_the_objects_frame():
     assert figures["contact_distance_mm"] == pytest.approx(10.0, abs=0.2)
     # the robot's contact in the object's frame: on its +x face, 1 cm up
     assert figures["robot_contact_point_m"] == pytest.approx([half, 0.0, 0.01], abs=1e-4)
+
+
+def test_the_level_follows_the_ramp_and_drops_when_the_grip_lets_go():
+    grip = Grip(SETTINGS, BOX, ["robot/a", "robot/b", "robot/c"])
+    assert grip.level == 0.0
+    grip.offsets(_joints({THUMB: 0.005, 1: 0.005}), POSE, 0.05)
+    assert grip.level == pytest.approx(0.5)
+    grip.hold()
+    assert grip.level == pytest.approx(0.5)  # a held frame keeps it
+    grip.offsets(_joints({THUMB: 0.005, 1: 0.005}), POSE, 0.05)
+    assert grip.level == pytest.approx(1.0)
+    grip.offsets(_joints({THUMB: 0.06, 1: 0.06}), POSE, 0.05)
+    assert grip.level == 0.0

@@ -106,6 +106,8 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (("scale = 1.0", "scale = 1.0\n[grip]\nsqueeze = -1"), "grip.squeeze must be"),
         (("scale = 1.0", "scale = 1.0\n[grip]\nrelease = 0.001"), "grip.release must be"),
         (("scale = 1.0", "scale = 1.0\n[grip]\npress = 1"), "unknown grip keys ['press']"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nfinger_kp = 0"), "grip.finger_kp must be"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nfinger_torque = 'x'"), "grip.finger_torque must"),
         (("scale = 1.0", "scale = 1.0\n[grip]\nclose = { nope = 1 }"), "grip.close: ['nope']"),
     ],
 )

@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import mujoco
@@ -113,3 +114,59 @@ def test_skin_timeconst_sets_the_hands_contacts_and_refuses_what_the_timestep_ca
     soft = _adroit_with(tmp_path, "skin_timeconst", "0.001")
     with pytest.raises(TeleopError, match=rf"{soft.name}: sim\.skin_timeconst 0\.001 s is under"):
         RobotScene(str(soft), settle=0.0)
+
+
+def _finger_servos(scene):
+    """(kp, upper force limit, actuator ids) of the hand's finger servos."""
+    m, ids = scene.model, scene.finger_servos.ids
+    return -m.actuator_biasprm[ids, 1], m.actuator_forcerange[ids, 1], ids
+
+
+def test_the_grip_moves_the_finger_servos_to_its_stiffness_and_force_limit_and_back(tmp_path):
+    scene = RobotScene("quad16", settle=0.0)
+    m, config = scene.model, scene.robot.config
+    assert config.grip.finger_kp == 24.0 and config.grip.finger_torque == 2.0
+    assert len(scene.finger_servos.ids) == 16  # every finger joint, not the floating base
+    arm = [a for a, _, _ in scene.actuated if a not in set(scene.finger_servos.ids.tolist())]
+    arm_gain = m.actuator_gainprm[arm, 0].copy()
+    ctrl = scene.data.ctrl.copy()
+    for level, kp, torque in ((0.0, 12.0, 1.2), (0.5, 18.0, 1.6), (1.0, 24.0, 2.0), (0, 12, 1.2)):
+        scene.finger_servos.set(level)
+        stiffness, limit, ids = _finger_servos(scene)
+        assert np.allclose(stiffness, kp) and np.allclose(limit, torque), level
+        assert np.allclose(m.actuator_gainprm[ids, 0], kp)  # gain and bias together
+        assert m.actuator_forcelimited[ids].all()
+        assert np.allclose(m.actuator_gainprm[arm, 0], arm_gain)
+    scene.set_targets(scene.data.qpos[scene.actuated_qpos])
+    assert np.allclose(scene.data.ctrl, ctrl)  # the same ctrl holds the same joints
+
+    # a finger commanded a radian into an object pushes with the limit of the moment
+    fingers = [i for i, (a, _, _) in enumerate(scene.actuated) if a in set(ids)]
+    for level, torque in ((0.0, 1.2), (1.0, 2.0)):
+        scene.reset(settle=0.0)
+        scene.finger_servos.set(level)
+        targets = scene.data.qpos[scene.actuated_qpos].copy()
+        targets[fingers] += 1.0
+        scene.step(targets, 0.002)
+        force = np.abs(scene.data.actuator_force[[scene.actuated[i][0] for i in fingers]])
+        assert force.max() == pytest.approx(torque, abs=1e-6), level
+
+    # a grip's force limit stays within the MJCF's (quad16's motors give 2 N m)
+    shutil.copytree(config.source.parent / "quad16", tmp_path / "quad16")
+    strong = tmp_path / "quad16.toml"
+    strong.write_text(
+        config.source.read_text().replace("finger_torque = 2.0", "finger_torque = 5.0")
+    )
+    scene = RobotScene(str(strong), settle=0.0)
+    assert scene.robot.config.grip.finger_torque == 5.0
+    scene.finger_servos.set(1.0)
+    assert np.allclose(_finger_servos(scene)[1], 2.0)
+
+
+def test_a_hand_whose_grip_names_no_servo_settings_keeps_its_servos():
+    scene = RobotScene("adroit", settle=0.0)
+    m = scene.model
+    before = m.actuator_gainprm.copy(), m.actuator_biasprm.copy(), m.actuator_forcerange.copy()
+    scene.finger_servos.set(1.0)
+    after = m.actuator_gainprm, m.actuator_biasprm, m.actuator_forcerange
+    assert all(np.array_equal(a, b) for a, b in zip(before, after, strict=True))

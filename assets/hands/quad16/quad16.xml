@@ -4,7 +4,7 @@
   <default>
     <default class="quad16">
       <joint type="hinge" damping="0.15" armature="0.002" frictionloss="0.002"/>
-      <position kp="4" forcerange="-1.2 1.2"/>
+      <position kp="4" forcerange="-2 2"/>
       <site type="sphere" size="0.004" group="4" rgba="1 0.3 0.1 1"/>
       <default class="abduction">
         <joint axis="0 1 0" range="-0.45 0.45"/>
