@@ -6,7 +6,9 @@ lets it settle, and then ``step(qpos_target, seconds)`` drives every actuated ro
 the retargeted configuration under position control for that long. An affine MuJoCo actuator
 ``gain * ctrl + b0 + b1 * q`` holds ``q`` at ``ctrl = -(b0 + b1 q) / gain``: that is the ``ctrl``
 sent, clipped to the actuator's range, so models whose servos are not unit-gain (Adroit's arm)
-are driven correctly. The robot's bodies are gravity-compensated (``body_gravcomp``).
+are driven correctly. The robot's bodies are gravity-compensated (``body_gravcomp``). The finger
+servos have ``[sim]``'s stiffness and force limit, and ``finger_servos`` (``FingerServos``) moves
+them towards ``[grip]``'s while the grip presses (``teleop.run`` sets its level every frame).
 
 A diverged simulation is one that MuJoCo itself found unstable (a NaN, infinite or huge
 ``qpos``, ``qvel`` or ``qacc``: MuJoCo then resets the data to the model's defaults, a finite
