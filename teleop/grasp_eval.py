@@ -15,8 +15,9 @@ A ``--grasps`` file holds several: ``hand`` (a string), ``object`` (G,) names, `
 (G, 7) xyz + wxyz, ``robot_joint_names`` (n,), ``robot_qpos`` (G, n) and optionally
 ``robot_target`` (G, n) (default: ``robot_qpos``), and ``robot_passive_joint_names`` (p,) with
 ``robot_passive_qpos`` (G, p), the joints no servo drives, as a run's trajectory has them, and
-``grip`` (G,), how far the finger servos were moved to the grip's stiffness and force limit (0
-to 1, default 0; a run's trajectory has it per frame).
+``grip`` (G,), the grip's level as the grasp held (0 to 1, default 0; a run's trajectory has it
+per frame), which puts the finger servos of a hand whose ``[grip]`` sets their stiffness and
+force limit that far towards them.
 From a Minari dataset of ``teleop/GraspImitation-v0`` episodes (``teleop.imitation``), each
 episode's step with the most fingers on the object.
 
@@ -95,7 +96,7 @@ class Grasp:
     source: str  # where it came from (file and frame)
     object_mesh: str | None = None  # the mesh file of a mesh object (``teleop.run --object-mesh``)
     passive: tuple[tuple[str, float], ...] = ()  # joints no servo drives: (name, value) as held
-    grip: float = 0.0  # the finger servos' level, as held (``teleop.sim.FingerServos``)
+    grip: float = 0.0  # the grip's level as held (``teleop.sim.FingerServos``)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -209,7 +210,7 @@ def _passive(data: dict, i: int) -> tuple[tuple[str, float], ...]:
 
 
 def _grip(data: dict, i: int) -> float:
-    """Grasp ``i``'s finger servo level, where the file has it (else 0: their own)."""
+    """Grasp ``i``'s grip level, where the file has it (else 0: the servos' own)."""
     return float(data["grip"][i]) if "grip" in data else 0.0
 
 

@@ -47,9 +47,10 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``robot_joint_names``), ``robot_passive_qpos`` (T,p) the joints no servo
                     drives (Shadow's distal ones; names in ``robot_passive_joint_names``),
                     ``object_pose`` (T,7), ``contacts`` (T,), ``diverged`` (T,) the frame's
-                    step diverged (its state is the last good one), ``grip`` (T,) how far
-                    the finger servos were moved to the grip's stiffness and force limit
-                    (0 to 1; ``teleop.sim.FingerServos``), ``timestamps`` (T,)
+                    step diverged (its state is the last good one), ``grip`` (T,) the grip's
+                    level, 0 to 1 (its ramp; the finger servos are that far towards the
+                    ``[grip]``'s stiffness and force limit where it sets them:
+                    ``teleop.sim.FingerServos``), ``timestamps`` (T,)
 ``metrics.json``    ``pose_error_mm`` (mean and per frame, when the recording has truth),
                     ``fingertip_retarget_error_mm`` (the IK's fingertips from the joints it
                     was given, after the shape hold and the snap),

@@ -58,7 +58,7 @@ class Trajectory:
         self.object_pose = np.full((frames, 7), np.nan)
         self.contacts = np.zeros(frames, np.int32)
         self.diverged = np.zeros(frames, bool)
-        self.grip = np.zeros(frames, np.float32)  # the finger servos' level (FingerServos)
+        self.grip = np.zeros(frames, np.float32)  # the grip's level (FingerServos)
         self.tip_errors: list[float] = []  # m, the frames the retargeter followed
         self.gaps = np.full((frames, 2), np.nan)  # m, ``tracking_gaps`` after each step
         self.loop_s = self.render_s = 0.0

@@ -152,7 +152,7 @@ BAD_GRASPS = {
         {"robot_passive_qpos": np.zeros((3, 1)), "robot_passive_joint_names": np.array(["p"])},
         "robot_passive_qpos must be finite floats of shape (2, 1)",
     ),
-    "a grip past the grip's servos": (
+    "a grip level past 1": (
         {"grip": np.array([0.5, 1.5])},
         "grip must be floats from 0 to 1 of shape (2,)",
     ),
