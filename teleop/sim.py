@@ -80,6 +80,11 @@ def _force_limits(model: mujoco.MjModel, actuators: np.ndarray) -> np.ndarray:
     return np.where(limited, model.actuator_forcerange[actuators], [-np.inf, np.inf])
 
 
+def _capped(limits: np.ndarray, torque: float) -> np.ndarray:
+    """(n, 2) force ranges of at most ``torque`` either way, within ``limits``."""
+    return np.stack([np.maximum(limits[:, 0], -torque), np.minimum(limits[:, 1], torque)], 1)
+
+
 class FingerServos:
     """The finger servos' stiffness and force limit between their own (``[sim]``, ``level``
     0) and the grip's (``[grip] finger_kp`` and ``finger_torque``, ``level`` 1), linearly
@@ -99,11 +104,7 @@ class FingerServos:
             else grip.finger_kp / np.abs(self.bias[:, 1])
         )
         t = grip.finger_torque
-        self.grip_limits = (
-            self.limits
-            if t is None
-            else np.stack([np.maximum(mjcf_limits[:, 0], -t), np.minimum(mjcf_limits[:, 1], t)], 1)
-        )
+        self.grip_limits = self.limits if t is None else _capped(mjcf_limits, t)
         self.level = 0.0
 
     def set(self, level: float) -> None:
@@ -192,7 +193,9 @@ class RobotScene:
         ]
         fingers = self._finger_actuators()
         mjcf_limits = _force_limits(m, fingers)  # before [sim] narrows them
-        self._stiffen(config.finger_kp, config.arm_kp_scale, config.finger_torque)
+        self._stiffen(
+            fingers, mjcf_limits, config.finger_kp, config.arm_kp_scale, config.finger_torque
+        )
         self.finger_servos = FingerServos(m, fingers, mjcf_limits, config.grip)
         self._set_skin(config.skin_friction, config.skin_timeconst)
         # ctrl = -(b0 + b1 q) / gain per actuated joint, clipped where the actuator is limited
@@ -222,25 +225,27 @@ class RobotScene:
         )
 
     def _stiffen(
-        self, finger_kp: float | None, arm_scale: float, finger_torque: float | None
+        self,
+        fingers: np.ndarray,
+        mjcf_limits: np.ndarray,
+        finger_kp: float | None,
+        arm_scale: float,
+        finger_torque: float | None,
     ) -> None:
-        """Servos of the joints below the palm body get stiffness ``finger_kp`` and at most
-        ``finger_torque``; those on the palm body and above it their stiffness times
-        ``arm_scale``. Equilibria stay where they were."""
+        """The finger servos (``fingers``, the joints below the palm body) get stiffness
+        ``finger_kp`` and at most ``finger_torque`` (within ``mjcf_limits``, their MJCF's);
+        those on the palm body and above it their stiffness times ``arm_scale``. Equilibria
+        stay where they were."""
         m = self.model
-        fingers = set(self._finger_actuators().tolist())
+        if finger_torque is not None:
+            m.actuator_forcerange[fingers] = _capped(mjcf_limits, finger_torque)
+            m.actuator_forcelimited[fingers] = 1
+        finger = set(fingers.tolist())
         for a, _, _ in self.actuated:
-            finger = a in fingers
-            if finger and finger_torque is not None:  # within the MJCF's own limit, if any
-                lo, hi = (
-                    m.actuator_forcerange[a] if m.actuator_forcelimited[a] else (-np.inf, np.inf)
-                )
-                m.actuator_forcerange[a] = (max(lo, -finger_torque), min(hi, finger_torque))
-                m.actuator_forcelimited[a] = 1
-            if finger and finger_kp is not None:
-                ratio = finger_kp / abs(m.actuator_biasprm[a, 1])
-            elif not finger:
+            if a not in finger:
                 ratio = arm_scale
+            elif finger_kp is not None:
+                ratio = finger_kp / abs(m.actuator_biasprm[a, 1])
             else:
                 continue
             m.actuator_gainprm[a, 0] *= ratio
