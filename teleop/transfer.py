@@ -43,8 +43,11 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
                    over the frames both touched; the report's mean is over the runs with any
 ``grasp_eval``     with ``--grasp-eval``, each lifted run's firmest grasp scored by
                    ``teleop.grasp_eval``: its lift test, how many of the 6 disturbance
-                   directions (k = 10) it held, its penetration; the report gives the lift
-                   passes, the grasps holding at least 4 of 6 and the penetration's p95
+                   directions (k = 10) it held and which (``directions_held``), the fingers
+                   (``[collision.fingers]``) that touched the object as it was set up
+                   (``fingers_touching``), its penetration; the report gives the lift
+                   passes, the grasps holding at least 4 of 6, the grasps that held each
+                   direction, the grasps each finger touched and the penetration's p95
 ``tracking``       ``tracking_error_mm``: the simulated palm (world) and fingertips (palm
                    frame) from the IK's pose, mean over frames
 ``loop_fps``       the run's loop (estimate + retarget + physics) frames per second
@@ -66,7 +69,7 @@ from __future__ import annotations
 import json
 import sys
 import tempfile
-from collections import defaultdict
+from collections import Counter, defaultdict
 from pathlib import Path
 
 import numpy as np
@@ -252,16 +255,19 @@ def _grasp_scores(run: str, hand: str) -> dict:
     from teleop.grasp_eval import evaluate, grasp_from_run
 
     r = evaluate(grasp_from_run(run, hand=hand))
-    directions = r["disturbance"]["directions"].values()
+    directions = r["disturbance"]["directions"]
     return {
         "grasp_lift": r["lift"]["success"],
-        "disturbance_held": sum(d["held"] for d in directions),
+        "disturbance_held": sum(d["held"] for d in directions.values()),
+        "directions_held": [k for k, d in directions.items() if d["held"]],
+        "fingers_touching": sorted(f for f in r["contacts_per_finger"] if f != "palm"),
         "penetration_mm": round(1000 * r["penetration_m"], 2),
     }
 
 
 def summarise(rows: list[dict]) -> dict:
     """The figures of the module docstring over ``rows`` of one source."""
+    from teleop.grasp_eval import DIRECTIONS
 
     def rate(group: list[dict]) -> dict:
         pushed = [r["pushed"] for r in group if r["pushed"] is not None]
@@ -305,6 +311,14 @@ def summarise(rows: list[dict]) -> dict:
         )
         if scored
         else None,
+        # a kept row without them (an --out folder from an older bench) counts as holding and
+        # touching none
+        "directions_held": {
+            k: sum(k in r.get("directions_held", ()) for r in scored) for k in DIRECTIONS
+        },
+        "fingers_touching": dict(
+            sorted(Counter(f for r in scored for f in r.get("fingers_touching", ())).items())
+        ),
     }
     end_distances = [
         r["contact_distance_mm"] for r in ends if r.get("contact_distance_mm") is not None
@@ -450,7 +464,7 @@ def bench(
             if (
                 row is None
                 or any(row.get(k) != v for k, v in wanted.items())
-                or (grasp_eval and row["success"] and "grasp_lift" not in row)
+                or (grasp_eval and row["success"] and "directions_held" not in row)
             ):
                 row = run_one(
                     recording,

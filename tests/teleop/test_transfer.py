@@ -255,12 +255,16 @@ def test_grasp_scores_are_summarised_over_the_scored_runs():
             **_row("train", "box", True, False),
             "grasp_lift": True,
             "disturbance_held": 6,
+            "directions_held": ["+x", "-x", "+y", "-y", "+z", "-z"],
+            "fingers_touching": ["index", "thumb"],
             "penetration_mm": 1.0,
         },
         {
             **_row("test", "mug", True, False),
             "grasp_lift": False,
             "disturbance_held": 3,
+            "directions_held": ["+x", "+z", "-z"],
+            "fingers_touching": ["thumb"],
             "penetration_mm": 3.0,
         },
         _row("test", "mug", False, False),
@@ -268,6 +272,8 @@ def test_grasp_scores_are_summarised_over_the_scored_runs():
     g = tr.summarise(rows)["grasp_eval"]
     assert (g["scored"], g["lift_passed"], g["disturbance_4_of_6"]) == (2, 1, 1)
     assert g["penetration_p95_mm"] == pytest.approx(2.9)
+    assert g["directions_held"] == {"+x": 2, "-x": 1, "+y": 1, "-y": 1, "+z": 2, "-z": 2}
+    assert g["fingers_touching"] == {"index": 1, "thumb": 2}
     assert tr.summarise(rows[2:])["grasp_eval"]["penetration_p95_mm"] is None
 
 
@@ -283,5 +289,13 @@ def test_a_lifted_run_is_scored_by_grasp_eval(tmp_path):
         progress=False,
     )
     scores = tr._grasp_scores(str(tmp_path / "run"), "adroit")
-    assert set(scores) == {"grasp_lift", "disturbance_held", "penetration_mm"}
+    assert set(scores) == {
+        "grasp_lift",
+        "disturbance_held",
+        "directions_held",
+        "fingers_touching",
+        "penetration_mm",
+    }
     assert 0 <= scores["disturbance_held"] <= 6 and scores["penetration_mm"] >= 0
+    assert len(scores["directions_held"]) == scores["disturbance_held"]
+    assert set(scores["fingers_touching"]) <= {"thumb", "index", "middle", "ring", "little"}
