@@ -15,14 +15,17 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   or the recording's true joints with ``--source truth``; those that keep it are the ones the
   robot follows (``teleop.run``: after the shape hold and the contact snap, which carries the
   object with its translation held), so that an estimate drifting off an object the robot
-  carries does not drop it while the followed hand stays closed on it. While engaged, the
-  servo targets of the hand's ``close`` joints move ``squeeze`` radians (times each joint's
-  share) past the retargeted pose in the direction that closes them, ramped in over ``ramp``
-  seconds: a finger the object stops presses it with its servo's stiffness times that offset,
-  capped by the servo's force limit. A finger that touches nothing closes a little further in
-  the air. A hand whose ``[grip]`` sets ``finger_kp`` or ``finger_torque`` has its finger
-  servos moved to that stiffness and force limit with the same ramp (``level``;
-  ``teleop.sim.FingerServos``), and back when the grip lets go.
+  carries does not drop it while the followed hand stays closed on it. While engaged (from the
+  first frame on which the robot's thumb or palm touches the object, ``opposed``:
+  ``teleop.sim.RobotScene.opposes``, or ``[grip] oppose`` seconds after the grip engaged,
+  whichever is first: fingers that press with nothing against them shove the object across the
+  table; ``oppose`` 0: at once), the servo targets of the hand's ``close`` joints move
+  ``squeeze`` radians (times each joint's share) past the retargeted pose in the direction that
+  closes them, ramped in over ``ramp`` seconds: a finger the object stops presses it with its
+  servo's stiffness times that offset, capped by the servo's force limit. A finger that touches
+  nothing closes a little further in the air. A hand whose ``[grip]`` sets ``finger_kp`` or
+  ``finger_torque`` has its finger servos moved to that stiffness and force limit with the same
+  ramp (``level``; ``teleop.sim.FingerServos``), and back when the grip lets go.
 
 The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
 surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
@@ -165,13 +168,14 @@ class Grip:
             )
         self._direction = np.array([settings.close.get(n, 0.0) for n in names])
         self.engaged_s: float | None = None  # seconds engaged; None when not
-        self.frames_engaged = 0
-        self.level = 0.0  # of the full press, 0 while not engaged (the ramp)
+        self.pressing_s: float | None = None  # seconds pressing; None when not (yet)
+        self.frames_pressed = 0
+        self.level = 0.0  # of the full press, 0 while not pressing (the ramp)
         self._last = np.zeros_like(self._direction)
 
     def hold(self) -> np.ndarray:
         """The last press again, for a frame the loop holds (counted when it presses)."""
-        self.frames_engaged += int(self._last.any())
+        self.frames_pressed += int(self._last.any())
         return self._last
 
     def offsets(
@@ -180,11 +184,14 @@ class Grip:
         object_pose: np.ndarray,
         dt: float,
         followed: np.ndarray | None = None,
+        opposed: bool = False,
     ) -> np.ndarray:
         """The offsets (rad, target order) for this frame's human joints (world; None: no
         hand) and the object's simulated pose. ``followed``: the joints the robot follows
         (after the shape hold and the snap; None: ``joints_world``), whose fingertips decide
-        the release."""
+        the release; ``opposed``: whether the robot's thumb or palm touches the object now
+        (the press begins on the first engaged frame that it does, or ``oppose`` seconds
+        after the grip engaged)."""
         s = self.settings
         if joints_world is None or not np.isfinite(joints_world).all():
             self.engaged_s = None
@@ -195,13 +202,19 @@ class Grip:
             kept = joints_world if followed is None else followed
             if (self._distances(kept, object_pose) < s.release).sum() < 2:
                 self.engaged_s = None
-        if self.engaged_s is None:
+        if self.engaged_s is not None:
+            self.engaged_s += dt
+            if self.pressing_s is None and (opposed or self.engaged_s >= s.oppose - 1e-6):
+                self.pressing_s = 0.0
+        else:
+            self.pressing_s = None
+        if self.pressing_s is None:
             self.level = 0.0
             self._last = np.zeros_like(self._direction)
             return self._last
-        self.engaged_s += dt
-        self.frames_engaged += 1
-        self.level = 1.0 if s.ramp <= 0 else min(1.0, self.engaged_s / s.ramp)
+        self.pressing_s += dt
+        self.frames_pressed += 1
+        self.level = 1.0 if s.ramp <= 0 else min(1.0, self.pressing_s / s.ramp)
         self._last = self.level * s.squeeze * self._direction
         return self._last
 

@@ -47,7 +47,11 @@ code. Its tables:
                (N m, within the MJCF's limit): the finger servos' stiffness and force limit
                while the grip presses, ramped in with the press (default: ``[sim]``'s: a
                compliant finger that closes without shoving the object, a firm one once it
-               holds).
+               holds); ``oppose`` (s, default 0): how long after the grip engages its press
+               waits for the robot's thumb (``[collision.fingers]``'s ``thumb``) or a body of
+               no finger (the palm) to touch the object, so that fingers with nothing
+               against them do not shove it (a hand that sets it lists its fingers, a
+               ``thumb`` among them).
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
                finger's; ``table``: whether they also keep off the table; ``margin`` (m).
 =============  ===================================================================================
@@ -157,6 +161,7 @@ class GripSettings:
     ramp: float = 0.2  # s to the full squeeze
     finger_kp: float | None = None  # N m/rad of the finger servos while pressing; None: [sim]'s
     finger_torque: float | None = None  # N m, their force limit then; None: [sim]'s
+    oppose: float = 0.0  # s the press waits for the robot's thumb or palm on the object
 
 
 def hands_dir() -> Path:
@@ -330,6 +335,8 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     collision = _parse_collision(where, _table(where, raw, "collision", required=False))
     sim = _parse_sim(where, _table(where, raw, "sim", required=False))
     grip = _parse_grip(where, _table(where, raw, "grip", required=False))
+    if grip.oppose > 0 and "thumb" not in collision["fingers"]:
+        raise _fail(where, "grip.oppose needs a thumb in [collision.fingers]: the thumb opposes")
     return HandConfig(
         name=str(raw.get("name", where.stem)),
         source=where,
@@ -496,7 +503,7 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
             " direction that closes the joint, its size the share of grip.squeeze it is pressed",
         )
     values = {}
-    for key in ("squeeze", "engage", "release", "ramp"):
+    for key in ("squeeze", "engage", "release", "ramp", "oppose"):
         value = grip.get(key, getattr(GripSettings, key))
         if not is_finite_number(value) or value < 0:
             raise _fail(where, f"grip.{key} must be a number >= 0, got {value!r}")

@@ -28,7 +28,8 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
-   the retargeted pose, so that the fingers press what they touch;
+   the retargeted pose (with ``[grip] oppose``, from when the robot's thumb or palm touches
+   the object, or that many seconds later), so that the fingers press what they touch;
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
    first recorded pose) steps ``dt`` under position control. A step that diverges (NaN state,
    exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
@@ -305,7 +306,13 @@ class _Stages:
             press = (
                 self.gripper.hold()
                 if result.held  # a held frame keeps the last press
-                else self.gripper.offsets(seen.joints_world, self.scene.object_pose(), dt, joints)
+                else self.gripper.offsets(
+                    seen.joints_world,
+                    self.scene.object_pose(),
+                    dt,
+                    joints,
+                    self.gripper.settings.oppose > 0 and self.scene.opposes(),
+                )
             )
             target = target + press
             self.scene.finger_servos.set(self.gripper.level)
@@ -316,7 +323,7 @@ class _Stages:
         """The stages' own metrics: the grip's, the shape hold's, the snap's and the palm
         clearance's."""
         out = {
-            "grip_frames": self.gripper.frames_engaged if self.gripper is not None else 0,
+            "grip_frames": self.gripper.frames_pressed if self.gripper is not None else 0,
             "frames_shape_held": self.shape.frames,
         }
         if self.keep_off:

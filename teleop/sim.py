@@ -165,6 +165,12 @@ class RobotScene:
             self.object_qpos = int(m.jnt_qposadr[joint])
             self._object_dof = int(m.jnt_dofadr[joint])
         robot_bodies = [b for b in range(m.nbody) if m.body(b).name.startswith(PREFIX)]
+        # [collision.fingers]: body id -> its finger
+        self._finger_of = {
+            m.body(PREFIX + b).id: finger
+            for finger, bodies in config.fingers.items()
+            for b in bodies
+        }
         self._robot_geoms = np.isin(m.geom_bodyid, robot_bodies)
         # actuated joints: the IK model's qpos address -> ctrl
         self.actuated = []
@@ -406,6 +412,15 @@ class RobotScene:
             robot = c.geom2 if b1 == self.object else c.geom1
             if self._robot_geoms[robot]:
                 yield i, c, int(robot), 1.0 if b2 == self.object else -1.0
+
+    def opposes(self) -> bool:
+        """Whether the thumb (``[collision.fingers]``'s ``thumb``) or a robot body of no finger
+        (the palm, a knuckle) touches the object now."""
+        m = self.model
+        return any(
+            self._finger_of.get(int(m.geom_bodyid[robot]), "thumb") == "thumb"
+            for _, _, robot, _ in self.robot_object_contacts()
+        )
 
     def contacts(self) -> Contacts:
         m, d = self.model, self.data

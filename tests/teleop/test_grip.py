@@ -47,7 +47,27 @@ def test_it_engages_on_thumb_and_finger_ramps_in_and_lets_go():
     assert grip.hold() == pytest.approx(again)  # a held frame keeps the press
     assert not grip.offsets(None, POSE, 0.05).any()  # no hand: let go
     assert not grip.hold().any()
-    assert grip.frames_engaged == 4
+    assert grip.frames_pressed == 4
+
+
+def test_the_press_waits_for_the_robot_to_oppose_the_fingers():
+    """Engaged by the human's fingertips, a grip with ``oppose`` presses from the first frame
+    on which the robot's thumb or palm touches the object, keeps pressing after it, waits
+    again once it has let go, and presses anyway ``oppose`` seconds after engaging."""
+    waits = GripSettings(squeeze=0.3, close={"a": 1.0, "b": -1.0}, ramp=0.1, oppose=0.2)
+    grip = Grip(waits, BOX, ["robot/a", "robot/b", "robot/c"])
+    near, off = _joints({THUMB: 0.005, 1: 0.005}), _joints({THUMB: 0.06, 1: 0.06})
+    assert not grip.offsets(near, POSE, 0.05, opposed=False).any()
+    assert grip.engaged_s is not None and grip.level == 0.0  # engaged, not pressing
+    assert grip.offsets(near, POSE, 0.05, opposed=True) == pytest.approx([0.15, -0.15, 0.0])
+    assert grip.offsets(near, POSE, 0.05, opposed=False) == pytest.approx([0.3, -0.3, 0.0])
+    assert grip.frames_pressed == 2
+    assert not grip.offsets(off, POSE, 0.05, opposed=True).any()  # let go
+    assert not grip.offsets(near, POSE, 0.05, opposed=False).any()  # waits again
+    assert grip.level == 0.0 and grip.frames_pressed == 2
+    for _ in range(2):  # 0.1, 0.15 s engaged
+        assert not grip.offsets(near, POSE, 0.05, opposed=False).any()
+    assert grip.offsets(near, POSE, 0.05, opposed=False).any()  # 0.2 s: it presses anyway
 
 
 def test_the_followed_fingertips_decide_the_release():

@@ -309,6 +309,6 @@ def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_record
         gap = stages.retargeter.palm_gap()
         if gap is not None:
             gaps.append(gap)
-    assert stages.gripper.frames_engaged > 0  # the grasp engaged the grip: the limit went off
+    assert stages.gripper.frames_pressed > 0  # the grasp engaged the grip: the limit went off
     assert len(gaps) < len(rec.depth) and min(gaps) > margin - 0.001, gaps
     assert stages.figures()["frames_palm_kept_off"] > 0  # it came near: the limit acted

@@ -71,3 +71,20 @@ def test_full_range_jumps_of_every_servo_are_not_a_divergence(scene):
             assert scene.step(targets, 1 / 30), scene.divergence
             fastest = max(fastest, float(np.abs(scene.data.qvel).max()))
     assert 1.0 < fastest < MAX_JOINT_SPEED / 10
+
+
+def test_the_thumb_or_the_palm_on_the_object_opposes_the_fingers(scene, monkeypatch):
+    """``opposes``: a robot body of the thumb, or of no finger (``[collision.fingers]``),
+    touches the object; the other fingers alone do not."""
+    from teleop.hands import PREFIX
+
+    m = scene.model
+
+    def touching(*bodies: str) -> bool:
+        geoms = [int(m.body(PREFIX + b).geomadr[0]) for b in bodies]
+        contacts = [(i, None, g, 1.0) for i, g in enumerate(geoms)]
+        monkeypatch.setattr(scene, "robot_object_contacts", lambda: iter(contacts))
+        return scene.opposes()
+
+    assert not touching() and not touching("ffdistal", "mfmiddle")
+    assert touching("thdistal") and touching("palm") and touching("ffdistal", "thmiddle")
