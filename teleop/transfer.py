@@ -59,9 +59,9 @@ the table (``no_grasp``), the grasps of one end held there and their contact dis
 (``end_grasps``, not counted in the success rate), the means (tracking, contact distance, loop
 rate) over the grasp recordings, and one row per recording. Each finished run is appended to
 ``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped: a row is
-reused only for the same recording (``recording_sha256``, its bytes), hand, source and settings
-(checkpoint, separation, ``shape_confidence``, ``contact_snap``, ``carry_smoothing``, grip,
-``palm_clearance``).
+reused only for the same recording (``recording_sha256``, its bytes), hand (``hand_sha256``, the
+bytes of its TOML: an edited hand is run again), source and settings (checkpoint, separation,
+``shape_confidence``, ``contact_snap``, ``carry_smoothing``, grip, ``palm_clearance``).
 """
 
 from __future__ import annotations
@@ -352,7 +352,7 @@ def _key(recording: Path) -> str:
 
 
 def _digest(path: Path) -> str:
-    """The SHA-256 of a recording file, in hex."""
+    """The SHA-256 of a file (a recording, a hand's TOML), in hex."""
     import hashlib
 
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
@@ -439,6 +439,8 @@ def bench(
     """Every recording under every source, the estimate read with ``estimate`` (``meshes``:
     the mesh of each recording of a mesh object, ``object_recordings``); the report (module
     docstring)."""
+    from teleop.hands import load_hand
+
     meshes = meshes or {}
     _check_sources(sources)
     estimate = (estimate or EstimateSettings()).check()
@@ -456,11 +458,13 @@ def bench(
     rows: dict[str, list[dict]] = {s: [] for s in sources}
     jobs = [(r, s) for s in sources for r in recordings]
     digests = {r: _digest(r) for r in recordings}  # once per file, not once per source
+    hand_digest = _digest(load_hand(hand).source)
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))
             wanted = _settings(hand, source, estimate, grip, palm_clearance)
             wanted["recording_sha256"] = digests[recording]  # a remade file is run again
+            wanted["hand_sha256"] = hand_digest  # so is an edited hand
             if (
                 row is None
                 or any(row.get(k) != v for k, v in wanted.items())
@@ -477,6 +481,7 @@ def bench(
                     object_mesh=meshes.get(recording),
                 )
                 row["recording_sha256"] = wanted["recording_sha256"]
+                row["hand_sha256"] = hand_digest
                 if log is not None:
                     with log.open("a") as f:
                         f.write(json.dumps(row) + "\n")

@@ -113,6 +113,18 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     assert calls[5:] == [("estimate", "none")]  # another contact snap: the estimate alone
     tr.bench([copy], out=out, progress=False, estimate=snap_off, palm_clearance=0.0)
     assert calls[6:] == [("truth", "none"), ("estimate", "none")]  # the robot's: both again
+    from teleop.hands import load_hand
+
+    hand = tmp_path / "adroit.toml"
+    hand.write_bytes(load_hand("adroit").source.read_bytes())
+    runs = {"estimate": snap_off, "palm_clearance": 0.0, "progress": False, "out": out}
+    tr.bench([copy], hand=str(hand), **runs)
+    assert len(calls) == 10  # another hand
+    tr.bench([copy], hand=str(hand), **runs)
+    assert len(calls) == 10  # the same hand: reused
+    hand.write_bytes(hand.read_bytes() + b"# edited\n")
+    tr.bench([copy], hand=str(hand), **runs)
+    assert calls[10:] == [("truth", "none"), ("estimate", "none")]  # an edited hand: again
 
 
 def test_a_folder_of_meshes_is_recorded_once_and_run_with_its_meshes(
