@@ -430,10 +430,6 @@ class _Setup:
         self.mass = float(m.body_subtreemass[self.scene.object])
         verts = np.concatenate([mesh.vertices for mesh in self.obj.meshes])
         self.radius = float(np.linalg.norm(verts - verts.mean(axis=0), axis=1).max())
-        self.finger_of = {}
-        for finger, bodies in self.config.fingers.items():
-            for b in bodies:
-                self.finger_of["robot/" + b] = finger
 
     def reset(self, pose: np.ndarray, gravity: bool) -> None:
         s, m, d = self.scene, self.scene.model, self.scene.data
@@ -452,14 +448,14 @@ class _Setup:
         m = self.scene.model
         out = []
         for _, c, robot, sign in self.scene.robot_object_contacts():
-            body = m.body(m.geom_bodyid[robot]).name
+            finger = self.scene.finger(int(m.geom_bodyid[robot]))
             out.append(
                 (
                     np.array(c.pos),
                     sign * np.array(c.frame[:3]),
                     float(c.friction[0]),
                     min(float(c.friction[2]), MAX_TORSION) if c.dim >= 4 else 0.0,
-                    self.finger_of.get(body, "palm"),
+                    finger or "palm",
                 )
             )
         return out

@@ -204,6 +204,7 @@ class Grip:
                 self.engaged_s = None
         if self.engaged_s is not None:
             self.engaged_s += dt
+            # the wait in whole frames: a sum of frame times may fall a hair short of it
             if self.pressing_s is None and (opposed or self.engaged_s >= s.oppose - 1e-6):
                 self.pressing_s = 0.0
         else:

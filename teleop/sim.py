@@ -413,12 +413,17 @@ class RobotScene:
             if self._robot_geoms[robot]:
                 yield i, c, int(robot), 1.0 if b2 == self.object else -1.0
 
+    def finger(self, body: int) -> str | None:
+        """The finger of ``[collision.fingers]`` whose bodies include ``body``; None for a
+        body of no finger (the palm, a knuckle, the arm)."""
+        return self._finger_of.get(body)
+
     def opposes(self) -> bool:
         """Whether the thumb (``[collision.fingers]``'s ``thumb``) or a robot body of no finger
         (the palm, a knuckle) touches the object now."""
         m = self.model
         return any(
-            self._finger_of.get(int(m.geom_bodyid[robot]), "thumb") == "thumb"
+            self.finger(int(m.geom_bodyid[robot])) in (None, "thumb")
             for _, _, robot, _ in self.robot_object_contacts()
         )
 
