@@ -11,7 +11,13 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   surface (a hand closing on the object: a single fingertip may graze it; a power grasp may hold
   it without the thumb's tip), and lets go when fewer than two are within ``release`` or a frame
   has no hand. A frame the teleop loop holds (too low a confidence: ``teleop.run``) keeps the
-  last press (``hold``). The fingertips that engage it are the ones perceived: the estimate's,
+  last press (``hold``). A hand whose ``[grip]`` sets ``closing`` engages only once the human's
+  hand has also closed that far (``HandClosure``: its spread, the mean distance of its
+  fingertips from its palm, a median over ``CLOSURE_MEDIAN`` frames, below the widest it was
+  in the last ``CLOSURE_WINDOW`` seconds): an open hand that reaches the object and touches it
+  has not grasped it, and a hand that grasps closes first. The spread is the hand's own: the
+  estimate's bias (it reads an open hand some 17 mm less spread: RESULTS.md "Recording
+  evaluation") cancels. The fingertips that engage it are the ones perceived: the estimate's,
   or the recording's true joints with ``--source truth``; those that keep it are the ones the
   robot follows (``teleop.run``: after the shape hold and the contact snap, which carries the
   object with its translation held), so that an estimate drifting off an object the robot
@@ -28,7 +34,8 @@ object when it is lifted. The human pressed; the grip supplies that press, and o
   ramp (``level``; ``teleop.sim.FingerServos``), and back when the grip lets go.
 
 The human decides: a hand that reaches and withdraws open does not bring two fingertips to the
-surface, and a grasp's place on the object is wherever the human's fingers are. Nothing
+surface, nor (``closing``) close on it where an estimate's fingertips touch it, and a grasp's
+place on the object is wherever the human's fingers are. Nothing
 attaches the object (no welds, no changed mass or velocity): it is held by the contacts' forces.
 The grip is a hand property (``[grip]`` of the hand's TOML, ``teleop.hands``); a hand without
 ``squeeze`` has none.
@@ -36,15 +43,19 @@ The grip is a hand property (``[grip]`` of the hand's TOML, ``teleop.hands``); a
 
 from __future__ import annotations
 
+from collections import deque
+
 import mujoco
 import numpy as np
 
-from estimator.skeleton import TIPS
+from estimator.skeleton import PALM, TIPS
 from teleop import TeleopError
 from teleop.hands import PREFIX, GripSettings
 
 PROBE_RADIUS = 1e-4  # m: the probe spheres stand for points
 REACH = 0.2  # m: farther is reported as this
+CLOSURE_WINDOW = 3.0  # s: the hand's widest is taken over this much of its past
+CLOSURE_MEDIAN = 3  # frames: the spread's running median
 
 
 class ObjectProximity:
@@ -153,6 +164,32 @@ class ContactPlaces:
         }
 
 
+class HandClosure:
+    """How far the hand has closed: its spread (the mean distance of its fingertips from its
+    palm, the mean of ``PALM``; a running median over ``median`` frames) below the widest it
+    was over the last ``window`` seconds of the frames it was given."""
+
+    def __init__(self, window: float = CLOSURE_WINDOW, median: int = CLOSURE_MEDIAN):
+        self.window = window
+        self._recent: deque[float] = deque(maxlen=median)
+        self._past: deque[tuple[float, float]] = deque()  # (time s, spread m)
+        self._time = 0.0
+
+    def update(self, joints: np.ndarray | None, dt: float) -> float | None:
+        """The closure (m) with this frame's joints (21, 3); None for a frame without them."""
+        self._time += dt
+        if joints is None or not np.isfinite(joints).all():
+            return None
+        joints = np.asarray(joints, dtype=np.float64)
+        palm = joints[list(PALM)].mean(axis=0)
+        self._recent.append(float(np.linalg.norm(joints[list(TIPS)] - palm, axis=1).mean()))
+        spread = float(np.median(self._recent))
+        self._past.append((self._time, spread))
+        while self._past[0][0] < self._time - self.window:
+            self._past.popleft()
+        return max(s for _, s in self._past) - spread
+
+
 class Grip:
     """Per frame, the offsets to add to the servo targets (module docstring)."""
 
@@ -172,6 +209,7 @@ class Grip:
         self.frames_pressed = 0
         self.level = 0.0  # of the full press, 0 while not pressing (the ramp)
         self._last = np.zeros_like(self._direction)
+        self._closure = HandClosure() if settings.closing > 0 else None
 
     def hold(self) -> np.ndarray:
         """The last press again, for a frame the loop holds (counted when it presses)."""
@@ -193,10 +231,12 @@ class Grip:
         (the press begins on the first engaged frame that it does, or ``oppose`` seconds
         after the grip engaged)."""
         s = self.settings
+        closure = None if self._closure is None else self._closure.update(joints_world, dt)
         if joints_world is None or not np.isfinite(joints_world).all():
             self.engaged_s = None
         elif self.engaged_s is None:
-            if (self._distances(joints_world, object_pose) < s.engage).sum() >= 2:
+            closed = closure is None or closure >= s.closing
+            if closed and (self._distances(joints_world, object_pose) < s.engage).sum() >= 2:
                 self.engaged_s = 0.0
         else:
             kept = joints_world if followed is None else followed

@@ -51,7 +51,10 @@ code. Its tables:
                waits for the robot's thumb (``[collision.fingers]``'s ``thumb``) or a body of
                no finger (the palm) to touch the object, so that fingers with nothing
                against them do not shove it (a hand that sets it lists its fingers, a
-               ``thumb`` among them).
+               ``thumb`` among them); ``closing`` (m, default 0: no test): how far the
+               human's hand must have closed (its fingertips' mean distance from its palm
+               below the widest it was in the last 3 s: ``teleop.grip.HandClosure``) for
+               the grip to engage, so that an open hand touching the object does not.
 ``[collision]`` ``fingers``: finger name -> bodies whose collision geoms must not touch another
                finger's; ``table``: whether they also keep off the table; ``margin`` (m).
 =============  ===================================================================================
@@ -162,6 +165,7 @@ class GripSettings:
     finger_kp: float | None = None  # N m/rad of the finger servos while pressing; None: [sim]'s
     finger_torque: float | None = None  # N m, their force limit then; None: [sim]'s
     oppose: float = 0.0  # s the press waits for the robot's thumb or palm on the object
+    closing: float = 0.0  # m the human's hand must have closed for the grip to engage; 0: no test
 
 
 def hands_dir() -> Path:
@@ -503,7 +507,7 @@ def _parse_grip(where: Path, grip: dict) -> GripSettings:
             " direction that closes the joint, its size the share of grip.squeeze it is pressed",
         )
     values = {}
-    for key in ("squeeze", "engage", "release", "ramp", "oppose"):
+    for key in ("squeeze", "engage", "release", "ramp", "oppose", "closing"):
         value = grip.get(key, getattr(GripSettings, key))
         if not is_finite_number(value) or value < 0:
             raise _fail(where, f"grip.{key} must be a number >= 0, got {value!r}")

@@ -18,7 +18,8 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    under ``--shape-confidence`` keeps the hand's shape from the last frame at or over it, moved
    with the palm, and counts in ``frames_shape_held``: ``teleop.perception.ShapeHold``; where
    two of its fingertips come near the simulated object, the estimated hand is moved, at most
-   ``--contact-snap`` metres, to put them on its surface: ``teleop.snap``; where the robot's
+   ``--contact-snap`` metres, to put them on its surface, and until the grip engages no
+   fingertip is put in it: ``teleop.snap``; where the robot's
    palm meets the object before the grip engages, the hand but its fingertips backs away, at
    most ``--palm-clearance`` metres: ``teleop.clearance``, for either source; while the
    grip presses and the object is carried, the estimated hand's shape is low-passed with time
@@ -28,8 +29,9 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
-   the retargeted pose (with ``[grip] oppose``, from when the robot's thumb or palm touches
-   the object, or that many seconds later), so that the fingers press what they touch;
+   the retargeted pose (with ``[grip] closing``, only once the human's hand has also closed
+   that far; with ``[grip] oppose``, from when the robot's thumb or palm touches the object,
+   or that many seconds later), so that the fingers press what they touch;
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
    first recorded pose) steps ``dt`` under position control. A step that diverges (NaN state,
    exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
@@ -62,8 +64,10 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     ``render_fps``, ``grip_frames`` (frames the grip pressed),
                     ``frames_shape_held`` (estimates whose shape ``ShapeHold`` kept),
                     ``frames_snapped`` (the estimates with which ``teleop.snap.ContactSnap``
-                    sought the object's surface) and ``snap_shift_mm`` (mean, max over the
-                    frames: how far it moved the hand), ``frames_cleared`` and
+                    sought the object's surface), ``snap_shift_mm`` (mean, max over the
+                    frames: how far it moved the hand) and ``frames_tips_kept_out`` (the
+                    frames it put a fingertip back out of the object before the grip
+                    engaged), ``frames_cleared`` and
                     ``clearance_mm`` (``teleop.clearance.PalmClearance``: the frames the palm
                     met the object and backed off, and how far the hand was moved),
                     ``frames_carry_smoothed`` (``teleop.carry.CarrySmoothing``: the
@@ -286,9 +290,10 @@ class _Stages:
         else:
             seen = self.perception.see(self.rec.depth[t])
         joints = self.shape(seen.joints_world, seen.confidence)
-        if self.snap is not None:
-            joints = self.snap(joints, self.scene.object_pose())
         engaged = self.gripper is not None and self.gripper.engaged_s is not None
+        if self.snap is not None:  # fingertips kept out of the object until the grip engages
+            keep_out = self.gripper is not None and not engaged
+            joints = self.snap(joints, self.scene.object_pose(), keep_out)
         if self.clearance is not None:
             joints = self.clearance(joints, engaged)
         if self.carry is not None:

@@ -17,8 +17,19 @@ chase an object that sags in the robot's grip (following it, the hand lowered wh
 the first 24 train-split recordings the 13 objects lifted rose 11.4-16.5 cm, against 12.7-16.8
 with the translation held, the same 13 lifted).
 
+Until the hand's grip engages (``keep_out``: the human's hand has not closed on the object yet,
+``teleop.grip``; a hand without a grip has nothing to wait for and is not kept out) no
+fingertip keypoint is put in the object: one that the translated hand has nearer the surface
+than ``SKIN`` (the estimate's fingers close tighter than the object is wide) is put ``SKIN``
+outside it, along the normal under it (``frames_tips_kept_out`` counts those frames). A finger
+that follows it touches the object without pressing into it: under position control a fingertip
+target inside the object is a press, and the press is the grip's. Without it, in the no-grasp
+recording ``reach/rec_013_capsule_018`` of the seeded set, the robot's fingers, following the
+estimate into a capsule 27 mm thick, squeezed it 19 mm up, though no grip engaged.
+
 The human decides: the snap translates the whole hand by at most ``max_shift`` and never changes
-its shape or orientation, so a hand that stays open stays open, a grasp is made where the human's
+its shape or orientation but to keep a fingertip out of the object before the grip engages, so
+a hand that stays open stays open, a grasp is made where the human's
 fingers are to within that distance, and the grip (``teleop.grip``) still engages from the
 fingertips as perceived. Nothing touches the object but the robot's fingers under their servos.
 On the first 24 train-split recordings of the seeded set, estimate-driven Adroit lifted 13 with the
@@ -64,10 +75,14 @@ class ContactSnap:
         self.max_shift = max_shift
         self.shift = np.zeros(3)  # m, world frame
         self.frames = 0
+        self.frames_kept_out = 0  # frames with a fingertip put back out of the object
         self.shifts: list[float] = []
 
-    def __call__(self, joints: np.ndarray | None, object_pose: np.ndarray) -> np.ndarray | None:
-        """``joints`` (21, 3) world, translated; None (no hand) passes, and lets the snap go
+    def __call__(
+        self, joints: np.ndarray | None, object_pose: np.ndarray, keep_out: bool = False
+    ) -> np.ndarray | None:
+        """``joints`` (21, 3) world, translated (and with ``keep_out``, while a grip has not
+        engaged, no fingertip in the object); None (no hand) passes, and lets the snap go
         unless the object is carried."""
         carried = raised(object_pose, self.rest_height)  # the hand's place on it is set
         if joints is None:
@@ -96,12 +111,32 @@ class ContactSnap:
             self.frames += 1
         self.shift = self.shift + ALPHA * (wanted - self.shift)
         self.shifts.append(float(np.linalg.norm(self.shift)))
-        return joints + self.shift
+        joints = joints + self.shift
+        return self._kept_out(joints, object_pose) if keep_out else joints
+
+    def _kept_out(self, joints: np.ndarray, object_pose: np.ndarray) -> np.ndarray:
+        """``joints`` with each fingertip keypoint nearer the surface than ``SKIN`` (or in the
+        object) put ``SKIN`` outside it, along the normal under it."""
+        tips = np.array(TIPS)
+        dist, surface = self.proximity.nearest(joints[tips], object_pose)
+        near = dist < SKIN
+        if near.any():
+            inward = dist[near] < 0  # from the keypoint to the surface is then outward
+            outward = np.where(inward, -1.0, 1.0)[:, None] * (joints[tips[near]] - surface[near])
+            outward /= np.maximum(np.linalg.norm(outward, axis=1, keepdims=True), 1e-9)
+            joints[tips[near]] = surface[near] + SKIN * outward
+            self.frames_kept_out += 1
+        return joints
 
     def figures(self) -> dict:
-        """``frames_snapped`` (the frames that sought contact) and ``snap_shift_mm`` (the
-        translation's mean and largest over the frames with a hand, mm)."""
-        return {"frames_snapped": self.frames, "snap_shift_mm": shift_figures(self.shifts)}
+        """``frames_snapped`` (the frames that sought contact), ``snap_shift_mm`` (the
+        translation's mean and largest over the frames with a hand, mm) and
+        ``frames_tips_kept_out`` (the frames with a fingertip put back out of the object)."""
+        return {
+            "frames_snapped": self.frames,
+            "snap_shift_mm": shift_figures(self.shifts),
+            "frames_tips_kept_out": self.frames_kept_out,
+        }
 
 
 def shift_figures(shifts: list[float]) -> dict:

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from estimator.objects import load_object
-from estimator.skeleton import FINGER_CHAINS, TIPS
+from estimator.skeleton import FINGER_CHAINS, PALM, TIPS
 from teleop import TeleopError
-from teleop.grip import Grip, ObjectProximity
+from teleop.grip import CLOSURE_WINDOW, Grip, HandClosure, ObjectProximity
 from teleop.hands import GripSettings
 
 BOX = load_object("box_001", None)
@@ -68,6 +68,46 @@ def test_the_press_waits_for_the_robot_to_oppose_the_fingers():
     for _ in range(2):  # 0.1, 0.15 s engaged
         assert not grip.offsets(near, POSE, 0.05, opposed=False).any()
     assert grip.offsets(near, POSE, 0.05, opposed=False).any()  # 0.2 s: it presses anyway
+
+
+def _spread_hand(spread: float) -> np.ndarray:
+    """Thumb and index tips 5 mm off the box's +x face; the palm's joints 10 cm beyond them,
+    the other three tips placed so that the mean tip-to-palm distance is ``spread``."""
+    joints = _joints({THUMB: 0.005, 1: 0.005})
+    palm = joints[TIPS[1]] + [0.1, 0.0, 0.0]
+    joints[list(PALM)] = palm
+    near = np.linalg.norm(joints[[TIPS[THUMB], TIPS[1]]] - palm, axis=1).sum()
+    for k in (2, 3, 4):
+        joints[TIPS[k]] = palm + [0.0, 0.0, (5 * spread - near) / 3]
+    return joints
+
+
+def test_hand_closure_is_the_spread_below_its_widest_in_the_window():
+    closure = HandClosure(window=1.0, median=3)
+    assert closure.update(_spread_hand(0.10), 0.1) == pytest.approx(0.0)
+    assert closure.update(_spread_hand(0.08), 0.1) == pytest.approx(0.01)  # median of 0.1, 0.08
+    assert closure.update(_spread_hand(0.08), 0.1) == pytest.approx(0.02)  # 0.08 of three
+    assert closure.update(None, 0.1) is None  # no hand: no figure, the time goes on
+    for _ in range(10):  # a second on, the wider frames have left the window
+        last = closure.update(_spread_hand(0.08), 0.1)
+    assert last == pytest.approx(0.0)
+
+
+def test_a_grip_with_closing_engages_once_the_hand_has_closed_on_the_object():
+    """Two fingertips on the object engage a grip with ``closing`` only once the hand's spread
+    is that far below its widest of the last ``CLOSURE_WINDOW`` seconds: an open hand that
+    touches the object is not a grasp."""
+    waits = GripSettings(squeeze=0.3, close={"a": 1.0, "b": -1.0}, ramp=0.1, closing=0.01)
+    grip = Grip(waits, BOX, ["robot/a", "robot/b", "robot/c"])
+    for _ in range(10):  # open, on the object
+        assert not grip.offsets(_spread_hand(0.10), POSE, 0.05).any()
+    assert grip.engaged_s is None
+    assert not grip.offsets(_spread_hand(0.085), POSE, 0.05).any()  # the median: still 0.1
+    assert grip.offsets(_spread_hand(0.085), POSE, 0.05).any()  # closed 15 mm: engaged
+    assert grip.offsets(_spread_hand(0.10), POSE, 0.05).any()  # engaged, it stays so
+    plain = Grip(SETTINGS, BOX, ["robot/a", "robot/b", "robot/c"])
+    assert plain.offsets(_spread_hand(0.10), POSE, 0.05).any()  # without closing: at once
+    assert CLOSURE_WINDOW > 1.0  # longer than a reach's closing
 
 
 def test_the_followed_fingertips_decide_the_release():

@@ -111,6 +111,7 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (("scale = 1.0", "scale = 1.0\n[grip]\nclose = { nope = 1 }"), "grip.close: ['nope']"),
         (("scale = 1.0", "scale = 1.0\n[grip]\noppose = -1"), "grip.oppose must be a number"),
         (("scale = 1.0", "scale = 1.0\n[grip]\noppose = 0.2"), "grip.oppose needs a thumb"),
+        (("scale = 1.0", "scale = 1.0\n[grip]\nclosing = -0.01"), "grip.closing must be a number"),
     ],
 )
 def test_bad_toml_configs_give_one_clear_line(tmp_path, change, message):

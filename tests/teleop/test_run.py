@@ -100,6 +100,7 @@ def test_the_contact_snap_moves_the_estimate_near_the_object_and_only_the_estima
     assert on["contact_snap"] == MAX_SHIFT and off["contact_snap"] == 0.0
     assert 0 < on["frames_snapped"] < on["frames"] and "frames_snapped" not in off
     assert 0 < on["snap_shift_mm"]["max"] <= 1000 * MAX_SHIFT + 1e-6
+    assert on["frames_tips_kept_out"] >= 0 and "frames_tips_kept_out" not in off
     assert np.abs(target_on - target_off).max() > 0.005  # the robot was sent elsewhere
     truth, _ = go("truth", source="truth")
     assert "frames_snapped" not in truth  # true joints are followed as they are

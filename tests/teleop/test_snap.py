@@ -87,14 +87,36 @@ def test_a_hand_away_from_the_object_or_near_it_with_one_fingertip_is_left_as_se
         assert snap.frames == 0
 
 
-def test_a_grasp_around_the_object_is_neither_opened_nor_closed():
+def test_a_grasp_around_the_object_is_neither_opened_nor_closed_without_keep_out():
     # thumb and index 1 cm inside opposite sides: the snap has nothing to move
     seen = hand(
         {THUMB: (np.array([1.0, 0.0, 0.0]), -0.01), INDEX: (np.array([-1.0, 0.0, 0.0]), -0.01)}
     )
-    out = settle(ContactSnap(SPHERE, CENTRE[2]), seen)
+    snap = ContactSnap(SPHERE, CENTRE[2])
+    out = settle(snap, seen)  # keep_out off: the grip engaged, or the hand has none
     assert np.linalg.norm(out[0] - seen[0]) < 1e-3
     assert surface_gap(out, THUMB) == pytest.approx(-0.01, abs=1e-3)
+    assert snap.frames_kept_out == 0
+
+
+def test_before_the_grip_engages_no_fingertip_is_put_in_the_object():
+    """With ``keep_out`` (a grip that has not engaged) fingertips the estimate puts in the
+    object stay a touching fingertip's ``SKIN`` outside it; the rest of the hand is not
+    reshaped."""
+    seen = hand(
+        {THUMB: (np.array([1.0, 0.0, 0.0]), -0.01), INDEX: (np.array([-1.0, 0.0, 0.0]), 0.004)}
+    )
+    snap = ContactSnap(SPHERE, CENTRE[2])
+    for _ in range(60):
+        out = snap(seen, POSE, keep_out=True)
+    for tip in (THUMB, INDEX):
+        assert surface_gap(out, tip) == pytest.approx(SKIN, abs=1e-6)
+    assert snap.figures()["frames_tips_kept_out"] == 60
+    others = [j for j in range(21) if j not in (THUMB, INDEX)]
+    np.testing.assert_allclose(pairwise(out[others]), pairwise(seen[others]), atol=1e-9)
+    # on the line from the sphere's centre through where the estimate put it
+    thumb = (out[THUMB] - CENTRE) / np.linalg.norm(out[THUMB] - CENTRE)
+    np.testing.assert_allclose(thumb, [1.0, 0.0, 0.0], atol=1e-6)
 
 
 def test_a_frame_without_a_hand_lets_the_snap_go():
