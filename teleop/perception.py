@@ -42,8 +42,8 @@ TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 # The separation teleop.run, perception_eval and transfer use unless told otherwise: growth,
 # then the learned hand mask. On the seeded set's version 3, with the shipped checkpoint, the
 # recordings' mean error is 14.9 mm against 17.6 with growth alone (the wrist in lift and hold
-# 9.8 / 11.3 against 17.1 / 20.1), and the estimate-driven Adroit lifts 59 of 96 objects against
-# 47 while it pushes 6% of them before the grasp against 12% (RESULTS.md). Growth alone, against
+# 9.8 / 11.3 against 17.1 / 20.1), and the estimate-driven Adroit lifts 61 of 96 objects against
+# 52 while it pushes 6% of them before the grasp against 12% (RESULTS.md). Growth alone, against
 # none, on version 2: 13 of 96 lifted against 4, 12% pushed against 46%.
 DEFAULT_SEPARATION = "grow-mask"
 SEPARATION_HELP = (
@@ -52,12 +52,14 @@ SEPARATION_HELP = (
     "estimator.handmask)"
 )
 # Below this confidence teleop.run keeps the hand's shape from the last frame at or above it
-# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 59 of 96 objects
-# against 57 without (with the mask, the contact snap, the carry smoothing and Adroit's grip,
-# finger torque limit and skin; with the MJCF's skin 53 against 48, and 45 against 38 without
-# the carry smoothing; 24 against 19 with growth
-# alone, no snap and no limit, on an earlier make of the set); chosen
-# there on the first 24 train-split ones: 0.4 lifted 7, 0.3 8, none 6 (RESULTS.md).
+# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 61 of 96 objects
+# with it and 64 without, now that the grip waits for the hand to close and the snap keeps the
+# fingertips out of the object until it does; before those, 59 against 57 (with the mask, the
+# contact snap, the carry smoothing and Adroit's grip, finger torque limit and skin; with the
+# MJCF's skin 53 against 48, and 45 against 38 without the carry smoothing; 24 against 19 with
+# growth alone, no snap and no limit, on an earlier make of the set): within the spread of
+# these contact-rich runs either way. Chosen on the first 24 train-split ones: 0.4 lifted 7,
+# 0.3 8, none 6 (RESULTS.md).
 SHAPE_CONFIDENCE = 0.3
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
 DEFAULT_RESAMPLES = 1

@@ -11,7 +11,7 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
-each are ``teleop.perception_eval``'s, the first 16 of the set's no-grasp recordings (kind
+each are ``teleop.perception_eval``'s, the first 48 of the set's no-grasp recordings (kind
 ``reach``: the hand reaches and withdraws open) and the first 16 of its grasps of one end of a
 long object (kind ``end``). ``--quick`` takes the first 4 of each split and 2 of each kind.
 ``--objects DIR`` adds a folder of meshes (OBJ/STL/PLY): each mesh recorded once
@@ -85,7 +85,7 @@ from teleop.snap import MAX_SHIFT
 SOURCES = ("truth", "estimate")
 DEFAULT_COUNT = 48  # recordings per object split
 QUICK_COUNT = 4
-REACH_COUNT = 16  # no-grasp recordings in the default set
+REACH_COUNT = 48  # no-grasp recordings in the default set
 QUICK_REACH_COUNT = 2
 END_COUNT = 16  # grasps of one end of a long object in the default set
 QUICK_END_COUNT = 2
