@@ -373,10 +373,13 @@ def test_a_grasp_is_scored_with_the_finger_servos_it_held_with(tmp_path, short_r
     traj = np.load(out / "trajectory.npz")
     grip = traj["grip"]
     assert metrics["grip_frames"] == int((grip > 0).sum()) > 0
-    assert grip.max() == pytest.approx(1.0) and grip[0] == 0.0
+    # on this fast recording the ramp may end with the recording, short of the full press
+    assert grip.max() > 0.5 and grip[0] == 0.0
     frame = int(np.argmax(grip))
     setup = _Setup(grasp_from_run(out, frame=frame))
     ids = setup.scene.finger_servos.ids
-    assert np.allclose(-setup.scene.model.actuator_biasprm[ids, 1], 24.0)
+    # [sim]'s 12 N m/rad moved towards the grip's 24 as far as the grip's level at that frame
+    pressing = 12.0 + float(grip[frame]) * (24.0 - 12.0)
+    assert np.allclose(-setup.scene.model.actuator_biasprm[ids, 1], pressing, atol=1e-4)
     first = _Setup(grasp_from_run(out, frame=0))
     assert np.allclose(-first.scene.model.actuator_biasprm[ids, 1], 12.0)
