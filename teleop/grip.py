@@ -41,9 +41,10 @@ The grip is a hand property (``[grip]`` of the hand's TOML, ``teleop.hands``); a
 ``squeeze`` has none. With ``closing`` 1 cm and the contact snap's keep-out (``teleop.snap``),
 estimate-driven Adroit leaves 47 of the seeded set's 48 no-grasp objects on the table (45 with
 neither, 45 and 46 with either alone) and lifts 61 of its 96 grasp recordings (59 with
-neither); the 1 cm was chosen on one of those 48, and on a second set of 32 it leaves 28 (29
-with neither): an estimate that reads a reaching hand as closing still engages it. Truth-driven
-the test changes no run's outcome (RESULTS.md "Grasp transfer on the seeded set").
+neither); on a second set (seed 200) it lifts 58 of 96 (51 with neither). The 1 cm was chosen
+on one of the 48 no-grasp recordings, and on the second set's 32 it leaves 28 (29 with
+neither): an estimate that reads a reaching hand as closing still engages it. Truth-driven the
+test changes no run's outcome (RESULTS.md "Grasp transfer on the seeded set").
 """
 
 from __future__ import annotations

@@ -57,9 +57,9 @@ SEPARATION_HELP = (
 # fingertips out of the object until it does; before those, 59 against 57 (with the mask, the
 # contact snap, the carry smoothing and Adroit's grip, finger torque limit and skin; with the
 # MJCF's skin 53 against 48, and 45 against 38 without the carry smoothing; 24 against 19 with
-# growth alone, no snap and no limit, on an earlier make of the set): within the spread of
-# these contact-rich runs either way. Chosen on the first 24 train-split ones: 0.4 lifted 7,
-# 0.3 8, none 6 (RESULTS.md).
+# growth alone, no snap and no limit, on an earlier make of the set); on a second set of 96
+# (seed 200) 58 with it and 56 without: over both, no difference (119 against 120). Chosen on
+# the first 24 train-split ones: 0.4 lifted 7, 0.3 8, none 6 (RESULTS.md).
 SHAPE_CONFIDENCE = 0.3
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
 DEFAULT_RESAMPLES = 1
