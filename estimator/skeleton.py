@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from typing import Final
 
+import numpy as np
+
 NUM_JOINTS: Final = 21
 FINGERS: Final = ("thumb", "index", "middle", "ring", "little")
 
@@ -51,6 +53,14 @@ def finger_of(joint: int) -> str | None:
     return None
 
 
+def tip_to_palm(joints: np.ndarray) -> np.ndarray:
+    """‖tip − palm‖ (..., 5) of each fingertip of joints (..., 21, 3), the palm the mean of the
+    ``PALM`` joints."""
+    joints = np.asarray(joints)
+    palm = joints[..., list(PALM), :].mean(axis=-2, keepdims=True)
+    return np.linalg.norm(joints[..., list(TIPS), :] - palm, axis=-1)
+
+
 __all__ = [
     "BONES",
     "FINGERS",
@@ -63,4 +73,5 @@ __all__ = [
     "TIPS",
     "WRIST",
     "finger_of",
+    "tip_to_palm",
 ]

@@ -54,7 +54,7 @@ from collections import deque
 import mujoco
 import numpy as np
 
-from estimator.skeleton import PALM, TIPS
+from estimator.skeleton import TIPS, tip_to_palm
 from teleop import TeleopError
 from teleop.hands import PREFIX, GripSettings
 
@@ -186,9 +186,7 @@ class HandClosure:
         self._time += dt
         if joints is None or not np.isfinite(joints).all():
             return None
-        joints = np.asarray(joints, dtype=np.float64)
-        palm = joints[list(PALM)].mean(axis=0)
-        self._recent.append(float(np.linalg.norm(joints[list(TIPS)] - palm, axis=1).mean()))
+        self._recent.append(float(tip_to_palm(np.asarray(joints, dtype=np.float64)).mean()))
         spread = float(np.median(self._recent))
         self._past.append((self._time, spread))
         while self._past[0][0] < self._time - self.window:

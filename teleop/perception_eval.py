@@ -58,7 +58,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, PALM, TIPS, WRIST
+from estimator.skeleton import FINGER_CHAINS, JOINT_INDEX, WRIST, tip_to_palm
 from teleop import TeleopError
 from teleop.perception import DEFAULT_RESAMPLES, DEFAULT_SEPARATION, SEPARATION_HELP
 from teleop.recording_sets import recording_files, seeded_set, set_name
@@ -92,12 +92,6 @@ def group_errors_mm(errors: np.ndarray) -> dict[str, float]:
 def pinch_distances(joints: np.ndarray) -> np.ndarray:
     """‖thumb_tip − index_tip‖ (F,) of joints (F, 21, 3)."""
     return np.linalg.norm(joints[:, PINCH[0]] - joints[:, PINCH[1]], axis=-1)
-
-
-def tip_to_palm(joints: np.ndarray) -> np.ndarray:
-    """‖tip − palm‖ (F, 5) of each tip, the palm the mean of the ``PALM`` joints."""
-    palm = joints[:, list(PALM)].mean(axis=1, keepdims=True)
-    return np.linalg.norm(joints[:, list(TIPS)] - palm, axis=-1)
 
 
 def figures(est: np.ndarray, true: np.ndarray, confidence: np.ndarray | None = None) -> dict:
