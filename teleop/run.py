@@ -115,6 +115,10 @@ from teleop.perception import (
 )
 from teleop.snap import MAX_SHIFT, raised
 
+# The robot's start at the hand's first pose (``_Stages._start``): the IK's iterations and step
+# tolerance there; within 1 mm at the fingertips of the pose solved to 1e-5 on the demo.
+START_ITERATIONS = 100
+START_TOLERANCE = 1e-4
 KEPT_OFF_NEAR = 0.005  # m: a palm within its margin and this of the object counts as kept off
 
 # Below this the frame holds. On the mug recording, grasp frames (an object in the crop: points
@@ -258,6 +262,9 @@ class _Stages:
             robot, min_confidence=min_confidence, obstacle="object" if self.keep_off else None
         )
         self.frames_palm_kept_off = 0  # frames the IK held the palm near its margin
+        self.started = False  # whether the robot has been brought to the hand (_start)
+        self.start_frame: int | None = None  # the frame it was brought there at
+        self.start_s = 0.0  # the seconds that took: once, not the loop's (loop_fps)
         self.index = self.scene.qpos_index(robot.model)  # retargeter qpos -> scene joint order
         settings = robot.config.grip
         self.gripper = (
@@ -302,6 +309,8 @@ class _Stages:
             pose = self.scene.object_pose()
             carried = raised(pose, self.scene.object_start[2])
             self.retargeter.keep_off(None if engaged or carried else pose)
+        if not self.started:
+            self._start(t, joints, seen.confidence)
         result = self.retargeter.step(joints, dt, seen.confidence)
         gap = self.retargeter.palm_gap()  # None unless it keeps the palm off now
         if gap is not None and gap < self.retargeter.settings.palm_margin + KEPT_OFF_NEAR:
@@ -324,12 +333,31 @@ class _Stages:
         stable = self.scene.step(target, dt)
         return seen, joints, result, target, stable
 
+    def _start(self, t: int, joints: np.ndarray | None, confidence: float | None) -> None:
+        """At the first frame whose hand can be followed, the robot is brought to its pose
+        (solved to convergence) before the stream drives it, as a teleoperated robot is
+        homed onto the operator's hand before control starts, rather than sweeping there from
+        its reference pose through whatever lies between; where that pose touches the object
+        or the table, it starts from the reference pose (``RobotScene.start_at``)."""
+        if self.retargeter.check(joints, confidence) is not None:
+            return  # no hand to follow yet: the robot waits where it is
+        t0 = time.perf_counter()
+        self.started = True
+        start = self.retargeter.solve(joints, START_ITERATIONS, START_TOLERANCE).qpos
+        if self.scene.start_at(start[self.index]):
+            self.start_frame = t
+        else:
+            self.retargeter.reset()
+        self.start_s = time.perf_counter() - t0
+
     def figures(self) -> dict:
         """The stages' own metrics: the grip's, the shape hold's, the snap's and the palm
         clearance's."""
         out = {
             "grip_frames": self.gripper.frames_pressed if self.gripper is not None else 0,
             "frames_shape_held": self.shape.frames,
+            "robot_start_frame": self.start_frame,
+            "robot_start_s": round(self.start_s, 3),
         }
         if self.keep_off:
             out["frames_palm_kept_off"] = self.frames_palm_kept_off
@@ -411,6 +439,7 @@ def _run(
     finally:
         if film is not None:
             film.close()
+    log.loop_s -= stages.start_s  # bringing the robot to the hand is done once, before streaming
     log.save(folder / "trajectory.npz", rec.timestamps)
     metrics = log.metrics(
         hand, source, min_confidence, rec.joints, obj.name if obj is not None else None

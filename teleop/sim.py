@@ -172,6 +172,15 @@ class RobotScene:
             for b in bodies
         }
         self._robot_geoms = np.isin(m.geom_bodyid, robot_bodies)
+        self._robot_dofs = np.array(
+            [
+                m.jnt_dofadr[j] + k
+                for j in range(m.njnt)
+                if m.jnt_bodyid[j] in robot_bodies
+                for k in range({0: 6, 1: 3}.get(int(m.jnt_type[j]), 1))
+            ],
+            dtype=int,
+        )
         # actuated joints: the IK model's qpos address -> ctrl
         self.actuated = []
         for a in range(m.nu):
@@ -311,6 +320,34 @@ class RobotScene:
         for address, name in self.passive_joints:
             if passive and name in passive:
                 d.qpos[address] = passive[name]
+
+    def start_at(self, targets: np.ndarray) -> bool:
+        """Put the robot, at rest, at ``targets`` (``joint_names`` order; the passive joints
+        where their couplings hold them) with its servos holding it there: the pose a
+        teleoperated robot is brought to before the stream drives it, so that its first move
+        is not a sweep from its reference pose across the scene. Where that pose would touch
+        the object or the table, the robot stays where it is and this returns False."""
+        m, d = self.model, self.data
+        qpos, qvel = d.qpos.copy(), d.qvel.copy()
+        self.set_actuated(np.asarray(targets, dtype=np.float64))
+        d.qvel[self._robot_dofs] = 0.0
+        mujoco.mj_forward(m, d)
+        if self._robot_touches_scene():
+            d.qpos[:], d.qvel[:] = qpos, qvel
+            mujoco.mj_forward(m, d)
+            return False
+        self.set_targets(targets)
+        self.mark_good()
+        return True
+
+    def _robot_touches_scene(self) -> bool:
+        """Whether a robot geom reaches into a geom that is not the robot's (the object, the
+        table)."""
+        m, d = self.model, self.data
+        for c in d.contact[: d.ncon]:
+            if c.dist < 0 and self._robot_geoms[c.geom1] != self._robot_geoms[c.geom2]:
+                return True
+        return False
 
     def qpos_index(self, ik_model: mujoco.MjModel) -> np.ndarray:
         """Where each actuated joint sits in ``ik_model``'s qpos (same names)."""

@@ -239,7 +239,9 @@ class Retargeter:
         self.last = RetargetResult(self.configuration.q.copy(), held=True, reason="no input yet")
 
     # -- targets -----------------------------------------------------------------------------
-    def _check(self, joints: np.ndarray, confidence: float | None) -> str | None:
+    def check(self, joints: np.ndarray | None, confidence: float | None) -> str | None:
+        """Why a frame of ``joints`` (world, (21, 3); None: no hand) at ``confidence`` must
+        hold the last pose, or None when it can be followed."""
         if joints is None:
             return "no hand"
         if joints.shape != (NUM_JOINTS, 3):
@@ -303,7 +305,7 @@ class Retargeter:
         """The first half of ``step``: check the frame, filter it and set the tasks' targets
         from it. Returns why the frame must hold (nothing is then set), or None."""
         joints = None if joints_world is None else np.asarray(joints_world, dtype=np.float64)
-        reason = self._check(joints, confidence)
+        reason = self.check(joints, confidence)
         if reason is None:
             joints = self.filter(joints, dt)
             self._set_targets(joints, self._current_scale(joints, update=True))
@@ -344,7 +346,7 @@ class Retargeter:
         in steps of at most the velocity limit times ``SOLVE_DT`` so that the collision limit
         sees every approach; ``tolerance`` is on the step norm."""
         joints = np.asarray(joints_world, dtype=np.float64)
-        reason = self._check(joints, None)
+        reason = self.check(joints, None)
         if reason is not None:
             raise TeleopError(f"cannot retarget: {reason}")
         if qpos is not None:
