@@ -50,6 +50,7 @@ test changes no run's outcome (RESULTS.md "Grasp transfer on the seeded set").
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Callable
 
 import mujoco
 import numpy as np
@@ -226,14 +227,15 @@ class Grip:
         object_pose: np.ndarray,
         dt: float,
         followed: np.ndarray | None = None,
-        opposed: bool = False,
+        opposed: Callable[[], bool] | None = None,
     ) -> np.ndarray:
         """The offsets (rad, target order) for this frame's human joints (world; None: no
         hand) and the object's simulated pose. ``followed``: the joints the robot follows
         (after the shape hold and the snap; None: ``joints_world``), whose fingertips decide
         the release; ``opposed``: whether the robot's thumb or palm touches the object now
-        (the press begins on the first engaged frame that it does, or ``oppose`` seconds
-        after the grip engaged)."""
+        (``teleop.sim.RobotScene.opposes``; asked only while the engaged grip waits to press:
+        the press begins on the first engaged frame that it does, or ``oppose`` seconds after
+        the grip engaged; None: never)."""
         s = self.settings
         closure = None if self._closure is None else self._closure.update(joints_world, dt)
         if joints_world is None or not np.isfinite(joints_world).all():
@@ -249,7 +251,8 @@ class Grip:
         if self.engaged_s is not None:
             self.engaged_s += dt
             # the wait in whole frames: a sum of frame times may fall a hair short of it
-            if self.pressing_s is None and (opposed or self.engaged_s >= s.oppose - 1e-6):
+            waited = self.engaged_s >= s.oppose - 1e-6
+            if self.pressing_s is None and (waited or (opposed is not None and opposed())):
                 self.pressing_s = 0.0
         else:
             self.pressing_s = None

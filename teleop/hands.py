@@ -134,6 +134,7 @@ class HandConfig:
     name: str
     source: Path  # the TOML file
     mjcf: Path
+    model_files: tuple[Path, ...]  # the MJCF and the files it includes
     root: str
     mount_pos: tuple[float, float, float]
     mount_euler: tuple[float, float, float]
@@ -217,8 +218,9 @@ _MJCF_DIRS = ("meshdir", "texturedir", "assetdir")  # <compiler> attributes
 _MAX_INCLUDES = 64
 
 
-def _check_mjcf_files(where: Path, mjcf: Path, base: Path) -> None:
-    """Refuse an MJCF that names a file outside ``base``, before MuJoCo reads any of it.
+def _check_mjcf_files(where: Path, mjcf: Path, base: Path) -> tuple[Path, ...]:
+    """Refuse an MJCF that names a file outside ``base``, before MuJoCo reads any of it; the
+    MJCF files it is made of (itself and what it includes).
 
     MuJoCo resolves ``<include file>`` from the main MJCF's folder, and asset files (every
     attribute whose name starts with ``file``) from there or from a ``<compiler>`` asset
@@ -258,6 +260,7 @@ def _check_mjcf_files(where: Path, mjcf: Path, base: Path) -> None:
             if name.startswith("file") and element.tag != "include":
                 for start in starts:
                     _mjcf_file(where, start, value, xml, base)
+    return tuple(sorted(parsed))
 
 
 def _mjcf_file(where: Path, start: Path, rel: str, xml: Path, base: Path) -> Path:
@@ -332,7 +335,7 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         if not isinstance(raw.get(key, ""), str):
             raise _fail(where, f"{key} must be a string, got {raw[key]!r}")
     model = _table(where, raw, "model")
-    mjcf, floating = _parse_model(where, model)
+    mjcf, floating, model_files = _parse_model(where, model)
     sites = _parse_sites(where, _table(where, raw, "sites", required=False))
     keypoints = _parse_keypoints(where, _table(where, raw, "keypoints"))
     settings = _parse_retarget(where, _table(where, raw, "retarget", required=False), keypoints)
@@ -345,6 +348,7 @@ def _parse(where: Path, raw: dict) -> HandConfig:
         name=str(raw.get("name", where.stem)),
         source=where,
         mjcf=mjcf,
+        model_files=model_files,
         root=model["root"],
         mount_pos=_vec(where, "model.pos", model.get("pos", [0, 0, 0])),
         mount_euler=_vec(where, "model.euler", model.get("euler", [0, 0, 0])),
@@ -359,9 +363,10 @@ def _parse(where: Path, raw: dict) -> HandConfig:
     )
 
 
-def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
-    """``[model]``: the MJCF (checked to name no file outside its folder or package) and
-    whether the base is floating; ``pos`` and ``euler`` are read by ``_parse``."""
+def _parse_model(where: Path, model: dict) -> tuple[Path, bool, tuple[Path, ...]]:
+    """``[model]``: the MJCF (checked to name no file outside its folder or package),
+    whether the base is floating and the MJCF files (``_check_mjcf_files``); ``pos`` and
+    ``euler`` are read by ``_parse``."""
     _known_keys(where, model, "model", _MODEL_KEYS)
     base = where.parent
     if "package" in model:
@@ -378,14 +383,14 @@ def _parse_model(where: Path, model: dict) -> tuple[Path, bool]:
             raise _fail(where, f"model.package {package!r} is not installed")
         base = Path(spec.origin).parent
     mjcf = _inside(where, base, model.get("file"), "model.file")
-    _check_mjcf_files(where, mjcf, base)
+    model_files = _check_mjcf_files(where, mjcf, base)
     for key in ("root", "palm"):
         if not isinstance(model.get(key), str):
             raise _fail(where, f"model.{key} must be a body name")
     base = model.get("base", "model")
     if base not in ("model", "floating"):
         raise _fail(where, f'model.base must be "model" or "floating", got {base!r}')
-    return mjcf, base == "floating"
+    return mjcf, base == "floating", model_files
 
 
 def _parse_sites(where: Path, table: dict) -> dict[str, tuple[str, tuple[float, float, float]]]:

@@ -33,7 +33,11 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    that far; with ``[grip] oppose``, from when the robot's thumb or palm touches the object,
    or that many seconds later), so that the fingers press what they touch;
 4. **simulate**: the robot scene (``teleop.sim``: table, robot, the recording's object at its
-   first recorded pose) steps ``dt`` under position control. A step that diverges (NaN state,
+   first recorded pose) steps ``dt`` under position control. At the first frame with a hand
+   to follow, the robot is first brought, at rest, to the pose the IK solves for it, as a
+   teleoperated robot is homed onto its operator's hand before control starts, instead of
+   sweeping there from its reference pose through the scene (``RobotScene.start_at``; not
+   where that pose would touch the object or the table). A step that diverges (NaN state,
    exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
    is flagged ``diverged`` and counted in ``diverged_steps``;
 5. **record**: the frame goes into the trajectory and its metrics (``teleop.trajectory``) and,
@@ -61,7 +65,10 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     robot is from the IK's pose: ``palm``, world; ``fingertips_in_palm``),
                     ``grasp_success``, ``object_lift_m``,
                     ``frames``, ``frames_held``, ``diverged_steps``, ``loop_fps``,
-                    ``render_fps``, ``grip_frames`` (frames the grip pressed),
+                    ``render_fps``, ``robot_start_frame`` and ``robot_start_s`` (the frame
+                    the robot was brought to the hand at, None where it started from its
+                    reference pose, and the seconds that took, not in ``loop_fps``),
+                    ``grip_frames`` (frames the grip pressed),
                     ``frames_shape_held`` (estimates whose shape ``ShapeHold`` kept),
                     ``frames_snapped`` (the estimates with which ``teleop.snap.ContactSnap``
                     sought the object's surface), ``snap_shift_mm`` (mean, max over the
@@ -325,7 +332,7 @@ class _Stages:
                     self.scene.object_pose(),
                     dt,
                     joints,
-                    self.gripper.settings.oppose > 0 and self.scene.opposes(),
+                    self.scene.opposes if self.gripper.settings.oppose > 0 else None,
                 )
             )
             target = target + press

@@ -343,7 +343,7 @@ class RobotScene:
     def _robot_touches_scene(self) -> bool:
         """Whether a robot geom reaches into a geom that is not the robot's (the object, the
         table)."""
-        m, d = self.model, self.data
+        d = self.data
         for c in d.contact[: d.ncon]:
             if c.dist < 0 and self._robot_geoms[c.geom1] != self._robot_geoms[c.geom2]:
                 return True

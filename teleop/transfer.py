@@ -60,8 +60,9 @@ the table (``no_grasp``), the grasps of one end held there and their contact dis
 rate) over the grasp recordings, and one row per recording. Each finished run is appended to
 ``OUT/runs.jsonl`` (``--out``), so that an interrupted bench resumes where it stopped: a row is
 reused only for the same recording (``recording_sha256``, its bytes), hand (``hand_sha256``, the
-bytes of its TOML: an edited hand is run again), source and settings (checkpoint, separation,
-``shape_confidence``, ``contact_snap``, ``carry_smoothing``, grip, ``palm_clearance``).
+bytes of its TOML and of the MJCF files it is built from: an edited hand is run again), source
+and settings (checkpoint, separation, ``shape_confidence``, ``contact_snap``,
+``carry_smoothing``, grip, ``palm_clearance``).
 """
 
 from __future__ import annotations
@@ -358,6 +359,17 @@ def _digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _hand_digest(config) -> str:
+    """The SHA-256 of a hand's TOML and of the MJCF files it is built from
+    (``HandConfig.model_files``), in hex: an edited TOML or MJCF is another hand."""
+    import hashlib
+
+    h = hashlib.sha256()
+    for path in (config.source, *config.model_files):
+        h.update(_digest(path).encode())
+    return h.hexdigest()
+
+
 def _done(log: Path | None) -> dict[tuple[str, str], dict]:
     """The rows ``log`` (``runs.jsonl``) holds, by (recording, source)."""
     if log is None or not log.is_file():
@@ -458,7 +470,7 @@ def bench(
     rows: dict[str, list[dict]] = {s: [] for s in sources}
     jobs = [(r, s) for s in sources for r in recordings]
     digests = {r: _digest(r) for r in recordings}  # once per file, not once per source
-    hand_digest = _digest(load_hand(hand).source)
+    hand_digest = _hand_digest(load_hand(hand))
     with tqdm(total=len(jobs), desc="transfer", disable=not progress, dynamic_ncols=True) as bar:
         for recording, source in jobs:
             row = done.get((_key(recording), source))

@@ -57,17 +57,23 @@ def test_the_press_waits_for_the_robot_to_oppose_the_fingers():
     waits = GripSettings(squeeze=0.3, close={"a": 1.0, "b": -1.0}, ramp=0.1, oppose=0.2)
     grip = Grip(waits, BOX, ["robot/a", "robot/b", "robot/c"])
     near, off = _joints({THUMB: 0.005, 1: 0.005}), _joints({THUMB: 0.06, 1: 0.06})
-    assert not grip.offsets(near, POSE, 0.05, opposed=False).any()
+    assert not grip.offsets(near, POSE, 0.05, opposed=lambda: False).any()
     assert grip.engaged_s is not None and grip.level == 0.0  # engaged, not pressing
-    assert grip.offsets(near, POSE, 0.05, opposed=True) == pytest.approx([0.15, -0.15, 0.0])
-    assert grip.offsets(near, POSE, 0.05, opposed=False) == pytest.approx([0.3, -0.3, 0.0])
+    assert grip.offsets(near, POSE, 0.05, opposed=lambda: True) == pytest.approx([0.15, -0.15, 0.0])
+    assert grip.offsets(near, POSE, 0.05, opposed=lambda: False) == pytest.approx([0.3, -0.3, 0.0])
     assert grip.frames_pressed == 2
-    assert not grip.offsets(off, POSE, 0.05, opposed=True).any()  # let go
-    assert not grip.offsets(near, POSE, 0.05, opposed=False).any()  # waits again
+    assert not grip.offsets(off, POSE, 0.05, opposed=lambda: True).any()  # let go
+    assert not grip.offsets(near, POSE, 0.05, opposed=lambda: False).any()  # waits again
     assert grip.level == 0.0 and grip.frames_pressed == 2
     for _ in range(2):  # 0.1, 0.15 s engaged
-        assert not grip.offsets(near, POSE, 0.05, opposed=False).any()
-    assert grip.offsets(near, POSE, 0.05, opposed=False).any()  # 0.2 s: it presses anyway
+        assert not grip.offsets(near, POSE, 0.05, opposed=lambda: False).any()
+    assert grip.offsets(near, POSE, 0.05, opposed=lambda: False).any()  # 0.2 s: it presses anyway
+
+    def unasked():
+        raise AssertionError("asked while the grip was not waiting to press")
+
+    assert grip.offsets(near, POSE, 0.05, opposed=unasked).any()  # pressing: not asked
+    assert not grip.offsets(off, POSE, 0.05, opposed=unasked).any()  # not engaged: not asked
 
 
 def _spread_hand(spread: float) -> np.ndarray:

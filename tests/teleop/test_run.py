@@ -313,3 +313,30 @@ def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_record
     assert stages.gripper.frames_pressed > 0  # the grasp engaged the grip: the limit went off
     assert len(gaps) < len(rec.depth) and min(gaps) > margin - 0.001, gaps
     assert stages.figures()["frames_palm_kept_off"] > 0  # it came near: the limit acted
+
+
+def test_the_robot_starts_at_the_first_hand_it_sees_not_from_its_reference_pose(
+    short_recording, tmp_path
+):
+    """The robot is brought to the hand's pose at the first frame with a hand, so that its
+    first frame's simulated pose is the one commanded, not a sweep towards it; before that
+    frame it waits where it is."""
+    metrics = run(
+        str(short_recording),
+        "adroit",
+        str(tmp_path / "t"),
+        video=False,
+        source="truth",
+        progress=False,
+    )
+    assert metrics["robot_start_frame"] == 0 and metrics["robot_start_s"] >= 0
+    with np.load(tmp_path / "t" / "trajectory.npz") as t:
+        assert np.abs(t["robot_qpos"][0] - t["robot_target"][0]).max() < 0.02
+    rec = load_recording(short_recording)
+    rec.depth[:3] = 0  # no hand in the first three frames
+    late = tmp_path / "late.npz"
+    save_recording(rec, late)
+    metrics = run(str(late), "adroit", str(tmp_path / "e"), video=False, progress=False)
+    assert metrics["frames_held"] >= 3 and metrics["robot_start_frame"] == 3
+    with np.load(tmp_path / "e" / "trajectory.npz") as t:
+        assert np.abs(t["robot_qpos"][:3] - t["robot_qpos"][0]).max() < 0.01  # it waited

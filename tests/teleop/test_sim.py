@@ -88,3 +88,25 @@ def test_the_thumb_or_the_palm_on_the_object_opposes_the_fingers(scene, monkeypa
 
     assert not touching() and not touching("ffdistal", "mfmiddle")
     assert touching("thdistal") and touching("palm") and touching("ffdistal", "thmiddle")
+
+
+def test_the_robot_starts_at_rest_where_it_touches_nothing():
+    """``start_at`` puts the robot at its targets, held there by its servos; where that pose
+    reaches into the object, the robot stays where it was."""
+    from teleop.hands import PREFIX
+
+    mug = ObjectLibrary.procedural().get("mug_001")
+    scene = RobotScene("adroit", mug)
+    names = scene.joint_names
+    targets = scene.data.qpos[scene.actuated_qpos].copy()
+    targets[names.index(PREFIX + "ARTz")] += 0.05  # the arm 5 cm up
+    targets[names.index(PREFIX + "FFJ2")] = 0.8  # the index finger bent
+    assert scene.start_at(targets)
+    assert scene.data.qpos[scene.actuated_qpos] == pytest.approx(targets)
+    assert scene.step(targets, 0.5)
+    assert np.abs(scene.data.qpos[scene.actuated_qpos] - targets).max() < 0.01  # held there
+    palm = scene.data.xpos[scene.model.body(PREFIX + "palm").id].copy()
+    in_palm = RobotScene("adroit", mug, np.r_[palm, 1.0, 0.0, 0.0, 0.0], settle=0.0)
+    home = in_palm.data.qpos.copy()
+    assert not in_palm.start_at(targets)
+    assert in_palm.data.qpos == pytest.approx(home)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 
 import numpy as np
 import pytest
@@ -125,6 +126,17 @@ def test_a_bench_resumes_from_its_log_and_a_real_run_fills_a_row(
     hand.write_bytes(hand.read_bytes() + b"# edited\n")
     tr.bench([copy], hand=str(hand), **runs)
     assert calls[10:] == [("truth", "none"), ("estimate", "none")]  # an edited hand: again
+    hands = load_hand("quad16").source.parent  # a hand of its own MJCF
+    own = tmp_path / "own"
+    shutil.copytree(hands / "quad16", own / "quad16")
+    shutil.copy(hands / "quad16.toml", own / "quad16.toml")
+    tr.bench([copy], hand=str(own / "quad16.toml"), **runs)
+    tr.bench([copy], hand=str(own / "quad16.toml"), **runs)
+    assert len(calls) == 14  # run once, then reused
+    mjcf = own / "quad16" / "quad16.xml"
+    mjcf.write_text(mjcf.read_text() + "<!-- edited -->\n")
+    tr.bench([copy], hand=str(own / "quad16.toml"), **runs)
+    assert calls[14:] == [("truth", "none"), ("estimate", "none")]  # an edited MJCF: again
 
 
 def test_a_folder_of_meshes_is_recorded_once_and_run_with_its_meshes(
