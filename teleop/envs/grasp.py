@@ -285,7 +285,9 @@ class GraspImitationEnv(gymnasium.Env):
     reference pose (``model.qpos0``; Adroit's palm at about (0, -0.27, 0.20) m, facing down,
     fingers along +y) by up to ``ARM_SLIDE_OFFSET`` = 0.05 m / ``ARM_HINGE_OFFSET`` = 0.15 rad
     within the joint ranges, redrawn until the hand touches neither table nor object; the
-    fingers are at the reference.
+    fingers are at the reference. ``options["robot_qpos"]`` (n,) puts the actuated joints there
+    instead (a teleoperated run's start, ``teleop.imitation.collect``); a pose that touches the
+    table or the object is refused.
     The scene then settles, the hand held, for ``SETTLE_SECONDS`` = 0.1 s and on until the
     object is at rest (under 1 cm/s and 0.1 rad/s; an object that topples has fallen) or 1.5 s
     have passed (round ones may still roll): its height then is its start. Randomness is
@@ -576,11 +578,23 @@ class GraspImitationEnv(gymnasium.Env):
                     "+ wxyz quaternion (non-zero)"
                 )
             pose = np.r_[pose[:3], pose[3:] / np.linalg.norm(pose[3:])]
-        self._place(str(name), rng, pose)
+        start = (options or {}).get("robot_qpos")
+        if start is not None:
+            start = np.asarray(start, dtype=np.float64)
+            if start.shape != self._reference.shape or not np.all(np.isfinite(start)):
+                raise TeleopError(
+                    f"options['robot_qpos'] must be {len(self._reference)} finite numbers, "
+                    "the actuated joints' positions in joint_names order"
+                )
+        self._place(str(name), rng, pose, start)
         return self._observation(), self._info(0, 0.0, False)
 
     def _place(
-        self, name: str, rng: np.random.Generator, object_pose: np.ndarray | None = None
+        self,
+        name: str,
+        rng: np.random.Generator,
+        object_pose: np.ndarray | None = None,
+        robot_qpos: np.ndarray | None = None,
     ) -> None:
         self._cur = e = self._use(name)
         scene = e.scene
@@ -602,11 +616,18 @@ class GraspImitationEnv(gymnasium.Env):
         for _ in range(POSE_TRIES):
             mujoco.mj_resetData(m, d)
             d.qpos[e.object_qpos : e.object_qpos + 7] = pose
-            targets[self._arm] = rng.uniform(self._arm_low, self._arm_high)
+            if robot_qpos is None:
+                targets[self._arm] = rng.uniform(self._arm_low, self._arm_high)
+            else:
+                targets = robot_qpos.copy()
             d.qpos[e.act_qpos] = targets
             mujoco.mj_forward(m, d)
             if not self._robot_touches(e):
                 break
+            if robot_qpos is not None:
+                raise TeleopError(
+                    "options['robot_qpos'] puts the robot into contact with the object or the table"
+                )
         else:
             targets = self._reference.copy()
         scene.reset(pose, settle=0.0)

@@ -16,8 +16,10 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
 3. **replay**: ``teleop/GraspImitation-v0`` (``--hand``, train split, dense reward) under
    ``minari.DataCollector`` (infos recorded) is reset with seed ``--seed + i`` (i: the
    recordings replayed before it) and
-   ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>}``;
-   each target becomes an action (the inverse of ``action_to_targets``, clipped to [-1, 1]);
+   ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>,
+   "robot_qpos": <the run's start>}`` (the robot where the run brought it at its first frame
+   with a hand: ``teleop.run``'s ``robot_start_frame``, from which the targets are taken; no
+   ``robot_qpos`` where the run started from the reference pose); each target becomes an action (the inverse of ``action_to_targets``, clipped to [-1, 1]);
    after the last one the last action is held until the 150-step time limit truncates the
    episode (a longer recording is cut there). The episode is replayed once unrecorded first
    (the env is deterministic given the seed and options): one whose simulation diverges (the
@@ -126,8 +128,12 @@ def requirements() -> list[str]:
 def retarget(
     recording: str | Path, hand: str, source: str, checkpoint: str | None, control_hz: float = 30.0
 ) -> dict:
-    """The recording's robot targets at ``control_hz``: ``targets`` (T, n), ``joint_names``,
-    ``object`` (name), ``object_pose`` (7,) its first recorded pose, ``run`` (the metrics)."""
+    """The recording's robot targets at ``control_hz``, from the frame at which the run
+    brought the robot to the hand (``robot_start_frame``; the frames before it the robot
+    waited): ``targets`` (T, n), ``joint_names``, ``object`` (name), ``object_pose`` (7,) its
+    first recorded pose, ``robot_qpos`` (n,) the run's start (the first target; None where the
+    run started from the reference pose, and its targets from its first frame), ``run`` (the
+    metrics)."""
     from teleop.recording import first_object_pose, load_recording
     from teleop.run import run
 
@@ -156,6 +162,8 @@ def retarget(
         shutil.rmtree(tmp, ignore_errors=True)
     if metrics.get("object") != name:
         raise TeleopError(f"{recording}: object {name!r} is not in the procedural library")
+    start = metrics.get("robot_start_frame")
+    targets, stamps = targets[start or 0 :], stamps[start or 0 :]
     grid = (
         stamps[0]
         + np.arange(int(np.floor((stamps[-1] - stamps[0]) * control_hz + 1e-6)) + 1) / control_hz
@@ -168,6 +176,7 @@ def retarget(
         "joint_names": names,
         "object": name,
         "object_pose": np.asarray(pose, dtype=np.float64),
+        "robot_qpos": None if start is None else targets[0].copy(),
         "run": metrics,
     }
 
@@ -346,6 +355,9 @@ def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | N
             actions = _actions(env, names, r, f.name)
             ep_seed = job.seed + demos
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
+            if r["robot_qpos"] is not None:  # the robot starts where the run brought it
+                order = [r["joint_names"].index(n) for n in names]
+                options["robot_qpos"] = r["robot_qpos"][order].tolist()
             trial = _replay(env, actions, ep_seed, options)  # not recorded
             if trial["diverged"]:
                 replay_s += time.perf_counter() - t1

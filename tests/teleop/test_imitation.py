@@ -158,6 +158,14 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
     for e, pose in zip(episodes, recordings[1], strict=True):
         assert e["options"]["object"] == "mug_001"
         np.testing.assert_allclose(e["options"]["object_pose"], pose)
+        assert len(e["options"]["robot_qpos"]) == n  # where the run brought the robot
+    for ep, e in zip(ds.iterate_episodes(), episodes, strict=True):
+        env = gymnasium.make(GRASP_ID)
+        obs, _ = env.reset(seed=e["seed"], options=e["options"])
+        np.testing.assert_allclose(obs, ep.observations[0], atol=1e-5)  # the episode's start
+        start = env.unwrapped.scene.data.qpos[env.unwrapped.scene.actuated_qpos]
+        assert np.abs(start - e["options"]["robot_qpos"]).max() < 0.05
+        env.close()
 
 
 def test_reset_with_an_exact_object_pose(recordings):
@@ -168,6 +176,18 @@ def test_reset_with_an_exact_object_pose(recordings):
     assert np.linalg.norm(placed[:3] - pose[:3]) < 0.01  # it settles, barely moving
     with pytest.raises(TeleopError, match="object_pose"):
         env.reset(seed=0, options={"object": "mug_001", "object_pose": [0.0, 0.0]})
+    # a robot start of the caller's: held there; refused where it touches the object
+    scene = env.unwrapped.scene
+    start = scene.model.qpos0[scene.actuated_qpos].copy()
+    env.reset(seed=0, options={"object": "mug_001", "object_pose": pose, "robot_qpos": start})
+    scene = env.unwrapped.scene
+    assert np.abs(scene.data.qpos[scene.actuated_qpos] - start).max() < 0.02
+    with pytest.raises(TeleopError, match="robot_qpos"):
+        env.reset(seed=0, options={"object": "mug_001", "robot_qpos": start[:3]})
+    palm = scene.data.xpos[scene.model.body("robot/palm").id]
+    inside = np.r_[palm, 1.0, 0.0, 0.0, 0.0]
+    with pytest.raises(TeleopError, match="into contact"):
+        env.reset(seed=0, options={"object": "mug_001", "object_pose": inside, "robot_qpos": start})
     # targets_to_actions inverts action_to_targets
     a = np.linspace(-0.9, 0.9, env.action_space.shape[0]).astype(np.float32)
     back = targets_to_actions(env, env.unwrapped.action_to_targets(a))
@@ -602,6 +622,7 @@ def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(
             "joint_names": names,
             "object": "mug_001",
             "object_pose": np.asarray(pose),
+            "robot_qpos": None,
             "run": {"grasp_success": None},
         }
 
