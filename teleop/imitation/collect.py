@@ -20,8 +20,9 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
    "robot_qpos": <the run's start>}`` (the robot where the run brought it at its first frame
    with a hand: ``teleop.run``'s ``robot_start_frame``, from which the targets are taken; no
    ``robot_qpos`` where the run started from the reference pose); each target becomes an
-   action (the inverse of ``action_to_targets``, clipped to [-1, 1]); after the last one the last action is held until the 150-step time limit truncates the
-   episode (a longer recording is cut there). The episode is replayed once unrecorded first
+   action (the inverse of ``action_to_targets``, clipped to [-1, 1]); after the last one the
+   last action is held until the 150-step time limit truncates the episode (a longer recording
+   is cut there). The episode is replayed once unrecorded first
    (the env is deterministic given the seed and options): one whose simulation diverges (the
    env truncates it with ``info["diverged"]``) is skipped, not saved as data;
 4. **perturb** (``--noise SIGMA``, DART-style; Laskey et al. 2017): ``--repeats`` more episodes
