@@ -52,14 +52,16 @@ SEPARATION_HELP = (
     "estimator.handmask)"
 )
 # Below this confidence teleop.run keeps the hand's shape from the last frame at or above it
-# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 61 of 96 objects
-# with it and 64 without, now that the grip waits for the hand to close and the snap keeps the
-# fingertips out of the object until it does; before those, 59 against 57 (with the mask, the
-# contact snap, the carry smoothing and Adroit's grip, finger torque limit and skin; with the
-# MJCF's skin 53 against 48, and 45 against 38 without the carry smoothing; 24 against 19 with
-# growth alone, no snap and no limit, on an earlier make of the set); on a second set of 96
-# (seed 200) 58 with it and 56 without: over both, no difference (119 against 120). Chosen on
-# the first 24 train-split ones: 0.4 lifted 7, 0.3 8, none 6 (RESULTS.md).
+# (ShapeHold): on the seeded set's version 3 the estimate-driven Adroit lifts 64 of 96 objects
+# with it and 65 without, with the robot brought to the hand's first pose and Adroit's press
+# waiting for its thumb; before those, 61 against 64, with the grip waiting for the hand to
+# close and the snap keeping the fingertips out of the object until it does; before those, 59
+# against 57 (with the mask, the contact snap, the carry smoothing and Adroit's grip, finger
+# torque limit and skin; with the MJCF's skin 53 against 48, and 45 against 38 without the carry
+# smoothing; 24 against 19 with growth alone, no snap and no limit, on an earlier make of the
+# set). On a second set of 96 (seed 200), before the robot's start, 58 with it and 56 without:
+# over both sets the hold makes no measurable difference. Chosen on the first 24 train-split
+# ones: 0.4 lifted 7, 0.3 8, none 6 (RESULTS.md).
 SHAPE_CONFIDENCE = 0.3
 # Draws of the input points per frame that the estimator averages (HandPoseEstimator.resamples).
 DEFAULT_RESAMPLES = 1

@@ -271,8 +271,8 @@ class GraspImitationEnv(gymnasium.Env):
     finger servos are the hand's own (``[sim]``): the env has no grip, so a hand whose ``[grip]``
     stiffens them while it presses (quad16) keeps its closing stiffness throughout; an action
     is the servo targets.
-    Replayed open-loop, 18 of the 48 truth-driven demonstrations of RESULTS.md succeed at this
-    setting.
+    Replayed open-loop, 85 of the 96 truth-driven demonstrations of RESULTS.md ("Grasp
+    imitation") succeed at this setting, which 88 of the 96 runs lift in ``teleop.run``'s.
 
     Reset
     -----

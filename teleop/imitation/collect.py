@@ -3,7 +3,7 @@
     python -m teleop.imitation.collect --recordings recs --out teleop/grasp-adroit-truth-v0 \\
         --source truth [--noise 0.01 --repeats 5] [--hand adroit] [--root DIR] \\
         [--checkpoint aae.pt] [--author NAME] [--author-email ADDR] [--code-permalink URL] \\
-        [--overwrite]
+        [--robot-start env|run] [--overwrite]
 
 Per recording (``*.npz`` of the folder, in name order), one episode:
 
@@ -16,10 +16,12 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
 3. **replay**: ``teleop/GraspImitation-v0`` (``--hand``, train split, dense reward) under
    ``minari.DataCollector`` (infos recorded) is reset with seed ``--seed + i`` (i: the
    recordings replayed before it) and
-   ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>,
-   "robot_qpos": <the run's start>}`` (the robot where the run brought it at its first frame
-   with a hand: ``teleop.run``'s ``robot_start_frame``, from which the targets are taken; no
-   ``robot_qpos`` where the run started from the reference pose); each target becomes an
+   ``options={"object": <the recording's object>, "object_pose": <its first recorded pose>}``
+   (the robot where the env's reset draws it, so that the demonstrations start as the env's own
+   episodes do; with ``--robot-start run`` also ``"robot_qpos": <the run's start>``: the robot
+   where the run brought it at its first frame with a hand); the targets are taken from that
+   frame on (``teleop.run``'s ``robot_start_frame``: before it the run's robot waited); each
+   target becomes an
    action (the inverse of ``action_to_targets``, clipped to [-1, 1]); after the last one the
    last action is held until the 150-step time limit truncates the episode (a longer recording
    is cut there). The episode is replayed once unrecorded first
@@ -84,6 +86,7 @@ from teleop.imitation import (
 
 ALGORITHM = "teleop-replay"
 SOURCES = ("estimate", "truth")
+ROBOT_STARTS = ("env", "run")  # --robot-start
 PACKAGE = "aae-teleop"  # the distribution that registers the env (its gymnasium.envs entry point)
 
 
@@ -254,12 +257,15 @@ def collect(
     author: str | None = None,
     author_email: str | None = None,
     code_permalink: str | None = None,
+    robot_start: str = "env",
 ) -> dict:
     """Make the dataset; returns a summary (what ``main`` prints). ``author``,
     ``author_email`` and ``code_permalink`` (a URL of the code at the commit that made it) go
-    into Minari's metadata as they are; None: not recorded."""
+    into Minari's metadata as they are; None: not recorded. ``robot_start``: ``--robot-start``."""
     if source not in SOURCES:
         raise TeleopError(f"--source must be estimate or truth, not {source!r}")
+    if robot_start not in ROBOT_STARTS:
+        raise TeleopError(f"--robot-start must be env or run, not {robot_start!r}")
     if not (np.isfinite(noise) and 0.0 <= noise <= 1.0):
         raise TeleopError(f"--noise must be in [0, 1] (action units), not {noise}")
     if repeats < 1:
@@ -304,6 +310,7 @@ def collect(
             command=command,
             noise=noise,
             repeats=repeats if noise > 0 else 0,
+            robot_start=robot_start,
             credit={
                 "author": author,
                 "author_email": author_email,
@@ -328,6 +335,7 @@ class _Job:
     command: str | None
     noise: float
     repeats: int
+    robot_start: str
     credit: dict
 
 
@@ -356,7 +364,7 @@ def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | N
             actions = _actions(env, names, r, f.name)
             ep_seed = job.seed + demos
             options = {"object": r["object"], "object_pose": r["object_pose"].tolist()}
-            if r["robot_qpos"] is not None:  # the robot starts where the run brought it
+            if job.robot_start == "run" and r["robot_qpos"] is not None:
                 order = [r["joint_names"].index(n) for n in names]
                 options["robot_qpos"] = r["robot_qpos"][order].tolist()
             trial = _replay(env, actions, ep_seed, options)  # not recorded
@@ -406,6 +414,7 @@ def _collect(minari, files: list[Path], job: _Job, where: Path, made_by: str | N
         "seed": job.seed,
         "noise": job.noise,
         "repeats": job.repeats,
+        "robot_start": job.robot_start,
         "episodes": episodes,
         "skipped": skipped,
         "perturbed_diverged": perturbed_diverged,
@@ -555,6 +564,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="URL",
         help="Minari metadata: the code that made it, at its commit (default: none)",
     )
+    p.add_argument(
+        "--robot-start",
+        default="env",
+        help="where an episode's robot starts: env (default: the env's reset draws it, the "
+        "distribution the env's own episodes start from) or run (where the teleop run brought "
+        "it, the hand's first pose)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing dataset")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     args = p.parse_args(argv)
@@ -577,6 +593,7 @@ def main(argv: list[str] | None = None) -> int:
         args.author,
         args.author_email,
         args.code_permalink,
+        args.robot_start,
     )
     print(json.dumps(summary))
     return 0

@@ -158,14 +158,34 @@ def test_collected_dataset_loads_with_minari(made, recordings, monkeypatch):
     for e, pose in zip(episodes, recordings[1], strict=True):
         assert e["options"]["object"] == "mug_001"
         np.testing.assert_allclose(e["options"]["object_pose"], pose)
-        assert len(e["options"]["robot_qpos"]) == n  # where the run brought the robot
+        assert "robot_qpos" not in e["options"]  # the env's reset drew the robot's start
+    assert meta["teleop_collect"]["robot_start"] == "env"
+
+
+def test_demonstrations_can_start_where_the_teleop_run_brought_the_robot(
+    recordings, tmp_path, monkeypatch
+):
+    """``--robot-start run``: each episode's reset puts the robot at its run's start, and
+    resetting the env with the episode's options gives its first observation."""
+    folder, _ = recordings
+    summary = collect.collect(
+        folder, DATASET, source="truth", root=tmp_path, progress=False, robot_start="run"
+    )
+    assert summary["episodes"] == 2
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    ds = minari.load_dataset(DATASET)
+    episodes = list(ds.storage.get_episode_metadata(ds.episode_indices))
+    env = gymnasium.make(GRASP_ID)
     for ep, e in zip(ds.iterate_episodes(), episodes, strict=True):
-        env = gymnasium.make(GRASP_ID)
         obs, _ = env.reset(seed=e["seed"], options=e["options"])
         np.testing.assert_allclose(obs, ep.observations[0], atol=1e-5)  # the episode's start
-        start = env.unwrapped.scene.data.qpos[env.unwrapped.scene.actuated_qpos]
+        scene = env.unwrapped.scene
+        start = scene.data.qpos[scene.actuated_qpos]
         assert np.abs(start - e["options"]["robot_qpos"]).max() < 0.05
-        env.close()
+    env.close()
+    assert ds.storage.metadata["teleop_collect"]["robot_start"] == "run"
+    with pytest.raises(TeleopError, match="robot-start"):
+        collect.collect(folder, DATASET, root=tmp_path, robot_start="hand")
 
 
 def test_reset_with_an_exact_object_pose(recordings):
