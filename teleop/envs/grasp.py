@@ -272,7 +272,7 @@ class GraspImitationEnv(gymnasium.Env):
     stiffens them while it presses (quad16) keeps its closing stiffness throughout; an action
     is the servo targets.
     Replayed open-loop, 85 of the 96 truth-driven demonstrations of RESULTS.md ("Grasp
-    imitation") succeed at this setting, which 88 of the 96 runs lift in ``teleop.run``'s.
+    imitation") succeed at this setting; ``teleop.run``'s own runs of them lift 88.
 
     Reset
     -----
