@@ -672,3 +672,29 @@ def test_an_episode_whose_simulation_diverges_is_skipped_not_saved(
     info = ds.storage.metadata["teleop_collect"]
     assert [e["file"] for e in info["episodes"]] == ["rec_0.npz"]
     assert [(s["file"], s["diverged"]) for s in info["skipped"]] == [("rec_1.npz", True)]
+
+
+def test_the_targets_start_at_the_frame_the_run_brought_the_robot_to_the_hand(
+    recordings, monkeypatch
+):
+    """The frames before ``robot_start_frame`` (the run's robot waited at its reference pose)
+    are not replayed, and ``robot_qpos`` is the first target replayed."""
+    import teleop.run as run_module
+
+    names, stamps = ["robot/a", "robot/b"], np.arange(30) / 30.0
+    targets = np.stack([np.arange(30.0), -np.arange(30.0)], axis=1)
+
+    def fake_run(recording, hand, out, **kwargs):
+        Path(out).mkdir(parents=True)
+        np.savez(
+            Path(out) / "trajectory.npz",
+            robot_target=targets,
+            robot_joint_names=np.array(names),
+            timestamps=stamps,
+        )
+        return {"object": "mug_001", "robot_start_frame": 3}
+
+    monkeypatch.setattr(run_module, "run", fake_run)
+    r = collect.retarget(recordings[0] / "rec_0.npz", "adroit", "truth", None)
+    assert r["targets"][0] == pytest.approx([3.0, -3.0]) and len(r["targets"]) == 27
+    assert r["robot_qpos"] == pytest.approx([3.0, -3.0])
