@@ -20,10 +20,10 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
    (the robot where the env's reset draws it, so that the demonstrations start as the env's own
    episodes do; with ``--robot-start run`` also ``"robot_qpos": <the run's start>``: the robot
    where the run brought it at its first frame with a hand); the targets are taken from the
-   run's first frame with a hand on (``teleop.run``'s ``robot_start_frame``: before it the run's robot waited); each
-   target becomes an action (the inverse of ``action_to_targets``, clipped to [-1, 1]); after
-   the last one the last action is held until the 150-step time limit truncates the episode (a
-   longer recording is cut there). The episode is replayed once unrecorded first
+   run's first frame with a hand on (``teleop.run``'s ``robot_start_frame``: before it the
+   run's robot waited); each target becomes an action (the inverse of ``action_to_targets``,
+   clipped to [-1, 1]); after the last one the last action is held until the 150-step time
+   limit truncates the episode (a longer recording is cut there). The episode is replayed once unrecorded first
    (the env is deterministic given the seed and options): one whose simulation diverges (the
    env truncates it with ``info["diverged"]``) is skipped, not saved as data;
 4. **perturb** (``--noise SIGMA``, DART-style; Laskey et al. 2017): ``--repeats`` more episodes
