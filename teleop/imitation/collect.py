@@ -23,9 +23,9 @@ Per recording (``*.npz`` of the folder, in name order), one episode:
    run's first frame with a hand on (``teleop.run``'s ``robot_start_frame``: before it the
    run's robot waited); each target becomes an action (the inverse of ``action_to_targets``,
    clipped to [-1, 1]); after the last one the last action is held until the 150-step time
-   limit truncates the episode (a longer recording is cut there). The episode is replayed once unrecorded first
-   (the env is deterministic given the seed and options): one whose simulation diverges (the
-   env truncates it with ``info["diverged"]``) is skipped, not saved as data;
+   limit truncates the episode (a longer recording is cut there). The episode is replayed once
+   unrecorded first (the env is deterministic given the seed and options): one whose simulation
+   diverges (the env truncates it with ``info["diverged"]``) is skipped, not saved as data;
 4. **perturb** (``--noise SIGMA``, DART-style; Laskey et al. 2017): ``--repeats`` more episodes
    of the recording from the same reset, each executing the actions plus Gaussian noise of
    standard deviation SIGMA (action units, every joint, every step, clipped to [-1, 1]; seeded
