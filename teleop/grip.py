@@ -39,12 +39,14 @@ place on the object is wherever the human's fingers are. Nothing
 attaches the object (no welds, no changed mass or velocity): it is held by the contacts' forces.
 The grip is a hand property (``[grip]`` of the hand's TOML, ``teleop.hands``); a hand without
 ``squeeze`` has none. With ``closing`` 1 cm and the contact snap's keep-out (``teleop.snap``),
-estimate-driven Adroit leaves 47 of the seeded set's 48 no-grasp objects on the table (45 with
-neither, 45 and 46 with either alone) and lifts 61 of its 96 grasp recordings (59 with
-neither); on a second set (seed 200) it lifts 58 of 96 (51 with neither). The 1 cm was chosen
-on one of the 48 no-grasp recordings, and on the second set's 32 it leaves 28 (29 with
-neither): an estimate that reads a reaching hand as closing still engages it. Truth-driven the
-test changes no run's outcome (RESULTS.md "Grasp transfer on the seeded set").
+and the robot brought to the hand's first pose (``teleop.run``), estimate-driven Adroit leaves
+all 48 of the seeded set's no-grasp objects on the table and lifts 64 of its 96 grasp
+recordings; on a second set (seed 200) it leaves 30 of 32 and lifts 58 of 96. Before that
+start, with neither part it left 45 of the 48 (45 and 46 with either alone, 47 with both) and
+28 of the second set's 32 with both (29 with neither). The 1 cm was chosen on one of the 48
+no-grasp recordings: an estimate that reads a reaching hand as closing still engages it.
+Truth-driven the test changes no run's outcome (RESULTS.md "Grasp transfer on the seeded
+set").
 """
 
 from __future__ import annotations

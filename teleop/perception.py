@@ -42,9 +42,10 @@ TABLE_CUT = 0.008  # m above the table top: depth below this is the table
 # The separation teleop.run, perception_eval and transfer use unless told otherwise: growth,
 # then the learned hand mask. On the seeded set's version 3, with the shipped checkpoint, the
 # recordings' mean error is 14.9 mm against 17.6 with growth alone (the wrist in lift and hold
-# 9.8 / 11.3 against 17.1 / 20.1), and the estimate-driven Adroit lifts 61 of 96 objects against
-# 52 while it pushes 6% of them before the grasp against 12% (RESULTS.md). Growth alone, against
-# none, on version 2: 13 of 96 lifted against 4, 12% pushed against 46%.
+# 9.8 / 11.3 against 17.1 / 20.1), and the estimate-driven Adroit lifts 64 of 96 objects against
+# 61 while it pushes 2% of them before the grasp against 4% (RESULTS.md; before teleop.run
+# brought the robot to the hand's first pose, 61 against 52 and 6% against 12%). Growth alone,
+# against none, on version 2: 13 of 96 lifted against 4, 12% pushed against 46%.
 DEFAULT_SEPARATION = "grow-mask"
 SEPARATION_HELP = (
     "hand-object separation before the network: grow-mask (default: grow, then the "
