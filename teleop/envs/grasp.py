@@ -230,6 +230,21 @@ class _Scene:
             self.renderer = None
 
 
+def _option_vector(options: dict | None, key: str, n: int, what: str) -> np.ndarray | None:
+    """``options[key]`` as ``n`` finite floats (``what`` they are, for the error); None when
+    it is not given."""
+    value = (options or {}).get(key)
+    if value is None:
+        return None
+    try:
+        vector = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        vector = None
+    if vector is None or vector.shape != (n,) or not np.all(np.isfinite(vector)):
+        raise TeleopError(f"options[{key!r}] must be {n} finite numbers, {what}")
+    return vector
+
+
 class GraspImitationEnv(gymnasium.Env):
     """Grasp an object on the table with a robot hand and lift it 10 cm.
 
@@ -565,27 +580,20 @@ class GraspImitationEnv(gymnasium.Env):
             raise TeleopError(
                 f"options['object'] = {name!r}: no such object in {self._kwargs['objects']!r}"
             )
-        pose = (options or {}).get("object_pose")
+        pose = _option_vector(options, "object_pose", 7, "world xyz + wxyz quaternion (non-zero)")
         if pose is not None:
-            pose = np.asarray(pose, dtype=np.float64)
-            if (
-                pose.shape != (7,)
-                or not np.all(np.isfinite(pose))
-                or np.linalg.norm(pose[3:]) < 1e-6
-            ):
+            if np.linalg.norm(pose[3:]) < 1e-6:
                 raise TeleopError(
                     "options['object_pose'] must be 7 finite numbers, world xyz "
                     "+ wxyz quaternion (non-zero)"
                 )
             pose = np.r_[pose[:3], pose[3:] / np.linalg.norm(pose[3:])]
-        start = (options or {}).get("robot_qpos")
-        if start is not None:
-            start = np.asarray(start, dtype=np.float64)
-            if start.shape != self._reference.shape or not np.all(np.isfinite(start)):
-                raise TeleopError(
-                    f"options['robot_qpos'] must be {len(self._reference)} finite numbers, "
-                    "the actuated joints' positions in joint_names order"
-                )
+        start = _option_vector(
+            options,
+            "robot_qpos",
+            len(self._reference),
+            "the actuated joints' positions in joint_names order",
+        )
         self._place(str(name), rng, pose, start)
         return self._observation(), self._info(0, 0.0, False)
 

@@ -204,6 +204,8 @@ def test_reset_with_an_exact_object_pose(recordings):
     assert np.abs(scene.data.qpos[scene.actuated_qpos] - start).max() < 0.02
     with pytest.raises(TeleopError, match="robot_qpos"):
         env.reset(seed=0, options={"object": "mug_001", "robot_qpos": start[:3]})
+    with pytest.raises(TeleopError, match="robot_qpos"):
+        env.reset(seed=0, options={"object": "mug_001", "robot_qpos": "up"})
     palm = scene.data.xpos[scene.model.body("robot/palm").id]
     inside = np.r_[palm, 1.0, 0.0, 0.0, 0.0]
     with pytest.raises(TeleopError, match="into contact"):
