@@ -47,6 +47,11 @@ disturbance      gravity off; a force of ``k`` m g along +x, -x, +y, -y, +z, -z 
                  degrees in the palm's frame; the grasp passes when all six do. The hand's
                  base is not fixed as in those benchmarks: the push moves the arm on its
                  servos too (``palm_shift_m``; the object's own ``world_shift_m``)
+at rest          the same ``duration`` from the set-up state with no force (``at_rest``: the
+                 same 2 cm and 15 degrees): whether the grasp holds the object still by itself.
+                 A grasp that is not at rest fails directions because it moves, not because
+                 it gives way to the push; a grasp taken from a run held the object against
+                 gravity, and with gravity off its fingers may turn it to another equilibrium
 diverged         test -> why its simulation diverged (MuJoCo's instability warnings, which mean
                  it reset the data, or a state that is not finite); a diverged test fails
 ===============  ===============================================================================
@@ -602,10 +607,21 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
             "world_shift_m": round(world_shift, 4),
             "palm_shift_m": round(float(np.linalg.norm(s.data.xpos[palm] - palm_before)), 4),
         }
+    # the control: the same time with no force
+    restore(gravity=False)
+    before = _in_palm(s, palm)
+    if (why := _run_for(s, duration)) is not None:
+        diverged["at_rest"] = why
+    shift, turn = _moved(before, _in_palm(s, palm))
+    at_rest = {
+        "held": bool(why is None and shift < MAX_SHIFT and turn < MAX_TURN_DEG),
+        "shift_m": round(shift, 4),
+        "turn_deg": round(turn, 2),
+    }
     s.model.opt.gravity[:] = (0, 0, -9.81)
     if "settle" in diverged:  # every test started from a state MuJoCo reset: none counts
         lift_ok, q1, contacts, per_finger = False, 0.0, [], {}
-        for o in outcomes.values():
+        for o in (*outcomes.values(), at_rest):
             o["held"] = False
     return {
         "source": grasp.source,
@@ -623,6 +639,7 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
             "force_n": round(force, 3),
             "success": all(o["held"] for o in outcomes.values()),
             "directions": outcomes,
+            "at_rest": at_rest,
         },
         "diverged": diverged,
     }
@@ -646,6 +663,9 @@ def summarise(results: list[dict]) -> dict:
         "grasps": len(results),
         "lift_success_rate": rate("lift"),
         "disturbance_success_rate": rate("disturbance"),
+        "at_rest_rate": round(
+            float(np.mean([r["disturbance"]["at_rest"]["held"] for r in results])), 3
+        ),
         "q1": {
             "mean": round(float(q1.mean()), 5),
             "median": round(float(np.median(q1)), 5),

@@ -45,8 +45,10 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
                    ``teleop.grasp_eval``: its lift test, how many of the 6 disturbance
                    directions (k = 10) it held and which (``directions_held``), the fingers
                    (``[collision.fingers]``) that touched the object as it was set up
-                   (``fingers_touching``), its penetration; the report gives the lift
-                   passes, the grasps holding at least 4 of 6, the grasps that held each
+                   (``fingers_touching``), its penetration, whether it held the object
+                   still with no force (``at_rest``); the report gives the lift passes, the
+                   grasps holding at least 4 of 6 (and of the others, those not at rest:
+                   ``under_4_not_at_rest``), the grasps that held each
                    direction, the grasps each finger touched and the penetration's p95
 ``tracking``       ``tracking_error_mm``: the simulated palm (world) and fingertips (palm
                    frame) from the IK's pose, mean over frames
@@ -261,6 +263,7 @@ def _grasp_scores(run: str, hand: str) -> dict:
         "grasp_lift": r["lift"]["success"],
         "disturbance_held": sum(d["held"] for d in directions.values()),
         "directions_held": [k for k, d in directions.items() if d["held"]],
+        "at_rest": r["disturbance"]["at_rest"]["held"],
         "fingers_touching": sorted(f for f in r["contacts_per_finger"] if f != "palm"),
         "penetration_mm": round(1000 * r["penetration_m"], 2),
     }
@@ -307,6 +310,10 @@ def summarise(rows: list[dict]) -> dict:
         "scored": len(scored),
         "lift_passed": sum(r["grasp_lift"] for r in scored),
         "disturbance_4_of_6": sum(r["disturbance_held"] >= 4 for r in scored),
+        # of those holding fewer, the grasps that did not hold the object still by itself
+        "under_4_not_at_rest": sum(
+            r["disturbance_held"] < 4 and r.get("at_rest") is False for r in scored
+        ),
         "penetration_p95_mm": round(
             float(np.percentile([r["penetration_mm"] for r in scored], 95)), 2
         )
@@ -480,7 +487,7 @@ def bench(
             if (
                 row is None
                 or any(row.get(k) != v for k, v in wanted.items())
-                or (grasp_eval and row["success"] and "directions_held" not in row)
+                or (grasp_eval and row["success"] and "at_rest" not in row)
             ):
                 row = run_one(
                     recording,

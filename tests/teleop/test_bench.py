@@ -42,8 +42,8 @@ def fake_runs(monkeypatch):
         return outcome
 
     monkeypatch.setattr(tb, "run_bench", run_bench)
-    for b in tb.BENCHES:
-        results[b.argv()[0]] = _fake_result(b)
+    for b in tb.BENCHES:  # benches of one module share its JSON (the first one's figures)
+        results[b.argv()[0]] = {**_fake_result(b), **results.get(b.argv()[0], {})}
     return results, calls
 
 
@@ -109,8 +109,10 @@ def test_report_schema_targets_and_one_section_after_two_runs(tmp_path, fake_run
     assert figures["synth.clean_samples_per_s"]["met"] is True
     assert figures["synth.interacting_samples_per_s"]["met"] is False
     assert figures["estimator.cpu.infer_ms_p50"]["target"] == 10
-    assert figures["teleop_run.render_fps"]["met"] is None
-    assert "$TMP" in report["benches"]["teleop_run"]["command"]
+    assert figures["teleop_video.render_fps"]["met"] is None
+    assert figures["teleop_loop.loop_fps"]["target"] == 60
+    assert "--no-video" in report["benches"]["teleop_loop"]["command"]
+    assert "$TMP" in report["benches"]["teleop_video"]["command"]
     assert {r["name"] for r in report["ratios"]} == {
         "estimator.paper_over_cpu_infer",
         "estimator.cpu_over_paper_train",
@@ -141,7 +143,7 @@ def test_a_failed_bench_is_reported_and_the_command_fails(tmp_path, fake_runs):
     report = json.loads(out.read_text())
     envs = report["benches"]["envs"]
     assert not envs["ok"] and envs["error"] == "error: no such hand 'x'"
-    assert report["benches"]["teleop_run"]["ok"]  # the benches after it still ran
+    assert report["benches"]["teleop_video"]["ok"]  # the benches after it still ran
     figures = {f["name"]: f for f in report["figures"]}
     steps = figures["envs.single.env_steps_per_s"]
     assert steps["value"] is None and steps["met"] is False and "no such hand" in steps["error"]
@@ -164,9 +166,9 @@ def test_the_report_names_the_temporary_folder_only_as_tmp(fake_runs, monkeypatc
 
     monkeypatch.setattr(tb, "run_bench", run_bench)
     report = tb.run_all(quick=True, progress=False)
-    run = report["benches"]["teleop_run"]["result"]
+    run = report["benches"]["teleop_video"]["result"]
     assert run["out"] == "$TMP/out" and run["files"] == ["$TMP/out/x"]
-    assert "$TMP" in report["benches"]["teleop_run"]["command"]
+    assert "$TMP" in report["benches"]["teleop_video"]["command"]
 
 
 def test_real_subprocesses_in_quick_mode(tmp_path):

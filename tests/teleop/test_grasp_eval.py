@@ -89,6 +89,22 @@ def test_an_untouched_object_fails_the_lift():
     assert not result["lift"]["success"] and not result["disturbance"]["success"]
 
 
+def test_the_control_without_force_tells_a_still_object_from_a_moving_one():
+    """Untouched, the object floats still with gravity off: it is at rest, yet every push
+    carries it away. Pushed out of the palm it sank into, it moves by itself."""
+    free = evaluate(_grasp_at([0.3, 0.3, 0.06, 1, 0, 0, 0]), duration=0.2)
+    assert free["disturbance"]["at_rest"]["held"]
+    assert free["disturbance"]["at_rest"]["shift_m"] < 0.002  # the arm settling a little
+    assert not any(d["held"] for d in free["disturbance"]["directions"].values())
+    frame, origin = reference_palm(load_robot("adroit"))
+    inside = origin + frame @ np.array([0.05, 0.0, 0.0])
+    pushed_out = evaluate(_grasp_at(np.r_[inside, 1, 0, 0, 0]), duration=0.5)
+    assert not pushed_out["disturbance"]["at_rest"]["held"]
+    assert pushed_out["disturbance"]["at_rest"]["shift_m"] >= 0.02 or (
+        pushed_out["disturbance"]["at_rest"]["turn_deg"] >= 15
+    )
+
+
 def test_the_disturbance_measures_the_object_in_the_palms_frame():
     from teleop.grasp_eval import _in_palm, _moved, _Setup
     from teleop.hands import PREFIX
@@ -281,6 +297,7 @@ def test_a_diverged_settle_fails_every_test_it_started(monkeypatch):
     assert "settle" in result["diverged"]
     assert result["q1"] == 0.0 and result["contacts"] == 0 and not result["lift"]["success"]
     assert not any(d["held"] for d in result["disturbance"]["directions"].values())
+    assert not result["disturbance"]["at_rest"]["held"]
     with pytest.raises(TeleopError, match="no grasps"):
         ge.summarise([])
 

@@ -290,11 +290,13 @@ def test_grasp_scores_are_summarised_over_the_scored_runs():
             "directions_held": ["+x", "+z", "-z"],
             "fingers_touching": ["thumb"],
             "penetration_mm": 3.0,
+            "at_rest": False,
         },
         _row("test", "mug", False, False),
     ]
     g = tr.summarise(rows)["grasp_eval"]
     assert (g["scored"], g["lift_passed"], g["disturbance_4_of_6"]) == (2, 1, 1)
+    assert g["under_4_not_at_rest"] == 1
     assert g["penetration_p95_mm"] == pytest.approx(2.9)
     assert g["directions_held"] == {"+x": 2, "-x": 1, "+y": 1, "-y": 1, "+z": 2, "-z": 2}
     assert g["fingers_touching"] == {"index": 1, "thumb": 2}
@@ -317,6 +319,7 @@ def test_a_lifted_run_is_scored_by_grasp_eval(tmp_path):
         "grasp_lift",
         "disturbance_held",
         "directions_held",
+        "at_rest",
         "fingers_touching",
         "penetration_mm",
     }
