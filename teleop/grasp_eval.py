@@ -500,6 +500,25 @@ def _in_palm(scene, palm: int) -> np.ndarray:
     return np.r_[xyz, quat]
 
 
+def _pushed(scene, palm: int, force: np.ndarray, duration: float) -> tuple[dict, str | None]:
+    """One disturbance: ``force`` on the object for ``duration`` s from the state now; its
+    outcome (held, the object's motion in the palm's frame and in the world, the palm's) and
+    why the simulation diverged (None)."""
+    before, world_before = _in_palm(scene, palm), scene.object_pose()
+    palm_before = scene.data.xpos[palm].copy()
+    why = _run_for(scene, duration, force)
+    shift, turn = _moved(before, _in_palm(scene, palm))
+    world_shift, _ = _moved(world_before, scene.object_pose())
+    ok = bool(why is None and np.isfinite(shift) and shift < MAX_SHIFT and turn < MAX_TURN_DEG)
+    return {
+        "held": ok,
+        "shift_m": round(shift, 4),
+        "turn_deg": round(turn, 2),
+        "world_shift_m": round(world_shift, 4),
+        "palm_shift_m": round(float(np.linalg.norm(scene.data.xpos[palm] - palm_before)), 4),
+    }, why
+
+
 def _lift_targets(setup: _Setup) -> np.ndarray:
     """Actuated targets that raise the palm frame by ``LIFT`` with the fingers kept."""
     import mink
@@ -586,38 +605,17 @@ def evaluate(grasp: Grasp, k: float = 10.0, duration: float = 2.0) -> dict:
     rise = float(s.object_pose()[2] - start_pose[2])
     lift_ok = bool(rise >= 0.8 * LIFT and s.contacts().count > 0 and "lift" not in diverged)
 
-    # disturbances: the object's motion in the palm's frame (the arm's servos give way too)
+    # disturbances: the object's motion in the palm's frame (the arm's servos give way too),
+    # and the control: the same time with no force
     outcomes = {}
     force = k * setup.mass * 9.81
     palm = s.model.body(PREFIX + setup.config.palm).id
-    for name, direction in DIRECTIONS.items():
+    for name, direction in (*DIRECTIONS.items(), ("at_rest", (0, 0, 0))):
         restore(gravity=False)
-        before, world_before = _in_palm(s, palm), s.object_pose()
-        palm_before = s.data.xpos[palm].copy()
-        why = _run_for(s, duration, force * np.asarray(direction, dtype=np.float64))
+        outcomes[name], why = _pushed(s, palm, force * np.asarray(direction, float), duration)
         if why is not None:
             diverged[name] = why
-        shift, turn = _moved(before, _in_palm(s, palm))
-        world_shift, _ = _moved(world_before, s.object_pose())
-        ok = bool(why is None and np.isfinite(shift) and shift < MAX_SHIFT and turn < MAX_TURN_DEG)
-        outcomes[name] = {
-            "held": ok,
-            "shift_m": round(shift, 4),
-            "turn_deg": round(turn, 2),
-            "world_shift_m": round(world_shift, 4),
-            "palm_shift_m": round(float(np.linalg.norm(s.data.xpos[palm] - palm_before)), 4),
-        }
-    # the control: the same time with no force
-    restore(gravity=False)
-    before = _in_palm(s, palm)
-    if (why := _run_for(s, duration)) is not None:
-        diverged["at_rest"] = why
-    shift, turn = _moved(before, _in_palm(s, palm))
-    at_rest = {
-        "held": bool(why is None and shift < MAX_SHIFT and turn < MAX_TURN_DEG),
-        "shift_m": round(shift, 4),
-        "turn_deg": round(turn, 2),
-    }
+    at_rest = outcomes.pop("at_rest")
     s.model.opt.gravity[:] = (0, 0, -9.81)
     if "settle" in diverged:  # every test started from a state MuJoCo reset: none counts
         lift_ok, q1, contacts, per_finger = False, 0.0, [], {}
