@@ -153,7 +153,16 @@ def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
             return {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise EstimatorError(f"{path}: no such file") from None
-    except (ValueError, OSError, zipfile.BadZipFile, EOFError) as e:
+    # NotImplementedError, RuntimeError: zipfile's answers to a compression method or zip
+    # version it lacks and to a member flagged as encrypted
+    except (
+        ValueError,
+        OSError,
+        zipfile.BadZipFile,
+        EOFError,
+        NotImplementedError,
+        RuntimeError,
+    ) as e:
         raise EstimatorError(f"{path}: not a readable .npz archive ({e})") from None
 
 

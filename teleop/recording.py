@@ -359,8 +359,16 @@ def _read_npz(path: Path, max_bytes: int) -> dict[str, object]:
                 return {k: _read_member(z, k, source) for k in keys}
     except FileNotFoundError:
         raise RecordingError(f"{source}: no such file or folder") from None
-    except (OSError, EOFError, ValueError, NotImplementedError, zipfile.BadZipFile) as e:
-        # NotImplementedError: zipfile's answer to a compression method or zip version it lacks.
+    except (
+        OSError,
+        EOFError,
+        ValueError,
+        NotImplementedError,
+        RuntimeError,
+        zipfile.BadZipFile,
+    ) as e:
+        # NotImplementedError: zipfile's answer to a compression method or zip version it
+        # lacks; RuntimeError: to a member flagged as encrypted
         raise RecordingError(f"{source}: not a readable .npz archive ({e})") from None
 
 
@@ -398,6 +406,7 @@ def _check_sizes(f, source: str, max_bytes: int) -> None:
                 EOFError,
                 ValueError,
                 NotImplementedError,
+                RuntimeError,
                 zipfile.BadZipFile,
                 zlib.error,
             ) as e:
@@ -423,6 +432,7 @@ def _read_member(z, key: str, source: str):
         ValueError,
         MemoryError,
         NotImplementedError,
+        RuntimeError,
         zipfile.BadZipFile,
         zlib.error,
     ) as e:

@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import io
 import zipfile
+import zlib
 from pathlib import Path
 from typing import Final
 
@@ -44,7 +45,15 @@ def mesh_parts(
         try:
             with np.load(cached, allow_pickle=False) as z:
                 return [Part("mesh", (0.0, 0.0, 0.0), vertices=z[k]) for k in sorted(z.files)]
-        except (OSError, ValueError, zipfile.BadZipFile):
+        except (  # a damaged cache file is made again
+            OSError,
+            ValueError,
+            EOFError,
+            NotImplementedError,
+            RuntimeError,
+            zipfile.BadZipFile,
+            zlib.error,
+        ):
             cached.unlink(missing_ok=True)
     mesh = load_mesh(path, target_extent, raw)
     hull = mesh.convex_hull

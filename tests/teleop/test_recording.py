@@ -767,6 +767,23 @@ def test_archive_of_a_newer_zip_version_is_one_line(tmp_path, saved_recording):
         load_recording(path)
 
 
+def test_archive_with_a_member_flagged_encrypted_is_one_line(tmp_path, saved_recording):
+    """zipfile raises RuntimeError for a member whose flags say it is encrypted (a damaged
+    byte can set the flag): still a RecordingError naming the file, and read_npz's error."""
+    from estimator.errors import EstimatorError
+    from estimator.io import read_npz
+
+    data = bytearray(saved_recording)
+    central = data.index(b"PK\x01\x02", data.index(b"PK\x01\x02") + 4)  # the second member
+    struct.pack_into("<H", data, central + 8, 1)  # general purpose flags: encrypted
+    path = tmp_path / "encrypted.npz"
+    path.write_bytes(bytes(data))
+    with pytest.raises(RecordingError, match=r"encrypted\.npz: .*encrypted"):
+        load_recording(path)
+    with pytest.raises(EstimatorError, match=r"encrypted\.npz: not a readable \.npz archive"):
+        read_npz(path)
+
+
 def test_object_poses_are_read_only_when_every_frame_has_a_pose():
     from teleop.recording import object_poses
 

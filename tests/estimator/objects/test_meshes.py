@@ -22,6 +22,25 @@ def test_a_concave_mesh_becomes_a_convex_decomposition(tmp_path):
     ) == len(obj.parts)
 
 
+@pytest.mark.parametrize("damage", ["truncated", "encrypted flag"])
+def test_a_damaged_cache_file_is_made_again(tmp_path, damage):
+    import struct
+
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "box.obj").write_text(BOX_OBJ)
+    first = ObjectLibrary.from_folder(tmp_path / "meshes", cache_dir=tmp_path / "cache")
+    (cached,) = (tmp_path / "cache").glob("*.npz")
+    data = bytearray(cached.read_bytes())
+    if damage == "truncated":
+        data = data[: len(data) // 2]
+    else:  # a member whose flags say it is encrypted: zipfile refuses it with RuntimeError
+        struct.pack_into("<H", data, data.index(b"PK\x01\x02") + 8, 1)
+    cached.write_bytes(bytes(data))
+    again = ObjectLibrary.from_folder(tmp_path / "meshes", cache_dir=tmp_path / "cache")
+    assert np.allclose(again.get("box").parts[0].vertices, first.get("box").parts[0].vertices)
+    assert cached.read_bytes() != bytes(data)  # written anew
+
+
 TETRAHEDRON_FACES = "f 1 2 3\nf 1 2 4\nf 1 3 4\nf 2 3 4\n"
 BAD_MESHES = {
     "text.obj": ("this is no mesh\n", "empty mesh"),
