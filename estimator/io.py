@@ -18,6 +18,7 @@ import os
 import re
 import tempfile
 import zipfile
+import zlib
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -138,6 +139,20 @@ def load_weights_only(path: str | os.PathLike, what: str):
         ) from None
 
 
+# What reading a damaged or foreign .npz (zip) archive raises: zipfile's NotImplementedError for
+# a compression method or zip version it lacks, its RuntimeError for a member flagged as
+# encrypted, zlib's error for a corrupt stream, numpy's ValueError for a bad array header.
+ARCHIVE_ERRORS = (
+    OSError,
+    EOFError,
+    ValueError,
+    NotImplementedError,
+    RuntimeError,
+    zipfile.BadZipFile,
+    zlib.error,
+)
+
+
 def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """Load an .npz fully, never unpickling; errors name the file."""
     path = Path(path)
@@ -153,16 +168,7 @@ def read_npz(path: str | os.PathLike) -> dict[str, np.ndarray]:
             return {k: z[k] for k in z.files}
     except FileNotFoundError:
         raise EstimatorError(f"{path}: no such file") from None
-    # NotImplementedError, RuntimeError: zipfile's answers to a compression method or zip
-    # version it lacks and to a member flagged as encrypted
-    except (
-        ValueError,
-        OSError,
-        zipfile.BadZipFile,
-        EOFError,
-        NotImplementedError,
-        RuntimeError,
-    ) as e:
+    except ARCHIVE_ERRORS as e:
         raise EstimatorError(f"{path}: not a readable .npz archive ({e})") from None
 
 
@@ -179,6 +185,7 @@ def ensure_writable_dir(path: str | os.PathLike) -> Path:
 
 
 __all__ = [
+    "ARCHIVE_ERRORS",
     "atomic_write",
     "ensure_writable_dir",
     "read_npz",

@@ -49,7 +49,6 @@ import math
 import os
 import sys
 import zipfile
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn
@@ -60,7 +59,7 @@ from PIL import Image
 from estimator.camera import Intrinsics
 from estimator.cli import ArgumentParser, one_line
 from estimator.errors import EstimatorError
-from estimator.io import write_npz
+from estimator.io import ARCHIVE_ERRORS, write_npz
 from teleop import TeleopError, is_finite_number
 
 if TYPE_CHECKING:
@@ -359,16 +358,7 @@ def _read_npz(path: Path, max_bytes: int) -> dict[str, object]:
                 return {k: _read_member(z, k, source) for k in keys}
     except FileNotFoundError:
         raise RecordingError(f"{source}: no such file or folder") from None
-    except (
-        OSError,
-        EOFError,
-        ValueError,
-        NotImplementedError,
-        RuntimeError,
-        zipfile.BadZipFile,
-    ) as e:
-        # NotImplementedError: zipfile's answer to a compression method or zip version it
-        # lacks; RuntimeError: to a member flagged as encrypted
+    except ARCHIVE_ERRORS as e:
         raise RecordingError(f"{source}: not a readable .npz archive ({e})") from None
 
 
@@ -401,15 +391,7 @@ def _check_sizes(f, source: str, max_bytes: int) -> None:
                             f".npy format version {version[0]}.{version[1]} is "
                             "not read (1.0 or 2.0)",
                         )
-            except (
-                OSError,
-                EOFError,
-                ValueError,
-                NotImplementedError,
-                RuntimeError,
-                zipfile.BadZipFile,
-                zlib.error,
-            ) as e:
+            except ARCHIVE_ERRORS as e:
                 _fail(source, key, f"cannot be read ({e})")
             nbytes = math.prod(shape) * dtype.itemsize
             total += nbytes
@@ -426,16 +408,7 @@ def _check_sizes(f, source: str, max_bytes: int) -> None:
 def _read_member(z, key: str, source: str):
     try:
         return z[key]
-    except (
-        OSError,
-        EOFError,
-        ValueError,
-        MemoryError,
-        NotImplementedError,
-        RuntimeError,
-        zipfile.BadZipFile,
-        zlib.error,
-    ) as e:
+    except (MemoryError, *ARCHIVE_ERRORS) as e:
         # Object arrays land here: np.load refuses to unpickle them with ValueError.
         _fail(source, key, f"cannot be read ({e})")
 

@@ -13,8 +13,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import zipfile
-import zlib
 from pathlib import Path
 from typing import Final
 
@@ -22,7 +20,7 @@ import numpy as np
 import trimesh
 
 from estimator.errors import EstimatorError
-from estimator.io import write_npz
+from estimator.io import ARCHIVE_ERRORS, write_npz
 from estimator.objects.parts import Part
 from estimator.resources import cache_path
 
@@ -45,15 +43,7 @@ def mesh_parts(
         try:
             with np.load(cached, allow_pickle=False) as z:
                 return [Part("mesh", (0.0, 0.0, 0.0), vertices=z[k]) for k in sorted(z.files)]
-        except (  # a damaged cache file is made again
-            OSError,
-            ValueError,
-            EOFError,
-            NotImplementedError,
-            RuntimeError,
-            zipfile.BadZipFile,
-            zlib.error,
-        ):
+        except ARCHIVE_ERRORS:  # a damaged cache file is made again
             cached.unlink(missing_ok=True)
     mesh = load_mesh(path, target_extent, raw)
     hull = mesh.convex_hull
