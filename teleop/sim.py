@@ -172,15 +172,7 @@ class RobotScene:
             for b in bodies
         }
         self._robot_geoms = np.isin(m.geom_bodyid, robot_bodies)
-        self._robot_dofs = np.array(
-            [
-                m.jnt_dofadr[j] + k
-                for j in range(m.njnt)
-                if m.jnt_bodyid[j] in robot_bodies
-                for k in range({0: 6, 1: 3}.get(int(m.jnt_type[j]), 1))
-            ],
-            dtype=int,
-        )
+        self._robot_dofs = np.flatnonzero(np.isin(m.dof_bodyid, robot_bodies))
         # actuated joints: the IK model's qpos address -> ctrl
         self.actuated = []
         for a in range(m.nu):

@@ -69,6 +69,7 @@ and settings (checkpoint, separation, ``shape_confidence``, ``contact_snap``,
 
 from __future__ import annotations
 
+import hashlib
 import json
 import sys
 import tempfile
@@ -361,16 +362,12 @@ def _key(recording: Path) -> str:
 
 def _digest(path: Path) -> str:
     """The SHA-256 of a file (a recording, a hand's TOML), in hex."""
-    import hashlib
-
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _hand_digest(config) -> str:
     """The SHA-256 of a hand's TOML and of the MJCF files it is built from
     (``HandConfig.model_files``), in hex: an edited TOML or MJCF is another hand."""
-    import hashlib
-
     h = hashlib.sha256()
     for path in (config.source, *config.model_files):
         h.update(_digest(path).encode())
@@ -396,8 +393,6 @@ def object_recordings(
 ) -> tuple[list[Path], dict[Path, Path], list[dict]]:
     """The recordings of each folder of meshes (module docstring), each recording's mesh,
     and per folder its coverage (folder, meshes, recorded)."""
-    import hashlib
-
     from estimator.objects import mesh_name
     from estimator.resources import cache_path
     from teleop.record_synthetic import SEARCH_VERSION, record_folder

@@ -580,13 +580,11 @@ class GraspImitationEnv(gymnasium.Env):
             raise TeleopError(
                 f"options['object'] = {name!r}: no such object in {self._kwargs['objects']!r}"
             )
-        pose = _option_vector(options, "object_pose", 7, "world xyz + wxyz quaternion (non-zero)")
+        what = "world xyz + wxyz quaternion (non-zero)"
+        pose = _option_vector(options, "object_pose", 7, what)
         if pose is not None:
             if np.linalg.norm(pose[3:]) < 1e-6:
-                raise TeleopError(
-                    "options['object_pose'] must be 7 finite numbers, world xyz "
-                    "+ wxyz quaternion (non-zero)"
-                )
+                raise TeleopError(f"options['object_pose'] must be 7 finite numbers, {what}")
             pose = np.r_[pose[:3], pose[3:] / np.linalg.norm(pose[3:])]
         start = _option_vector(
             options,
