@@ -132,8 +132,14 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     turns the cloud about that axis so that its principal direction in the image plane is +x,
     the sign chosen so that the cloud's third moment along x is positive (HandPointNet's
     oriented-box idea, reduced to the one angle the camera cannot see): a hand seen at any roll
-    arrives at the network in about the same orientation. Computed in float64.
+    arrives at the network in about the same orientation. Computed in float64; a single cloud
+    on the CPU (the teleop loop's case) by ``canonical_frame``, the same frame in numpy.
     """
+    if points.shape[0] == 1 and points.device.type == "cpu" and not points.requires_grad:
+        c, r = canonical_frame(points[0].numpy())
+        return torch.from_numpy(c[None]).to(points.dtype), torch.from_numpy(r[None]).to(
+            points.dtype
+        )
     p = points.double()
     centroid = p.mean(dim=1)
     d = centroid / centroid.norm(dim=1, keepdim=True)
@@ -156,6 +162,27 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     one = torch.ones_like(cos)
     roll = torch.stack([cos, sin, zero, -sin, cos, zero, zero, zero, one], 1).reshape(-1, 3, 3)
     return centroid.to(points.dtype), (roll @ to_axis).to(points.dtype)
+
+
+def canonical_frame(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``canonical_frames`` of one cloud (N, 3) in numpy: its centroid (3,) and rotation (3, 3),
+    float64. The teleop loop normalises two clouds a frame (the mask's and the pose network's),
+    and on one cloud this takes a sixth of the batched version's time."""
+    p = np.asarray(points, dtype=np.float64)
+    centroid = p.mean(axis=0)
+    d = centroid / np.linalg.norm(centroid)
+    v = np.array([d[1], -d[0], 0.0])  # d x z
+    vx = np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+    to_axis = np.eye(3) + vx + vx @ vx / max(1.0 + d[2], 1e-12)
+    q = (p - centroid) @ to_axis.T
+    xx, yy, xy = (q[:, 0] ** 2).mean(), (q[:, 1] ** 2).mean(), (q[:, 0] * q[:, 1]).mean()
+    theta = 0.5 * np.arctan2(2 * xy, xx - yy)  # principal direction in the image plane
+    along = q[:, 0] * np.cos(theta) + q[:, 1] * np.sin(theta)
+    if (along**3).mean() < 0:
+        theta += np.pi
+    cos, sin = np.cos(theta), np.sin(theta)
+    roll = np.array([[cos, sin, 0.0], [-sin, cos, 0.0], [0.0, 0.0, 1.0]])
+    return centroid, roll @ to_axis
 
 
 def normalize_batch(points: torch.Tensor, *others: torch.Tensor | None):
@@ -182,8 +209,7 @@ def normalize(
     if n is not None:
         points = points[sample_indices(len(points), n, rng or np.random.default_rng(0))]
     if canonical:
-        c, r = canonical_frames(torch.from_numpy(points[None]))
-        centroid, rotation = c[0].numpy(), r[0].numpy()
+        centroid, rotation = canonical_frame(points)
     else:
         centroid, rotation = points.mean(axis=0), np.eye(3)
     net = UNITS_PER_METRE * (points - centroid) @ rotation.T
@@ -195,6 +221,7 @@ __all__ = [
     "CropConfig",
     "HandPoints",
     "NormalizedCloud",
+    "canonical_frame",
     "canonical_frames",
     "crop_box",
     "find_hand_center",

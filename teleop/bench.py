@@ -15,7 +15,8 @@ Written:
                model, platform, load average before and after, package versions, thread
                variables), ``date`` (UTC), ``commit``, ``command``, ``seconds``, ``benches``
                (per bench: its ``command``, ``ok``, ``seconds``, and its full JSON,
-               ``result``, or its one-line ``error``; the bench's temporary folder written
+               ``result``, or its one-line ``error``; a repeated bench's first figure in
+               each run, ``runs``; the bench's temporary folder written
                ``$TMP``), ``figures`` and ``ratios`` (flat
                lists: ``name``, ``label``, ``value``, ``unit``, ``target``, ``comparison``
                ``>=``/``<=``, ``met``, ``source`` command, and ``error`` when it failed)
@@ -30,10 +31,11 @@ written, and the command exits 1. Unmet targets are reported, not failures: exit
 
 The settings are the benches' own defaults where README's figures were measured with them
 (synth: 1000 clean and 1000 interacting samples, end to end; the 600-frame retargeting stream),
-shorter timing windows elsewhere. Most of the time goes to the ``paper`` preset's two training
-steps and the interacting samples: 5 minutes on the project's 2-core machine with a training
-run on one core, less idle. Measure on an idle machine: the report's load average before and
-after shows whether it was.
+shorter timing windows elsewhere. The teleop loop's rate is the median of three runs of the
+demo (``Bench.repeats``): one run of its 96 frames is under 2 s. Most of the time goes to the
+``paper`` preset's two training steps and the interacting samples: 5 minutes on the project's
+2-core machine with a training run on one core, less idle. Measure on an idle machine: the
+report's load average before and after shows whether it was.
 ``--quick`` runs every bench with tiny sample counts (and the teleop run without video, on the
 recording's true joints): a check that the pipeline works, not figures to compare.
 """
@@ -82,13 +84,16 @@ class Spec:
 @dataclass(frozen=True)
 class Bench:
     """A benchmark: its command (``python -m`` + ``args``, ``quick`` under ``--quick``; shell
-    words), the figures its JSON holds and its ratios (figures with no target)."""
+    words), the figures its JSON holds and its ratios (figures with no target). A bench of
+    ``repeats`` > 1 (a timing over one short run) runs its command that many times, and its
+    JSON is the run with the median first figure (``median_run``); ``--quick`` runs it once."""
 
     name: str
     args: str
     quick: str
     figures: tuple[Spec, ...]
     ratios: tuple[Spec, ...] = ()
+    repeats: int = 1
 
     def argv(self, quick: bool = False) -> list[str]:
         return shlex.split(self.quick if quick else self.args)
@@ -174,7 +179,7 @@ BENCHES = (
         ),
     ),
     # the loop's target holds without video: rendering beside it takes the cores it runs on
-    Bench(
+    Bench(  # 96 frames, under 2 s: one run is at the mercy of the host's busiest second
         "teleop_loop",
         f"teleop.run --input {DEMO} --out {OUT_DIR} --overwrite --quiet --no-video",
         f"teleop.run --input {DEMO} --out {OUT_DIR} --overwrite --quiet --no-video --source truth",
@@ -187,6 +192,7 @@ BENCHES = (
                 ">=",
             ),
         ),
+        repeats=3,
     ),
     Bench(
         "teleop_video",
@@ -261,6 +267,23 @@ def _lookup(result: dict, key: str):
             raise KeyError(key)
         value = value[part]
     return value
+
+
+def _lookup_or_none(result: dict, key: str):
+    try:
+        return _lookup(result, key)
+    except KeyError:
+        return None
+
+
+def median_run(runs: list[dict], key: str) -> dict:
+    """Of the JSON of repeated runs, the one whose figure at ``key`` is the median (the lower
+    median of an even count); the first run when any lacks a number there."""
+    values = [_lookup_or_none(r, key) for r in runs]
+    if not all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
+        return runs[0]
+    order = sorted(range(len(runs)), key=lambda i: values[i])
+    return runs[order[(len(runs) - 1) // 2]]
 
 
 def met(value: float | None, target: float | None, comparison: str | None) -> bool | None:
@@ -414,8 +437,11 @@ def run_all(
             result, error = None, None
             t0 = time.perf_counter()
             try:
-                result = _placeholder(run_bench(argv, timeout), tmp)
+                runs = [run_bench(argv, timeout) for _ in range(1 if quick else bench.repeats)]
+                result = _placeholder(median_run(runs, bench.figures[0].key), tmp)
                 entry.update(ok=True, result=result)
+                if len(runs) > 1:
+                    entry["runs"] = [_lookup_or_none(r, bench.figures[0].key) for r in runs]
             except BenchFailed as e:
                 error = _placeholder(str(e), tmp)
                 entry.update(ok=False, error=error)

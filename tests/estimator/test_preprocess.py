@@ -1,11 +1,14 @@
 import numpy as np
 import pytest
+import torch
 
 from estimator.camera import SYNTHHANDS
 from estimator.errors import EstimatorError
 from estimator.preprocess import (
     UNITS_PER_METRE,
     CropConfig,
+    canonical_frame,
+    canonical_frames,
     crop_box,
     find_hand_center,
     hand_points,
@@ -92,6 +95,24 @@ def test_normalize_is_the_same_for_any_roll_about_the_viewing_ray():
         r = np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
         b = normalize(((pts - c) @ r.T + c).astype(np.float32))
         np.testing.assert_allclose(a.points, b.points, atol=1e-5)
+
+
+def test_one_cloud_has_the_batched_frame():
+    """A single cloud's frame (numpy) is the batch's (torch), and the network's input is the
+    same to the last float32 bit."""
+    rng = np.random.default_rng(3)
+    clouds = rng.normal(size=(6, 500, 3)) * [0.05, 0.03, 0.02] + [0.15, -0.1, 0.55]
+    clouds[:3, :50, 1] -= 0.05  # some clouds lopsided the other way along their principal axis
+    clouds = clouds.astype(np.float32)
+    centroids, rotations = canonical_frames(torch.from_numpy(clouds).double())
+    for cloud, c, r in zip(clouds, centroids.numpy(), rotations.numpy(), strict=True):
+        one_c, one_r = canonical_frame(cloud)
+        np.testing.assert_allclose(one_c, c, rtol=0, atol=1e-14)
+        np.testing.assert_allclose(one_r, r, rtol=0, atol=1e-13)
+        batch = (UNITS_PER_METRE * (cloud - c) @ r.T).astype(np.float32)
+        assert np.array_equal(normalize(cloud).points, batch)
+        single = canonical_frames(torch.from_numpy(cloud[None]))  # its own path: the same
+        np.testing.assert_allclose(single[1][0].numpy(), r, atol=1e-6)
 
 
 def test_normalize_samples_with_replacement_only_when_short():

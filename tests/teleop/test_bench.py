@@ -90,7 +90,7 @@ def test_report_schema_targets_and_one_section_after_two_runs(tmp_path, fake_run
     first = md.read_text()
     md.write_text(first + "\n## Kept after\n\nme too\n")
     assert tb.main(argv) == 0
-    assert len(calls) == 2 * len(tb.BENCHES)
+    assert len(calls) == 2 * sum(b.repeats for b in tb.BENCHES)
 
     report = json.loads(out.read_text())
     m = report["machine"]
@@ -169,6 +169,37 @@ def test_the_report_names_the_temporary_folder_only_as_tmp(fake_runs, monkeypatc
     run = report["benches"]["teleop_video"]["result"]
     assert run["out"] == "$TMP/out" and run["files"] == ["$TMP/out/x"]
     assert "$TMP" in report["benches"]["teleop_video"]["command"]
+
+
+def test_a_repeated_bench_reports_its_median_run(monkeypatch):
+    loop = next(b for b in tb.BENCHES if b.name == "teleop_loop")
+    assert loop.repeats == 3 and loop.figures[0].key == "loop_fps"
+    rates = iter([71.0, 48.0, 66.0])
+
+    def run_bench(argv, timeout):
+        rate = next(rates, None)
+        if rate is None:
+            raise tb.BenchFailed("exit status 1")
+        return {"loop_fps": rate, "frames": 96}
+
+    monkeypatch.setattr(tb, "run_bench", run_bench)
+    report = tb.run_all((loop,), progress=False)
+    entry = report["benches"]["teleop_loop"]
+    assert entry["runs"] == [71.0, 48.0, 66.0] and entry["result"]["loop_fps"] == 66.0
+    assert report["figures"][0]["value"] == 66.0 and report["figures"][0]["met"] is True
+    # one failed run fails the bench; quick mode runs it once
+    rates = iter([70.0])
+    failed = tb.run_all((loop,), progress=False)["benches"]["teleop_loop"]
+    assert not failed["ok"] and failed["error"] == "exit status 1"
+    rates = iter([70.0])
+    quick = tb.run_all((loop,), quick=True, progress=False)["benches"]["teleop_loop"]
+    assert quick["ok"] and "runs" not in quick
+
+
+def test_median_run_of_even_counts_and_missing_figures():
+    runs = [{"a": {"b": v}} for v in (3.0, 1.0, 4.0, 2.0)]
+    assert tb.median_run(runs, "a.b") == {"a": {"b": 2.0}}  # the lower median
+    assert tb.median_run([{"a": 1.0}, {}], "a") == {"a": 1.0}  # no number: the first run
 
 
 def test_real_subprocesses_in_quick_mode(tmp_path):
