@@ -120,6 +120,7 @@ from teleop.perception import (
     SHAPE_CONFIDENCE,
     EstimateSettings,
 )
+from teleop.sim import NOSLIP_ITERATIONS
 from teleop.snap import MAX_SHIFT, raised
 
 # The robot's start at the hand's first pose (``_Stages._start``): the IK's iterations and step
@@ -241,6 +242,7 @@ class _Stages:
         grip: bool,
         obj,
         palm_clearance: float = CLEARANCE,
+        noslip: int = NOSLIP_ITERATIONS,
     ):
         from teleop.grip import Grip
         from teleop.hands import load_robot, robot_with_object
@@ -259,7 +261,8 @@ class _Stages:
                 intr, rec.camera_to_world, estimate.checkpoint, estimate.separation
             )
         )
-        self.scene = RobotScene(hand, obj, first_object_pose(rec.meta) if obj is not None else None)
+        pose = first_object_pose(rec.meta) if obj is not None else None
+        self.scene = RobotScene(hand, obj, pose, noslip=noslip)
         robot = load_robot(hand)
         # the hand's palm kept off the object by the IK until the grip engages
         self.keep_off = robot.config.retarget.palm_margin > 0 and obj is not None
@@ -386,11 +389,13 @@ def _run(
     grip: bool = True,
     obj=None,
     palm_clearance: float = CLEARANCE,
+    noslip: int = NOSLIP_ITERATIONS,
 ) -> dict:
     """The stages of the module docstring over ``rec``, into ``folder``, the estimate read
     with ``estimate`` (when ``source`` is ``"estimate"``); the metrics. ``obj``:
     the object (``estimator.objects.SynthObject``) when the caller has it, instead of the one
-    the recording (or ``object_mesh``) names."""
+    the recording (or ``object_mesh``) names; ``noslip``: the physics' no-slip pass
+    (``teleop.sim``)."""
     from estimator.camera import transform_points
     from teleop.grip import ContactPlaces
     from teleop.recording import object_poses, recorded_object
@@ -399,7 +404,7 @@ def _run(
 
     fps = rec.fps or 30.0
     obj = obj if obj is not None else recorded_object(rec.meta, object_mesh)
-    stages = _Stages(rec, hand, source, estimate, min_confidence, grip, obj, palm_clearance)
+    stages = _Stages(rec, hand, source, estimate, min_confidence, grip, obj, palm_clearance, noslip)
     scene, retargeter = stages.scene, stages.retargeter
     human_poses = object_poses(rec.meta, rec.frames) if rec.joints is not None else None
     places = ContactPlaces(obj) if obj is not None and human_poses is not None else None
@@ -459,8 +464,9 @@ def _run(
 
 def lifts(rec, obj, hand: str) -> bool:
     """Whether ``hand`` driven by ``rec``'s true joints lifts ``obj`` (``grasp_success``):
-    the loop of ``run`` without video, keeping nothing, and without the palm clearance: the
-    recordings' own hand has the human's palm, and the recordings a seed makes stay the same."""
+    the loop of ``run`` without video, keeping nothing, and without the palm clearance (the
+    recordings' own hand has the human's palm) or the no-slip pass (``teleop.sim``): the
+    recordings a seed makes stay the files that the seeded set's version was made as."""
     with tempfile.TemporaryDirectory() as folder:
         metrics = _run(
             rec,
@@ -473,6 +479,7 @@ def lifts(rec, obj, hand: str) -> bool:
             False,
             obj=obj,
             palm_clearance=0.0,
+            noslip=0,
         )
     return bool(metrics["grasp_success"])
 

@@ -10,6 +10,15 @@ are driven correctly. The robot's bodies are gravity-compensated (``body_gravcom
 servos have ``[sim]``'s stiffness and force limit, and ``finger_servos`` (``FingerServos``) moves
 them towards ``[grip]``'s while the grip presses (``teleop.run`` sets its level every frame).
 
+The scene runs MuJoCo's no-slip pass (``noslip``: ``NOSLIP_ITERATIONS`` iterations of its
+``noslip_iterations`` option after the main solver). MuJoCo's contacts are soft: under a steady
+tangential load a contact inside its friction cone still drifts, and in a grasp that drift is
+the held object creeping out of the fingers (a 566 g box pushed with 55 N crept past 2 cm in
+0.2 s between fingers pressing it with 83 N at a friction of 1.5). The pass removes the drift
+and keeps each contact's force inside its cone: an object pushed harder than its friction holds
+slides as it would without it (``tests/teleop/test_sim.py``). It is friction made static, not
+glue: nothing holds an object that its contacts' forces cannot.
+
 A diverged simulation is one that MuJoCo itself found unstable (a NaN, infinite or huge
 ``qpos``, ``qvel`` or ``qacc``: MuJoCo then resets the data to the model's defaults, a finite
 state the simulation never reached), a state that is not finite, a degree of freedom faster than
@@ -42,6 +51,10 @@ OBJECT_BODY = "object"
 OBJECT_COLLISION = 0b111  # collides with the table and with every robot's geoms
 MAX_OBJECT_SPEED = 5.0  # m/s
 MAX_JOINT_SPEED = 1000.0  # rad/s or m/s, any degree of freedom; full-range random actions reach 50
+# The no-slip pass's iterations (module docstring). Of the seeded set's 96 grasp recordings,
+# truth-driven (RESULTS.md "Grasp transfer on the seeded set"), quad16 lifted 71 and held 33 of
+# them against 4 of grasp_eval's 6 pushes without it, 72 and 49 at 2 iterations, 70 and 51 at 5.
+NOSLIP_ITERATIONS = 5
 # The warnings with which mj_step resets an unstable simulation to the model's defaults.
 UNSTABLE = (
     mujoco.mjtWarning.mjWARN_BADQPOS,
@@ -139,10 +152,12 @@ class RobotScene:
         object_pose: np.ndarray | None = None,
         settle: float = 0.3,
         spec: mujoco.MjSpec | None = None,
+        noslip: int = NOSLIP_ITERATIONS,
     ):
         """``hand``: a name, a TOML path or a loaded ``HandConfig``; ``spec``: the hand's
         ``build_scene_spec(config)``, to build on (it is changed; pass a copy): a caller that
-        builds many scenes of one hand parses and compiles the hand once."""
+        builds many scenes of one hand parses and compiles the hand once; ``noslip``: the
+        no-slip pass's iterations (module docstring; 0: none)."""
         config = hand if isinstance(hand, HandConfig) else load_hand(hand)
         if spec is None:
             spec = build_scene_spec(config)
@@ -157,6 +172,7 @@ class RobotScene:
                 body.gravcomp = 1.0
         self.robot: RobotHand = robot_from_spec(config, spec)
         m = self.model = self.robot.model
+        m.opt.noslip_iterations = noslip
         self.data = mujoco.MjData(m)
         self.object = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, OBJECT_BODY)
         self.object_qpos: int | None = None  # qpos address of the object's free joint

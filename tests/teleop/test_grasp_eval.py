@@ -98,7 +98,9 @@ def test_the_control_without_force_tells_a_still_object_from_a_moving_one():
     assert not any(d["held"] for d in free["disturbance"]["directions"].values())
     frame, origin = reference_palm(load_robot("adroit"))
     inside = origin + frame @ np.array([0.05, 0.0, 0.0])
-    pushed_out = evaluate(_grasp_at(np.r_[inside, 1, 0, 0, 0]), duration=0.5)
+    # 2 cm deep, it is pushed out along the palm's normal: 3 cm and 57 degrees in 2 s (the
+    # physics' no-slip pass keeps it from sliding off sideways, as it did at once without it)
+    pushed_out = evaluate(_grasp_at(np.r_[inside, 1, 0, 0, 0]), duration=2.0)
     assert not pushed_out["disturbance"]["at_rest"]["held"]
     assert pushed_out["disturbance"]["at_rest"]["shift_m"] >= 0.02 or (
         pushed_out["disturbance"]["at_rest"]["turn_deg"] >= 15

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from estimator.objects import ObjectLibrary
-from teleop.sim import MAX_JOINT_SPEED, RobotScene
+from teleop.sim import MAX_JOINT_SPEED, NOSLIP_ITERATIONS, RobotScene
 
 
 @pytest.fixture(scope="module")
@@ -110,3 +110,39 @@ def test_the_robot_starts_at_rest_where_it_touches_nothing():
     home = in_palm.data.qpos.copy()
     assert not in_palm.start_at(targets)
     assert in_palm.data.qpos == pytest.approx(home)
+
+
+def _pushed_box(noslip: int, share: float) -> float:
+    """How far (m) a flat box resting on the table slides in 1 s under a horizontal force of
+    ``share`` times what its friction holds (mu m g, mu = 1), with ``noslip`` iterations."""
+    import mujoco
+
+    from estimator.resources import scene_path
+
+    spec = mujoco.MjSpec.from_file(str(scene_path("table.xml")))
+    box = ObjectLibrary.procedural().get("box_001")  # 8.6 x 5.6 x 3.2 cm: it slides, not tips
+    box.add_to_spec(spec, "object").pos = [0.0, 0.0, 0.03]
+    m = spec.compile()
+    m.opt.noslip_iterations = noslip
+    d = mujoco.MjData(m)
+    body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "object")
+    mujoco.mj_step(m, d, nstep=500)  # settled
+    start = d.xipos[body].copy()
+    d.xfrc_applied[body, 0] = share * 1.0 * m.body_subtreemass[body] * 9.81
+    mujoco.mj_step(m, d, nstep=int(1.0 / m.opt.timestep))
+    return float(np.linalg.norm(d.xipos[body] - start))
+
+
+def test_the_noslip_pass_stops_creep_and_keeps_the_friction_limit():
+    """Friction made static, not glue: under 0.8 of its friction limit the box creeps less
+    with the pass; over it, it slides as far as without."""
+    creep, creep_without = _pushed_box(NOSLIP_ITERATIONS, 0.8), _pushed_box(0, 0.8)
+    assert creep < 1e-4 and creep < creep_without / 3
+    slid, slid_without = _pushed_box(NOSLIP_ITERATIONS, 1.2), _pushed_box(0, 1.2)
+    assert slid > 0.5 and abs(slid - slid_without) < 0.05 * slid_without
+
+
+def test_the_robot_scene_runs_the_noslip_pass_unless_told_not_to():
+    obj = ObjectLibrary.procedural().get("mug_001")
+    assert RobotScene("adroit", obj).model.opt.noslip_iterations == NOSLIP_ITERATIONS > 0
+    assert RobotScene("adroit", obj, noslip=0).model.opt.noslip_iterations == 0
