@@ -147,12 +147,12 @@ def _angle(a: np.ndarray, b: np.ndarray) -> float:
 def _rests(obj, pos: np.ndarray, quat: np.ndarray, seconds: float) -> bool:
     """Whether ``obj`` set down at ``pos``, ``quat`` on the table of ``scenes/table.xml`` (the
     robot scene's world: its physics options and table, without the robot scene's no-slip pass,
-    ``teleop.sim``, so that the recordings of a seed stay the same files) stays put for ``seconds`` (moving under
-    1 cm, turning under 8 degrees), and does not fall when nudged (``REST_NUDGE`` rad/s about
-    the object's own x and then y axis as it is set down, the free joint's angular velocity:
-    its centre never sinks ``REST_DROP`` below where it rested). A pose balanced on an edge or
-    a tip falls at the nudge; a ball rolls but does not fall. For an object set down on its
-    side one of the two axes is vertical, so that nudge only spins it."""
+    ``teleop.sim``, so that the recordings of a seed stay the same files) stays put for
+    ``seconds`` (moving under 1 cm, turning under 8 degrees), and does not fall when nudged
+    (``REST_NUDGE`` rad/s about the object's own x and then y axis as it is set down, the free
+    joint's angular velocity: its centre never sinks ``REST_DROP`` below where it rested). A
+    pose balanced on an edge or a tip falls at the nudge; a ball rolls but does not fall. For an
+    object set down on its side one of the two axes is vertical, so that nudge only spins it."""
     from estimator.resources import scene_path
 
     spec = mujoco.MjSpec.from_file(str(scene_path("table.xml")))
