@@ -22,7 +22,8 @@ code. Its tables:
                (default 1: the robot touches where the human touched; ``"scale"``: as the
                rest); task weights, pinch distances, velocity limit, iterations per frame;
                ``palm_margin`` (m, default 0: off): in the teleop loop, the IK keeps the palm
-               body this far from the object until the grip engages.
+               body this far from the object until the grip engages; ``finger_margin`` (m,
+               default 0: off) the same for the finger bodies of ``[collision.fingers]``.
 ``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
                the palm body in simulation, where the MJCF's are too weak to hold an object;
                ``arm_kp_scale``: a factor on the stiffness of the servos on the palm body and
@@ -98,7 +99,7 @@ FRAME_JOINTS = ("wrist", "index_mcp", "little_mcp")
 SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 SKIN_FRICTION = (0.5, 1.5)  # sim.skin_friction: the range of a real pad's sliding friction
 MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
-MAX_PALM_MARGIN = 0.05  # m, retarget.palm_margin
+MAX_PALM_MARGIN = 0.05  # m, retarget.palm_margin and finger_margin
 # The palm frame of a hand at work over the table, which the shipped hands are mounted for at
 # their reference pose: x (towards the fingers) along world +y, y along +x, z (out of the palm)
 # down (``teleop.retarget.bench``'s mount check).
@@ -127,6 +128,8 @@ class RetargetSettings:
     # m: in the teleop loop, the least distance the IK keeps between the palm body's collision
     # geoms and the object until the grip engages (0: none; ``teleop.retarget``)
     palm_margin: float = 0.0
+    # m: the same for the bodies of ``[collision.fingers]`` (0: none)
+    finger_margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -463,12 +466,13 @@ def _parse_retarget(where: Path, table: dict, keypoints: dict[int, str]) -> Reta
     for key, value in rt.items():
         if not is_finite_number(value) or value < 0:
             raise _fail(where, f"retarget.{key} must be a number >= 0, got {value!r}")
-    if rt.get("palm_margin", 0.0) > MAX_PALM_MARGIN:
-        raise _fail(
-            where,
-            f"retarget.palm_margin must be at most {MAX_PALM_MARGIN} m (a palm kept farther "
-            f"off cannot reach what its fingers grasp), got {rt['palm_margin']!r}",
-        )
+    for key in ("palm_margin", "finger_margin"):
+        if rt.get(key, 0.0) > MAX_PALM_MARGIN:
+            raise _fail(
+                where,
+                f"retarget.{key} must be at most {MAX_PALM_MARGIN} m (a hand kept farther "
+                f"off cannot reach what it grasps), got {rt[key]!r}",
+            )
     return RetargetSettings(
         scale=None if scale is None else float(scale),
         tip_scale=None if tip_scale is None else float(tip_scale),

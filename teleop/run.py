@@ -25,7 +25,7 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    grip presses and the object is carried, the estimated hand's shape is low-passed with time
    constant ``--carry-smoothing`` seconds, its place not: ``teleop.carry``; a hand with
    ``[retarget] palm_margin`` has the IK keep its palm that far off the simulated object
-   until the grip engages); where
+   until the grip engages, and one with ``finger_margin`` its fingers); where
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
@@ -265,7 +265,8 @@ class _Stages:
         self.scene = RobotScene(hand, obj, pose, noslip=noslip)
         robot = load_robot(hand)
         # the hand's palm kept off the object by the IK until the grip engages
-        self.keep_off = robot.config.retarget.palm_margin > 0 and obj is not None
+        margins = robot.config.retarget.palm_margin, robot.config.retarget.finger_margin
+        self.keep_off = max(margins) > 0 and obj is not None
         if self.keep_off:
             robot = robot_with_object(robot.config, obj)
         self.retargeter = Retargeter(

@@ -70,8 +70,8 @@ class Retargeter:
         obstacle: str | None = None,
     ):
         """``obstacle``: a mocap body of ``robot``'s model (the object, added to its scene
-        spec: ``teleop.hands.robot_from_spec``) that the palm body keeps ``palm_margin`` from
-        while ``keep_off`` has given it a pose."""
+        spec: ``teleop.hands.robot_from_spec``) that the palm body keeps ``palm_margin`` from,
+        and the fingers ``finger_margin``, while ``keep_off`` has given it a pose."""
         self.robot = robot if isinstance(robot, RobotHand) else load_robot(robot)
         self.config = self.robot.config
         self.settings = self.config.retarget
@@ -174,31 +174,45 @@ class Retargeter:
         return model
 
     def _obstacle_limit(self, body_name: str | None):
-        """(mocap index, mink's collision limit between the palm body's geoms and the body's),
-        or None without an obstacle."""
+        """(mocap index, mink's collision limits: the palm body's geoms against the body's at
+        ``palm_margin``, the ``[collision.fingers]`` geoms against them at ``finger_margin``,
+        each where its margin is set; the palm's limit or None), or None without an
+        obstacle."""
         if body_name is None:
             return None
         m = self.model
         body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
         if body < 0 or m.body_mocapid[body] < 0:
             raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the palm off")
-        palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
         own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]  # it collides with none
-        palm_geoms = _colliding_geoms(m, palm)
-        _mark(m, own + palm_geoms)
-        margin = self.settings.palm_margin
-        limit = mink.CollisionAvoidanceLimit(
-            m,
-            [(palm_geoms, own)],
-            minimum_distance_from_collisions=margin,
-            collision_detection_distance=margin + 0.03,
-        )
-        return int(m.body_mocapid[body]), limit
+        palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
+        kept = {"palm": (_colliding_geoms(m, palm), self.settings.palm_margin)}
+        finger_bodies = [
+            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + name)
+            for bodies in self.config.fingers.values()
+            for name in bodies
+        ]  # each checked to exist by _ik_model
+        fingers = [g for b in finger_bodies for g in _colliding_geoms(m, b)]
+        kept["fingers"] = (fingers, self.settings.finger_margin)
+        limits, palm_limit = [], None
+        for name, (geoms, margin) in kept.items():
+            if margin <= 0 or not geoms:
+                continue
+            _mark(m, own + geoms)
+            limit = mink.CollisionAvoidanceLimit(
+                m,
+                [(geoms, own)],
+                minimum_distance_from_collisions=margin,
+                collision_detection_distance=margin + 0.03,
+            )
+            limits.append(limit)
+            palm_limit = limit if name == "palm" else palm_limit
+        return int(m.body_mocapid[body]), limits, palm_limit
 
     def keep_off(self, pose: np.ndarray | None) -> None:
-        """Keep the palm ``palm_margin`` off the obstacle at ``pose`` (xyz + wxyz, world) from
-        the next frame on; None: no longer (the grip has engaged: the palm may touch what the
-        hand holds)."""
+        """Keep the palm ``palm_margin`` and the fingers ``finger_margin`` off the obstacle at
+        ``pose`` (xyz + wxyz, world) from the next frame on; None: no longer (the grip has
+        engaged: the hand may touch what it holds)."""
         if self._obstacle is None:
             return
         self._keep_off = pose is not None
@@ -210,14 +224,15 @@ class Retargeter:
 
     def palm_gap(self) -> float | None:
         """The least distance (m) between the palm body's geoms and the obstacle's at the
-        current configuration, up to 0.2 m (negative: inside); None while not keeping off."""
-        if not self._keep_off:
+        current configuration, up to 0.2 m (negative: inside); None while not keeping the palm
+        off."""
+        if not self._keep_off or self._obstacle[2] is None:
             return None
         m, d = self.model, self.configuration.data
         fromto = np.zeros(6)
         return min(
             mujoco.mj_geomDistance(m, d, a, b, 0.2, fromto)
-            for a, b in self._obstacle[1].geom_id_pairs
+            for a, b in self._obstacle[2].geom_id_pairs
         )
 
     def _limits(self, dt: float) -> list:
@@ -227,9 +242,9 @@ class Retargeter:
         # mink's collision limit bounds the QP's step (a displacement, dq) by its gain times the
         # remaining gap over dt, a velocity: at 1/30 s the palm could close 25 times the gap in
         # one step. Its gain times dt makes the bound the displacement it means.
-        limit = self._obstacle[1]
-        limit.gain = OBSTACLE_GAIN * dt
-        return [*self._limits_step, limit]
+        for limit in self._obstacle[1]:
+            limit.gain = OBSTACLE_GAIN * dt
+        return [*self._limits_step, *self._obstacle[1]]
 
     def reset(self, qpos: np.ndarray | None = None) -> None:
         """Start a new stream from ``qpos`` (default: the model's reference pose)."""
