@@ -264,7 +264,7 @@ class _Stages:
         pose = first_object_pose(rec.meta) if obj is not None else None
         self.scene = RobotScene(hand, obj, pose, noslip=noslip)
         robot = load_robot(hand)
-        # the hand's palm kept off the object by the IK until the grip engages
+        # the hand's palm and fingers kept off the object by the IK until the grip engages
         margins = robot.config.retarget.palm_margin, robot.config.retarget.finger_margin
         self.keep_off = max(margins) > 0 and obj is not None
         if self.keep_off:
@@ -370,7 +370,7 @@ class _Stages:
             "robot_start_frame": self.start_frame,
             "robot_start_s": round(self.start_s, 3),
         }
-        if self.keep_off:
+        if self.keep_off and self.retargeter.settings.palm_margin > 0:
             out["frames_palm_kept_off"] = self.frames_palm_kept_off
         out |= self.snap.figures() if self.snap is not None else {}
         out |= self.carry.figures() if self.carry is not None else {}

@@ -183,7 +183,7 @@ class Retargeter:
         m = self.model
         body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, body_name)
         if body < 0 or m.body_mocapid[body] < 0:
-            raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the palm off")
+            raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the hand off")
         own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]  # it collides with none
         palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
         kept = {"palm": (_colliding_geoms(m, palm), self.settings.palm_margin)}
