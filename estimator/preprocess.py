@@ -136,10 +136,9 @@ def canonical_frames(points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     on the CPU (the teleop loop's case) by ``canonical_frame``, the same frame in numpy.
     """
     if points.shape[0] == 1 and points.device.type == "cpu" and not points.requires_grad:
-        c, r = canonical_frame(points[0].numpy())
-        return torch.from_numpy(c[None]).to(points.dtype), torch.from_numpy(r[None]).to(
-            points.dtype
-        )
+        frame = canonical_frame(points[0].numpy())
+        centroid, rotation = (torch.from_numpy(a[None]).to(points.dtype) for a in frame)
+        return centroid, rotation
     p = points.double()
     centroid = p.mean(dim=1)
     d = centroid / centroid.norm(dim=1, keepdim=True)
