@@ -155,13 +155,14 @@ class Retargeter:
             fingers.append(ids)
         # every finger against every other, whatever the order of the TOML table
         pairs = [(a, b) for i, a in enumerate(fingers) for b in fingers[i + 1 :] if a and b]
+        # the collision geoms of every [collision.fingers] body
+        self.finger_geoms = [g for f in fingers for g in f]
         if self.config.table_collision:
             table = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "table")
-            tips = [g for f in fingers for g in f]
-            if table >= 0 and tips:
-                pairs.append((tips, [table]))
+            if table >= 0 and self.finger_geoms:
+                pairs.append((self.finger_geoms, [table]))
                 _mark(model, [table])
-        _mark(model, [g for f in fingers for g in f])
+        _mark(model, self.finger_geoms)
         # (geoms, geoms) pairs mink keeps apart; empty without collisions
         self.collision_pairs = pairs if collisions else []
         # The simulator's limit constraint holds a joint ``margin`` inside its range (Adroit's
@@ -186,14 +187,10 @@ class Retargeter:
             raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the hand off")
         own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]  # it collides with none
         palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
-        kept = {"palm": (_colliding_geoms(m, palm), self.settings.palm_margin)}
-        finger_bodies = [
-            mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + name)
-            for bodies in self.config.fingers.values()
-            for name in bodies
-        ]  # each checked to exist by _ik_model
-        fingers = [g for b in finger_bodies for g in _colliding_geoms(m, b)]
-        kept["fingers"] = (fingers, self.settings.finger_margin)
+        kept = {
+            "palm": (_colliding_geoms(m, palm), self.settings.palm_margin),
+            "fingers": (self.finger_geoms, self.settings.finger_margin),
+        }
         limits, palm_limit = [], None
         for name, (geoms, margin) in kept.items():
             if margin <= 0 or not geoms:
