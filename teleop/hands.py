@@ -22,7 +22,8 @@ code. Its tables:
                (default 1: the robot touches where the human touched; ``"scale"``: as the
                rest); task weights, pinch distances, velocity limit, iterations per frame;
                ``palm_margin`` (m, default 0: off): in the teleop loop, the IK keeps the palm
-               body this far from the object until the grip engages; ``finger_margin`` (m,
+               body this far from the object until the grip engages, backing it out where the
+               object came closer (``teleop.retarget.keep_off``); ``finger_margin`` (m,
                default 0: off) the same for the finger bodies of ``[collision.fingers]``.
 ``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
                the palm body in simulation, where the MJCF's are too weak to hold an object;

@@ -81,7 +81,9 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     estimates whose shape it smoothed while the robot carried the object),
                     ``frames_palm_kept_off`` (a hand with ``[retarget] palm_margin``: the
                     frames whose IK pose had the palm within ``KEPT_OFF_NEAR`` of its
-                    margin from the object), ``contact_distance_mm`` and
+                    margin from the object), ``ik_keep_off_relaxed`` (a hand with a
+                    palm or finger margin: the IK iterations that could not back the hand
+                    out of its margin, ``teleop.retarget.keep_off``), ``contact_distance_mm`` and
                     ``contact_frames`` (``teleop.grip.ContactPlaces``: how far, on the
                     object, the robot's contacts are from the human's fingertip contacts;
                     with true joints and per-frame object poses), and the settings
@@ -372,6 +374,8 @@ class _Stages:
         }
         if self.keep_off and self.retargeter.settings.palm_margin > 0:
             out["frames_palm_kept_off"] = self.frames_palm_kept_off
+        if self.keep_off:
+            out["ik_keep_off_relaxed"] = self.retargeter.keep_off_relaxed
         out |= self.snap.figures() if self.snap is not None else {}
         out |= self.carry.figures() if self.carry is not None else {}
         return out | (self.clearance.figures() if self.clearance is not None else {})

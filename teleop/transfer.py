@@ -197,6 +197,7 @@ def run_one(
         "frames_snapped": m.get("frames_snapped", 0),
         "frames_cleared": m.get("frames_cleared", 0),
         "frames_palm_kept_off": m.get("frames_palm_kept_off", 0),
+        "ik_keep_off_relaxed": m.get("ik_keep_off_relaxed", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
         **end,
         **scored,

@@ -28,8 +28,10 @@ limits         joint limits, each drawn in by the joint's limit ``margin`` (MuJo
                streaming also a velocity limit (``velocity_limit``); and mink's
                collision-avoidance limit between the collision geoms of different fingers
                and between the fingers and the table; in the teleop loop, for a hand with
-               ``palm_margin``, also between the palm body and the simulated object until
-               the grip engages (``Retargeter(obstacle=)``, ``keep_off``).
+               ``palm_margin`` or ``finger_margin``, also between the palm body or the
+               fingers and the simulated object until the grip engages
+               (``Retargeter(obstacle=)``, ``keep_off``), as a limit that backs them out of
+               the margin where the object has come into it (``keep_off``).
 ============== ==============================================================================
 
 Input filtering: the one-euro filter (Casiez et al., CHI 2012) per coordinate, with cutoff
@@ -38,15 +40,23 @@ lag. A frame whose joints are not finite or whose confidence is under ``min_conf
 the last pose and is flagged ``held``; it never reaches the filter or the solver.
 
 The runtime is ``Retargeter`` (``retargeter``) with its ``KeypointTask`` (``keypoint_task``),
-``TendonLimit`` (``coupling``) and ``OneEuroFilter`` (``one_euro``); the natural pose stream
-(``stream``), the SciPy baseline (``baseline``), the benchmark and its check of the hand's mount
-(``bench``) and the pictures (``preview``) are for measuring it, behind
-``python -m teleop.retarget``.
+``TendonLimit`` (``coupling``), ``KeepOffLimit`` (``keep_off``) and ``OneEuroFilter``
+(``one_euro``); the natural pose stream (``stream``), the SciPy baseline (``baseline``), the
+benchmark and its check of the hand's mount (``bench``) and the pictures (``preview``) are for
+measuring it, behind ``python -m teleop.retarget``.
 """
 
 from teleop.retarget.coupling import TendonLimit
+from teleop.retarget.keep_off import KeepOffLimit
 from teleop.retarget.keypoint_task import KeypointTask
 from teleop.retarget.one_euro import OneEuroFilter
 from teleop.retarget.retargeter import Retargeter, RetargetResult
 
-__all__ = ["KeypointTask", "OneEuroFilter", "RetargetResult", "Retargeter", "TendonLimit"]
+__all__ = [
+    "KeepOffLimit",
+    "KeypointTask",
+    "OneEuroFilter",
+    "RetargetResult",
+    "Retargeter",
+    "TendonLimit",
+]

@@ -24,6 +24,7 @@ from teleop.hands import (
     rotation_angle,
 )
 from teleop.retarget.coupling import TendonLimit, coupling_violation
+from teleop.retarget.keep_off import KeepOffLimit
 from teleop.retarget.keypoint_task import KeypointTask
 from teleop.retarget.one_euro import OneEuroFilter
 
@@ -79,6 +80,7 @@ class Retargeter:
         self.filter = filter if filter is not None else OneEuroFilter()
         self.model = self._ik_model(collisions)
         self._obstacle, self._keep_off = self._obstacle_limit(obstacle), False
+        self.keep_off_relaxed = 0  # IK iterations that could not back away (``_iterate``)
         self.configuration = mink.Configuration(self.model)
         s = self.settings
         kp = self.robot.keypoint_sites
@@ -196,7 +198,7 @@ class Retargeter:
             if margin <= 0 or not geoms:
                 continue
             _mark(m, own + geoms)
-            limit = mink.CollisionAvoidanceLimit(
+            limit = KeepOffLimit(
                 m,
                 [(geoms, own)],
                 minimum_distance_from_collisions=margin,
@@ -242,6 +244,29 @@ class Retargeter:
         for limit in self._obstacle[1]:
             limit.gain = OBSTACLE_GAIN * dt
         return [*self._limits_step, *self._obstacle[1]]
+
+    def _iterate(self, tasks: list, dt: float) -> np.ndarray:
+        """One IK iteration of ``dt`` seconds: its velocity. Where the keep-off cannot back a
+        geom out of the obstacle's margin within the other limits (``KeepOffLimit``), the
+        iteration only forbids closing further, and ``keep_off_relaxed`` counts it."""
+        limits = self._limits(dt)
+        try:
+            return mink.solve_ik(
+                self.configuration, tasks, dt, SOLVER, damping=self.settings.damping, limits=limits
+            )
+        except mink.NoSolutionFound:
+            if not self._keep_off:
+                raise
+        self.keep_off_relaxed += 1
+        for limit in self._obstacle[1]:
+            limit.push = False
+        try:
+            return mink.solve_ik(
+                self.configuration, tasks, dt, SOLVER, damping=self.settings.damping, limits=limits
+            )
+        finally:
+            for limit in self._obstacle[1]:
+                limit.push = True
 
     def reset(self, qpos: np.ndarray | None = None) -> None:
         """Start a new stream from ``qpos`` (default: the model's reference pose)."""
@@ -335,15 +360,7 @@ class Retargeter:
         n = self.settings.iterations
         tasks = self._tasks()
         for _ in range(n):
-            v = mink.solve_ik(
-                self.configuration,
-                tasks,
-                dt / n,
-                SOLVER,
-                damping=self.settings.damping,
-                limits=self._limits(dt / n),
-            )
-            self.configuration.integrate_inplace(v, dt / n)
+            self.configuration.integrate_inplace(self._iterate(tasks, dt / n), dt / n)
         self.last = RetargetResult(self.configuration.q.copy(), held=False, iterations=n)
         return self.last
 
@@ -367,14 +384,7 @@ class Retargeter:
         tasks = self._tasks()
         it = 0
         for it in range(1, max_iterations + 1):  # noqa: B007 - reported
-            v = mink.solve_ik(
-                self.configuration,
-                tasks,
-                SOLVE_DT,
-                SOLVER,
-                damping=self.settings.damping,
-                limits=self._limits(SOLVE_DT),
-            )
+            v = self._iterate(tasks, SOLVE_DT)
             self.configuration.integrate_inplace(v, SOLVE_DT)
             if np.linalg.norm(v) * SOLVE_DT < tolerance:
                 break

@@ -265,6 +265,68 @@ def test_the_ik_keeps_the_fingers_off_the_object_with_a_finger_margin(human):
     assert gaps[False] < 0.0, gaps
 
 
+def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):
+    """``teleop.retarget.keep_off``: a ball that rolls into the kept-off fingers of a fist is
+    left, the fingers backing out to their margin, where mink's limit alone would hold them
+    inside it."""
+    from dataclasses import replace
+
+    from estimator.objects import load_object
+    from teleop.hands import robot_with_object
+
+    config = load_robot("adroit").config
+    config = replace(config, retarget=replace(config.retarget, finger_margin=0.004))
+    robot = robot_with_object(config, load_object("sphere_007", None))
+    closed = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
+    probe = Retargeter(robot, obstacle="object")
+    probe.solve(closed)
+    sites = [robot.keypoint_sites[j] for j in TIPS if j in robot.keypoint_sites]
+    centre = np.mean(probe.configuration.data.site_xpos[sites], axis=0)
+    gaps = {}
+    for push in (True, False):
+        r = Retargeter(robot, obstacle="object")
+        r.solve(closed)
+        for limit in r._obstacle[1]:
+            limit.push = push
+        ball = np.r_[centre + [0.0, 0.0, 0.2], 1.0, 0.0, 0.0, 0.0]  # far off the fingers
+        r.keep_off(ball)
+        assert _finger_gap(r) > 0.05
+        r.keep_off(np.r_[centre, 1.0, 0.0, 0.0, 0.0])  # it rolled into the closed fingers
+        assert _finger_gap(r) < -0.005
+        for _ in range(30):
+            r.step(closed, 1 / 30)
+        gaps[push] = _finger_gap(r)
+        assert r.keep_off_relaxed == 0
+    assert gaps[True] > 0.003, gaps
+    assert gaps[False] < -0.005, gaps
+
+
+def test_an_ik_that_cannot_back_out_holds_instead(human, monkeypatch):
+    """Where backing out of the margin is infeasible (here: asked 10^4 times faster than the
+    velocity limit allows), the iteration falls back on mink's bound, counted, instead of
+    failing."""
+    from dataclasses import replace
+
+    import teleop.retarget.retargeter as retargeter
+    from estimator.objects import load_object
+    from teleop.hands import robot_with_object
+
+    config = load_robot("adroit").config
+    config = replace(config, retarget=replace(config.retarget, finger_margin=0.004))
+    robot = robot_with_object(config, load_object("sphere_007", None))
+    closed = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
+    r = Retargeter(robot, obstacle="object")
+    r.solve(closed)
+    sites = [robot.keypoint_sites[j] for j in TIPS if j in robot.keypoint_sites]
+    r.keep_off(np.r_[np.mean(r.configuration.data.site_xpos[sites], axis=0), 1.0, 0, 0, 0])
+    inside = _finger_gap(r)
+    monkeypatch.setattr(retargeter, "OBSTACLE_GAIN", 1e4)
+    for _ in range(3):
+        r.step(closed, 1 / 30)
+    assert r.keep_off_relaxed == 3
+    assert _finger_gap(r) >= inside - 1e-4  # mink's bound: no deeper
+
+
 def test_the_ik_keeps_the_palm_off_the_object_until_told_not_to(human):
     """``[retarget] palm_margin``: a human hand that lowers 5 cm onto a box takes quad16's big
     palm into it, unless the IK has the box as an obstacle."""

@@ -313,6 +313,7 @@ def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_record
     assert stages.gripper.frames_pressed > 0  # the grasp engaged the grip: the limit went off
     assert len(gaps) < len(rec.depth) and min(gaps) > margin - 0.001, gaps
     assert stages.figures()["frames_palm_kept_off"] > 0  # it came near: the limit acted
+    assert stages.figures()["ik_keep_off_relaxed"] == 0  # it could always back out
 
 
 def test_the_robot_starts_at_the_first_hand_it_sees_not_from_its_reference_pose(
