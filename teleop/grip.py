@@ -43,11 +43,12 @@ and the robot brought to the hand's first pose (``teleop.run``), estimate-driven
 all 48 of the seeded set's no-grasp objects on the table and lifts 65 of its 96 grasp
 recordings; on a second set (seed 200) it leaves 30 of 32 and lifts 56 of 96. With its fingers
 kept off the object too (``[retarget] finger_margin``), 47 of 48 and 70 of 96; 31 of 32 and 69
-of 96. Before that start, with neither part it left 45 of the 48 (45 and 46 with either alone,
-47 with both) and 28 of the second set's 32 with both (29 with neither). The 1 cm was chosen
-on one of the 48 no-grasp recordings: an estimate that reads a reaching hand as closing still
-engages it. Truth-driven the test changes no run's outcome (RESULTS.md "Grasp transfer on the
-seeded set").
+of 96; with the IK backing them out where the object came to them (``teleop.retarget``), 48
+of 48 and 71 of 96; 30 of 32 and 67 of 96. Before that start, with neither part it left 45 of
+the 48 (45 and 46 with either alone, 47 with both) and 28 of the second set's 32 with both (29
+with neither). The 1 cm was chosen on one of the 48 no-grasp recordings: an estimate that reads
+a reaching hand as closing still engages it. Truth-driven the test changes no run's outcome
+(RESULTS.md "Grasp transfer on the seeded set").
 """
 
 from __future__ import annotations
