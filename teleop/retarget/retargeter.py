@@ -32,6 +32,7 @@ SOLVER = "daqp"
 SOLVE_DT = 0.05  # s per iteration of ``Retargeter.solve``
 THUMB_TIP = FINGER_CHAINS["thumb"][-1]
 COLLISION_BIT = 1 << 3  # a contype/conaffinity bit of the IK model only
+NO_SOLUTION = "the IK's QP has no solution within its limits"
 OBSTACLE_GAIN = 0.5  # of the gap to the obstacle the palm may close per IK iteration
 
 
@@ -352,7 +353,8 @@ class Retargeter:
         self, joints_world: np.ndarray | None, dt: float, confidence: float | None = None
     ) -> RetargetResult:
         """One frame of a stream: filter, then ``iterations`` warm-started IK iterations whose
-        motion respects the velocity limit over ``dt``. Bad frames hold the last pose."""
+        motion respects the velocity limit over ``dt``. Bad frames, and a frame whose QP has
+        no solution, hold the last pose."""
         reason = self.stream_targets(joints_world, dt, confidence)
         if reason is not None:
             self.last = RetargetResult(self.last.qpos.copy(), held=True, reason=reason)
@@ -360,7 +362,13 @@ class Retargeter:
         n = self.settings.iterations
         tasks = self._tasks()
         for _ in range(n):
-            self.configuration.integrate_inplace(self._iterate(tasks, dt / n), dt / n)
+            try:
+                v = self._iterate(tasks, dt / n)
+            except mink.NoSolutionFound:
+                self.configuration.update(self.last.qpos.copy())
+                self.last = RetargetResult(self.last.qpos.copy(), held=True, reason=NO_SOLUTION)
+                return self.last
+            self.configuration.integrate_inplace(v, dt / n)
         self.last = RetargetResult(self.configuration.q.copy(), held=False, iterations=n)
         return self.last
 
@@ -384,7 +392,10 @@ class Retargeter:
         tasks = self._tasks()
         it = 0
         for it in range(1, max_iterations + 1):  # noqa: B007 - reported
-            v = self._iterate(tasks, SOLVE_DT)
+            try:
+                v = self._iterate(tasks, SOLVE_DT)
+            except mink.NoSolutionFound:
+                raise TeleopError(f"cannot retarget: {NO_SOLUTION}") from None
             self.configuration.integrate_inplace(v, SOLVE_DT)
             if np.linalg.norm(v) * SOLVE_DT < tolerance:
                 break

@@ -327,6 +327,31 @@ def test_an_ik_that_cannot_back_out_holds_instead(human, monkeypatch):
     assert _finger_gap(r) >= inside - 1e-4  # mink's bound: no deeper
 
 
+def test_a_frame_whose_qp_has_no_solution_holds_the_last_pose(human, monkeypatch):
+    """An infeasible QP holds the stream's last pose, with its reason, and makes ``solve`` fail
+    in one line, instead of raising from inside mink."""
+    import mink
+
+    import teleop.retarget.retargeter as retargeter
+    from teleop import TeleopError
+
+    robot = load_robot("adroit")
+    open_hand = _pose(robot, human, family_angles("open").tolist() + [0, 0])
+    closed = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
+    r = Retargeter(robot)
+    first = r.step(open_hand, 1 / 30).qpos
+
+    def infeasible(*args, **kwargs):
+        raise mink.NoSolutionFound("daqp")
+
+    monkeypatch.setattr(retargeter.mink, "solve_ik", infeasible)
+    out = r.step(closed, 1 / 30)
+    assert out.held and out.reason == retargeter.NO_SOLUTION
+    assert np.array_equal(out.qpos, first) and np.array_equal(r.configuration.q, first)
+    with pytest.raises(TeleopError, match="no solution"):
+        r.solve(closed)
+
+
 def test_the_ik_keeps_the_palm_off_the_object_until_told_not_to(human):
     """``[retarget] palm_margin``: a human hand that lowers 5 cm onto a box takes quad16's big
     palm into it, unless the IK has the box as an obstacle."""
