@@ -265,10 +265,9 @@ def test_the_ik_keeps_the_fingers_off_the_object_with_a_finger_margin(human):
     assert gaps[False] < 0.0, gaps
 
 
-def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):
-    """``teleop.retarget.keep_off``: a ball that rolls into the kept-off fingers of a fist is
-    left, the fingers backing out to their margin, where mink's limit alone would hold them
-    inside it."""
+def _fist_and_ball(human):
+    """Adroit with a 4 mm finger margin and ``sphere_007`` as its obstacle, a fist's human
+    joints, and where the fist's fingertips meet."""
     from dataclasses import replace
 
     from estimator.objects import load_object
@@ -281,7 +280,14 @@ def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):
     probe = Retargeter(robot, obstacle="object")
     probe.solve(closed)
     sites = [robot.keypoint_sites[j] for j in TIPS if j in robot.keypoint_sites]
-    centre = np.mean(probe.configuration.data.site_xpos[sites], axis=0)
+    return robot, closed, np.mean(probe.configuration.data.site_xpos[sites], axis=0)
+
+
+def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):
+    """``teleop.retarget.keep_off``: a ball that rolls into the kept-off fingers of a fist is
+    left, the fingers backing out to their margin, where mink's limit alone would hold them
+    inside it."""
+    robot, closed, centre = _fist_and_ball(human)
     gaps = {}
     for push in (True, False):
         r = Retargeter(robot, obstacle="object")
@@ -305,20 +311,12 @@ def test_an_ik_that_cannot_back_out_holds_instead(human, monkeypatch):
     """Where backing out of the margin is infeasible (here: asked 10^4 times faster than the
     velocity limit allows), the iteration falls back on mink's bound, counted, instead of
     failing."""
-    from dataclasses import replace
-
     import teleop.retarget.retargeter as retargeter
-    from estimator.objects import load_object
-    from teleop.hands import robot_with_object
 
-    config = load_robot("adroit").config
-    config = replace(config, retarget=replace(config.retarget, finger_margin=0.004))
-    robot = robot_with_object(config, load_object("sphere_007", None))
-    closed = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
+    robot, closed, centre = _fist_and_ball(human)
     r = Retargeter(robot, obstacle="object")
     r.solve(closed)
-    sites = [robot.keypoint_sites[j] for j in TIPS if j in robot.keypoint_sites]
-    r.keep_off(np.r_[np.mean(r.configuration.data.site_xpos[sites], axis=0), 1.0, 0, 0, 0])
+    r.keep_off(np.r_[centre, 1.0, 0.0, 0.0, 0.0])
     inside = _finger_gap(r)
     monkeypatch.setattr(retargeter, "OBSTACLE_GAIN", 1e4)
     for _ in range(3):
