@@ -372,10 +372,10 @@ class _Stages:
             "robot_start_frame": self.start_frame,
             "robot_start_s": round(self.start_s, 3),
         }
-        if self.keep_off and self.retargeter.settings.palm_margin > 0:
-            out["frames_palm_kept_off"] = self.frames_palm_kept_off
         if self.keep_off:
             out["ik_keep_off_relaxed"] = self.retargeter.keep_off_relaxed
+            if self.retargeter.settings.palm_margin > 0:
+                out["frames_palm_kept_off"] = self.frames_palm_kept_off
         out |= self.snap.figures() if self.snap is not None else {}
         out |= self.carry.figures() if self.carry is not None else {}
         return out | (self.clearance.figures() if self.clearance is not None else {})

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mink
 import mujoco
@@ -50,6 +51,15 @@ def _mark(model: mujoco.MjModel, geoms: list[int]) -> None:
     for g in geoms:
         model.geom_contype[g] |= COLLISION_BIT
         model.geom_conaffinity[g] |= COLLISION_BIT
+
+
+class _Obstacle(NamedTuple):
+    """The IK's obstacle (``Retargeter(obstacle=)``): its mocap index, its keep-off limits and,
+    among them, the palm's (None without a palm margin)."""
+
+    mocap: int
+    limits: list[KeepOffLimit]
+    palm_limit: KeepOffLimit | None
 
 
 @dataclass
@@ -177,11 +187,10 @@ class Retargeter:
                 model.jnt_range[j] = lo + margin, hi - margin
         return model
 
-    def _obstacle_limit(self, body_name: str | None):
-        """(mocap index, mink's collision limits: the palm body's geoms against the body's at
-        ``palm_margin``, the ``[collision.fingers]`` geoms against them at ``finger_margin``,
-        each where its margin is set; the palm's limit or None), or None without an
-        obstacle."""
+    def _obstacle_limit(self, body_name: str | None) -> _Obstacle | None:
+        """The obstacle ``body_name`` and its keep-off limits: the palm body's geoms against
+        its geoms at ``palm_margin``, the ``[collision.fingers]`` geoms at ``finger_margin``,
+        each where its margin is set; None without an obstacle."""
         if body_name is None:
             return None
         m = self.model
@@ -190,24 +199,23 @@ class Retargeter:
             raise TeleopError(f"the IK model has no mocap body {body_name!r} to keep the hand off")
         own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]  # it collides with none
         palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
-        kept = {
-            "palm": (_colliding_geoms(m, palm), self.settings.palm_margin),
-            "fingers": (self.finger_geoms, self.settings.finger_margin),
-        }
-        limits, palm_limit = [], None
-        for name, (geoms, margin) in kept.items():
-            if margin <= 0 or not geoms:
-                continue
-            _mark(m, own + geoms)
-            limit = KeepOffLimit(
-                m,
-                [(geoms, own)],
-                minimum_distance_from_collisions=margin,
-                collision_detection_distance=margin + 0.03,
-            )
-            limits.append(limit)
-            palm_limit = limit if name == "palm" else palm_limit
-        return int(m.body_mocapid[body]), limits, palm_limit
+        palm_limit = self._keep_off_limit(_colliding_geoms(m, palm), own, self.settings.palm_margin)
+        fingers = self._keep_off_limit(self.finger_geoms, own, self.settings.finger_margin)
+        limits = [limit for limit in (palm_limit, fingers) if limit is not None]
+        return _Obstacle(int(m.body_mocapid[body]), limits, palm_limit)
+
+    def _keep_off_limit(self, geoms: list[int], own: list[int], margin: float):
+        """A ``KeepOffLimit`` keeping ``geoms`` ``margin`` off the obstacle's ``own``, or None
+        where there is no margin or no geom."""
+        if margin <= 0 or not geoms:
+            return None
+        _mark(self.model, own + geoms)
+        return KeepOffLimit(
+            self.model,
+            [(geoms, own)],
+            minimum_distance_from_collisions=margin,
+            collision_detection_distance=margin + 0.03,
+        )
 
     def keep_off(self, pose: np.ndarray | None) -> None:
         """Keep the palm ``palm_margin`` and the fingers ``finger_margin`` off the obstacle at
@@ -218,21 +226,21 @@ class Retargeter:
         self._keep_off = pose is not None
         if pose is not None:
             d = self.configuration.data
-            d.mocap_pos[self._obstacle[0]] = pose[:3]
-            d.mocap_quat[self._obstacle[0]] = pose[3:]
+            d.mocap_pos[self._obstacle.mocap] = pose[:3]
+            d.mocap_quat[self._obstacle.mocap] = pose[3:]
             self.configuration.update()
 
     def palm_gap(self) -> float | None:
         """The least distance (m) between the palm body's geoms and the obstacle's at the
         current configuration, up to 0.2 m (negative: inside); None while not keeping the palm
         off."""
-        if not self._keep_off or self._obstacle[2] is None:
+        if not self._keep_off or self._obstacle.palm_limit is None:
             return None
         m, d = self.model, self.configuration.data
         fromto = np.zeros(6)
         return min(
             mujoco.mj_geomDistance(m, d, a, b, 0.2, fromto)
-            for a, b in self._obstacle[2].geom_id_pairs
+            for a, b in self._obstacle.palm_limit.geom_id_pairs
         )
 
     def _limits(self, dt: float) -> list:
@@ -242,31 +250,33 @@ class Retargeter:
         # mink's collision limit bounds the QP's step (a displacement, dq) by its gain times the
         # remaining gap over dt, a velocity: at 1/30 s the palm could close 25 times the gap in
         # one step. Its gain times dt makes the bound the displacement it means.
-        for limit in self._obstacle[1]:
+        for limit in self._obstacle.limits:
             limit.gain = OBSTACLE_GAIN * dt
-        return [*self._limits_step, *self._obstacle[1]]
+        return [*self._limits_step, *self._obstacle.limits]
 
     def _iterate(self, tasks: list, dt: float) -> np.ndarray:
         """One IK iteration of ``dt`` seconds: its velocity. Where the keep-off cannot back a
         geom out of the obstacle's margin within the other limits (``KeepOffLimit``), the
         iteration only forbids closing further, and ``keep_off_relaxed`` counts it."""
         limits = self._limits(dt)
-        try:
+
+        def solve() -> np.ndarray:
             return mink.solve_ik(
                 self.configuration, tasks, dt, SOLVER, damping=self.settings.damping, limits=limits
             )
+
+        try:
+            return solve()
         except mink.NoSolutionFound:
             if not self._keep_off:
                 raise
         self.keep_off_relaxed += 1
-        for limit in self._obstacle[1]:
+        for limit in self._obstacle.limits:
             limit.push = False
         try:
-            return mink.solve_ik(
-                self.configuration, tasks, dt, SOLVER, damping=self.settings.damping, limits=limits
-            )
+            return solve()
         finally:
-            for limit in self._obstacle[1]:
+            for limit in self._obstacle.limits:
                 limit.push = True
 
     def reset(self, qpos: np.ndarray | None = None) -> None:

@@ -292,7 +292,7 @@ def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):
     for push in (True, False):
         r = Retargeter(robot, obstacle="object")
         r.solve(closed)
-        for limit in r._obstacle[1]:
+        for limit in r._obstacle.limits:
             limit.push = push
         ball = np.r_[centre + [0.0, 0.0, 0.2], 1.0, 0.0, 0.0, 0.0]  # far off the fingers
         r.keep_off(ball)
