@@ -37,9 +37,10 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    to follow, the robot is first brought, at rest, to the pose the IK solves for it, as a
    teleoperated robot is homed onto its operator's hand before control starts, instead of
    sweeping there from its reference pose through the scene (``RobotScene.start_at``; not
-   where that pose would touch the object or the table). A step that diverges (NaN state,
-   exploding contacts: ``RobotScene``) puts the scene back into its last good state, and the frame
-   is flagged ``diverged`` and counted in ``diverged_steps``;
+   where that pose would touch the object or the table, or where the IK finds no pose within
+   its limits). A step that diverges (NaN state, exploding contacts: ``RobotScene``) puts the
+   scene back into its last good state, and the frame is flagged ``diverged`` and counted in
+   ``diverged_steps``;
 5. **record**: the frame goes into the trajectory and its metrics (``teleop.trajectory``) and,
    with video, into the video's panels (``teleop.render.RunVideo``).
 
@@ -351,13 +352,18 @@ class _Stages:
         (solved to convergence) before the stream drives it, as a teleoperated robot is
         homed onto the operator's hand before control starts, rather than sweeping there from
         its reference pose through whatever lies between; where that pose touches the object
-        or the table, it starts from the reference pose (``RobotScene.start_at``)."""
+        or the table (``RobotScene.start_at``), or the IK finds no pose within its limits on
+        the way to it, it starts from the reference pose and the stream drives it from there
+        (a streamed frame with no solution holds: ``Retargeter.step``)."""
         if self.retargeter.check(joints, confidence) is not None:
             return  # no hand to follow yet: the robot waits where it is
         t0 = time.perf_counter()
         self.started = True
-        start = self.retargeter.solve(joints, START_ITERATIONS, START_TOLERANCE).qpos
-        if self.scene.start_at(start[self.index]):
+        try:
+            start = self.retargeter.solve(joints, START_ITERATIONS, START_TOLERANCE).qpos
+        except TeleopError:  # the frame passed check(): its QP had no solution
+            start = None
+        if start is not None and self.scene.start_at(start[self.index]):
             self.start_frame = t
         else:
             self.retargeter.reset()

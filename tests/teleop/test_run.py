@@ -341,3 +341,28 @@ def test_the_robot_starts_at_the_first_hand_it_sees_not_from_its_reference_pose(
     assert metrics["frames_held"] >= 3 and metrics["robot_start_frame"] == 3
     with np.load(tmp_path / "e" / "trajectory.npz") as t:
         assert np.abs(t["robot_qpos"][:3] - t["robot_qpos"][0]).max() < 0.01  # it waited
+
+
+def test_a_start_pose_the_ik_cannot_solve_starts_from_the_reference_pose(
+    short_recording, tmp_path, monkeypatch
+):
+    """Where the IK finds no start pose within its limits, the run does not stop: the robot
+    starts from its reference pose and the stream drives it from there."""
+    from teleop.retarget import Retargeter
+
+    def infeasible(self, *args, **kwargs):
+        raise TeleopError("cannot retarget: the IK's QP has no solution within its limits")
+
+    monkeypatch.setattr(Retargeter, "solve", infeasible)
+    metrics = run(
+        str(short_recording),
+        "adroit",
+        str(tmp_path / "t"),
+        video=False,
+        source="truth",
+        progress=False,
+    )
+    assert metrics["robot_start_frame"] is None and metrics["frames_held"] == 0
+    with np.load(tmp_path / "t" / "trajectory.npz") as t:
+        moved = np.abs(t["robot_qpos"][-1] - t["robot_qpos"][0]).max()
+        assert np.abs(t["robot_qpos"][-1] - t["robot_target"][-1]).max() < 0.2 < moved
