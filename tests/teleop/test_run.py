@@ -316,20 +316,18 @@ def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_record
     assert stages.figures()["ik_keep_off_relaxed"] == 0  # it could always back out
 
 
+def truth_run(recording, out) -> dict:
+    """The metrics of a truth-driven Adroit run of ``recording`` into ``out``, without video."""
+    return run(str(recording), "adroit", str(out), video=False, source="truth", progress=False)
+
+
 def test_the_robot_starts_at_the_first_hand_it_sees_not_from_its_reference_pose(
     short_recording, tmp_path
 ):
     """The robot is brought to the hand's pose at the first frame with a hand, so that its
     first frame's simulated pose is the one commanded, not a sweep towards it; before that
     frame it waits where it is."""
-    metrics = run(
-        str(short_recording),
-        "adroit",
-        str(tmp_path / "t"),
-        video=False,
-        source="truth",
-        progress=False,
-    )
+    metrics = truth_run(short_recording, tmp_path / "t")
     assert metrics["robot_start_frame"] == 0 and metrics["robot_start_s"] >= 0
     with np.load(tmp_path / "t" / "trajectory.npz") as t:
         assert np.abs(t["robot_qpos"][0] - t["robot_target"][0]).max() < 0.02
@@ -354,14 +352,7 @@ def test_a_start_pose_the_ik_cannot_solve_starts_from_the_reference_pose(
         raise TeleopError("cannot retarget: the IK's QP has no solution within its limits")
 
     monkeypatch.setattr(Retargeter, "solve", infeasible)
-    metrics = run(
-        str(short_recording),
-        "adroit",
-        str(tmp_path / "t"),
-        video=False,
-        source="truth",
-        progress=False,
-    )
+    metrics = truth_run(short_recording, tmp_path / "t")
     assert metrics["robot_start_frame"] is None and metrics["frames_held"] == 0
     with np.load(tmp_path / "t" / "trajectory.npz") as t:
         moved = np.abs(t["robot_qpos"][-1] - t["robot_qpos"][0]).max()
