@@ -230,41 +230,6 @@ def _finger_gap(r: Retargeter) -> float:
     return min(mujoco.mj_geomDistance(m, d, a, b, 0.2, fromto) for a in fingers for b in own)
 
 
-def test_the_ik_keeps_the_fingers_off_the_object_with_a_finger_margin(human):
-    """``[retarget] finger_margin``: a hand that closes into a fist around a ball puts Adroit's
-    fingers into it, unless the IK keeps them off; the palm, with no margin of its own, is not
-    kept off."""
-    from dataclasses import replace
-
-    from estimator.objects import load_object
-    from teleop.hands import robot_with_object
-
-    config = load_robot("adroit").config
-    config = replace(config, retarget=replace(config.retarget, finger_margin=0.004))
-    robot = robot_with_object(config, load_object("sphere_007", None))
-    open_hand = _pose(robot, human, family_angles("open").tolist() + [0, 0])
-    closed = _pose(robot, human, family_angles("fist").tolist() + [0, 0])
-    probe = Retargeter(robot, obstacle="object")
-    probe.solve(closed)
-    sites = [robot.keypoint_sites[j] for j in TIPS if j in robot.keypoint_sites]
-    tips = probe.configuration.data.site_xpos[sites]
-    ball = np.r_[np.mean(tips, axis=0), 1.0, 0.0, 0.0, 0.0]  # where the closed fingers meet
-    gaps = {}
-    for keep in (True, False):
-        r = Retargeter(robot, obstacle="object")
-        r.solve(open_hand)
-        r.keep_off(ball)
-        assert _finger_gap(r) > 0.005  # the open hand clears it
-        r.keep_off(ball if keep else None)
-        for _ in range(60):
-            r.step(closed, 1 / 30)
-        r.keep_off(ball)  # poses the obstacle for the measure
-        gaps[keep] = _finger_gap(r)
-        assert r.palm_gap() is None  # no palm margin: the palm is not kept off
-    assert gaps[True] > 0.003, gaps
-    assert gaps[False] < 0.0, gaps
-
-
 def _fist_and_ball(human):
     """Adroit with a 4 mm finger margin and ``sphere_007`` as its obstacle, a fist's human
     joints, and where the fist's fingertips meet."""
@@ -281,6 +246,29 @@ def _fist_and_ball(human):
     probe.solve(closed)
     sites = [robot.keypoint_sites[j] for j in TIPS if j in robot.keypoint_sites]
     return robot, closed, np.mean(probe.configuration.data.site_xpos[sites], axis=0)
+
+
+def test_the_ik_keeps_the_fingers_off_the_object_with_a_finger_margin(human):
+    """``[retarget] finger_margin``: a hand that closes into a fist around a ball puts Adroit's
+    fingers into it, unless the IK keeps them off; the palm, with no margin of its own, is not
+    kept off."""
+    robot, closed, centre = _fist_and_ball(human)
+    open_hand = _pose(robot, human, family_angles("open").tolist() + [0, 0])
+    ball = np.r_[centre, 1.0, 0.0, 0.0, 0.0]  # where the closed fingers meet
+    gaps = {}
+    for keep in (True, False):
+        r = Retargeter(robot, obstacle="object")
+        r.solve(open_hand)
+        r.keep_off(ball)
+        assert _finger_gap(r) > 0.005  # the open hand clears it
+        r.keep_off(ball if keep else None)
+        for _ in range(60):
+            r.step(closed, 1 / 30)
+        r.keep_off(ball)  # poses the obstacle for the measure
+        gaps[keep] = _finger_gap(r)
+        assert r.palm_gap() is None  # no palm margin: the palm is not kept off
+    assert gaps[True] > 0.003, gaps
+    assert gaps[False] < 0.0, gaps
 
 
 def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):

@@ -347,9 +347,10 @@ def test_a_start_pose_the_ik_cannot_solve_starts_from_the_reference_pose(
     """Where the IK finds no start pose within its limits, the run does not stop: the robot
     starts from its reference pose and the stream drives it from there."""
     from teleop.retarget import Retargeter
+    from teleop.retarget.retargeter import NO_SOLUTION
 
     def infeasible(self, *args, **kwargs):
-        raise TeleopError("cannot retarget: the IK's QP has no solution within its limits")
+        raise TeleopError(f"cannot retarget: {NO_SOLUTION}")
 
     monkeypatch.setattr(Retargeter, "solve", infeasible)
     metrics = truth_run(short_recording, tmp_path / "t")
