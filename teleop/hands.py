@@ -24,7 +24,14 @@ code. Its tables:
                ``palm_margin`` (m, default 0: off): in the teleop loop, the IK keeps the palm
                body this far from the object until the grip engages, backing it out where the
                object came closer (``teleop.retarget.keep_off``); ``finger_margin`` (m,
-               default 0: off) the same for the finger bodies of ``[collision.fingers]``.
+               default 0: off) the same for the finger bodies of ``[collision.fingers]``,
+               through every joint (``finger_keep_off = "hand"``, the default) or only the
+               joints below the palm body (``"fingers"``: a finger the object came under
+               bends back, where the IK might raise a floating base that follows with its
+               lag); ``finger_release`` (m, default 0: off) ends the fingers' keep-off also
+               while the human's hand has closed that far (``teleop.grip.HandClosure``), so
+               that a hand that closes on the object makes contact as it closes, not only
+               once the grip engages.
 ``[sim]``      ``finger_kp``: stiffness (N m/rad) given to the position servos of the joints below
                the palm body in simulation, where the MJCF's are too weak to hold an object;
                ``arm_kp_scale``: a factor on the stiffness of the servos on the palm body and
@@ -101,6 +108,7 @@ SCALE_CHAIN = ("wrist", "index_mcp", "index_pip", "index_dip", "index_tip")
 SKIN_FRICTION = (0.5, 1.5)  # sim.skin_friction: the range of a real pad's sliding friction
 MAX_ITERATIONS = 100  # retarget.iterations: IK iterations per streamed frame
 MAX_PALM_MARGIN = 0.05  # m, retarget.palm_margin and finger_margin
+FINGER_KEEP_OFF = ("hand", "fingers")  # retarget.finger_keep_off: the joints that keep them off
 # The palm frame of a hand at work over the table, which the shipped hands are mounted for at
 # their reference pose: x (towards the fingers) along world +y, y along +x, z (out of the palm)
 # down (``teleop.retarget.bench``'s mount check).
@@ -131,6 +139,12 @@ class RetargetSettings:
     palm_margin: float = 0.0
     # m: the same for the bodies of ``[collision.fingers]`` (0: none)
     finger_margin: float = 0.0
+    # which joints keep the fingers off: "hand" every joint (arm, wrist, base), "fingers" only
+    # the joints below the palm body (``teleop.retarget.keep_off``)
+    finger_keep_off: str = "hand"
+    # m: the fingers' keep-off also ends while the human's hand has closed this far
+    # (``teleop.grip.HandClosure``); 0: only once the grip engages
+    finger_release: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -449,7 +463,14 @@ def _parse_retarget(where: Path, table: dict, keypoints: dict[int, str]) -> Reta
         raise _fail(
             where, f'retarget.tip_scale must be "scale" or a number in [0.1, 10], got {tip_scale!r}'
         )
-    known = set(RetargetSettings.__dataclass_fields__) - {"scale", "tip_scale"}
+    finger_keep_off = rt.pop("finger_keep_off", RetargetSettings.finger_keep_off)
+    if finger_keep_off not in FINGER_KEEP_OFF:
+        raise _fail(
+            where,
+            f"retarget.finger_keep_off must be one of {list(FINGER_KEEP_OFF)}, "
+            f"got {finger_keep_off!r}",
+        )
+    known = set(RetargetSettings.__dataclass_fields__) - {"scale", "tip_scale", "finger_keep_off"}
     bad = sorted(set(rt) - known)
     if bad:
         raise _fail(where, f"unknown retarget keys {bad}; known: {sorted(known)}")
@@ -474,10 +495,18 @@ def _parse_retarget(where: Path, table: dict, keypoints: dict[int, str]) -> Reta
                 f"retarget.{key} must be at most {MAX_PALM_MARGIN} m (a hand kept farther "
                 f"off cannot reach what it grasps), got {rt[key]!r}",
             )
+    shaped = [k for k in ("finger_keep_off", "finger_release") if k in table]
+    if shaped and not rt.get("finger_margin", 0.0) > 0:
+        raise _fail(
+            where,
+            f"retarget.{shaped[0]} shapes the fingers' keep-off, which needs a "
+            "retarget.finger_margin > 0",
+        )
     return RetargetSettings(
         scale=None if scale is None else float(scale),
         tip_scale=None if tip_scale is None else float(tip_scale),
         iterations=iterations,
+        finger_keep_off=finger_keep_off,
         **{k: float(v) for k, v in rt.items()},
     )
 

@@ -25,7 +25,8 @@ Per frame (in the recording's own time, ``dt`` from its timestamps), one stage a
    grip presses and the object is carried, the estimated hand's shape is low-passed with time
    constant ``--carry-smoothing`` seconds, its place not: ``teleop.carry``; a hand with
    ``[retarget] palm_margin`` has the IK keep its palm that far off the simulated object
-   until the grip engages, and one with ``finger_margin`` its fingers); where
+   until the grip engages, and one with ``finger_margin`` its fingers, with
+   ``finger_release`` only until the human's hand has closed that far); where
    two of the human's fingertips touch the simulated object (as perceived, neither held nor
    snapped: the fingers' closing shows there first), the hand's grip (``teleop.grip``,
    ``[grip]`` of its TOML; ``--no-grip`` turns it off) moves the closing joints' targets past
@@ -247,7 +248,7 @@ class _Stages:
         palm_clearance: float = CLEARANCE,
         noslip: int = NOSLIP_ITERATIONS,
     ):
-        from teleop.grip import Grip
+        from teleop.grip import Grip, HandClosure
         from teleop.hands import load_robot, robot_with_object
         from teleop.perception import Perception, ShapeHold
         from teleop.recording import first_object_pose
@@ -272,6 +273,9 @@ class _Stages:
         self.keep_off = max(margins) > 0 and obj is not None
         if self.keep_off:
             robot = robot_with_object(robot.config, obj)
+        # how far the human's hand has closed, where it frees the fingers of the keep-off
+        self.release = robot.config.retarget.finger_release
+        self.closure = HandClosure() if self.keep_off and self.release > 0 else None
         self.retargeter = Retargeter(
             robot, min_confidence=min_confidence, obstacle="object" if self.keep_off else None
         )
@@ -322,7 +326,9 @@ class _Stages:
         if self.keep_off:
             pose = self.scene.object_pose()
             carried = raised(pose, self.scene.object_start[2])
-            self.retargeter.keep_off(None if engaged or carried else pose)
+            closure = None if self.closure is None else self.closure.update(seen.joints_world, dt)
+            closing = closure is not None and closure >= self.release
+            self.retargeter.keep_off(None if engaged or carried else pose, fingers=not closing)
         if not self.started:
             self._start(t, joints, seen.confidence)
         result = self.retargeter.step(joints, dt, seen.confidence)

@@ -31,7 +31,9 @@ limits         joint limits, each drawn in by the joint's limit ``margin`` (MuJo
                ``palm_margin`` or ``finger_margin``, also between the palm body or the
                fingers and the simulated object until the grip engages
                (``Retargeter(obstacle=)``, ``keep_off``), as a limit that backs them out of
-               the margin where the object has come into it (``keep_off``).
+               the margin where the object has come into it (``keep_off``), the fingers'
+               through every joint or only their own (``finger_keep_off``) and, with
+               ``finger_release``, only while the human's hand is open.
 ============== ==============================================================================
 
 Input filtering: the one-euro filter (Casiez et al., CHI 2012) per coordinate, with cutoff

@@ -60,6 +60,7 @@ class _Obstacle(NamedTuple):
     mocap: int
     limits: list[KeepOffLimit]
     palm_limit: KeepOffLimit | None
+    finger_limit: KeepOffLimit | None
 
 
 @dataclass
@@ -91,6 +92,7 @@ class Retargeter:
         self.filter = filter if filter is not None else OneEuroFilter()
         self.model = self._ik_model(collisions)
         self._obstacle, self._keep_off = self._obstacle_limit(obstacle), False
+        self._limits_off: list[KeepOffLimit] = []  # the keep-off limits in force (``keep_off``)
         self.keep_off_relaxed = 0  # IK iterations that could not back away (``_iterate``)
         self.configuration = mink.Configuration(self.model)
         s = self.settings
@@ -200,13 +202,17 @@ class Retargeter:
         own = [g for g in range(m.ngeom) if m.geom_bodyid[g] == body]  # it collides with none
         palm = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, PREFIX + self.config.palm)
         palm_limit = self._keep_off_limit(_colliding_geoms(m, palm), own, self.settings.palm_margin)
-        fingers = self._keep_off_limit(self.finger_geoms, own, self.settings.finger_margin)
+        dofs = None  # "hand": every joint keeps the fingers off
+        if self.settings.finger_keep_off == "fingers":  # the joints below the palm body
+            below = [b for b in mink.utils.get_subtree_body_ids(m, palm) if b != palm]
+            dofs = np.isin(m.dof_bodyid, below)
+        fingers = self._keep_off_limit(self.finger_geoms, own, self.settings.finger_margin, dofs)
         limits = [limit for limit in (palm_limit, fingers) if limit is not None]
-        return _Obstacle(int(m.body_mocapid[body]), limits, palm_limit)
+        return _Obstacle(int(m.body_mocapid[body]), limits, palm_limit, fingers)
 
-    def _keep_off_limit(self, geoms: list[int], own: list[int], margin: float):
-        """A ``KeepOffLimit`` keeping ``geoms`` ``margin`` off the obstacle's ``own``, or None
-        where there is no margin or no geom."""
+    def _keep_off_limit(self, geoms: list[int], own: list[int], margin: float, dofs=None):
+        """A ``KeepOffLimit`` keeping ``geoms`` ``margin`` off the obstacle's ``own`` through
+        ``dofs`` (None: all), or None where there is no margin or no geom."""
         if margin <= 0 or not geoms:
             return None
         _mark(self.model, own + geoms)
@@ -215,20 +221,32 @@ class Retargeter:
             [(geoms, own)],
             minimum_distance_from_collisions=margin,
             collision_detection_distance=margin + 0.03,
+            dofs=dofs,
         )
 
-    def keep_off(self, pose: np.ndarray | None) -> None:
+    def keep_off(self, pose: np.ndarray | None, fingers: bool = True) -> None:
         """Keep the palm ``palm_margin`` and the fingers ``finger_margin`` off the obstacle at
         ``pose`` (xyz + wxyz, world) from the next frame on; None: no longer (the grip has
-        engaged: the hand may touch what it holds)."""
+        engaged: the hand may touch what it holds); ``fingers`` False: the palm only."""
         if self._obstacle is None:
             return
         self._keep_off = pose is not None
+        self._limits_off = [
+            limit
+            for limit in self._obstacle.limits
+            if fingers or limit is not self._obstacle.finger_limit
+        ]
         if pose is not None:
             d = self.configuration.data
             d.mocap_pos[self._obstacle.mocap] = pose[:3]
             d.mocap_quat[self._obstacle.mocap] = pose[3:]
             self.configuration.update()
+
+    @property
+    def fingers_kept_off(self) -> bool:
+        """Whether the IK keeps the fingers ``finger_margin`` off the obstacle now."""
+        finger = None if self._obstacle is None else self._obstacle.finger_limit
+        return self._keep_off and finger is not None and finger in self._limits_off
 
     def palm_gap(self) -> float | None:
         """The least distance (m) between the palm body's geoms and the obstacle's at the
@@ -250,9 +268,9 @@ class Retargeter:
         # mink's collision limit bounds the QP's step (a displacement, dq) by its gain times the
         # remaining gap over dt, a velocity: at 1/30 s the palm could close 25 times the gap in
         # one step. Its gain times dt makes the bound the displacement it means.
-        for limit in self._obstacle.limits:
+        for limit in self._limits_off:
             limit.gain = OBSTACLE_GAIN * dt
-        return [*self._limits_step, *self._obstacle.limits]
+        return [*self._limits_step, *self._limits_off]
 
     def _iterate(self, tasks: list, dt: float) -> np.ndarray:
         """One IK iteration of ``dt`` seconds: its velocity. Where the keep-off cannot back a

@@ -90,6 +90,16 @@ def test_a_minimal_toml_hand_builds(tmp_path):
         (("scale = 1.0", "scale = 1.0\npalm_margin = 0.2"), "palm_margin must be at most"),
         (("scale = 1.0", "scale = 1.0\nfinger_margin = 0.2"), "finger_margin must be at most"),
         (("scale = 1.0", "scale = 1.0\nfinger_margin = -1"), "retarget.finger_margin must be"),
+        (
+            ("scale = 1.0", 'scale = 1.0\nfinger_keep_off = "arm"'),
+            "retarget.finger_keep_off must be one of ['hand', 'fingers'], got 'arm'",
+        ),
+        (("scale = 1.0", "scale = 1.0\nfinger_release = -1"), "retarget.finger_release must be"),
+        (
+            ("scale = 1.0", "scale = 1.0\nfinger_release = 0.005"),
+            "retarget.finger_release shapes the fingers' keep-off, which needs a "
+            "retarget.finger_margin > 0",
+        ),
         (("scale = 1.0", "scale = 1.0\n[collision]\nfingers = 3"), "collision.fingers must be"),
         (("scale = 1.0", 'scale = 1.0\n[collision]\nmargin = "x"'), "collision.margin must be"),
         (("scale = 1.0", 'scale = 1.0\n[collision]\ntable = "no"'), "collision.table must be"),

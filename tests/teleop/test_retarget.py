@@ -295,6 +295,44 @@ def test_the_ik_backs_the_fingers_out_of_an_object_that_came_to_them(human):
     assert gaps[False] < -0.005, gaps
 
 
+def test_fingers_kept_off_by_their_own_joints_bend_back_where_the_object_came(human):
+    """``finger_keep_off = "fingers"``: the keep-off's rows of the QP bound the gap's rate
+    through the joints below the palm body alone, as with every joint free there, and nothing
+    through the arm and wrist; a ball that came 4 mm into a pinching finger is still backed out
+    of, by the fingers."""
+    from dataclasses import replace
+
+    from estimator.objects import load_object
+    from teleop.hands import robot_with_object
+
+    rows, gaps = {}, {}
+    for how in ("hand", "fingers"):
+        config = load_robot("adroit").config
+        settings = replace(config.retarget, finger_margin=0.003, finger_keep_off=how)
+        robot = robot_with_object(replace(config, retarget=settings), load_object("sphere_001"))
+        pinch = _pose(robot, human, family_angles("pinch").tolist() + [0, 0])
+        r = Retargeter(robot, obstacle="object")
+        r.solve(pinch)
+        d = r.configuration.data
+        tip = d.site_xpos[robot.keypoint_sites[TIPS[1]]]
+        down = d.site_xmat[r.model.site("robot/retarget_palm").id].reshape(3, 3)[:, 2]
+        lo, hi = 0.0, 0.1  # how far along the palm's normal the ball is 4 mm into the finger
+        for _ in range(40):
+            mid = (lo + hi) / 2
+            r.keep_off(np.r_[tip + down * mid, 1.0, 0.0, 0.0, 0.0])
+            lo, hi = (mid, hi) if _finger_gap(r) < -0.004 else (lo, mid)
+        rows[how] = r._obstacle.finger_limit.compute_qp_inequalities(r.configuration, 1 / 30).G
+        for _ in range(30):
+            r.step(pinch, 1 / 30)
+        gaps[how] = _finger_gap(r)
+    arm = r._obstacle.finger_limit.fixed
+    assert arm.sum() == 8  # Adroit's six arm joints and two wrist joints
+    assert np.abs(rows["hand"][:, arm]).max() > 0.1  # the arm moves the fingers too
+    assert not rows["fingers"][:, arm].any()
+    assert np.allclose(rows["fingers"][:, ~arm], rows["hand"][:, ~arm])
+    assert min(gaps.values()) > 0.0015, gaps  # out of the ball, most of the way to the margin
+
+
 def test_an_ik_that_cannot_back_out_holds_instead(human, monkeypatch):
     """Where backing out of the margin is infeasible (here: asked 10^4 times faster than the
     velocity limit allows), the iteration falls back on mink's bound, counted, instead of

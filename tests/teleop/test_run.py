@@ -316,6 +316,42 @@ def test_a_hand_with_a_palm_margin_keeps_its_ik_palm_off_the_object(short_record
     assert stages.figures()["ik_keep_off_relaxed"] == 0  # it could always back out
 
 
+def test_a_hand_that_closes_frees_the_fingers_before_the_grip_engages(short_recording, tmp_path):
+    """``[retarget] finger_release``: the IK keeps quad16's fingers off the object while the
+    human's hand is open, lets them go on the frames the hand has closed that far, before the
+    grip engages, and keeps the palm off until the grip engages."""
+    import shutil
+
+    from teleop.grip import HandClosure
+    from teleop.hands import load_hand
+    from teleop.perception import EstimateSettings
+    from teleop.recording import recorded_object
+    from teleop.run import _Stages
+
+    shipped = load_hand("quad16")
+    shutil.copytree(shipped.source.parent / "quad16", tmp_path / "quad16")
+    toml = shipped.source.read_text()
+    release = f"finger_release = {shipped.retarget.finger_release}"
+    assert release in toml
+    hand = tmp_path / "quad16.toml"  # the short recording's hand closes 6 mm in one frame
+    hand.write_text(toml.replace(release, "finger_release = 0.001"))
+    rec = load_recording(short_recording)
+    stages = _Stages(
+        rec, str(hand), "truth", EstimateSettings(), 0.3, True, recorded_object(rec.meta)
+    )
+    closure, kept, closed, palm_kept = HandClosure(), [], [], []
+    for t in range(len(rec.depth)):
+        closed.append((closure.update(rec.joints[t], 1 / 30) or 0.0) >= 0.001)
+        stages.step(t, 1 / 30)
+        if stages.gripper.engaged_s is not None:
+            break
+        kept.append(stages.retargeter.fingers_kept_off)
+        palm_kept.append(stages.retargeter.palm_gap() is not None)
+    assert any(closed[: len(kept)]), "the hand closed before the grip engaged"
+    assert kept == [not c for c in closed[: len(kept)]]
+    assert all(palm_kept)
+
+
 def truth_run(recording, out) -> dict:
     """The metrics of a truth-driven Adroit run of ``recording`` into ``out``, without video."""
     return run(str(recording), "adroit", str(out), video=False, source="truth", progress=False)
