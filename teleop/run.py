@@ -83,7 +83,10 @@ run leaves nothing; an existing one is refused without ``--overwrite``):
                     estimates whose shape it smoothed while the robot carried the object),
                     ``frames_palm_kept_off`` (a hand with ``[retarget] palm_margin``: the
                     frames whose IK pose had the palm within ``KEPT_OFF_NEAR`` of its
-                    margin from the object), ``ik_keep_off_relaxed`` (a hand with a
+                    margin from the object), ``frames_fingers_released`` (a hand with
+                    ``[retarget] finger_release``: the frames on which the human's hand had
+                    closed that far and the fingers were let go before the grip engaged),
+                    ``ik_keep_off_relaxed`` (a hand with a
                     palm or finger margin: the IK iterations that could not back the hand
                     out of its margin, ``teleop.retarget.keep_off``), ``contact_distance_mm`` and
                     ``contact_frames`` (``teleop.grip.ContactPlaces``: how far, on the
@@ -276,6 +279,7 @@ class _Stages:
         # how far the human's hand has closed, where it frees the fingers of the keep-off
         self.release = robot.config.retarget.finger_release
         self.closure = HandClosure() if self.keep_off and self.release > 0 else None
+        self.frames_fingers_released = 0  # frames the closing hand let the fingers go early
         self.retargeter = Retargeter(
             robot, min_confidence=min_confidence, obstacle="object" if self.keep_off else None
         )
@@ -328,7 +332,9 @@ class _Stages:
             carried = raised(pose, self.scene.object_start[2])
             closure = None if self.closure is None else self.closure.update(seen.joints_world, dt)
             closing = closure is not None and closure >= self.release
-            self.retargeter.keep_off(None if engaged or carried else pose, fingers=not closing)
+            kept = not (engaged or carried)
+            self.frames_fingers_released += int(kept and closing)
+            self.retargeter.keep_off(pose if kept else None, fingers=not closing)
         if not self.started:
             self._start(t, joints, seen.confidence)
         result = self.retargeter.step(joints, dt, seen.confidence)
@@ -388,6 +394,8 @@ class _Stages:
             out["ik_keep_off_relaxed"] = self.retargeter.keep_off_relaxed
             if self.retargeter.settings.palm_margin > 0:
                 out["frames_palm_kept_off"] = self.frames_palm_kept_off
+            if self.closure is not None:
+                out["frames_fingers_released"] = self.frames_fingers_released
         out |= self.snap.figures() if self.snap is not None else {}
         out |= self.carry.figures() if self.carry is not None else {}
         return out | (self.clearance.figures() if self.clearance is not None else {})

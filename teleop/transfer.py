@@ -33,7 +33,9 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
 ``stayed``         no-grasp recordings: the object never rose ``STAY_RISE`` above where it
                    rested and ended on the table top (not pushed off it); ``disturbed``: it
                    moved more than ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at
-                   some point; ``gripped``: the hand's grip (``teleop.grip``) pressed in it
+                   some point; ``gripped``: the hand's grip (``teleop.grip``) pressed in it;
+                   ``fingers_released``: the human's hand closed enough in it to let the
+                   robot's fingers go of their keep-off (``[retarget] finger_release``)
 ``held_there``     grasps of one end (``record_synthetic --grasp-at end``): lifted, with the
                    robot's contacts, in the object's frame, on the half of the object the
                    human's fingertips held (``human_end_side``, ``robot_end_side``: -1 and 1
@@ -197,6 +199,7 @@ def run_one(
         "frames_snapped": m.get("frames_snapped", 0),
         "frames_cleared": m.get("frames_cleared", 0),
         "frames_palm_kept_off": m.get("frames_palm_kept_off", 0),
+        "frames_fingers_released": m.get("frames_fingers_released", 0),
         "ik_keep_off_relaxed": m.get("ik_keep_off_relaxed", 0),
         "contact_distance_mm": m.get("contact_distance_mm"),
         **end,
@@ -298,6 +301,7 @@ def summarise(rows: list[dict]) -> dict:
         "stayed_rate": round(sum(r["stayed"] for r in reach) / len(reach), 3) if reach else None,
         "disturbed": sum(bool(r["disturbed"]) for r in reach),
         "gripped": sum(r.get("grip_frames", 0) > 0 for r in reach),
+        "fingers_released": sum(r.get("frames_fingers_released", 0) > 0 for r in reach),
     }
 
     by: dict[str, dict[str, list[dict]]] = {

@@ -350,6 +350,8 @@ def test_a_hand_that_closes_frees_the_fingers_before_the_grip_engages(short_reco
     assert any(closed[: len(kept)]), "the hand closed before the grip engaged"
     assert kept == [not c for c in closed[: len(kept)]]
     assert all(palm_kept)
+    # counted on every frame stepped before the grip engaged, the one it engaged on too
+    assert stages.figures()["frames_fingers_released"] == sum(closed) > 0
 
 
 def truth_run(recording, out) -> dict:

@@ -213,7 +213,7 @@ def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
     rows = [
         _row("train", "box", True, False),
         {**reach, "stayed": True},
-        {**reach, "stayed": False, "recording": "other.npz"},
+        {**reach, "stayed": False, "recording": "other.npz", "frames_fingers_released": 3},
     ]
     s = tr.summarise(rows)
     assert (s["success"], s["runs"]) == (1, 1)  # the grasp rows alone
@@ -223,6 +223,7 @@ def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
         "stayed_rate": 0.5,
         "disturbed": 2,
         "gripped": 0,
+        "fingers_released": 1,
     }
     assert tr.summarise(rows[1:])["runs"] == 0
 
