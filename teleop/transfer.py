@@ -35,7 +35,8 @@ Per run (``teleop.run`` without video), the figures are read from its ``metrics.
                    moved more than ``PUSH_SHIFT`` (or turned more than ``PUSH_TURN_DEG``) at
                    some point; ``gripped``: the hand's grip (``teleop.grip``) pressed in it;
                    ``fingers_released``: the human's hand closed enough in it to let the
-                   robot's fingers go of their keep-off (``[retarget] finger_release``)
+                   robot's fingers go of their keep-off (``[retarget] finger_release``; the
+                   report counts it over the grasp recordings too)
 ``held_there``     grasps of one end (``record_synthetic --grasp-at end``): lifted, with the
                    robot's contacts, in the object's frame, on the half of the object the
                    human's fingertips held (``human_end_side``, ``robot_end_side``: -1 and 1
@@ -353,6 +354,7 @@ def summarise(rows: list[dict]) -> dict:
         "grasp_eval": grasps,
         "splits": {k: rate(v) for k, v in sorted(by["split"].items())},
         "categories": {k: rate(v) for k, v in sorted(by["category"].items())},
+        "fingers_released": sum(r.get("frames_fingers_released", 0) > 0 for r in rows),
         "contact_distance_mm": mean("contact_distance_mm"),
         "palm_tracking_mm": mean("palm_tracking_mm"),
         "fingertip_tracking_mm": mean("fingertip_tracking_mm"),

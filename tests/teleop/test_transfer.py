@@ -211,12 +211,13 @@ def test_a_bad_setting_fails_before_the_seeded_set_is_made(monkeypatch, capsys, 
 def test_no_grasp_recordings_are_scored_apart_by_whether_the_object_stayed():
     reach = {**_row("test", "mug", False, None), "intent": "reach", "disturbed": True}
     rows = [
-        _row("train", "box", True, False),
+        {**_row("train", "box", True, False), "frames_fingers_released": 2},
         {**reach, "stayed": True},
         {**reach, "stayed": False, "recording": "other.npz", "frames_fingers_released": 3},
     ]
     s = tr.summarise(rows)
     assert (s["success"], s["runs"]) == (1, 1)  # the grasp rows alone
+    assert s["fingers_released"] == 1  # of the grasp rows: the reach's counts apart
     assert s["no_grasp"] == {
         "runs": 2,
         "stayed_on_table": 1,
