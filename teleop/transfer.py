@@ -8,6 +8,7 @@ seeded set of recordings, driven by the true joints and by the shipped estimator
     python -m teleop.transfer bench --sources estimate --contact-snap 0
     python -m teleop.transfer bench --objects meshes/ --sources truth    # the set and meshes
     python -m teleop.transfer bench --objects meshes/ --no-set           # the meshes alone
+    python -m teleop.transfer plot runs/adroit runs/quad16 --out transfer.png  # benches' --out
 
 The default set is the first 48 recordings of each object split (train, test) of the seeded
 recording set (``teleop.recording_sets``), made once into the project's cache; the first 24 of
@@ -595,7 +596,15 @@ def main(argv: list[str] | None = None) -> int:
     b.add_argument("--out", default=None, help="a folder for runs.jsonl (resumable)")
     b.add_argument("--json", action="store_true", help="print the whole report as JSON")
     b.add_argument("--quiet", action="store_true", help="no progress bar")
+    f = sub.add_parser("plot", help="a figure of benches' --out folders (teleop.transfer_plot)")
+    f.add_argument("folders", nargs="+", help="--out folders of benches (their runs.jsonl)")
+    f.add_argument("--out", default="transfer.png", help="the PNG to write")
     args = p.parse_args(argv)
+    if args.command == "plot":
+        from teleop.transfer_plot import load_groups, plot
+
+        print(plot(load_groups(args.folders), args.out))
+        return 0
     from teleop.recording_sets import END, REACH, recording_files, seeded_set
 
     sources = tuple(s for s in args.sources.split(",") if s)

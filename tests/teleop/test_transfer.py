@@ -328,3 +328,53 @@ def test_a_lifted_run_is_scored_by_grasp_eval(tmp_path):
     assert 0 <= scores["disturbance_held"] <= 6 and scores["penetration_mm"] >= 0
     assert len(scores["directions_held"]) == scores["disturbance_held"]
     assert set(scores["fingers_touching"]) <= {"thumb", "index", "middle", "ring", "little"}
+
+
+def _bench_folder(folder, hand, rows):
+    folder.mkdir()
+    lines = [json.dumps({**r, "hand": hand}) for r in rows]
+    (folder / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    return str(folder)
+
+
+def test_the_plot_draws_each_hand_and_source_of_benches_folders(tmp_path):
+    from teleop.transfer_plot import _bars, load_groups, plot
+
+    scored = {"grasp_lift": True, "disturbance_held": 5, "penetration_mm": 0.1}
+    reach = {**_row("test", "mug", False, None), "intent": "reach", "stayed": True}
+    rows = [
+        {**_row("train", "box", True, False), **scored},
+        {**_row("test", "mug", False, False), "recording": "mug2.npz"},
+        {**reach, "recording": "reach.npz", "disturbed": False},
+    ]
+    adroit = _bench_folder(tmp_path / "adroit", "adroit", rows)
+    again = _bench_folder(tmp_path / "again", "assets/hands/adroit.toml", rows[:2])
+    groups = load_groups([adroit, again])
+    assert list(groups) == ["adroit truth", "adroit truth (again)"]
+    assert _bars(tr.summarise(groups["adroit truth"])) == [
+        ("lifted, train", 1, 1),
+        ("lifted, test", 0, 1),
+        ("holding 4 of 6", 1, 1),
+        ("no-grasp left", 1, 1),
+    ]
+    assert [b[0] for b in _bars(tr.summarise(groups["adroit truth (again)"]))] == [
+        "lifted, train",
+        "lifted, test",
+        "holding 4 of 6",
+    ]
+    out = plot(groups, tmp_path / "figs" / "transfer.png")
+    assert out.read_bytes().startswith(b"\x89PNG") and out.stat().st_size > 10_000
+    assert [p.name for p in out.parent.iterdir()] == ["transfer.png"]  # no temporary left
+
+
+def test_the_plot_of_a_folder_without_rows_is_a_one_line_error(tmp_path, capsys):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "runs.jsonl").write_text('{"recording": "cut sh')
+    for folder, said in (
+        (tmp_path / "none", "no runs.jsonl"),
+        (tmp_path / "empty", "no complete row"),
+    ):
+        assert run_cli(tr.main, ["plot", str(folder), "--out", str(tmp_path / "t.png")]) == 1
+        err = capsys.readouterr().err
+        assert err.startswith("error: ") and said in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "t.png").exists()
