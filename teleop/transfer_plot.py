@@ -110,11 +110,11 @@ def plot(groups: dict[str, list[dict]], out: str | Path) -> Path:
     for i, s in enumerate(summaries.values()):
         for j, c in enumerate(categories):
             if c in s["categories"]:
-                table[i, j] = s["categories"][c]["success_rate"]
                 cell = s["categories"][c]
-                right.text(
-                    j, i, f"{cell['success']}/{cell['runs']}", ha="center", va="center", fontsize=6
-                )
+                table[i, j] = cell["success_rate"]
+                ink = "white" if cell["success_rate"] > 0.85 else "black"  # on the dark greens
+                count = f"{cell['success']}/{cell['runs']}"
+                right.text(j, i, count, ha="center", va="center", fontsize=6, color=ink)
     right.imshow(table, vmin=0, vmax=1, cmap="RdYlGn", aspect="auto")
     right.set_xticks(range(len(categories)), categories, rotation=40, ha="right", fontsize=7)
     right.set_yticks(y, list(summaries), fontsize=7)
