@@ -382,7 +382,7 @@ def _hand_digest(config) -> str:
     return h.hexdigest()
 
 
-def _done(log: Path | None) -> dict[tuple[str, str], dict]:
+def kept_rows(log: Path | None) -> dict[tuple[str, str], dict]:
     """The rows ``log`` (``runs.jsonl``) holds, by (recording, source)."""
     if log is None or not log.is_file():
         return {}
@@ -473,7 +473,7 @@ def bench(
     if out is not None:
         Path(out).mkdir(parents=True, exist_ok=True)
         log = Path(out) / "runs.jsonl"
-    done = _done(log)
+    done = kept_rows(log)
     if log is not None and log.is_file() and not log.read_bytes().endswith(b"\n"):
         with log.open("a") as f:  # a line a killed run cut short: the next row starts anew
             f.write("\n")

@@ -32,14 +32,14 @@ COLORS = {
 def load_groups(folders: list[str]) -> dict[str, list[dict]]:
     """The rows of each bench folder, by a label "hand source" (the folder's name added where
     two folders hold the same hand and source); a one-line error for a folder without rows."""
-    from teleop.transfer import _done
+    from teleop.transfer import kept_rows
 
     groups: dict[str, list[dict]] = {}
     for folder in map(Path, folders):
         log = folder / "runs.jsonl"
         if not log.is_file():
             raise TeleopError(f"{folder}: no runs.jsonl (give the --out folder of a bench)")
-        rows = list(_done(log).values())
+        rows = list(kept_rows(log).values())
         if not rows:
             raise TeleopError(f"{log}: no complete row")
         by_source: dict[str, list[dict]] = {}
