@@ -396,6 +396,26 @@ def kept_rows(log: Path | None) -> dict[tuple[str, str], dict]:
     return rows
 
 
+def bench_groups(folders: list[str]) -> dict[str, list[dict]]:
+    """The rows of each bench folder, by a label "hand source" (the folder's name added where
+    two folders hold the same hand and source); a one-line error for a folder without rows."""
+    groups: dict[str, list[dict]] = {}
+    for folder in map(Path, folders):
+        log = folder / "runs.jsonl"
+        if not log.is_file():
+            raise TeleopError(f"{folder}: no runs.jsonl (give the --out folder of a bench)")
+        rows = list(kept_rows(log).values())
+        if not rows:
+            raise TeleopError(f"{log}: no complete row")
+        by_source: dict[str, list[dict]] = {}
+        for row in rows:
+            hand = Path(str(row.get("hand", "hand"))).stem
+            by_source.setdefault(f"{hand} {row['source']}", []).append(row)
+        for label, group in by_source.items():
+            groups[f"{label} ({folder.name})" if label in groups else label] = group
+    return groups
+
+
 def object_recordings(
     folders: list[str], progress: bool = True
 ) -> tuple[list[Path], dict[Path, Path], list[dict]]:
@@ -601,9 +621,10 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--out", default="transfer.png", help="the PNG to write")
     args = p.parse_args(argv)
     if args.command == "plot":
-        from teleop.transfer_plot import load_groups, plot
+        from teleop.transfer_plot import plot
 
-        print(plot(load_groups(args.folders), args.out))
+        groups = bench_groups(args.folders)
+        print(plot({label: summarise(rows) for label, rows in groups.items()}, args.out))
         return 0
     from teleop.recording_sets import END, REACH, recording_files, seeded_set
 

@@ -3,8 +3,9 @@
     python -m teleop.transfer plot runs/adroit runs/shadow runs/quad16 --out transfer.png
 
 Each folder is one bench's ``--out`` (``teleop.transfer bench``): the rows of its
-``runs.jsonl`` (the last of each recording and source, as a resumed bench reads them) are
-summarised per hand and source by ``teleop.transfer.summarise``. The left panel shows, per hand
+``runs.jsonl`` (the last of each recording and source, as a resumed bench reads them:
+``teleop.transfer.bench_groups``) are summarised per hand and source by
+``teleop.transfer.summarise``. The left panel shows, per hand
 and source, the share of the grasp recordings lifted on each object split, the share of the
 lifted grasps that held at least 4 of ``teleop.grasp_eval``'s 6 disturbances (a bench run with
 ``--grasp-eval``; none without) and the share of the no-grasp recordings whose object stayed on
@@ -29,28 +30,6 @@ COLORS = {
 }
 
 
-def load_groups(folders: list[str]) -> dict[str, list[dict]]:
-    """The rows of each bench folder, by a label "hand source" (the folder's name added where
-    two folders hold the same hand and source); a one-line error for a folder without rows."""
-    from teleop.transfer import kept_rows
-
-    groups: dict[str, list[dict]] = {}
-    for folder in map(Path, folders):
-        log = folder / "runs.jsonl"
-        if not log.is_file():
-            raise TeleopError(f"{folder}: no runs.jsonl (give the --out folder of a bench)")
-        rows = list(kept_rows(log).values())
-        if not rows:
-            raise TeleopError(f"{log}: no complete row")
-        by_source: dict[str, list[dict]] = {}
-        for row in rows:
-            hand = Path(str(row.get("hand", "hand"))).stem
-            by_source.setdefault(f"{hand} {row['source']}", []).append(row)
-        for label, group in by_source.items():
-            groups[f"{label} ({folder.name})" if label in groups else label] = group
-    return groups
-
-
 def _bars(summary: dict) -> list[tuple[str, int, int]]:
     """(name, count, out of) of each bar of one hand and source."""
     bars = [
@@ -66,18 +45,17 @@ def _bars(summary: dict) -> list[tuple[str, int, int]]:
     return bars
 
 
-def plot(groups: dict[str, list[dict]], out: str | Path) -> Path:
-    """The figure of the module docstring for ``groups`` (``load_groups``), written
-    atomically to ``out`` (PNG); its path."""
+def plot(summaries: dict[str, dict], out: str | Path) -> Path:
+    """The figure of the module docstring for ``summaries`` (``teleop.transfer.summarise``'s
+    of each label's rows: ``teleop.transfer.bench_groups``), written atomically to ``out``
+    (PNG); its path."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     from estimator.io import atomic_write
-    from teleop.transfer import summarise
 
-    summaries = {label: summarise(rows) for label, rows in groups.items()}
     summaries = {label: s for label, s in summaries.items() if s["runs"]}
     if not summaries:
         raise TeleopError("no grasp recording among the rows: nothing to plot")

@@ -338,7 +338,7 @@ def _bench_folder(folder, hand, rows):
 
 
 def test_the_plot_draws_each_hand_and_source_of_benches_folders(tmp_path):
-    from teleop.transfer_plot import _bars, load_groups, plot
+    from teleop.transfer_plot import _bars, plot
 
     scored = {"grasp_lift": True, "disturbance_held": 5, "penetration_mm": 0.1}
     reach = {**_row("test", "mug", False, None), "intent": "reach", "stayed": True}
@@ -349,7 +349,7 @@ def test_the_plot_draws_each_hand_and_source_of_benches_folders(tmp_path):
     ]
     adroit = _bench_folder(tmp_path / "adroit", "adroit", rows)
     again = _bench_folder(tmp_path / "again", "assets/hands/adroit.toml", rows[:2])
-    groups = load_groups([adroit, again])
+    groups = tr.bench_groups([adroit, again])
     assert list(groups) == ["adroit truth", "adroit truth (again)"]
     assert _bars(tr.summarise(groups["adroit truth"])) == [
         ("lifted, train", 1, 1),
@@ -362,7 +362,8 @@ def test_the_plot_draws_each_hand_and_source_of_benches_folders(tmp_path):
         "lifted, test",
         "holding 4 of 6",
     ]
-    out = plot(groups, tmp_path / "figs" / "transfer.png")
+    summaries = {label: tr.summarise(rows) for label, rows in groups.items()}
+    out = plot(summaries, tmp_path / "figs" / "transfer.png")
     assert out.read_bytes().startswith(b"\x89PNG") and out.stat().st_size > 10_000
     assert [p.name for p in out.parent.iterdir()] == ["transfer.png"]  # no temporary left
 
