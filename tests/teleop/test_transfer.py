@@ -1,4 +1,4 @@
-"""Grasp transfer's figures (teleop.transfer): pushes before the grasp, rates, resume."""
+"""Grasp transfer's figures (teleop.transfer): pushes before the grasp, rates, resume, the plot."""
 
 from __future__ import annotations
 
