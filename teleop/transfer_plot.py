@@ -59,7 +59,8 @@ def plot(summaries: dict[str, dict], out: str | Path) -> Path:
     summaries = {label: s for label, s in summaries.items() if s["runs"]}
     if not summaries:
         raise TeleopError("no grasp recording among the rows: nothing to plot")
-    names = sorted({name for s in summaries.values() for name, _, _ in _bars(s)}, key=_order)
+    bars = [{name: (n, of) for name, n, of in _bars(s)} for s in summaries.values()]
+    names = sorted({name for b in bars for name in b}, key=_order)
     categories = sorted({c for s in summaries.values() for c in s["categories"]})
     fig, (left, right) = plt.subplots(
         1,
@@ -70,7 +71,7 @@ def plot(summaries: dict[str, dict], out: str | Path) -> Path:
     width = 0.8 / len(names)
     y = np.arange(len(summaries))
     for k, name in enumerate(names):
-        counts = [{n: (a, b) for n, a, b in _bars(s)}.get(name) for s in summaries.values()]
+        counts = [b.get(name) for b in bars]
         shares = [np.nan if c is None else c[0] / c[1] for c in counts]
         offset = (k - (len(names) - 1) / 2) * width
         rects = left.barh(y + offset, shares, width, label=name, color=COLORS.get(name))

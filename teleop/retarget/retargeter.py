@@ -233,7 +233,7 @@ class Retargeter:
         self._keep_off = pose is not None
         self._limits_off = [
             limit
-            for limit in self._obstacle.limits
+            for limit in (self._obstacle.limits if pose is not None else ())
             if fingers or limit is not self._obstacle.finger_limit
         ]
         if pose is not None:
@@ -246,7 +246,7 @@ class Retargeter:
     def fingers_kept_off(self) -> bool:
         """Whether the IK keeps the fingers ``finger_margin`` off the obstacle now."""
         finger = None if self._obstacle is None else self._obstacle.finger_limit
-        return self._keep_off and finger is not None and finger in self._limits_off
+        return finger is not None and finger in self._limits_off
 
     def palm_gap(self) -> float | None:
         """The least distance (m) between the palm body's geoms and the obstacle's at the
